@@ -1,0 +1,26 @@
+"""wdcmm-qp: coordinated motion planning of wheeled mobile manipulators.
+
+The WDCMM scheme (paper eq. (4)) in closed form and as an exact weighted least-squares QP,
+symbolic kinematics with CasADi (checked against Pinocchio), interchangeable QP solvers, and the
+paper's experiments reproduced.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
+from .formulation import Formulation, available_formulations, load_formulation
+from .kinematics import KinematicState, Kinematics
+from .laws import ClosedFormLaw, make_law, wdcmm_velocity
+from .result import SimulationResult
+from .robot import Platform, Robot, load_robot
+from .simulator import simulate
+from .tasks import CircleTask, Task, VTask, make_task
+
+__all__ = [
+    "__version__", "WdcmmError", "ConfigError", "ModelError", "OutputError", "SimulationError",
+    "SolverError", "Formulation", "load_formulation", "available_formulations", "Kinematics",
+    "KinematicState", "ClosedFormLaw", "make_law", "wdcmm_velocity", "SimulationResult", "Platform",
+    "Robot", "load_robot", "simulate", "CircleTask", "VTask", "Task", "make_task",
+]

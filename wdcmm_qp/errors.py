@@ -1,0 +1,72 @@
+"""Exception hierarchy of wdcmm-qp.
+
+Every error the library raises on purpose derives from :class:`WdcmmError`, so a caller can
+catch one class. Subclasses carry what failed (the bad value, the failed problem, the partial
+result) as attributes, not only in the message.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class WdcmmError(Exception):
+    """Root of every error raised by wdcmm-qp."""
+
+
+class ConfigError(WdcmmError, ValueError):
+    """A parameter, name, file or option is invalid (raised before any work is done).
+
+    Attributes:
+        name: the parameter or option that is wrong (``None`` if not a single one).
+        value: the offending value.
+    """
+
+    def __init__(self, message: str, *, name: str | None = None, value: Any = None) -> None:
+        super().__init__(message)
+        self.name = name
+        self.value = value
+
+
+class ModelError(WdcmmError):
+    """A robot description (URDF, frame names, platform geometry) cannot be used."""
+
+
+class OutputError(WdcmmError, OSError):
+    """An output directory or file cannot be written."""
+
+
+class SolverError(WdcmmError):
+    """A QP solve failed, or returned a non-finite or bound-violating solution.
+
+    Attributes:
+        problem: the problem that failed (whatever the solver layer built; inspectable).
+        solver: the solver name.
+        status: the solver's status string, if it gave one.
+    """
+
+    def __init__(
+        self, message: str, *, problem: Any = None, solver: str | None = None, status: str | None = None
+    ) -> None:
+        super().__init__(message)
+        self.problem = problem
+        self.solver = solver
+        self.status = status
+
+
+class SimulationError(WdcmmError):
+    """A simulation stopped early (non-finite velocity, failed step, ...).
+
+    Attributes:
+        result: the :class:`~wdcmm_qp.result.SimulationResult` recorded up to the failure,
+            so nothing that was computed is lost.
+        step: index of the step that failed.
+        time: simulated time of the failure [s].
+    """
+
+    def __init__(self, message: str, *, result: Any = None, step: int | None = None,
+                 time: float | None = None) -> None:
+        super().__init__(message)
+        self.result = result
+        self.step = step
+        self.time = time

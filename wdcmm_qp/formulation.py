@@ -1,0 +1,153 @@
+"""Formulations: the scheme variants of paper eq. (2)/(4), as declarative TOML files.
+
+A formulation names a *law* and its parameters. The shipped ones live in the repository's
+``formulations/`` folder (installed as the package ``wdcmm_qp.formulations``) and are loaded by
+name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
+
+    name = "wdcmm"
+    description = "Scheme 2 of the paper (Table I)"
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp
+    [parameters]
+    nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
+    eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
+    lambda_p = 20.0              # position feedback gain lambda_p of eq. (4) [1/s]
+    Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
+
+Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
+:attr:`Formulation.tables` for the layers that use them (the QP layer).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp")
+
+
+def formulations_dir() -> Path:
+    """Folder of the shipped formulation files."""
+    return Path(str(resources.files("wdcmm_qp.formulations")))
+
+
+def available_formulations() -> list[str]:
+    """Names of the shipped formulations."""
+    return sorted(f.stem for f in formulations_dir().glob("*.toml"))
+
+
+def _nonneg(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}", name=name, value=value)
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """A redundancy-resolution scheme and its parameters (paper eq. (2)/(4), Table I).
+
+    Attributes:
+        name: label.
+        law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form)
+            or ``qp`` (eq. (4) as a QP, with optional limits).
+        nu: null-space gain nu [-].
+        eta: damping coefficient eta [-] (0 gives Scheme 1).
+        lambda_p: position feedback gain lambda_p [1/s].
+        Lambda: diagonal of the weighted damping matrix Lambda, or ``"arm"`` for diag(0, 0, 1, ..., 1).
+        description: free text.
+        tables: the other TOML tables (``solver``, ``limits``, ``fallback``), uninterpreted here.
+        source: file it was loaded from, if any.
+    """
+
+    name: str
+    law: str = "wdcmm"
+    nu: float = 6.0
+    eta: float = 0.01
+    lambda_p: float = 20.0
+    Lambda: str | tuple[float, ...] = "arm"
+    description: str = ""
+    tables: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ConfigError(f"unknown law {self.law!r}; known laws: {list(LAWS)}", name="law", value=self.law)
+        for k in ("nu", "eta", "lambda_p"):
+            object.__setattr__(self, k, _nonneg(k, getattr(self, k)))
+        if isinstance(self.Lambda, str):
+            if self.Lambda != "arm":
+                raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}",
+                                  name="Lambda", value=self.Lambda)
+        else:
+            vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
+            object.__setattr__(self, "Lambda", vals)
+
+    def Lambda_diag(self, n_q: int) -> np.ndarray:
+        """diag(Lambda) for 2 + n = ``n_q`` coordinates.
+
+        Raises:
+            ConfigError: an explicit Lambda of the wrong length.
+        """
+        if isinstance(self.Lambda, str):
+            return np.r_[0.0, 0.0, np.ones(n_q - 2)]
+        if len(self.Lambda) != n_q:
+            raise ConfigError(f"Lambda has {len(self.Lambda)} entries but the robot has 2+n = {n_q} "
+                              "coordinates", name="Lambda", value=list(self.Lambda))
+        return np.array(self.Lambda, dtype=float)
+
+    def with_params(self, **kw: Any) -> Formulation:
+        """A copy with some fields replaced (validated again)."""
+        return replace(self, **kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Everything that defines the formulation, JSON-ready."""
+        return {
+            "name": self.name, "law": self.law, "nu": self.nu, "eta": self.eta,
+            "lambda_p": self.lambda_p,
+            "Lambda": self.Lambda if isinstance(self.Lambda, str) else list(self.Lambda),
+            "description": self.description, "tables": self.tables, "source": self.source,
+        }
+
+
+def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
+    """Load a formulation by shipped name (``"mvn"``, ``"scheme1"``, ``"wdcmm"``, ...) or TOML path.
+
+    Raises:
+        ConfigError: unknown name, unreadable or malformed file, bad parameter value.
+    """
+    if isinstance(name_or_path, Formulation):
+        return name_or_path
+    s = str(name_or_path)
+    path = Path(s)
+    if not (s.endswith(".toml") or path.is_file()):
+        path = formulations_dir() / f"{s}.toml"
+        if not path.is_file():
+            raise ConfigError(f"unknown formulation {s!r}; shipped: {available_formulations()}, "
+                              "or give a .toml path", name="formulation", value=s)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"cannot read formulation file {str(path)!r}: {exc}", name="formulation",
+                          value=s) from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"formulation file {str(path)!r} is not valid TOML: {exc}",
+                          name="formulation", value=s) from exc
+    params = dict(data.pop("parameters", {}))
+    known = {"nu", "eta", "lambda_p", "Lambda"}
+    unknown = set(params) - known
+    if unknown:
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
+                          f"known: {sorted(known)}", name="parameters", value=sorted(unknown))
+    name = str(data.pop("name", path.stem))
+    law = str(data.pop("law", "wdcmm"))
+    description = str(data.pop("description", ""))
+    tables = {k: v for k, v in data.items()}
+    return Formulation(name=name, law=law, description=description, tables=tables,
+                       source=str(path), **params)

@@ -1,0 +1,91 @@
+"""Closed-form redundancy-resolution laws (paper eq. (2) and eq. (4)).
+
+Every law maps the kinematic state at p and the commanded task velocity
+``r' = rdot_d + lambda_p (r_d - g(p))`` [m/s] to joint/wheel velocities ``qdot`` [rad/s]:
+
+* ``mvn``: ``qdot = J^+ r'`` (minimum velocity norm, paper section III-A).
+* ``gradient_projection``: ``qdot = J^+ r' + nu (I - J^+ J) xi`` (paper eq. (2)).
+* ``wdcmm``: ``qdot = [J; eta Lambda]^+ [r'; 0] + nu (I - J^+ J) xi`` (paper eq. (4)); eta = 0 is
+  Scheme 1, and then eq. (4) equals eq. (2).
+
+A law is a callable ``law(ks, r_prime, *, q, qdot_prev) -> qdot``; it may set ``last_info`` (a
+dict of per-step solver facts) which the simulator records.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from .errors import ConfigError
+from .formulation import Formulation
+from .kinematics import KinematicState
+
+
+class Law(Protocol):
+    """What the simulator needs of a law."""
+
+    last_info: dict[str, Any]
+
+    def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray,
+                 qdot_prev: np.ndarray | None) -> np.ndarray: ...
+
+
+def null_space_projector(J: np.ndarray) -> np.ndarray:
+    """I - J^+ J, the orthogonal projector onto the null space of J."""
+    return np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
+
+
+def wdcmm_velocity(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu: float, eta: float,
+                   Lambda: np.ndarray) -> np.ndarray:
+    """Paper eq. (4): ``[J; eta Lambda]^+ [r'; 0] + nu (I - J^+ J) xi`` [rad/s].
+
+    Args:
+        J: integrated Jacobian (m, 2+n) [m/rad].
+        xi: manipulability gradient dw/dq (2+n,).
+        r_prime: commanded task velocity (m,) [m/s], feedback included.
+        nu: null-space gain [-]. eta: damping coefficient [-]. Lambda: diag of Lambda (2+n,).
+    """
+    nq = J.shape[1]
+    A = np.vstack([J, eta * np.diag(Lambda)])
+    b = np.concatenate([r_prime, np.zeros(nq)])
+    Jp = np.linalg.pinv(J)
+    return np.linalg.pinv(A) @ b + nu * (xi - Jp @ (J @ xi))
+
+
+class ClosedFormLaw:
+    """A closed-form law of paper eq. (2)/(4) configured by a :class:`Formulation`."""
+
+    def __init__(self, formulation: Formulation, n_q: int) -> None:
+        if formulation.law not in ("mvn", "gradient_projection", "wdcmm"):
+            raise ConfigError(f"law {formulation.law!r} is not a closed-form law", name="law",
+                              value=formulation.law)
+        self.formulation = formulation
+        self.kind = formulation.law
+        self.nu = formulation.nu
+        self.eta = formulation.eta
+        self.Lambda = formulation.Lambda_diag(n_q)
+        self.last_info: dict[str, Any] = {}
+
+    def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
+                 qdot_prev: np.ndarray | None = None) -> np.ndarray:
+        J = ks.J
+        if self.kind == "mvn":
+            return np.linalg.pinv(J) @ r_prime
+        if self.kind == "gradient_projection":
+            Jp = np.linalg.pinv(J)
+            return Jp @ r_prime + self.nu * (ks.xi - Jp @ (J @ ks.xi))
+        return wdcmm_velocity(J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
+
+
+def make_law(formulation: Formulation, n_q: int, **kw: Any) -> Law:
+    """Build the law a formulation names (closed form, or the QP layer for ``law = "qp"``)."""
+    if formulation.law == "qp":
+        from .qp.law import QPLaw  # the QP layer; imported lazily
+
+        return QPLaw(formulation, n_q, **kw)
+    if kw:
+        raise ConfigError(f"options {sorted(kw)} apply only to QP formulations, not law "
+                          f"{formulation.law!r}", name="options", value=sorted(kw))
+    return ClosedFormLaw(formulation, n_q)

@@ -1,0 +1,142 @@
+"""The record of one simulation and how it is written to disk (``<run>.npz`` + ``<run>.json``)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import OutputError
+from .metrics import compute_metrics
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def ensure_out_dir(out: str | Path) -> Path:
+    """Create ``out`` if needed and check it is writable.
+
+    Raises:
+        OutputError: it cannot be created or written.
+    """
+    p = Path(out)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / ".wdcmm_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"output directory {str(p)!r} cannot be written: {exc}") from exc
+    return p
+
+
+@dataclass
+class SimulationResult:
+    """Arrays recorded at every step t_k (N rows) and the parameters that produced them.
+
+    Attributes:
+        t: (N,) time [s].
+        q: (N, 2+n) wheel angles and arm joints [rad].
+        pose: (N, 3) platform pose x_C [m], y_C [m], phi [rad].
+        qdot: (N, 2+n) the law's output at the recorded state [rad/s].
+        r: (N, 3) end-effector position g(p) [m].
+        r_d: (N, 3) desired position [m].
+        w: (N,) det(J J^T). w_arm: (N,) det(J_arm J_arm^T).
+        compute_time: (N,) wall time of the law (kinematics + resolution) at the recorded state [s].
+        extra: further per-step arrays (solver status, timings, ...), same first dimension.
+        params: everything that produced the run (JSON-ready).
+        events: counters (fallbacks used, ...) and the error that stopped the run, if any.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    pose: np.ndarray
+    qdot: np.ndarray
+    r: np.ndarray
+    r_d: np.ndarray
+    w: np.ndarray
+    w_arm: np.ndarray
+    compute_time: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+    events: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """|r_d - r| per step [m]."""
+        return np.linalg.norm(self.r_d - self.r, axis=1)
+
+    @property
+    def complete(self) -> bool:
+        """True if the run reached the task's end."""
+        return "error" not in self.events
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """The run metrics (see :mod:`wdcmm_qp.metrics`), plus the law's compute time [us]."""
+        m = compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm)
+        if len(self.compute_time):
+            ct = self.compute_time * 1e6
+            m["law_time_median_us"] = float(np.median(ct))
+            m["law_time_p95_us"] = float(np.percentile(ct, 95))
+        m["complete"] = self.complete
+        m.update({k: v for k, v in self.events.items() if k != "error"})
+        return m
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """All per-step arrays by name (the ``.npz`` content)."""
+        d = {"t": self.t, "q": self.q, "pose": self.pose, "qdot": self.qdot, "r": self.r,
+             "r_d": self.r_d, "w": self.w, "w_arm": self.w_arm, "compute_time": self.compute_time}
+        d.update(self.extra)
+        return d
+
+    def save(self, out_dir: str | Path, name: str) -> tuple[Path, Path]:
+        """Write ``<name>.npz`` (arrays) and ``<name>.json`` (params, version, metrics).
+
+        Raises:
+            OutputError: the directory or files cannot be written.
+        """
+        from . import __version__
+
+        d = ensure_out_dir(out_dir)
+        npz, js = d / f"{name}.npz", d / f"{name}.json"
+        doc = {"name": name, "version": __version__, "params": self.params, "metrics": self.metrics,
+               "events": self.events}
+        try:
+            np.savez_compressed(npz, **self.arrays())
+            js.write_text(json.dumps(_jsonable(doc), indent=2) + "\n")
+        except OSError as exc:
+            raise OutputError(f"cannot write run {name!r} to {str(d)!r}: {exc}") from exc
+        return npz, js
+
+    @classmethod
+    def load(cls, npz_path: str | Path) -> SimulationResult:
+        """Read a run written by :meth:`save` (the ``.json`` beside it is read if present)."""
+        p = Path(npz_path)
+        with np.load(p) as z:
+            arr = {k: z[k] for k in z.files}
+        js = p.with_suffix(".json")
+        doc = json.loads(js.read_text()) if js.is_file() else {}
+        base = ["t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"]
+        return cls(*(arr.pop(k) for k in base), extra=arr, params=doc.get("params", {}),
+                   events=doc.get("events", {}))

@@ -1,0 +1,213 @@
+"""Integrate the wheeled mobile manipulator under a law.
+
+State: ``p = [x_C, y_C, phi, theta]`` (3 + n) and the wheel angles ``[phi_l, phi_r]``; its rate is
+``p' = T(phi) qdot`` (shared/MODEL.md) and ``[phi_l', phi_r'] = qdot[:2]``, with ``qdot`` from the law
+at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)).
+
+Integrators: fixed-step classical RK4 (default; the law's output at each recorded state is the
+first RK4 stage, so the recorded ``qdot`` is exactly what the law gives there), or an adaptive
+scipy ``solve_ivp`` method (recorded on the same uniform grid, the law re-evaluated there).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError, SimulationError, SolverError, WdcmmError
+from .formulation import Formulation, load_formulation
+from .kinematics import Kinematics
+from .laws import Law, make_law
+from .result import SimulationResult
+from .robot import Robot, load_robot
+from .tasks import Task
+
+INTEGRATORS = ("rk4", "RK45", "DOP853", "Radau", "LSODA")
+
+
+@dataclass
+class _Recorder:
+    n_q: int
+
+    def __post_init__(self) -> None:
+        self.rows: dict[str, list[Any]] = {k: [] for k in
+                                           ("t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time")}
+        self.info: list[dict[str, Any]] = []
+
+    def add(self, t: float, y: np.ndarray, qdot: np.ndarray, r: np.ndarray, r_d: np.ndarray, w: float,
+            w_arm: float, ct: float, info: dict[str, Any]) -> None:
+        n_p = len(y) - 2
+        R = self.rows
+        R["t"].append(t)
+        R["q"].append(np.r_[y[n_p:], y[3:n_p]])
+        R["pose"].append(y[:3].copy())
+        R["qdot"].append(qdot)
+        R["r"].append(r)
+        R["r_d"].append(r_d)
+        R["w"].append(w)
+        R["w_arm"].append(w_arm)
+        R["compute_time"].append(ct)
+        self.info.append(info)
+
+    def result(self, params: dict[str, Any], events: dict[str, Any]) -> SimulationResult:
+        R = self.rows
+        nq = self.n_q
+        shapes = {"q": (0, nq), "pose": (0, 3), "qdot": (0, nq), "r": (0, 3), "r_d": (0, 3)}
+        arr = {k: (np.array(v, dtype=float) if v else np.zeros(shapes.get(k, (0,)))) for k, v in R.items()}
+        extra: dict[str, np.ndarray] = {}
+        keys = sorted({k for d in self.info for k in d})
+        for k in keys:
+            vals = [d.get(k) for d in self.info]
+            if all(isinstance(v, str) or v is None for v in vals):
+                extra[k] = np.array(["" if v is None else v for v in vals])
+            else:
+                extra[k] = np.array([np.nan if v is None else v for v in vals], dtype=float)
+        return SimulationResult(arr["t"], arr["q"], arr["pose"], arr["qdot"], arr["r"], arr["r_d"],
+                                arr["w"], arr["w_arm"], arr["compute_time"], extra=extra, params=params,
+                                events=events)
+
+
+def simulate(
+    robot: Robot | str = "wmsdm",
+    formulation: Formulation | str = "wdcmm",
+    task: Task | None = None,
+    *,
+    dt: float = 0.01,
+    integrator: str = "rk4",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    kinematics: Kinematics | None = None,
+    law: Law | None = None,
+    law_options: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Simulate ``task`` under ``formulation`` on ``robot``.
+
+    Args:
+        robot: a :class:`Robot` or a shipped robot name.
+        formulation: a :class:`Formulation`, shipped name or TOML path.
+        task: the task (default: the paper's circle).
+        dt: recording step, and the RK4 step [s].
+        integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
+        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        kinematics: reuse an already built :class:`Kinematics` of ``robot``.
+        law: use this law object instead of building one from the formulation.
+        law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
+
+    Returns:
+        The recorded :class:`SimulationResult`.
+
+    Raises:
+        ConfigError: bad parameter (before any step is taken).
+        SimulationError: the run stopped early; ``err.result`` holds what was recorded.
+    """
+    from . import __version__
+    from .tasks import CircleTask
+
+    if isinstance(robot, str):
+        robot = load_robot(robot)
+    form = load_formulation(formulation)
+    task = task if task is not None else CircleTask()
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
+    if integrator not in INTEGRATORS:
+        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
+                          name="integrator", value=integrator)
+    n = robot.n_arm
+    p0 = task.initial_p(n)
+    kin = kinematics if kinematics is not None else Kinematics(robot)
+    if kin.robot is not robot and kin.n != n:
+        raise ConfigError("kinematics was built for another robot", name="kinematics", value=kin.robot.name)
+    the_law = law if law is not None else make_law(form, robot.n_q, **(law_options or {}))
+    if integrator != "rk4" and getattr(the_law, "stateful", False):
+        raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
+                          "bound); use the fixed-step rk4 integrator", name="integrator", value=integrator)
+    n_steps = max(1, int(round(task.duration / dt)))
+    h = task.duration / n_steps
+    ref = task.reference(kin.evaluate(p0).position)
+    lam = form.lambda_p
+    n_p = 3 + n
+    rec = _Recorder(robot.n_q)
+    params = {
+        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
+                  "base_frame": robot.base_frame, "n_arm": n,
+                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
+                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "formulation": form.to_dict(), "task": task.to_dict(),
+        "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
+        "law_options": law_options or {},
+    }
+    if integrator != "rk4":
+        params.update(rtol=rtol, atol=atol)
+    state = {"qdot_prev": None}
+
+    def rates(t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+        p = y[:n_p]
+        ks = kin.evaluate(p)
+        r_d, v_d = ref(t)
+        rp = v_d + lam * (r_d - ks.position)
+        q = np.r_[y[n_p:], y[3:n_p]]
+        qdot = the_law(ks, rp, q=q, qdot_prev=state["qdot_prev"])
+        if not np.all(np.isfinite(qdot)):
+            raise _NonFinite(t, qdot)
+        ydot = np.r_[kin.platform_rates(p[2], qdot), qdot[:2]]
+        return ydot, qdot, (ks, r_d)
+
+    def record(t: float, y: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        ydot, qdot, (ks, r_d) = rates(t, y)
+        ct = time.perf_counter() - t0
+        rec.add(t, y, qdot, ks.position, r_d, ks.w, ks.w_arm, ct, dict(getattr(the_law, "last_info", {}) or {}))
+        return ydot
+
+    y = np.r_[p0, 0.0, 0.0]
+    t = 0.0
+    k = 0
+    try:
+        if integrator == "rk4":
+            for k in range(n_steps + 1):
+                t = k * h
+                k1 = record(t, y)
+                state["qdot_prev"] = rec.rows["qdot"][-1]
+                if k == n_steps:
+                    break
+                k2 = rates(t + h / 2, y + h / 2 * k1)[0]
+                k3 = rates(t + h / 2, y + h / 2 * k2)[0]
+                k4 = rates(t + h, y + h * k3)[0]
+                y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                if not np.all(np.isfinite(y)):
+                    raise _NonFinite(t + h, y)
+        else:
+            from scipy.integrate import solve_ivp
+
+            grid = np.linspace(0.0, task.duration, n_steps + 1)
+            sol = solve_ivp(lambda tt, yy: rates(tt, yy)[0], (0.0, task.duration), y, method=integrator,
+                            t_eval=grid, rtol=rtol, atol=atol)
+            for k, (tk, yk) in enumerate(zip(sol.t, sol.y.T)):
+                t = float(tk)
+                record(t, yk)
+            if sol.status != 0:
+                raise SimulationError(f"integrator {integrator} stopped at t = {sol.t[-1]:.6g} s: {sol.message}",
+                                      result=rec.result(params, {"error": sol.message}), step=len(sol.t),
+                                      time=float(sol.t[-1]))
+    except _NonFinite as exc:
+        msg = f"non-finite velocity or state at t = {exc.t:.6g} s (step {k}): {exc.value}"
+        raise SimulationError(msg, result=rec.result(params, {"error": msg}), step=k, time=exc.t) from None
+    except SolverError as exc:
+        msg = f"QP solve failed at t = {t:.6g} s (step {k}): {exc}"
+        raise SimulationError(msg, result=rec.result(params, {"error": msg}), step=k, time=t) from exc
+    except SimulationError:
+        raise
+    except WdcmmError:
+        raise
+    events = dict(getattr(the_law, "events", {}) or {})
+    return rec.result(params, events)
+
+
+class _NonFinite(Exception):
+    def __init__(self, t: float, value: np.ndarray) -> None:
+        self.t = t
+        self.value = value
