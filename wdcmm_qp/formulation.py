@@ -34,8 +34,11 @@ LAWS = ("mvn", "gradient_projection", "wdcmm", "qp")
 
 
 def formulations_dir() -> Path:
-    """Folder of the shipped formulation files."""
-    return Path(str(resources.files("wdcmm_qp.formulations")))
+    """Folder of the shipped formulation files (installed package, or the source tree's ``formulations/``)."""
+    try:
+        return Path(str(resources.files("wdcmm_qp.formulations")))
+    except ModuleNotFoundError:  # imported from a source checkout that was not installed
+        return Path(__file__).resolve().parent.parent / "formulations"
 
 
 def available_formulations() -> list[str]:

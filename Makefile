@@ -1,0 +1,26 @@
+# The README's two set-up commands. Each creates a virtual environment (.venv by default),
+# installs the package from this checkout, and runs its job.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+OUT ?= results/paper
+
+.PHONY: reproduce test lint
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+# Install and reproduce the paper's experiments (figures, report.md, claims.json in $(OUT)).
+reproduce: $(BIN)/python
+	$(BIN)/python -m pip install --quiet .
+	$(BIN)/wdcmm-qp reproduce --out $(OUT)
+
+# Install with the test extras and run the default test suite (slow full-length runs excluded).
+test: $(BIN)/python
+	$(BIN)/python -m pip install --quiet ".[test]"
+	$(BIN)/pytest -q
+
+lint: $(BIN)/python
+	$(BIN)/ruff check wdcmm_qp tests benchmarks examples
+	$(BIN)/mypy
