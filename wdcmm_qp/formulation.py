@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
 
 
 def formulations_dir() -> Path:
@@ -58,8 +58,8 @@ class Formulation:
 
     Attributes:
         name: label.
-        law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form)
-            or ``qp`` (eq. (4) as a QP, with optional limits).
+        law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
+            ``qp`` (eq. (4) as a QP, with optional limits) or ``clipped`` (eq. (4) clipped to the limits).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].

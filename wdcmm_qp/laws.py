@@ -79,12 +79,24 @@ class ClosedFormLaw:
         return wdcmm_velocity(J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
 
 
-def make_law(formulation: Formulation, n_q: int, **kw: Any) -> Law:
-    """Build the law a formulation names (closed form, or the QP layer for ``law = "qp"``)."""
+def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any) -> Law:
+    """Build the law a formulation names: closed form, ``"qp"`` (the QP layer, options ``solver=``,
+    ``settings=``, ``warm_start=``, ``fallback=``) or ``"clipped"`` (eq. (4) clipped to the limits).
+
+    Args:
+        robot: the robot model, for limits that read the URDF.
+    """
     if formulation.law == "qp":
         from .qp.law import QPLaw  # the QP layer; imported lazily
 
-        return QPLaw(formulation, n_q, **kw)
+        return QPLaw(formulation, n_q, robot=robot, **kw)
+    if formulation.law == "clipped":
+        from .qp.law import ClippedLaw
+
+        if kw:
+            raise ConfigError(f"options {sorted(kw)} apply only to QP formulations", name="options",
+                              value=sorted(kw))
+        return ClippedLaw(formulation, n_q, robot=robot)
     if kw:
         raise ConfigError(f"options {sorted(kw)} apply only to QP formulations, not law "
                           f"{formulation.law!r}", name="options", value=sorted(kw))

@@ -99,6 +99,15 @@ class SimulationResult:
             ct = self.compute_time * 1e6
             m["law_time_median_us"] = float(np.median(ct))
             m["law_time_p95_us"] = float(np.percentile(ct, 95))
+        for key in ("build_time", "setup_time", "solve_time"):
+            if key in self.extra and len(self.extra[key]):
+                v = self.extra[key] * 1e6
+                m[f"{key}_median_us"] = float(np.nanmedian(v))
+                m[f"{key}_p95_us"] = float(np.nanpercentile(v, 95))
+        if "bound_violation" in self.extra and len(self.extra["bound_violation"]):
+            m["max_bound_violation"] = float(np.nanmax(self.extra["bound_violation"]))
+        if "solver_success" in self.extra and len(self.extra["solver_success"]):
+            m["solver_success_rate"] = float(np.nanmean(self.extra["solver_success"]))
         m["complete"] = self.complete
         m.update({k: v for k, v in self.events.items() if k != "error"})
         return m

@@ -121,12 +121,14 @@ def simulate(
     kin = kinematics if kinematics is not None else Kinematics(robot)
     if kin.robot is not robot and kin.n != n:
         raise ConfigError("kinematics was built for another robot", name="kinematics", value=kin.robot.name)
-    the_law = law if law is not None else make_law(form, robot.n_q, **(law_options or {}))
+    the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
                           "bound); use the fixed-step rk4 integrator", name="integrator", value=integrator)
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
+    if hasattr(the_law, "bind"):
+        the_law.bind(dt=h)
     ref = task.reference(kin.evaluate(p0).position)
     lam = form.lambda_p
     n_p = 3 + n
@@ -204,6 +206,8 @@ def simulate(
     except WdcmmError:
         raise
     events = dict(getattr(the_law, "events", {}) or {})
+    if hasattr(the_law, "describe"):
+        params["law"] = the_law.describe()
     return rec.result(params, events)
 
 

@@ -1,0 +1,12 @@
+"""Paper eq. (4) as an exact weighted least-squares QP, its limits, and interchangeable solvers.
+
+* :mod:`.problem`: build the QP (``build_wdcmm_qp``) — an inspectable :class:`QPProblem`,
+  convertible to ``qpsolvers.Problem``; derivation in ``formulations/qp_derivation.md``.
+* :mod:`.limits`: velocity, joint-position and acceleration limits as box constraints.
+* :mod:`.backends`: one module per solver backend behind one signature.
+* :mod:`.law`: the QP law used by the simulator (build, solve, check, fallback).
+"""
+
+from .problem import QPProblem, build_wdcmm_qp, wdcmm_qp_matrices
+
+__all__ = ["QPProblem", "build_wdcmm_qp", "wdcmm_qp_matrices"]
