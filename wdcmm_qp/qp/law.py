@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import ConfigError, SolverError
+from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
 from ..laws import wdcmm_velocity

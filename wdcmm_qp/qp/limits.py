@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import ConfigError
+from ..errors import ConfigError
 
 KNOWN = {"wheel_velocity", "joint_velocity", "joint_position", "acceleration", "initial_velocity"}
 
