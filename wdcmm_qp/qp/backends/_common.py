@@ -1,0 +1,59 @@
+"""Helpers of the direct backends: cheap setting type checks, fast box-bound sanitising."""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+
+from ...errors import ConfigError
+
+#: Kinds a setting may have: "bool" (True/False or 0/1), "int" (>= 0), "float" (finite or +inf,
+#: >= 0; an int is fine), "real" (any finite float, sign free), or a tuple of accepted values.
+Kind = str | tuple[Any, ...]
+
+
+def _ok(value: Any, kind: Kind) -> bool:
+    if isinstance(kind, tuple):
+        return value in kind
+    if kind == "bool":
+        return isinstance(value, bool) or (isinstance(value, Integral) and int(value) in (0, 1))
+    if isinstance(value, bool):  # True is an Integral: refuse it where a number is meant
+        return False
+    if kind == "int":
+        return isinstance(value, Integral) and int(value) >= 0
+    if kind == "float":
+        return isinstance(value, Real) and not math.isnan(float(value)) and float(value) >= 0.0
+    if kind == "real":
+        return isinstance(value, Real) and math.isfinite(float(value))
+    raise AssertionError(f"unknown setting kind {kind!r}")  # pragma: no cover
+
+
+def check_setting_types(solver: str, settings: dict[str, Any], kinds: dict[str, Kind]) -> None:
+    """Raise ConfigError for the first setting whose value does not have its kind."""
+    for key, value in settings.items():
+        kind = kinds.get(key)
+        if kind is not None and not _ok(value, kind):
+            want = f"one of {list(kind)}" if isinstance(kind, tuple) else {
+                "bool": "a bool", "int": "an int >= 0", "float": "a number >= 0",
+                "real": "a finite number"}[kind]
+            raise ConfigError(f"solver {solver!r}: setting {key!r} must be {want}, got {value!r}",
+                              name=f"settings.{key}", value=value)
+
+
+def box_bounds(lb: np.ndarray | None, ub: np.ndarray | None, n: int, big: float
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Full-length (lo, up) with +-inf and anything beyond +-big replaced by +-big, or None when
+    no bound is finite (every lo <= -big and every up >= big).
+
+    The same sanitising as :func:`~.base.sanitize_bounds` (a test checks it), in fewer numpy
+    calls: at n = 8 this is ~5 us instead of ~11 us, which is of the order of a whole DAQP solve.
+    New arrays every call (solvers may keep pointers into them).
+    """
+    lo = np.full(n, -big) if lb is None else np.minimum(np.maximum(lb, -big), big)
+    up = np.full(n, big) if ub is None else np.minimum(np.maximum(ub, -big), big)
+    if lo.max() <= -big and up.min() >= big:
+        return None
+    return lo, up
