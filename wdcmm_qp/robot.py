@@ -175,10 +175,13 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
             raise ModelError(f"{urdf_path}: joint {name!r} has type {kind!r}; only revolute, "
                              "continuous and fixed joints are supported")
         origin = j.find("origin")
-        xyz = _floats(origin.get("xyz") if origin is not None else None, (0.0, 0.0, 0.0), f"joint {name!r} origin xyz", urdf_path)
-        rpy = _floats(origin.get("rpy") if origin is not None else None, (0.0, 0.0, 0.0), f"joint {name!r} origin rpy", urdf_path)
+        o_xyz = origin.get("xyz") if origin is not None else None
+        o_rpy = origin.get("rpy") if origin is not None else None
+        xyz = _floats(o_xyz, (0.0, 0.0, 0.0), f"joint {name!r} origin xyz", urdf_path)
+        rpy = _floats(o_rpy, (0.0, 0.0, 0.0), f"joint {name!r} origin rpy", urdf_path)
         axis_el = j.find("axis")
-        axis = _floats(axis_el.get("xyz") if axis_el is not None else None, (1.0, 0.0, 0.0), f"joint {name!r} axis", urdf_path)
+        a_xyz = axis_el.get("xyz") if axis_el is not None else None
+        axis = _floats(a_xyz, (1.0, 0.0, 0.0), f"joint {name!r} axis", urdf_path)
         norm = math.sqrt(sum(a * a for a in axis))
         if kind != "fixed" and norm < 1e-12:
             raise ModelError(f"{urdf_path}: joint {name!r} has a zero axis")
@@ -187,9 +190,12 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
         lower, upper, vel = -math.inf, math.inf, math.inf
         lim = j.find("limit")
         if lim is not None and kind == "revolute":
-            lower = float(lim.get("lower", "-inf"))
-            upper = float(lim.get("upper", "inf"))
-            vel = float(lim.get("velocity", "inf"))
+            try:
+                lower = float(lim.get("lower", "-inf"))
+                upper = float(lim.get("upper", "inf"))
+                vel = float(lim.get("velocity", "inf"))
+            except ValueError as exc:
+                raise ModelError(f"{urdf_path}: joint {name!r} <limit> {dict(lim.attrib)!r} is not numeric") from exc
             if not lower <= upper:
                 raise ModelError(f"{urdf_path}: joint {name!r} has lower limit {lower} > upper {upper}")
         chain.append(JointSpec(name, kind, xyz, rpy, axis, lower, upper, vel))  # type: ignore[arg-type]

@@ -108,7 +108,7 @@ class Backend(ABC):
     @abstractmethod
     def _solve(self, problem: QPProblem) -> QPSolution: ...
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - optional hook, stateless backends keep the no-op
         """Forget the workspace and the warm-start point (next solve sets up from scratch)."""
 
     def describe(self) -> dict[str, Any]:
