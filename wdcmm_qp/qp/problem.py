@@ -93,6 +93,13 @@ class QPProblem:
         return qpsolvers.Problem(self.P, self.q, lb=self.lb, ub=self.ub)
 
 
+def _independent_columns(M: np.ndarray, rtol: float = 1e-10) -> bool:
+    """Whether the columns of M are linearly independent (Gram determinant test, no SVD)."""
+    G = M.T @ M
+    scale = float(np.prod(np.diag(G)))
+    return scale > 0.0 and float(np.linalg.det(G)) > rtol * scale
+
+
 def wdcmm_qp_matrices(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu: float, eta: float,
                       Lambda: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """H and f of the module docstring (paper eq. (4) as a QP).
@@ -112,7 +119,7 @@ def wdcmm_qp_matrices(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu:
     if eta > 0.0:
         H = H + np.diag((eta * Lambda) ** 2)
         free = Lambda == 0.0
-        if np.any(free) and np.linalg.matrix_rank(J[:, free]) < int(np.count_nonzero(free)):
+        if np.any(free) and not _independent_columns(J[:, free]):
             A = np.vstack([J, eta * np.diag(Lambda)])
             H = H + (np.eye(nq) - np.linalg.pinv(A) @ A)
     else:
