@@ -119,8 +119,10 @@ def simulate(
     n = robot.n_arm
     p0 = task.initial_p(n)
     kin = kinematics if kinematics is not None else Kinematics(robot)
-    if kin.robot is not robot and kin.n != n:
-        raise ConfigError("kinematics was built for another robot", name="kinematics", value=kin.robot.name)
+    if kin.robot is not robot and kin.robot != robot:  # another arm, or the same arm on another platform
+        raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
+                          f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
+                          name="kinematics", value=kin.robot.name)
     the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "

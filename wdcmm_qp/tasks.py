@@ -42,6 +42,14 @@ def _check(name: str, value: Any, *, positive: bool = True) -> None:
                           f"number, got {value!r}", name=name, value=value)
 
 
+def _floats(values: Any) -> tuple[float, ...]:
+    """``values`` as a tuple of floats, or ``(nan,)`` if it is not a sequence of numbers."""
+    try:
+        return tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        return (math.nan,)
+
+
 @dataclass(frozen=True)
 class Task:
     """Common part of a task: duration, initial state, time scaling.
@@ -67,10 +75,15 @@ class Task:
         if self.scaling not in TIME_SCALINGS:
             raise ConfigError(f"unknown time scaling {self.scaling!r}; known: {list(TIME_SCALINGS)}",
                               name="scaling", value=self.scaling)
-        th = tuple(float(v) for v in self.theta0)
-        if not all(math.isfinite(v) for v in th):
-            raise ConfigError(f"theta0 must be finite, got {self.theta0!r}", name="theta0", value=self.theta0)
+        th, xy = _floats(self.theta0), _floats(self.xy0)
+        if not th or not all(math.isfinite(v) for v in th):
+            raise ConfigError(f"theta0 must be a list of finite numbers [rad], got {self.theta0!r}",
+                              name="theta0", value=self.theta0)
+        if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+            raise ConfigError(f"xy0 must be two finite numbers (x_C, y_C) [m], got {self.xy0!r}",
+                              name="xy0", value=self.xy0)
         object.__setattr__(self, "theta0", th)
+        object.__setattr__(self, "xy0", xy)
 
     def initial_p(self, n: int) -> np.ndarray:
         """p(0) = [x_C, y_C, phi, theta] for an arm of n joints.
