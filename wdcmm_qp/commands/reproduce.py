@@ -1,0 +1,45 @@
+"""``wdcmm-qp reproduce``: the paper's section IV - four runs, figures, ``claims.json`` and ``report.md``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's experiments (runs, figures, claims report)")
+    p.add_argument("--out", default="results/paper", help="output directory (default: results/paper)")
+    p.add_argument("--dt", type=float, default=0.01, help="time step of every run [s] (default 0.01)")
+    p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
+    p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (default: the cores available, at most 4); 1 = no worker processes")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.set_defaults(func=run)
+
+
+def _short(text: str, width: int) -> str:
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reproduce import reproduce
+    from ..result import ensure_out_dir
+
+    out = ensure_out_dir(args.out)  # OutputError before any work
+    rep = reproduce(out, dt=args.dt, integrator=args.integrator, robot=args.robot, figures=not args.no_figures,
+                    workers=args.jobs, progress=None if args.quiet else (lambda m: print(m, flush=True)))
+    w = max(len(c.id) for c in rep.claims)
+    print()
+    print(f"{'claim':<{w}}  holds  {'paper':<24}  measured")
+    print(f"{'-' * w}  -----  {'-' * 24}  {'-' * 40}")
+    for c in rep.claims:
+        print(f"{c.id:<{w}}  {'yes' if c.holds else 'NO ':<5}  {_short(c.paper_value, 24):<24}  "
+              f"{_short(c.measured_value, 90)}")
+    print()
+    print(f"{rep.n_holds} of {len(rep.claims)} claims hold; details and reasons in {rep.paths['report']}")
+    for name, err in rep.errors.items():
+        print(f"run {name} stopped early: {err}")
+    print(f"wrote {len(rep.paths)} files to {rep.out_dir}; wall time {rep.wall_time_s:.1f} s "
+          f"({rep.params['workers']} worker process(es))")
+    return 3 if rep.errors else 0
