@@ -330,13 +330,16 @@ def make_spec(
     # Pre-flight: build the law of every cell (cheap) so bad options fail before any work.
     for c in spec.cells:
         try:
-            make_law(form.with_params(nu=c.nu, eta=c.eta), rob.n_q, **(spec.law_options or {}))
+            law = make_law(form.with_params(nu=c.nu, eta=c.eta), rob.n_q, robot=rob, **(spec.law_options or {}))
         except ConfigError:
             raise
         except ImportError as exc:
             raise ConfigError(f"formulation {form.name!r} (law {form.law!r}) cannot be built here: {exc}",
                               name="formulation", value=form.name) from exc
-        if form.law != "qp":
+        if integrator != "rk4" and getattr(law, "stateful", False):
+            raise ConfigError(f"formulation {form.name!r} depends on the previous step; use the rk4 integrator",
+                              name="integrator", value=integrator)
+        if form.law in ("mvn", "gradient_projection", "wdcmm"):
             break  # closed-form laws do not depend on nu/eta beyond validation
     return spec
 
@@ -444,7 +447,7 @@ class SweepTable:
 
     def __init__(self, rows: list[dict[str, Any]], columns: list[str], spec: dict[str, Any] | None = None) -> None:
         self.columns = list(columns)
-        self.rows = [{c: r.get(c) for c in self.columns} for r in rows]
+        self.rows: list[dict[str, Any]] = [{c: r.get(c) for c in self.columns} for r in rows]
         self.spec = spec or {}
 
     # -- construction -----------------------------------------------------------------------
@@ -907,6 +910,11 @@ def run_sweep(
                           name="connect_timeout", value=connect_timeout)
     spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
                      integrator=integrator, params=params)
+    if scheduler is not None:  # fail fast, before anything is written
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
+                              name="scheduler", value=scheduler)
+        _check_reachable(scheduler, connect_timeout)
     store = SweepStore(out, spec, overwrite=overwrite) if out is not None else None
     records: dict[str, dict[str, Any]] = store.load(retry_failed=retry_failed) if store else {}
     cells = spec.cells
@@ -1019,8 +1027,7 @@ def plot_heatmaps(table: SweepTable, out: str | Path,
         for r in table.failed:
             failed[iu[r["nu"]], ie[r["eta"]]] = True
         norm, logc = _norm(a)
-        cmap = plt.get_cmap("viridis" if higher_better else "viridis_r").copy()
-        cmap.set_bad("0.8")
+        cmap = plt.get_cmap("viridis" if higher_better else "viridis_r").with_extremes(bad="0.8")
         zero = bool(len(etas) and etas[0] == 0.0)
         pos = etas[1:] if zero else etas
         ylog = bool(len(nus) > 2 and nus[0] > 0 and nus[-1] / nus[0] > 100)
@@ -1208,7 +1215,7 @@ def summarize(table: SweepTable, spec: SweepSpec, *, elapsed_s: float | None = N
           f"- nu: {format_grid(nus)}", f"- eta: {format_grid(etas)}",
           f"- task: duration {_g(spec.task.duration)} s; dt = {_g(spec.dt)} s ({spec.integrator}); lambda_p = "
           f"{_g(f.lambda_p)} 1/s; Lambda = {f.Lambda!r}; solver: {spec.solver or 'closed form'}"]
-    wt = [r["wall_time_s"] for r in table.rows if isinstance(r.get("wall_time_s"), (int, float))]
+    wt = [float(r["wall_time_s"]) for r in table.rows if isinstance(r.get("wall_time_s"), (int, float))]
     if wt:
         L.append(f"- cost: {_g(float(np.mean(wt)))} s per cell on average (one core), "
                  f"{_g(float(np.sum(wt)))} core-s in all"
