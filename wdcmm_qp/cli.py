@@ -46,6 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WdcmmError as exc:
         print(f"wdcmm-qp: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`
+        return 0
     except KeyboardInterrupt:
         print("wdcmm-qp: interrupted", file=sys.stderr)
         return 130

@@ -14,6 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", default=None, help="QP solver (formulations with law = 'qp')")
     p.add_argument("--solver-option", action="append", metavar="KEY=VALUE",
                    help="override a solver setting of the formulation (QP formulations)")
+    p.add_argument("--warm-start", choices=("on", "off"), default=None,
+                   help="override the formulation's [solver] warm_start (QP formulations)")
+    p.add_argument("--fallback", choices=("raise", "clip", "zero"), default=None,
+                   help="override the formulation's [fallback] policy (QP formulations)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
@@ -32,11 +36,15 @@ def run(args: argparse.Namespace) -> int:
     so = parse_assignments(args.solver_option, "--solver-option")
     if so:
         law_options["settings"] = so
+    if args.warm_start is not None:
+        law_options["warm_start"] = args.warm_start == "on"
+    if args.fallback is not None:
+        law_options["fallback"] = args.fallback
     if law_options and form.law != "qp":
         from ..errors import ConfigError
 
-        raise ConfigError(f"--solver/--solver-option apply to QP formulations; {form.name!r} has law "
-                          f"{form.law!r}", name="--solver", value=args.solver)
+        raise ConfigError(f"--solver/--solver-option/--warm-start/--fallback apply to QP formulations; "
+                          f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
     name = args.name or f"{task.name}_{form.name}"
     try:
         res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options)
@@ -48,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     npz, js = res.save(out, name)
     m = res.metrics
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
-            "saltus_rad_s2", "min_w_arm", "final_w", "w_rises")
+            "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",
+            "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps")
     print(json.dumps({k: m[k] for k in keys if k in m}, indent=1))
     print(f"wrote {npz} and {js}")
     return 0
