@@ -14,6 +14,12 @@ from ...errors import ConfigError
 #: >= 0; an int is fine), "real" (any finite float, sign free), or a tuple of accepted values.
 Kind = str | tuple[Any, ...]
 
+#: Status of a solve refused because some lb > ub (or a bound is NaN). Checked by the backends
+#: themselves: with such a box ProxQP 0.8.0 reports PROXQP_SOLVED for a point violating a bound,
+#: and OSQP 1.1's ``update`` prints a validation error but leaves the OLD bounds in place (the
+#: Python wrapper drops the return code), so the next solve silently solves the previous problem.
+INFEASIBLE_BOUNDS = "infeasible bounds: lb > ub (or NaN)"
+
 
 def _ok(value: Any, kind: Kind) -> bool:
     if isinstance(kind, tuple):

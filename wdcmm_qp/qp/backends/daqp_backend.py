@@ -32,7 +32,7 @@ import numpy as np
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import Kind, box_bounds, check_setting_types
+from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
 from .base import Backend, QPSolution
 
 #: DAQP's infinity: bounds at or beyond it are never activated.
@@ -106,6 +106,8 @@ class DaqpBackend(Backend):
         q = np.array(problem.q, dtype=np.float64)
         if box is not None:
             bl, bu = box
+            if not np.all(bl <= bu):  # also NaN (see INFEASIBLE_BOUNDS)
+                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
         key = (n, bounded)
         if self._model is None or key != self._key:
             self.reset()

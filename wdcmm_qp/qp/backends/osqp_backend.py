@@ -9,16 +9,25 @@ is zero, so the sparsity pattern never changes and ``update(Px=...)`` can overwr
 any later P of the same size (``scipy.sparse.triu(P)`` would drop structural zeros and break
 later updates).
 
-Workspace: the first solve calls ``setup``; later solves with the same n and the same bound
-presence call ``update`` (``Px`` only when P changed, which refactors the KKT matrix; ``q``, ``l``,
-``u`` always) and re-solve in place. Anything else, a failed solve, or :meth:`reset` sets up again.
+Workspace: the first solve calls ``OSQP.setup``; later solves with the same n and the same bound
+presence update the data in place (``Px`` only when P changed, which refactors the KKT matrix;
+``q``, ``l``, ``u`` always) and re-solve. Anything else, a failed solve or update, or
+:meth:`reset` sets up again. Updates and solves call the extension-level solver ``OSQP._solver``
+(``update_data_vec``, ``update_data_mat``, ``solve``, ``info``, ``solution``) rather than
+``OSQP.update``/``OSQP.solve``: in osqp 1.1.3 ``OSQP.update`` discards the error code of the
+update, so data OSQP rejects (l > u, a P that makes the KKT matrix not quasi-definite) leave the
+PREVIOUS problem in place and the next solve returns its solution as "solved"; the wrapper also
+costs ~25 us per update and ~25 us per solve at n = 8 (the solve wrapper builds a namespace of the
+whole info struct).
 
 Warm start (``warm_start=True``): OSQP's own ``warm_starting`` setting (on by default in OSQP):
 each solve starts from the primal AND dual iterates the previous solve left in the workspace,
 which is more than ``OSQP.warm_start(x=...)`` (primal only) could give. A cold backend sets
-``warm_starting=False``, so each solve starts from x = y = 0: the same iterates as a fresh setup,
-except that the step size rho adapted by the previous solves is kept. ``warm_starting`` is
-therefore not a user setting. A new setup always starts cold.
+``warm_starting=False``, so each solve starts from x = y = 0; it differs from a fresh setup only
+in keeping the step size rho adapted by the previous solves and the Ruiz scaling computed at the
+first setup (OSQP keeps the scaling when P is updated), so it agrees with fresh solves to the
+tolerance, not bit for bit. ``warm_starting`` is therefore not a user setting. A new setup always
+starts cold.
 
 Success is status ``solved`` only; ``solved inaccurate``, ``maximum iterations reached`` and the
 infeasibility statuses are failures.
@@ -35,7 +44,7 @@ import scipy.sparse as sp
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import Kind, box_bounds, check_setting_types
+from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
 from .base import Backend, QPSolution
 
 #: OSQP's infinity (``osqp.constant("OSQP_INFTY")``): bounds beyond it are treated as absent.
@@ -51,6 +60,16 @@ _KINDS: dict[str, Kind] = {
     "cg_max_iter": "int", "cg_tol_reduction": "int", "cg_tol_fraction": "float",
     "cg_preconditioner": (None, "diagonal"),
 }
+
+
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+
+
+def _error_name(code: Any) -> str:
+    try:
+        return osqp.SolverError(int(code)).name
+    except (TypeError, ValueError):
+        return f"OSQP error {code!r}"
 
 
 def triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -101,10 +120,7 @@ class OsqpBackend(Backend):
         except Exception as exc:
             why = repr(exc)
             if isinstance(exc, osqp.OSQPException) and exc.args:
-                try:
-                    why = f"OSQP error {osqp.SolverError(exc.args[0]).name} (OSQP printed the reason)"
-                except ValueError:
-                    pass
+                why = f"{_error_name(exc.args[0])} (OSQP printed the reason)"
             raise ConfigError(f"solver 'osqp' rejected settings {self.settings}: {why}", name="settings",
                               value=self.settings) from exc
         self._pattern = triu_pattern(n)
@@ -114,46 +130,66 @@ class OsqpBackend(Backend):
         return {**self.settings, "warm_starting": bool(self.warm_start)}
 
     def reset(self) -> None:
-        self._solver: Any = None
+        self._osqp: Any = None  # the osqp.OSQP object (kept alive: it owns the workspace)
+        self._ext: Any = None  # its extension-level solver (osqp.OSQP._solver)
         self._key: tuple[int, bool] | None = None
         self._Px: np.ndarray | None = None
+
+    def _setup(self, n: int, bounded: bool, Px: np.ndarray, q: np.ndarray, lo: np.ndarray | None,
+               up: np.ndarray | None) -> str | None:
+        """New workspace; returns a failure status or None."""
+        rows, indptr, _ = self._pattern
+        P = sp.csc_matrix((Px, rows.copy(), indptr.copy()), shape=(n, n))  # zeros stay structural
+        solver = osqp.OSQP()
+        A = sp.identity(n, format="csc") if bounded else None
+        try:
+            solver.setup(P, q, A, lo, up, **self._setup_settings())
+        except osqp.OSQPException as exc:
+            return f"setup failed: {_error_name(exc.args[0] if exc.args else None)}"
+        ext = getattr(solver, "_solver", None)
+        if not all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "info", "solution")):
+            raise RuntimeError("osqp.OSQP._solver does not have the osqp 1.x extension API this backend uses")
+        self._osqp, self._ext, self._key, self._Px = solver, ext, (n, bounded), Px
+        return None
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
         n = problem.n
         box = box_bounds(problem.lb, problem.ub, n, OSQP_INFTY)
         bounded = box is not None
-        if self._pattern[1].shape[0] != n + 1:
-            self._pattern = triu_pattern(n)
-        rows, indptr, flat = self._pattern
-        Px = np.asarray(problem.P, dtype=np.float64).take(flat)  # a new array: OSQP may keep it
-        q = np.array(problem.q, dtype=np.float64)
+        lo = up = None
         if box is not None:
             lo, up = box
-        key = (n, bounded)
-        if self._solver is None or key != self._key:
+            if not np.all(lo <= up):  # also NaN (see INFEASIBLE_BOUNDS)
+                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
+        if self._pattern[1].shape[0] != n + 1:
+            self._pattern = triu_pattern(n)
+        Px = np.asarray(problem.P, dtype=np.float64).take(self._pattern[2])  # new array: OSQP may keep it
+        q = np.array(problem.q, dtype=np.float64)
+        if self._ext is None or (n, bounded) != self._key:
             self.reset()
-            P = sp.csc_matrix((Px, rows.copy(), indptr.copy()), shape=(n, n))
-            solver = osqp.OSQP()
-            if bounded:
-                solver.setup(P, q, sp.identity(n, format="csc"), lo, up, **self._setup_settings())
-            else:
-                solver.setup(P, q, None, None, None, **self._setup_settings())
-            self._solver, self._key, self._Px = solver, key, Px
+            failed = self._setup(n, bounded, Px, q, lo, up)
+            if failed is not None:
+                return QPSolution(None, False, failed, None, time.perf_counter() - t0, 0.0)
         else:
-            kw: dict[str, Any] = {"q": q}
-            if bounded:
-                kw["l"], kw["u"] = lo, up
-            if not np.array_equal(Px, self._Px):
-                kw["Px"] = Px
+            # the extension-level calls return OSQP's error code, which osqp.OSQP.update drops (a
+            # rejected update would silently leave the previous data in place); they also skip
+            # ~25 us of Python in the wrapper
+            err = self._ext.update_data_vec(q=q, l=lo, u=up)
+            if err == 0 and not np.array_equal(Px, self._Px):
+                err = self._ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
                 self._Px = Px
-            self._solver.update(**kw)
+            if err != 0:
+                self.reset()
+                return QPSolution(None, False, f"update failed: {_error_name(err)}", None,
+                                  time.perf_counter() - t0, 0.0)
         t1 = time.perf_counter()
-        res = self._solver.solve(raise_error=False)
+        self._ext.solve()
         t2 = time.perf_counter()
-        info = res.info
-        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        x = np.array(res.x, dtype=np.float64) if ok else None
+        info = self._ext.info
+        ok = info.status_val == _SOLVED
+        x = np.array(self._ext.solution.x, dtype=np.float64) if ok else None
+        status, iters = str(info.status), int(info.iter)
         if not ok:
             self.reset()  # do not warm-start from a failed iterate
-        return QPSolution(x, ok, str(info.status), int(info.iter), t1 - t0, t2 - t1)
+        return QPSolution(x, ok, status, iters, t1 - t0, t2 - t1)

@@ -33,7 +33,7 @@ from proxsuite import proxqp
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import Kind, box_bounds, check_setting_types
+from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
 from .base import BIG, Backend, QPSolution
 
 _KINDS: dict[str, Kind] = {
@@ -110,6 +110,8 @@ class ProxqpBackend(Backend):
         q = np.array(problem.q, dtype=np.float64)
         if box is not None:
             bl, bu = box
+            if not np.all(bl <= bu):  # also NaN (see INFEASIBLE_BOUNDS)
+                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
         key = (n, bounded)
         if self._qp is None or key != self._key:
             self.reset()
