@@ -10,8 +10,8 @@ Measurements beyond :mod:`wdcmm_qp.metrics` (all from the recorded arrays):
 
 * *links 2-6 in line*: at one instant, every link 3..6 lies within ``LINE_ANGLE_DEG`` of the line
   of link 2 (angle between lines, so a folded link counts as in line). Link k runs from joint k's
-  origin to the next frame point (:meth:`Kinematics.frame_points`). For the WMSDM arm this is
-  theta_3 and theta_5 within ``LINE_ANGLE_DEG`` of 0 mod pi (links 3, 4 and 5, 6 are parallel).
+  origin to the next frame point (:meth:`Kinematics.frame_points`). For the WMSDM arm (links 3, 4
+  and links 5, 6 parallel) this amounts to theta_3 and theta_5 both near 0 mod pi.
 * *nearly singular*: ``w_arm < NEAR_SINGULAR * w_arm(0)`` (three orders of magnitude below the start;
   both schemes of a task start from the same configuration).
 * *joint acceleration* ``theta-ddot_k = max_i |theta-dot_i(t_{k+1}) - theta-dot_i(t_k)| / dt`` (the
@@ -321,7 +321,7 @@ def _claim_specs() -> list[dict[str, Any]]:
         dict(id="circle.s1.links_in_line", section="IV-A, Fig. 2(a)", runs=[CIRCLE_S1],
              text="Links 2-6 are in a straight line in most of the time (Scheme 1).",
              criterion=f"links 3-6 within {la} of link 2's line for more than {MOST_OF_TIME:.0%} of the task "
-                       f"(for this arm: theta_3 and theta_5 within {la} of 0 mod pi)",
+                       "(for this arm: theta_3 and theta_5 both near 0 mod pi)",
              paper="most of the time", evaluate=s1_in_line,
              reason="Scheme 1 reaches the stretched configuration later or leaves it earlier here; "
                     + _REASON_PLACEMENT),
