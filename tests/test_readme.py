@@ -1,0 +1,33 @@
+"""The README's Python example runs as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch) -> None:
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks, "README has no python example"
+    monkeypatch.chdir(tmp_path)
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+    assert (tmp_path / "out" / "circle_scheme2.npz").is_file()
+
+
+def test_readme_names_the_test_command() -> None:
+    text = README.read_text()
+    assert "make test" in text and "make reproduce" in text
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert "make test" in ci
+
+
+@pytest.mark.parametrize("name", ["mvn", "scheme1", "wdcmm", "wdcmm_qp", "scheme1_qp", "wdcmm_qp_joint_limits"])
+def test_readme_formulations_exist(name: str) -> None:
+    from wdcmm_qp.formulation import available_formulations
+
+    assert name in available_formulations() and f"`{name}" in README.read_text()
