@@ -1,0 +1,24 @@
+"""The solver-comparison benchmark (``wdcmm-qp bench``): which QP solver to use for a controller.
+
+One concept per module:
+
+* :mod:`.problem_sets`: the QP sequences met along the paper's tasks, saved with a checksum;
+* :mod:`.reference`: the exact reference solutions (eq. (4) closed form; exact box-QP active set);
+* :mod:`.settings`: the solver settings compared (defaults, a stated high accuracy);
+* :mod:`.baselines`: closed-form baselines (pinv, lstsq, Cholesky) behind the backend signature;
+* :mod:`.worker`: what runs in the isolated subprocess: one record = solver x setting x set;
+* :mod:`.runner`: the job list, subprocess isolation with a timeout, resumable results.json;
+* :mod:`.environment`: machine, library and BLAS facts recorded with the results;
+* :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
+* :mod:`.report`: report.md and the PNG plots;
+* :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark);
+* :mod:`.testing`: fault-injection backends (crash, hang) used to test the isolation.
+"""
+
+from __future__ import annotations
+
+from .problem_sets import QUICK_SETS, SETS, ProblemSet, load_set
+from .runner import BenchConfig, run_benchmark
+from .settings import SETTINGS
+
+__all__ = ["BenchConfig", "QUICK_SETS", "SETS", "SETTINGS", "ProblemSet", "load_set", "run_benchmark"]

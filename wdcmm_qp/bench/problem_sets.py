@@ -1,0 +1,329 @@
+"""Problem sets: the QP sequences a controller meets along the paper's two tasks.
+
+A set is declared by a :class:`SetSpec` (task, formulation). Generating it runs the simulator
+(RK4, dt = 0.01 s) with the formulation's own law (closed form for the unconstrained sets, the QP
+law with DAQP for the limited ones) and captures, at every recorded step k, exactly what the law
+saw: ``J``, ``xi``, ``r'``, the joint state ``q`` and ``qdot_{k-1}``. From these it builds the QP of
+paper eq. (4) (:func:`wdcmm_qp.qp.problem.build_wdcmm_qp`), with the formulation's box
+(:meth:`wdcmm_qp.qp.limits.LimitSet.box`) for the constrained sets, and its exact reference
+(:mod:`.reference`). The sets are subsampled with a stride (1 = every step; ``--quick`` uses a
+coarse stride) and saved as ``sets/<name>-<variant>.npz`` with a format version and a SHA-256
+checksum over the arrays, so a run can be repeated on the very same instances.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, OutputError
+from ..qp.problem import QPProblem, build_wdcmm_qp
+
+#: Format of the saved sets; a file of another version is refused (regenerate it).
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SetSpec:
+    """Declaration of one problem set.
+
+    Attributes:
+        name: set name (CLI ``--sets``).
+        task: ``circle`` or ``v`` (paper section IV, default parameters).
+        formulation: shipped formulation: the scheme's parameters and (for ``*_qp_*``) its limits.
+        description: one line for the report.
+    """
+
+    name: str
+    task: str
+    formulation: str
+    description: str
+
+    @property
+    def constrained(self) -> bool:
+        return "_qp_" in self.formulation
+
+
+#: Every set. Unconstrained: the closed-form run of Scheme 2 (nu = 6, eta = 0.01) and Scheme 1
+#: (eta = 0); constrained: the same schemes with the velocity / joint-angle / acceleration limits
+#: of the shipped ``*_qp_limits`` and ``*_qp_accel`` formulations. (``wdcmm_qp_joint_limits`` is left
+#: out: along the circle its joint-angle bounds never bind, so its QPs equal ``circle_s2_limits``.)
+SETS: dict[str, SetSpec] = {s.name: s for s in (
+    SetSpec("circle_s2", "circle", "wdcmm", "circle, Scheme 2, unconstrained"),
+    SetSpec("circle_s1", "circle", "scheme1", "circle, Scheme 1 (eta = 0), unconstrained"),
+    SetSpec("v_s2", "v", "wdcmm", "V path, Scheme 2, unconstrained"),
+    SetSpec("v_s1", "v", "scheme1", "V path, Scheme 1 (eta = 0), unconstrained"),
+    SetSpec("circle_s2_limits", "circle", "wdcmm_qp_limits", "circle, Scheme 2, velocity limits"),
+    SetSpec("circle_s1_limits", "circle", "scheme1_qp_limits", "circle, Scheme 1, velocity limits"),
+    SetSpec("v_s2_limits", "v", "wdcmm_qp_limits", "V path, Scheme 2, velocity limits"),
+    SetSpec("circle_s2_accel", "circle", "wdcmm_qp_accel", "circle, Scheme 2, velocity + acceleration limits"),
+    SetSpec("v_s2_accel", "v", "wdcmm_qp_accel", "V path, Scheme 2, velocity + acceleration limits"),
+)}
+
+#: The sets of ``--quick`` (subsampled with QUICK_STRIDE).
+QUICK_SETS = ("circle_s2", "v_s1", "circle_s2_limits", "v_s2_accel")
+QUICK_STRIDE = 60
+FULL_STRIDE = 1
+
+
+@dataclass
+class ProblemSet:
+    """One saved set: per-problem arrays (first dimension = problem index) and metadata.
+
+    Arrays: ``t`` (N,) [s]; ``p`` (N, 3+n) state for the kinematics; ``qj`` (N, 2+n) joint state;
+    ``J`` (N, 3, 2+n); ``xi``; ``r_prime`` (N, 3); ``qdot_prev`` (N, 2+n) (NaN row: none); ``P``
+    (N, 2+n, 2+n); ``q`` (N, 2+n); ``lb``, ``ub`` (+-inf where absent); ``x_ref``; ``ref_kkt``
+    (KKT residual of the reference); ``ref_viol`` (its bound violation [rad/s]); ``cond_H``;
+    ``n_active`` (bounds active at the reference).
+    """
+
+    name: str
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.arrays["q"].shape[0])
+
+    @property
+    def constrained(self) -> bool:
+        return bool(self.meta.get("constrained", False))
+
+    @property
+    def checksum(self) -> str:
+        return str(self.meta["checksum"])
+
+    def problem(self, i: int) -> QPProblem:
+        a = self.arrays
+        lb = a["lb"][i] if self.constrained else None
+        ub = a["ub"][i] if self.constrained else None
+        return QPProblem(a["P"][i], a["q"][i], lb, ub, reference=a["x_ref"][i],
+                         meta={"set": self.name, "index": i})
+
+    def qdot_prev(self, i: int) -> np.ndarray | None:
+        v = self.arrays["qdot_prev"][i]
+        return None if np.any(np.isnan(v)) else v
+
+
+def checksum(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes (sorted by name)."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k])
+        h.update(k.encode())
+        h.update(str(a.dtype).encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+class _Capture:
+    """Wraps a law and keeps what it is called with (the simulator calls it 4 times per RK4 step)."""
+
+    def __init__(self, law: Any) -> None:
+        self.law = law
+        self.calls: list[tuple[np.ndarray, ...]] = []
+
+    def __call__(self, ks: Any, r_prime: np.ndarray, *, q: np.ndarray | None = None,
+                 qdot_prev: np.ndarray | None = None) -> np.ndarray:
+        nq = ks.J.shape[1]
+        prev = np.full(nq, np.nan) if qdot_prev is None else np.array(qdot_prev, dtype=float)
+        self.calls.append((ks.J.copy(), ks.xi.copy(), np.array(r_prime, dtype=float),
+                           np.array(q, dtype=float), prev))
+        return self.law(ks, r_prime, q=q, qdot_prev=qdot_prev)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.law, name)
+
+
+def sim_solver() -> str:
+    """The solver the constrained trajectories are simulated with: DAQP (direct backend if present)."""
+    from ..qp.backends import make_backend
+
+    for name in ("daqp", "qpsolvers:daqp", "quadprog"):
+        try:
+            make_backend(name, 2)
+            return name
+        except ConfigError:
+            continue
+    raise ConfigError("no exact QP solver (daqp, quadprog) is installed to simulate the constrained sets",
+                      name="solver", value=None)
+
+
+def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, variant: str = "full"
+             ) -> ProblemSet:
+    """Run the task under the spec's formulation and build its problem set (see module docstring)."""
+    from .. import __version__
+    from ..formulation import load_formulation
+    from ..kinematics import Kinematics
+    from ..laws import make_law
+    from ..qp.limits import parse_limits
+    from ..robot import load_robot
+    from ..simulator import simulate
+    from ..tasks import make_task
+    from .reference import active_count, exact_box_qp
+
+    robot = robot if robot is not None else load_robot("wmsdm")
+    form = load_formulation(spec.formulation)
+    task = make_task(spec.task)
+    kin = Kinematics(robot)
+    opts: dict[str, Any] = {"solver": sim_solver()} if form.law == "qp" else {}
+    law = _Capture(make_law(form, robot.n_q, robot=robot, **opts))
+    res = simulate(robot, form, task, kinematics=kin, law=law)
+    n_rec = len(res.t)
+    rec_calls = law.calls[0::4]
+    if len(law.calls) != 4 * (n_rec - 1) + 1 or len(rec_calls) != n_rec:  # pragma: no cover
+        raise AssertionError("unexpected number of law calls in the RK4 run")
+    idx = np.arange(0, n_rec, int(stride))
+    Lam = form.Lambda_diag(robot.n_q)
+    limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
+    dt = float(res.params["dt_s"])
+    cols: dict[str, list[Any]] = {k: [] for k in ("t", "p", "qj", "J", "xi", "r_prime", "qdot_prev", "P", "q",
+                                                  "lb", "ub", "x_ref", "ref_kkt", "ref_viol", "cond_H",
+                                                  "n_active")}
+    methods: dict[str, int] = {}
+    from ..laws import wdcmm_velocity
+
+    for k in idx:
+        J, xi, rp, qj, prev = rec_calls[k]
+        if not np.allclose(qj, res.q[k], rtol=0, atol=0):  # pragma: no cover
+            raise AssertionError("captured joint state does not match the recorded one")
+        if limits.any:
+            lb, ub = limits.box(qj, None if np.any(np.isnan(prev)) else prev, dt)
+            if np.any(lb > ub):  # the law dropped the (soft) acceleration bound at this step
+                lb, ub = limits.box(qj, None, dt, with_acceleration=False)
+        else:
+            lb, ub = None, None
+        prob = build_wdcmm_qp(J, xi, rp, nu=form.nu, eta=form.eta, Lambda=Lam, lb=lb, ub=ub)
+        if limits.any:
+            x_ref, method = exact_box_qp(prob)
+        else:
+            x_ref, method = wdcmm_velocity(J, xi, rp, nu=form.nu, eta=form.eta, Lambda=Lam), "eq4-closed-form"
+        methods[method] = methods.get(method, 0) + 1
+        nq = robot.n_q
+        cols["t"].append(res.t[k])
+        cols["p"].append(np.r_[res.pose[k], res.q[k, 2:]])
+        cols["qj"].append(qj)
+        cols["J"].append(J)
+        cols["xi"].append(xi)
+        cols["r_prime"].append(rp)
+        cols["qdot_prev"].append(prev)
+        cols["P"].append(prob.P)
+        cols["q"].append(prob.q)
+        cols["lb"].append(lb if lb is not None else np.full(nq, -np.inf))
+        cols["ub"].append(ub if ub is not None else np.full(nq, np.inf))
+        cols["x_ref"].append(x_ref)
+        cols["ref_kkt"].append(prob.kkt_residual(x_ref))
+        cols["ref_viol"].append(prob.bound_violation(x_ref))
+        cols["cond_H"].append(np.linalg.cond(prob.P))
+        cols["n_active"].append(active_count(prob, x_ref))
+    arrays = {k: np.array(v, dtype=float) for k, v in cols.items()}
+    arrays["n_active"] = arrays["n_active"].astype(np.int64)
+    meta = {
+        "format_version": FORMAT_VERSION, "package_version": __version__, "name": spec.name,
+        "variant": variant, "task": task.to_dict(), "formulation": form.name, "nu": form.nu, "eta": form.eta,
+        "Lambda": Lam.tolist(), "lambda_p": form.lambda_p, "dt_s": dt, "stride": int(stride),
+        "n_recorded_steps": int(n_rec), "robot": robot.name, "n_q": int(robot.n_q),
+        "constrained": bool(limits.any), "limits": limits.to_dict(), "reference": methods,
+        "simulated_with": opts.get("solver", form.law), "description": spec.description,
+        "sim_events": {k: v for k, v in res.events.items()},
+    }
+    meta["checksum"] = checksum(arrays)
+    return ProblemSet(spec.name, arrays, meta)
+
+
+def set_path(out_dir: Path, name: str, variant: str) -> Path:
+    return Path(out_dir) / "sets" / f"{name}-{variant}.npz"
+
+
+def save_set(ps: ProblemSet, path: Path) -> Path:
+    """Write the set as ``.npz`` (arrays + ``__meta__`` JSON); atomic (temp file, then rename)."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, __meta__=np.array(json.dumps(ps.meta)), **ps.arrays)
+        tmp.replace(path)
+    except OSError as exc:
+        raise OutputError(f"cannot write problem set {str(path)!r}: {exc}") from exc
+    return path
+
+
+def load_set(path: str | Path) -> ProblemSet:
+    """Load and verify a saved set.
+
+    Raises:
+        ConfigError: missing, unreadable or corrupted file, checksum mismatch, other format version.
+    """
+    path = Path(path)
+    hint = "delete it (or use another --out) to regenerate it"
+    if not path.is_file():
+        raise ConfigError(f"problem set file {str(path)!r} does not exist", name="set", value=str(path))
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("__meta__")))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise ConfigError(f"problem set {str(path)!r} is corrupted or not a problem set ({type(exc).__name__}: "
+                          f"{exc}); {hint}", name="set", value=str(path)) from exc
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ConfigError(f"problem set {str(path)!r} has format version {meta.get('format_version')!r}, "
+                          f"expected {FORMAT_VERSION}; {hint}", name="set", value=str(path))
+    got = checksum(data)
+    if got != meta.get("checksum"):
+        raise ConfigError(f"problem set {str(path)!r} fails its checksum (stored {str(meta.get('checksum'))[:12]}, "
+                          f"computed {got[:12]}): the file is corrupted; {hint}", name="set", value=str(path))
+    return ProblemSet(str(meta["name"]), data, meta)
+
+
+def check_set_names(names: list[str] | tuple[str, ...]) -> list[str]:
+    """Raise ConfigError for an unknown set name (listing the valid ones)."""
+    bad = [n for n in names if n not in SETS]
+    if bad:
+        raise ConfigError(f"unknown problem set(s) {bad}; valid: {sorted(SETS)}", name="sets", value=bad)
+    return list(names)
+
+
+def ensure_sets(out_dir: Path, names: list[str], *, variant: str, stride: int, jobs: int = 2,
+                progress: Any = None) -> dict[str, ProblemSet]:
+    """Load the named sets from ``out_dir/sets`` or generate (and save) the missing ones.
+
+    Generation runs the simulations in parallel (``jobs`` processes); it is not timed.
+    """
+    check_set_names(names)
+    out: dict[str, ProblemSet] = {}
+    missing = []
+    for n in names:
+        p = set_path(out_dir, n, variant)
+        if p.exists():
+            ps = load_set(p)
+            if ps.meta.get("stride") != stride:
+                raise ConfigError(f"problem set {str(p)!r} was made with stride {ps.meta.get('stride')}, not "
+                                  f"{stride}; delete it or use another --out", name="set", value=str(p))
+            out[n] = ps
+        else:
+            missing.append(n)
+    if missing:
+        import multiprocessing as mp
+
+        args = [(n, stride, variant) for n in missing]
+        if jobs > 1 and len(missing) > 1:
+            with mp.get_context("spawn").Pool(min(jobs, len(missing))) as pool:
+                results = pool.starmap(_generate_by_name, args)
+        else:
+            results = [_generate_by_name(*a) for a in args]
+        for ps in results:
+            save_set(ps, set_path(out_dir, ps.name, variant))
+            out[ps.name] = ps
+            if progress is not None:
+                progress(ps.name)
+    return {n: out[n] for n in names}
+
+
+def _generate_by_name(name: str, stride: int, variant: str) -> ProblemSet:
+    return generate(SETS[name], stride=stride, variant=variant)

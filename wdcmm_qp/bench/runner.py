@@ -1,0 +1,343 @@
+"""Run the benchmark: one record per solver x setting x start (cold/warm) x problem set.
+
+Each record runs in its own subprocess (multiprocessing ``forkserver``: a clean single-threaded
+server that has imported the numeric stack once, forked per record), with a timeout. A record
+whose process dies (segfault, abort, ``os._exit``) or runs past the timeout is recorded as a
+failure of that solver (``status = "crashed"`` with the exit code / signal, or ``"timeout"``);
+the benchmark goes on. Records run one after another (never two timed at once on the 2 cores).
+
+Results are written as they complete: ``<out>/results.json`` (atomically rewritten after every
+record) and the per-problem arrays in ``<out>/records/<key>.npz``. Re-running with the same
+``--out`` skips every record already there for the same set checksum (resume).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, OutputError
+from ..result import _jsonable, ensure_out_dir
+from .environment import environment
+from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets, set_path
+from .settings import BASELINES, SETTINGS, solver_settings
+
+RESULTS_FORMAT = 1
+DEFAULT_SETS = tuple(SETS)
+PRELOAD = ["wdcmm_qp.bench.worker", "wdcmm_qp.qp.backends", "qpsolvers", "casadi", "scipy.linalg"]
+
+
+@dataclass
+class BenchConfig:
+    """What to run (CLI ``wdcmm-qp bench``).
+
+    Attributes:
+        out: output directory.
+        quick: subsampled sets (QUICK_SETS, stride QUICK_STRIDE) instead of every step of every set.
+        solvers: solver / baseline names (None: every installed solver + the closed-form baselines).
+        sets: set names (None: QUICK_SETS with quick, else all).
+        settings: setting names (None: all of SETTINGS).
+        warm: also run warm-start records for backends that support it.
+        timeout: per record [s] (None: 60 quick, 600 full).
+        factories: extra backends ``name -> "module:Class"`` (fault injection in tests).
+        stride: override the subsampling stride.
+        kinematics: also time CasADi vs generated C vs Pinocchio kinematics.
+        progress: tqdm bar on stderr.
+    """
+
+    out: str | Path = "out/bench"
+    quick: bool = False
+    solvers: Sequence[str] | None = None
+    sets: Sequence[str] | None = None
+    settings: Sequence[str] | None = None
+    warm: bool = True
+    timeout: float | None = None
+    factories: dict[str, str] = field(default_factory=dict)
+    stride: int | None = None
+    kinematics: bool = True
+    progress: bool = True
+    report: bool = True
+
+
+def installed_solvers() -> list[str]:
+    """Every installed QP solver once: the direct backend's name if it constructs, else
+    ``qpsolvers:<name>`` (the registry's bare name falls back to nothing while a direct backend is
+    declared but not importable)."""
+    from ..qp.backends import available_solvers, make_backend
+
+    names = available_solvers()
+    bare = sorted({n.removeprefix("qpsolvers:") for n in names})
+    out = []
+    for b in bare:
+        for cand in (b, f"qpsolvers:{b}"):
+            if cand not in names:
+                continue
+            try:
+                make_backend(cand, 2)
+            except ConfigError:
+                continue
+            out.append(cand)
+            break
+    return out
+
+
+def check_solvers(names: Sequence[str], factories: dict[str, str]) -> list[str]:
+    """Raise ConfigError for a name that is neither installed, a baseline nor a factory."""
+    from ..qp.backends import available_solvers
+
+    valid = set(available_solvers()) | set(BASELINES) | set(factories)
+    bad = [n for n in names if n not in valid]
+    if bad:
+        raise ConfigError(f"unknown solver(s) {bad}; valid: {sorted(valid)}", name="solvers", value=bad)
+    return list(names)
+
+
+def supports_warm(name: str, factories: dict[str, str]) -> bool:
+    if name in BASELINES or name in factories:
+        return False
+    from ..qp.backends import make_backend
+
+    try:
+        make_backend(name, 2, warm_start=True)
+    except ConfigError:
+        return False
+    return True
+
+
+def record_key(solver: str, setting: str, warm: bool, set_name: str, variant: str) -> str:
+    return f"{solver}|{setting}|{'warm' if warm else 'cold'}|{set_name}|{variant}"
+
+
+def _safe(key: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
+
+
+def plan(solvers: Sequence[str], settings: Sequence[str], sets: Sequence[str], *, warm: bool,
+         factories: dict[str, str]) -> list[dict[str, Any]]:
+    """The records to compute, in run order (solver by solver)."""
+    jobs = []
+    for s in solvers:
+        starts = [False] + ([True] if warm and supports_warm(s, factories) else [])
+        for setting in (("default",) if s in BASELINES or s in factories else settings):
+            for w in starts:
+                for name in sets:
+                    jobs.append({"solver": s, "setting": setting, "warm_start": w, "set": name,
+                                 "settings": solver_settings(s, setting) if s not in factories else {},
+                                 "factory": factories.get(s)})
+    return jobs
+
+
+class Results:
+    """``results.json``: environment of each run, set metadata, and the records (by key)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.data: dict[str, Any] = {"format": RESULTS_FORMAT, "runs": [], "sets": {}, "records": {}}
+        if path.exists():
+            try:
+                data = json.loads(path.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ConfigError(f"existing {str(path)!r} is not readable JSON ({exc}); delete it or use another "
+                                  "--out", name="out", value=str(path)) from exc
+            if data.get("format") != RESULTS_FORMAT:
+                raise ConfigError(f"existing {str(path)!r} has results format {data.get('format')!r}, expected "
+                                  f"{RESULTS_FORMAT}; use another --out", name="out", value=str(path))
+            self.data = data
+
+    def done(self, key: str, checksum: str) -> bool:
+        r = self.data["records"].get(key)
+        return r is not None and r.get("set_checksum") == checksum
+
+    def add(self, key: str, rec: dict[str, Any]) -> None:
+        self.data["records"][key] = rec
+        self.save()
+
+    def save(self) -> None:
+        tmp = self.path.with_suffix(".json.tmp")
+        try:
+            tmp.write_text(json.dumps(_jsonable(self.data), indent=1))
+            tmp.replace(self.path)
+        except OSError as exc:
+            raise OutputError(f"cannot write {str(self.path)!r}: {exc}") from exc
+
+    @property
+    def records(self) -> list[dict[str, Any]]:
+        return list(self.data["records"].values())
+
+
+_CTX: Any = None
+
+
+def _context() -> Any:
+    global _CTX
+    if _CTX is None:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        _CTX = ctx
+    return _CTX
+
+
+def run_isolated(job: dict[str, Any], timeout: float) -> dict[str, Any]:
+    """Run :func:`worker.child_main` in a subprocess; crashes and timeouts become failure outcomes."""
+    from .worker import child_main
+
+    ctx = _context()
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=child_main, args=(job, send), daemon=True)
+    t0 = time.perf_counter()
+    proc.start()
+    send.close()
+    out: dict[str, Any] | None = None
+    try:
+        if recv.poll(timeout):
+            try:
+                out = recv.recv()
+            except (EOFError, OSError):
+                out = None
+        else:
+            proc.kill()
+            proc.join(5)
+            return {"summary": {"status": "timeout", "message": f"no result within {timeout:g} s; process killed"},
+                    "arrays": {}}
+    finally:
+        recv.close()
+    proc.join(10)
+    if out is None:
+        code = proc.exitcode
+        if code is not None and code < 0:
+            try:
+                what = f"killed by signal {signal.Signals(-code).name}"
+            except ValueError:
+                what = f"killed by signal {-code}"
+        else:
+            what = f"exited with code {code}"
+        return {"summary": {"status": "crashed", "message": f"solver process {what} after "
+                            f"{time.perf_counter() - t0:.2f} s without a result", "exitcode": code}, "arrays": {}}
+    return out
+
+
+def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run (or resume) the benchmark described by ``cfg``; returns the results.json content.
+
+    Raises:
+        ConfigError: unknown solver, set or setting name (listing the valid ones); corrupted saved set.
+        OutputError: the output directory cannot be written.
+    """
+    log = log or (lambda s: print(s, file=sys.stderr))
+    factories = dict(cfg.factories)
+    sets = list(cfg.sets) if cfg.sets else list(QUICK_SETS if cfg.quick else DEFAULT_SETS)
+    from .problem_sets import check_set_names
+
+    check_set_names(sets)
+    settings = list(cfg.settings) if cfg.settings else list(SETTINGS)
+    bad = [s for s in settings if s not in SETTINGS]
+    if bad:
+        raise ConfigError(f"unknown setting(s) {bad}; valid: {sorted(SETTINGS)}", name="settings", value=bad)
+    solvers = check_solvers(cfg.solvers, factories) if cfg.solvers else installed_solvers() + list(BASELINES)
+    variant = "quick" if cfg.quick else "full"
+    stride = cfg.stride if cfg.stride is not None else (QUICK_STRIDE if cfg.quick else FULL_STRIDE)
+    if cfg.stride is not None:
+        variant = f"{variant}-s{stride}"
+    timeout = cfg.timeout if cfg.timeout is not None else (60.0 if cfg.quick else 600.0)
+    out = ensure_out_dir(cfg.out)
+    ensure_out_dir(out / "records")
+    results = Results(out / "results.json")
+    t0 = time.perf_counter()
+    log(f"bench: problem sets {sets} ({variant}, stride {stride}) ...")
+    psets = ensure_sets(out, sets, variant=variant, stride=stride)
+    for name, ps in psets.items():
+        a = ps.arrays
+        results.data["sets"][f"{name}-{variant}"] = {
+            **{k: v for k, v in ps.meta.items()}, "n_problems": len(ps),
+            "cond_H": {"median": float(np.median(a["cond_H"])), "max": float(np.max(a["cond_H"]))},
+            "active_fraction": float(np.mean(a["n_active"] > 0)),
+            "ref_kkt_max": float(np.max(a["ref_kkt"])), "ref_viol_max": float(np.max(a["ref_viol"])),
+            "x_ref_inf": {"median": float(np.median(np.abs(a["x_ref"]).max(1))),
+                          "max": float(np.max(np.abs(a["x_ref"])))},
+            "path": str(set_path(out, name, variant)),
+        }
+    results.data["runs"].append({"environment": environment(), "config": {
+        "quick": cfg.quick, "solvers": solvers, "sets": sets, "settings": settings, "warm": cfg.warm,
+        "timeout_s": timeout, "stride": stride, "variant": variant}})
+    results.save()
+    jobs = plan(solvers, settings, sets, warm=cfg.warm, factories=factories)
+    todo = []
+    for j in jobs:
+        ps = psets[j["set"]]
+        key = record_key(j["solver"], j["setting"], j["warm_start"], j["set"], variant)
+        if not results.done(key, ps.checksum):
+            todo.append((key, j))
+    log(f"bench: {len(jobs)} records, {len(jobs) - len(todo)} already done, {len(todo)} to run "
+        f"({time.perf_counter() - t0:.1f} s so far)")
+    bar = None
+    if cfg.progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), file=sys.stderr, unit="rec", dynamic_ncols=True)
+    try:
+        for key, j in todo:
+            ps = psets[j["set"]]
+            if bar is not None:
+                bar.set_description(f"{j['solver']} {j['setting']} {'warm' if j['warm_start'] else 'cold'} {j['set']}")
+            head = {"key": key, "solver": j["solver"], "setting": j["setting"], "warm_start": j["warm_start"],
+                    "set": j["set"], "variant": variant, "set_checksum": ps.checksum,
+                    "constrained": ps.constrained, "settings_passed": j["settings"],
+                    "exact_declared": _declared_exact(j["solver"], factories)}
+            if j["solver"] in BASELINES and ps.constrained:
+                outcome = {"summary": {"status": "not_applicable", "n_problems": len(ps),
+                                       "message": "closed form ignores the bounds"}, "arrays": {}}
+            else:
+                job = {**j, "set_path": str(set_path(out, j["set"], variant))}
+                outcome = run_isolated(job, timeout)
+            arrays = outcome.get("arrays") or {}
+            rec = {**head, **outcome["summary"], "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            if arrays:
+                p = out / "records" / f"{_safe(key)}.npz"
+                try:
+                    np.savez_compressed(p, **arrays)
+                except OSError as exc:
+                    raise OutputError(f"cannot write {str(p)!r}: {exc}") from exc
+                rec["arrays"] = str(p.relative_to(out))
+            results.add(key, rec)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    if cfg.kinematics:
+        kt = out / "kinematics_timing.json"
+        if not kt.exists():
+            log("bench: kinematics timing (CasADi graph / generated C / Pinocchio) ...")
+            from .kinematics_timing import time_kinematics
+
+            first = psets[sets[0]]
+            res = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
+            kt.write_text(json.dumps(_jsonable(res), indent=1))
+        results.data["kinematics_timing"] = json.loads(kt.read_text())
+        results.save()
+    results.data["elapsed_s_last_run"] = time.perf_counter() - t0
+    results.save()
+    if cfg.report:
+        from .report import write_report
+
+        write_report(out, results.data, variant=variant, log=log)
+    return results.data
+
+
+def _declared_exact(name: str, factories: dict[str, str]) -> bool | None:
+    if name in BASELINES:
+        return True
+    if name in factories:
+        return None
+    from ..qp.backends import is_exact
+
+    return bool(is_exact(name))

@@ -1,0 +1,74 @@
+"""The solver settings the benchmark compares, and the accuracy it judges them by.
+
+Two settings per solver:
+
+* ``default``: nothing passed; the solver's own defaults (through the project's backend).
+* ``high_accuracy``: every tolerance the solver exposes set to 1e-9 (absolute and relative), with
+  the option names of each solver's API as qpsolvers passes them through. The names are those of
+  qpbenchmark 2.7.1's ``SolverSettings.set_eps_abs`` / ``set_eps_rel`` (the mapping the
+  qpsolvers/qpbenchmark maintainers keep per solver), with eps_rel = 1e-9 instead of 0 where a
+  relative tolerance exists; cvxopt and ECOS also get ``abstol`` / ``reltol`` (their duality-gap
+  tolerances, cvxopt.solvers.options and ECOS's settings). Exact solvers (quadprog) take none.
+  A backend that rejects a setting is recorded as a failed record with the error, not skipped.
+
+Cold start: a fresh workspace for every problem (the backend is reset before each solve). Warm
+start: one backend for the whole sequence, its workspace updated in place and started from the
+previous solution; only for backends that declare ``supports_warm_start``.
+
+Success (per problem): the solver reports success, and the error against the reference
+``err = ||x - x*||_inf / max(1 rad/s, ||x*||_inf)`` and the bound violation [rad/s] are both
+``<= TOL_ACCURATE`` ("accurate") or ``<= TOL_EXACT`` ("eq.(4)-exact").
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..errors import ConfigError
+
+TOL_ACCURATE = 1e-6
+TOL_EXACT = 1e-9
+HIGH_EPS = 1e-9
+
+_E = HIGH_EPS
+#: high-accuracy settings per solver (bare solver name; direct and qpsolvers backends alike).
+HIGH_ACCURACY: dict[str, dict[str, Any]] = {
+    "clarabel": {"tol_feas": _E, "tol_gap_abs": _E, "tol_gap_rel": _E},
+    "cvxopt": {"feastol": _E, "abstol": _E, "reltol": _E},
+    "daqp": {"primal_tol": _E, "dual_tol": _E},
+    "ecos": {"feastol": _E, "abstol": _E, "reltol": _E},
+    "highs": {"primal_feasibility_tolerance": _E, "dual_feasibility_tolerance": _E},
+    "osqp": {"eps_abs": _E, "eps_rel": _E},
+    "piqp": {"eps_abs": _E, "eps_rel": _E, "eps_duality_gap_abs": _E, "eps_duality_gap_rel": _E},
+    "proxqp": {"eps_abs": _E, "eps_rel": _E, "check_duality_gap": True, "eps_duality_gap_abs": _E,
+               "eps_duality_gap_rel": _E},
+    "qpalm": {"eps_abs": _E, "eps_rel": _E},
+    "quadprog": {},
+    "scs": {"eps_abs": _E, "eps_rel": _E},
+}
+
+#: setting name -> description (report)
+SETTINGS: dict[str, str] = {
+    "default": "the solver's defaults",
+    "high_accuracy": f"every tolerance = {HIGH_EPS:g} (abs and rel; names per solver in settings.HIGH_ACCURACY)",
+}
+
+#: closed-form baselines (unconstrained sets only), see baselines.py
+BASELINES = ("closed_form_pinv", "closed_form_lstsq", "closed_form_cholesky")
+
+
+def solver_settings(solver: str, setting: str) -> dict[str, Any]:
+    """The settings dict passed to ``make_backend`` for ``solver`` at ``setting``.
+
+    Raises:
+        ConfigError: unknown setting name, or no high-accuracy mapping for the solver.
+    """
+    if setting not in SETTINGS:
+        raise ConfigError(f"unknown setting {setting!r}; valid: {sorted(SETTINGS)}", name="setting", value=setting)
+    if setting == "default" or solver in BASELINES:
+        return {}
+    bare = solver.removeprefix("qpsolvers:")
+    if bare not in HIGH_ACCURACY:
+        raise ConfigError(f"no high-accuracy settings declared for solver {solver!r}", name="setting",
+                          value=solver)
+    return dict(HIGH_ACCURACY[bare])

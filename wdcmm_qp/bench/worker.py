@@ -1,0 +1,189 @@
+"""One benchmark record, run in its own subprocess: a solver at a setting over one problem set.
+
+For every problem i of the set, in sequence order (what a controller does each control step):
+
+1. ``kinematics``: ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
+2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) (``build_wdcmm_qp``) [timed];
+3. ``solve``: ``backend.solve(prob)`` [timed: wall time of the call; the backend's own
+   ``setup_time`` / ``solve_time`` are recorded too].
+
+``step`` = 1 + 2 + 3, measured as one interval. Cold start resets the backend before each
+problem (outside the timed interval); warm start keeps one workspace for the whole sequence.
+The garbage collector is off during the loop; one untimed solve on a separate backend instance
+warms caches and lazy imports first. The returned x is then compared with the set's reference
+(``settings.TOL_ACCURATE`` / ``TOL_EXACT``).
+"""
+
+from __future__ import annotations
+
+import gc
+import importlib
+import math
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..qp.problem import build_wdcmm_qp
+from .baselines import make_baseline
+from .problem_sets import load_set
+from .settings import BASELINES, TOL_ACCURATE, TOL_EXACT
+
+
+def _make(job: dict[str, Any], n: int) -> Any:
+    factory = job.get("factory")
+    if factory:
+        mod, attr = str(factory).split(":", 1)
+        cls = getattr(importlib.import_module(mod), attr)
+        return cls(n, settings=job["settings"], warm_start=job["warm_start"])
+    from ..qp.backends import make_backend
+
+    return make_backend(job["solver"], n, settings=job["settings"], warm_start=job["warm_start"])
+
+
+def _stats(v: np.ndarray, *, scale: float = 1.0) -> dict[str, float | None]:
+    v = np.asarray(v, dtype=float) * scale
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {"median": None, "p95": None, "max": None}
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(np.max(v))}
+
+
+def run_record(job: dict[str, Any]) -> dict[str, Any]:
+    """Run one record; returns ``{"summary": {...}, "arrays": {...}}`` (failures are summaries too)."""
+    from ..formulation import load_formulation
+    from ..kinematics import Kinematics
+    from ..qp.limits import parse_limits
+    from ..robot import load_robot
+
+    t_wall = time.perf_counter()
+    ps = load_set(job["set_path"])
+    a = ps.arrays
+    m = ps.meta
+    N = len(ps)
+    nq = int(m["n_q"])
+    robot = load_robot(m["robot"])
+    kin = Kinematics(robot)
+    form = load_formulation(m["formulation"])
+    limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
+    nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
+    solver = job["solver"]
+    base = {"n_problems": N}
+    baseline = solver in BASELINES
+    if baseline:
+        step_fn = make_baseline(solver, nu=nu, eta=eta, Lambda=Lam)
+        backend = None
+        desc: dict[str, Any] = {"name": solver, "exact": True, "warm_start": False, "settings": {}}
+    else:
+        try:
+            backend = _make(job, nq)
+            warm_up = _make({**job, "warm_start": False}, nq)
+        except ConfigError as exc:
+            return {"summary": {**base, "status": "config_error", "message": str(exc)}, "arrays": {}}
+        desc = backend.describe()
+
+    def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if not limits.any:
+            return None, None
+        prev = ps.qdot_prev(i)
+        lb, ub = limits.box(a["qj"][i], prev, dt)
+        if np.any(lb > ub):
+            lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
+        return lb, ub
+
+    # untimed warm-up on problem 0
+    if baseline:
+        step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
+    else:
+        lb0, ub0 = box(0)
+        warm_up.solve(build_wdcmm_qp(a["J"][0], a["xi"][0], a["r_prime"][0], nu=nu, eta=eta, Lambda=Lam,
+                                     lb=lb0, ub=ub0))
+    cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters")}
+    X = np.full((N, nq), np.nan)
+    ok = np.zeros(N, bool)
+    statuses: dict[str, int] = {}
+    rebuild = 0.0
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for i in range(N):
+            if backend is not None and not job["warm_start"]:
+                backend.reset()
+            p, rp = a["p"][i], a["r_prime"][i]
+            t0 = time.perf_counter()
+            ks = kin.evaluate(p)
+            t1 = time.perf_counter()
+            if baseline:
+                x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
+                t3 = time.perf_counter()
+                t2 = t3 - s_t
+                cols["setup"][i], cols["solve"][i] = 0.0, s_t
+                X[i] = x
+                ok[i] = bool(np.all(np.isfinite(x)))
+                st = "solved"
+            else:
+                lb, ub = box(i)
+                prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                t2 = time.perf_counter()
+                sol = backend.solve(prob)
+                t3 = time.perf_counter()
+                cols["setup"][i], cols["solve"][i] = sol.setup_time, sol.solve_time
+                if sol.iterations is not None:
+                    cols["iters"][i] = sol.iterations
+                if sol.x is not None:
+                    X[i] = sol.x
+                ok[i] = bool(sol.success and sol.x is not None)
+                st = sol.status
+                rebuild = max(rebuild, float(np.max(np.abs(prob.P - a["P"][i]))))
+            statuses[st] = statuses.get(st, 0) + 1
+            cols["kin"][i], cols["build"][i] = t1 - t0, t2 - t1
+            cols["call"][i], cols["step"][i] = t3 - t2, t3 - t0
+    finally:
+        if gc_was:
+            gc.enable()
+    err = np.full(N, np.inf)
+    viol = np.full(N, np.inf)
+    kkt = np.full(N, np.inf)
+    for i in range(N):
+        if not np.all(np.isfinite(X[i])):
+            continue
+        prob = ps.problem(i)
+        ref = a["x_ref"][i]
+        err[i] = float(np.max(np.abs(X[i] - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+        viol[i] = prob.bound_violation(X[i])
+        kkt[i] = prob.kkt_residual(X[i])
+    acc = ok & (err <= TOL_ACCURATE) & (viol <= TOL_ACCURATE)
+    exact = ok & (err <= TOL_EXACT) & (viol <= TOL_EXACT)
+    fin = np.isfinite(err)
+    summary = {
+        **base, "status": "ok", "message": "", "backend": desc,
+        "solver_success_rate": float(np.mean(ok)),
+        "success_rate_accurate": float(np.mean(acc)), "success_rate_exact": float(np.mean(exact)),
+        "solve_us": _stats(cols["call"], scale=1e6), "backend_solve_us": _stats(cols["solve"], scale=1e6),
+        "setup_us": _stats(cols["setup"], scale=1e6), "build_us": _stats(cols["build"], scale=1e6),
+        "kinematics_us": _stats(cols["kin"], scale=1e6), "step_us": _stats(cols["step"], scale=1e6),
+        "err_max": float(np.max(err)) if N else None, "err_median": float(np.median(err)) if N else None,
+        "bound_violation_max": float(np.max(viol)) if N else None,
+        "kkt_max": float(np.max(kkt)) if N else None,
+        "iterations": _stats(cols["iters"]), "statuses": statuses,
+        "n_no_solution": int(np.count_nonzero(~fin)), "rebuild_max_abs_diff": rebuild,
+        "wall_s": time.perf_counter() - t_wall,
+    }
+    for k, v in list(summary.items()):
+        if isinstance(v, float) and not math.isfinite(v):
+            summary[k] = str(v)
+    arrays = {"x": X, "ok": ok, "err": err, "viol": viol, "kkt": kkt, **{f"{k}_s": v for k, v in cols.items()}}
+    return {"summary": summary, "arrays": arrays}
+
+
+def child_main(job: dict[str, Any], conn: Any) -> None:
+    """Subprocess entry: run the record and send the outcome back through ``conn``."""
+    try:
+        out = run_record(job)
+    except Exception as exc:  # an unexpected error in the harness or the backend: a failed record
+        out = {"summary": {"status": "error", "message": f"{type(exc).__name__}: {exc}",
+                           "traceback": traceback.format_exc(limit=8)}, "arrays": {}}
+    conn.send(out)
+    conn.close()

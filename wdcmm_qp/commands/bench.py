@@ -1,0 +1,42 @@
+"""``wdcmm-qp bench``: the QP solver comparison (results.json, report.md, plots in --out)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="compare QP solvers on the QP sequences of the paper's tasks",
+                       description="Compare QP solvers (and the closed form) on the QPs met along the circle "
+                       "and V tasks; resumable: re-running with the same --out skips finished records.")
+    p.add_argument("--out", default="out/bench", help="output directory (default: out/bench)")
+    p.add_argument("--quick", action="store_true", help="subsampled sets (< 60 s on 2 cores)")
+    p.add_argument("--solvers", nargs="+", metavar="S", help="solvers / baselines (default: all installed + "
+                   "closed_form_pinv, closed_form_lstsq, closed_form_cholesky)")
+    p.add_argument("--sets", nargs="+", metavar="SET", help="problem sets (default: all; --quick: a subset)")
+    p.add_argument("--settings", nargs="+", metavar="NAME", help="default and/or high_accuracy (default: both)")
+    p.add_argument("--no-warm", action="store_true", help="skip the warm-start records")
+    p.add_argument("--timeout", type=float, default=None, help="per record [s] (default 60 quick, 600 full)")
+    p.add_argument("--stride", type=int, default=None, help="use every k-th step of the tasks")
+    p.add_argument("--no-kinematics", action="store_true", help="skip the kinematics timing section")
+    p.add_argument("--export-qpbenchmark", action="store_true",
+                   help="also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set of these sets")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bench.runner import BenchConfig, run_benchmark
+
+    cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
+                      warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
+                      kinematics=not args.no_kinematics)
+    data = run_benchmark(cfg, log=print)
+    if args.export_qpbenchmark:
+        from ..bench.qpbenchmark_export import write_test_set_file
+
+        path = write_test_set_file(args.out)
+        print(f"qpbenchmark test set: {path}  (run: qpbenchmark {path} run)")
+    fails = [r for r in data["records"].values() if r.get("status") not in ("ok", "not_applicable")]
+    if fails:
+        print(f"{len(fails)} record(s) failed (crash / timeout / rejected settings): see report.md")
+    return 0
