@@ -38,6 +38,9 @@ class QpsolversBackend(Backend):
         prob = qpsolvers.Problem(P, np.array([1.0, -1.0]), lb=np.array([-0.5, -0.5]), ub=np.array([0.5, 0.5]))
         with warnings.catch_warnings():
             warnings.simplefilter("error")
+            # the dense -> CSC conversion notice of sparse solvers (clarabel, highs, qpalm, scs) is
+            # not a rejected setting
+            warnings.filterwarnings("ignore", category=qpsolvers.warnings.SparseConversionWarning)
             try:
                 qpsolvers.solve_problem(prob, solver=self.solver, **self.settings)
             except Exception as exc:
