@@ -351,9 +351,9 @@ def _claim_specs() -> list[dict[str, Any]]:
         dict(id="circle.s1.max_theta_dot", section="IV-A, Fig. 3(a)", runs=[CIRCLE_S1],
              text="[Joint velocities] synthesized by Scheme 1 (i.e., over 1.5 rad/s).",
              criterion="max |theta-dot| > 1.5 rad/s", paper="> 1.5 rad/s", evaluate=s1_peak,
-             reason="the peak joint speed near a singularity grows the closer the path passes to it (like "
-                    "1/sigma_min of J_arm); how close depends on the path's placement and on the scheme's "
-                    "discretisation; " + _REASON_PLACEMENT),
+             reason="the peak joint speed is reached while Scheme 1 drives the arm into the stretched "
+                    "configuration; how fast it does so depends on the path relative to the robot; "
+                    + _REASON_PLACEMENT),
         dict(id="circle.s2.configuration_improved", section="IV-A, Fig. 2(c),(d)", runs=[CIRCLE_S2],
              text="The configuration of the WMSDM is well improved during the end-effector task execution "
                   "(Scheme 2).",
@@ -521,9 +521,10 @@ def write_report(path: str | Path, claims: list[Claim], *, params: dict[str, Any
     n_hold = sum(c.holds for c in claims)
     L: list[str] = ["# Reproduction of the WDCMM paper's section IV", ""]
     L += [f"{n_hold} of {len(claims)} claims hold. Wall time of `reproduce`: **{wall_time_s:.1f} s** "
-          f"(simulations {timings.get('simulations_s', float('nan')):.1f} s on {params.get('workers')} "
-          f"worker process(es), claims {timings.get('claims_s', float('nan')):.2f} s, figures "
-          f"{timings.get('figures_s', 0.0):.1f} s).", ""]
+          f"(all runs done after {timings.get('simulations_s', float('nan')):.1f} s on {params.get('workers')} "
+          f"worker process(es); figure jobs {timings.get('figures_s', 0.0):.1f} s of work, overlapping the "
+          f"runs; claims {timings.get('claims_s', float('nan')):.2f} s). Generated {params.get('date', '?')} "
+          f"on {params.get('cores', '?')} core(s), Python {params.get('python', '?')}.", ""]
     L += ["## Run parameters", ""]
     L += [f"- robot: `{params.get('robot')}` (shared/MODEL.md); integrator `{params.get('integrator')}`, "
           f"dt = {params.get('dt_s')} s; package version {params.get('version')}",
@@ -555,11 +556,19 @@ def write_report(path: str | Path, claims: list[Claim], *, params: dict[str, Any
     fails = [c for c in claims if not c.holds]
     if fails:
         L += ["Claims that do not hold here, and why they may differ from the paper:", ""]
-        L += [f"- `{c.id}`: measured {_md(c.measured_value)} (paper: {_md(c.paper_value)}). {_md(c.reason)}."
-              for c in fails]
+        L += [f"- `{c.id}`: measured {_md(c.measured_value)} (paper: {_md(c.paper_value)}). "
+              f"{_md(c.reason[:1].upper() + c.reason[1:])}." for c in fails]
         L.append("")
     else:
         L += ["Every claim holds.", ""]
+    rows = {r["name"]: r["metrics"] for r in run_rows}
+    if V_S1 in rows and V_S2 in rows and rows[V_S1].get("steps", 0) > 1:
+        a, b = rows[V_S1], rows[V_S2]
+        L += [f"The V path under Scheme 1 (`{V_S1}`, not shown in the paper) shows the problem Scheme 2 "
+              f"remedies there too: max |theta-dot| {_fmt(a['max_abs_theta_dot_rad_s'], 'rad/s')} (Scheme 2: "
+              f"{_fmt(b['max_abs_theta_dot_rad_s'], 'rad/s')}), min w_arm {_fmt(a['min_w_arm'])} (Scheme 2: "
+              f"{_fmt(b['min_w_arm'])}), peak rate of change of qdot {_fmt(a['saltus_rad_s2'], 'rad/s^2')} "
+              f"(Scheme 2: {_fmt(b['saltus_rad_s2'], 'rad/s^2')}).", ""]
     L += ["The thresholds of the criteria are fixed in `wdcmm_qp/claims.py` before looking at the runs and "
           "are never adjusted to make a claim hold. The paper's numbers are read from its text; its "
           "figures' exact placement of the circle and the V are not printed, so MODEL.md fixes them "

@@ -17,10 +17,12 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import platform
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +66,7 @@ class ReproduceReport:
         timings: ``simulations_s`` (wall time until every run was done), ``claims_s``, ``figures_s``
             (the figure jobs' summed time; they overlap the runs), ``run:<name>`` and ``figure:<name>``
             (each job's own time) [s].
-        params: dt, integrator, robot, workers, version.
+        params: dt, integrator, robot, workers, version, the runs, date, cores, Python version.
         errors: run name -> why it stopped early (empty when every run completed).
     """
 
@@ -150,13 +152,17 @@ class _Inline:
         pass
 
 
+def default_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def default_workers() -> int:
     """Worker processes used by default: the cores available (at most one per run), at least 1."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        n = os.cpu_count() or 1
-    return max(1, min(n, len(RUNS)))
+    return max(1, min(default_cores(), len(RUNS)))
 
 
 def _check(dt: float, integrator: str, workers: int | None) -> None:
@@ -206,8 +212,10 @@ def reproduce(
     n_workers = workers if workers is not None else default_workers()
     rob, kin = _model(robot)  # validates the robot here; serves the claims (and inline jobs)
     say = progress or (lambda _msg: None)
-    params: dict[str, Any] = {"robot": rob.name, "dt_s": dt, "integrator": integrator, "workers": n_workers,
-                              "version": __version__, "runs": [vars(s) for s in RUNS]}
+    params: dict[str, Any] = {
+        "robot": rob.name, "dt_s": dt, "integrator": integrator, "workers": n_workers, "version": __version__,
+        "runs": [vars(s) for s in RUNS], "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "cores": default_cores(), "python": platform.python_version()}
 
     pool: Any = _Inline() if n_workers == 1 else ProcessPoolExecutor(
         n_workers, mp_context=multiprocessing.get_context("spawn"))
