@@ -101,10 +101,10 @@ class _Buffered:
         self._out = np.zeros(self.n_out)
         try:
             self._buf, self._eval = f.buffer()
-            self._buf.set_arg(0, memoryview(self._in))
-            self._buf.set_res(0, memoryview(self._out))
+            self._buf.set_arg(0, memoryview(self._in), self._in.nbytes)  # type: ignore[arg-type]
+            self._buf.set_res(0, memoryview(self._out), self._out.nbytes)  # type: ignore[arg-type]
         except Exception:  # pragma: no cover - older CasADi without buffer()
-            self._buf = None
+            self._buf = None  # type: ignore[assignment]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self._buf is None:  # pragma: no cover

@@ -63,6 +63,7 @@ def _run(args: tuple[str, str, str | None, float]) -> tuple[str, dict[str, Any]]
     form, out, solver, dt = args
     opts = {"solver": solver} if solver else None
     t0 = time.perf_counter()
+    res: SimulationResult | None
     try:
         res = simulate("wmsdm", form, CircleTask(), dt=dt, law_options=opts)
         err = None
@@ -93,7 +94,10 @@ def run_limits_experiment(out_dir: str | Path = "results/qp_experiment", *, solv
     t0 = time.perf_counter()
     jobs = [(v[1].format(s=s), str(out), solver if v[2] else None, dt) for s in SCHEMES for v in VARIANTS]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        import multiprocessing
+
+        # spawn, not fork: the caller may hold threads (BLAS, a test runner, a Dask client)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
             done = dict(ex.map(_run, jobs))
     else:
         done = dict(map(_run, jobs))

@@ -132,7 +132,7 @@ class SimulationResult:
         doc = {"name": name, "version": __version__, "params": self.params, "metrics": self.metrics,
                "events": self.events}
         try:
-            np.savez_compressed(npz, **self.arrays())
+            np.savez_compressed(npz, **self.arrays())  # type: ignore[arg-type]
             js.write_text(json.dumps(_jsonable(doc), indent=2) + "\n")
         except OSError as exc:
             raise OutputError(f"cannot write run {name!r} to {str(d)!r}: {exc}") from exc
@@ -147,5 +147,6 @@ class SimulationResult:
         js = p.with_suffix(".json")
         doc = json.loads(js.read_text()) if js.is_file() else {}
         base = ["t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"]
-        return cls(*(arr.pop(k) for k in base), extra=arr, params=doc.get("params", {}),
+        t, q, pose, qdot, r, r_d, w, w_arm, ct = (arr.pop(k) for k in base)
+        return cls(t, q, pose, qdot, r, r_d, w, w_arm, ct, extra=arr, params=doc.get("params", {}),
                    events=doc.get("events", {}))

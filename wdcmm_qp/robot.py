@@ -161,11 +161,11 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
     chain_el: list[ET.Element] = []
     link = ee_frame
     while link != base_frame:
-        j = by_child.get(link)
-        if j is None:
+        jel = by_child.get(link)
+        if jel is None:
             raise ModelError(f"{urdf_path}: ee_frame {ee_frame!r} is not below base_frame {base_frame!r}")
-        chain_el.append(j)
-        parent = j.find("parent")
+        chain_el.append(jel)
+        parent = jel.find("parent")
         link = str(parent.get("link")) if parent is not None else ""
     chain: list[JointSpec] = []
     for j in reversed(chain_el):
