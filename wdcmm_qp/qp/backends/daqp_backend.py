@@ -88,6 +88,7 @@ class DaqpBackend(Backend):
         except (TypeError, ValueError, OverflowError) as exc:
             raise ConfigError(f"solver 'daqp' rejected settings {self.settings}: {exc}", name="settings",
                               value=self.settings) from exc
+        self.setups = 0  # workspaces set up so far (the first solve, then each re-setup)
         self.reset()
 
     def reset(self) -> None:
@@ -124,6 +125,7 @@ class DaqpBackend(Backend):
                 return QPSolution(None, False, f"setup failed: {_status(flag)}", None,
                                   time.perf_counter() - t0, 0.0)
             self._model, self._key = model, key
+            self.setups += 1
         else:
             kw: dict[str, Any] = {"f": q}
             if bounded:

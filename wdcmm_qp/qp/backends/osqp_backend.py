@@ -124,6 +124,7 @@ class OsqpBackend(Backend):
             raise ConfigError(f"solver 'osqp' rejected settings {self.settings}: {why}", name="settings",
                               value=self.settings) from exc
         self._pattern = triu_pattern(n)
+        self.setups = 0  # workspaces set up so far (the first solve, then each re-setup)
         self.reset()
 
     def _setup_settings(self) -> dict[str, Any]:
@@ -150,6 +151,7 @@ class OsqpBackend(Backend):
         if not all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "info", "solution")):
             raise RuntimeError("osqp.OSQP._solver does not have the osqp 1.x extension API this backend uses")
         self._osqp, self._ext, self._key, self._Px = solver, ext, (n, bounded), Px
+        self.setups += 1
         return None
 
     def _solve(self, problem: QPProblem) -> QPSolution:

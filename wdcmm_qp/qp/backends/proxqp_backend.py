@@ -87,6 +87,7 @@ class ProxqpBackend(Backend):
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"solver 'proxqp' rejected settings {self.settings}: {exc}", name="settings",
                               value=self.settings) from exc
+        self.setups = 0  # workspaces set up so far (the first solve, then each re-setup)
         self.reset()
 
     def _apply_settings(self, qp: Any) -> None:
@@ -123,6 +124,7 @@ class ProxqpBackend(Backend):
             else:
                 qp.init(P, q, None, None, None, None, None, compute_preconditioner=cp)
             self._qp, self._key, self._P = qp, key, P
+            self.setups += 1
         else:
             kw: dict[str, Any] = {"g": q,
                                   "update_preconditioner": bool(self.settings.get("update_preconditioner", False))}
