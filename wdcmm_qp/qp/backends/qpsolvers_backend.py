@@ -41,6 +41,9 @@ class QpsolversBackend(Backend):
             # the dense -> CSC conversion notice of sparse solvers (clarabel, highs, qpalm, scs) is
             # not a rejected setting
             warnings.filterwarnings("ignore", category=qpsolvers.warnings.SparseConversionWarning)
+            # nor is osqp 1.x's notice that the default of solve(raise_error=) will change
+            # (qpsolvers:osqp was refused whatever the settings)
+            warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
             try:
                 qpsolvers.solve_problem(prob, solver=self.solver, **self.settings)
             except Exception as exc:
