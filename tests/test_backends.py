@@ -13,7 +13,9 @@ Accuracy statements tested (rel. error = max|x - x*| / max(1, max|x*|)):
   0.45 * eps_abs * cond(P)) on ill-conditioned ones (cond(P) ~ 1e6); KKT residual and bound
   violation <= 1e-9 on both;
 * OSQP at its own DEFAULT settings reports "solved" on every ill-conditioned problem with an error
-  above 1e-6 on every one of them (median ~0.9: the known trap).
+  above 1e-6 on every one of them (median ~0.9: the known trap);
+* ProxQP at its DEFAULT settings (no duality-gap check) reports "solved" up to 0.23 away from
+  the solution even on well-conditioned problems.
 """
 
 from __future__ import annotations
@@ -247,6 +249,25 @@ def test_tolerance_based_defaults_are_not_exact() -> None:
         assert not b.exact and not is_exact(name)
         errs = [rel_err(b.solve(p).x, ref) for p, ref in cached_set("spd")]
         assert max(errs) > 1e-6, (name, max(errs))
+
+
+def test_proxqp_defaults_stop_early_without_the_duality_gap_check() -> None:
+    """ProxQP's defaults (eps_abs=1e-5, check_duality_gap=False) test the primal and dual
+    residuals only, which multipliers on INACTIVE bounds can satisfy: "solved" after a few
+    iterations with x up to 0.23 off on a well-conditioned problem (median 2.7e-6). The gap check
+    alone (its default eps_duality_gap_abs=1e-4) brings the worst case to ~6e-6."""
+    need("proxqp")
+    errs = {}
+    for gap in (False, True):
+        b = make_backend("proxqp", N, settings={"check_duality_gap": gap})
+        errs[gap] = []
+        for p, ref in cached_set("spd"):
+            b.reset()
+            s = b.solve(p)
+            assert s.success and s.status == "PROXQP_SOLVED"
+            errs[gap].append(rel_err(s.x, ref))
+    assert max(errs[False]) > 1e-2, max(errs[False])
+    assert max(errs[True]) < 1e-4, max(errs[True])
 
 
 def test_proxqp_needs_the_duality_gap_check_for_accuracy() -> None:

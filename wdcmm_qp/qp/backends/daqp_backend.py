@@ -107,7 +107,7 @@ class DaqpBackend(Backend):
         q = np.array(problem.q, dtype=np.float64)
         if box is not None:
             bl, bu = box
-            if not np.all(bl <= bu):  # also NaN (see INFEASIBLE_BOUNDS)
+            if not (bl <= bu).all():  # also NaN (see INFEASIBLE_BOUNDS)
                 return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
         key = (n, bounded)
         if self._model is None or key != self._key:

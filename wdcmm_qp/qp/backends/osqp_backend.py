@@ -162,7 +162,7 @@ class OsqpBackend(Backend):
         lo = up = None
         if box is not None:
             lo, up = box
-            if not np.all(lo <= up):  # also NaN (see INFEASIBLE_BOUNDS)
+            if not (lo <= up).all():  # also NaN (see INFEASIBLE_BOUNDS)
                 return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
         if self._pattern[1].shape[0] != n + 1:
             self._pattern = triu_pattern(n)

@@ -64,7 +64,14 @@ class ProxqpBackend(Backend):
     ``update_preconditioner=False`` (the Ruiz scaling of the first ``init`` is kept by ``update``),
     ``preconditioner_max_iter=10``, ``preconditioner_accuracy=1e-3``. Other keys of
     ``proxqp.Settings`` listed in ``allowed_settings`` keep ProxQP's default unless given.
-    For high accuracy set e.g. ``eps_abs=1e-10`` explicitly.
+
+    Accuracy trap: without ``check_duality_gap`` ProxQP stops on the primal and dual residuals
+    only, which multipliers on INACTIVE bounds can satisfy, so complementarity is not enforced:
+    at the defaults it reported ``PROXQP_SOLVED`` with x up to 0.23 away from the solution on
+    well-conditioned n = 8 box QPs (tests/test_backends.py), and at ``eps_abs=1e-10`` still
+    1.7e-7 away. For accuracy set ``eps_abs`` AND ``check_duality_gap=True`` with
+    ``eps_duality_gap_abs`` (e.g. all 1e-12: <= 1e-9 at cond(P) ~ 1e3, <= 0.12 eps_abs cond(P) at
+    cond ~ 1e6).
     """
 
     name = "proxqp"
@@ -111,7 +118,7 @@ class ProxqpBackend(Backend):
         q = np.array(problem.q, dtype=np.float64)
         if box is not None:
             bl, bu = box
-            if not np.all(bl <= bu):  # also NaN (see INFEASIBLE_BOUNDS)
+            if not (bl <= bu).all():  # also NaN (see INFEASIBLE_BOUNDS)
                 return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
         key = (n, bounded)
         if self._qp is None or key != self._key:
