@@ -8,10 +8,10 @@ so the reference is certified optimal and only rounded once, to float64.
 Accuracy statements tested (rel. error = max|x - x*| / max(1, max|x*|)):
 
 * exact backend (daqp), default settings: <= 1e-9 on well- and ill-conditioned problems;
-* tolerance-based backends (proxqp, osqp) at high-accuracy settings (:data:`HIGH`): <= 1e-9 on
-  well-conditioned problems (cond(P) <= ~1e3) and <= eps_abs * cond(P) (measured: at most
-  0.45 * eps_abs * cond(P)) on ill-conditioned ones (cond(P) ~ 1e6); KKT residual and bound
-  violation <= 1e-9 on both;
+* tolerance-based backends (proxqp, osqp) at high-accuracy settings (:data:`HIGH`, eps 1e-12):
+  <= 1e-9 on well-conditioned problems (cond(P) <= ~1e3; measured max 5e-13 / 5e-12) and
+  <= eps_abs * cond(P) on ill-conditioned ones (cond(P) ~ 1e6; measured max 0.04 / 0.87 times
+  that, i.e. 7.5e-8 / 1.5e-6); KKT residual and bound violation <= 1e-9 on both;
 * OSQP at its own DEFAULT settings reports "solved" on every ill-conditioned problem with an error
   above 1e-6 on every one of them (median ~0.9: the known trap);
 * ProxQP at its DEFAULT settings (no duality-gap check) reports "solved" up to 0.23 away from

@@ -93,10 +93,14 @@ class OsqpBackend(Backend):
     ``verbose=False`` (OSQP's default is True: a banner and a log at every setup and solve, no
     effect on the result).
 
-    These defaults are LOOSE: on an ill-conditioned box QP (cond(P) ~ 1e6) OSQP reports "solved"
-    with an x that is O(1) away from the solution. Set ``eps_abs``/``eps_rel`` (and ``max_iter``)
-    explicitly for accuracy; the error then still scales like eps / lambda_min(P) on the free
-    variables.
+    These defaults are LOOSE. Measured on n = 8 box QPs (tests/test_backends.py): "solved" with
+    x up to 1.4e-2 off at cond(P) ~ 1e2..1e3, and 0.9 off (median; never below 7e-5) at
+    cond(P) ~ 1e6. Set ``eps_abs``/``eps_rel`` (and ``max_iter``) explicitly for accuracy; the
+    error then still scales like eps * cond(P) (eps = 1e-12: <= 5e-12 resp. 1.5e-6, up to 10^4
+    iterations). ``polishing=True`` gives machine precision when the conditioning is good, but at
+    cond ~ 1e6 it made results WORSE (up to 6e-3 at eps 1e-12): it solves a reduced KKT system
+    regularised by ``delta=1e-6`` with only ``polish_refine_iter=3`` refinement steps. With
+    polishing on, OSQP 1.1.3 prints "Polishing not needed ..." even with ``verbose=False``.
     """
 
     name = "osqp"

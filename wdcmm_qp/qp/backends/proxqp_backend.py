@@ -2,9 +2,9 @@
 
 The box ``lb <= x <= ub`` uses ProxQP's native box constraints
 (``proxsuite.proxqp.dense.QP(n, 0, 0, box_constraints=True)``, ``l_box``/``u_box``), with no
-equality and no general inequality rows. Absent bounds are replaced by +-1e20
-(:data:`~.base.BIG`, via :func:`~.base.sanitize_bounds`) before ProxQP sees them; a problem without
-any bound is set up without box constraints.
+equality and no general inequality rows. Absent bounds (+-inf) are replaced by +-1e20
+(:data:`~.base.BIG`, the sanitising of :func:`~.base.sanitize_bounds`) before ProxQP sees them; a
+problem without any bound is set up without box constraints.
 
 Workspace: the first solve builds the QP object, applies every setting and calls ``init``; later
 solves with the same n and the same bound presence call ``update`` (H only when P changed, g and
@@ -14,10 +14,12 @@ new object.
 Warm start (``warm_start=True``): ``settings.initial_guess = WARM_START_WITH_PREVIOUS_RESULT``, so
 each solve starts from the previous primal and dual solution (the first solve of a workspace from
 zero). A cold backend keeps ProxQP's default ``EQUALITY_CONSTRAINED_INITIAL_GUESS``, computed
-afresh at every solve, which is exactly a fresh solve. ``initial_guess`` is therefore not a user
-setting. All settings, including ``initial_guess``, are set BEFORE ``init()``: proxsuite 0.8.0
-crashes the process when the warm-start mode is changed after ``init()`` and before the first
-``solve()`` of a problem with box constraints.
+afresh at every solve; it differs from a fresh setup only in keeping the Ruiz preconditioner of
+the first ``init`` (``update_preconditioner=False``), so it agrees with fresh solves to the
+tolerance, not bit for bit. ``initial_guess`` is therefore not a user setting. All settings,
+including ``initial_guess``, are set BEFORE ``init()``: proxsuite 0.8.0 crashes the process when
+the warm-start mode is changed after ``init()`` and before the first ``solve()`` of a problem
+with box constraints. A re-setup starts cold.
 
 Success is ``PROXQP_SOLVED`` only (not ``PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE``, max-iter or
 infeasibility statuses).
@@ -68,10 +70,10 @@ class ProxqpBackend(Backend):
     Accuracy trap: without ``check_duality_gap`` ProxQP stops on the primal and dual residuals
     only, which multipliers on INACTIVE bounds can satisfy, so complementarity is not enforced:
     at the defaults it reported ``PROXQP_SOLVED`` with x up to 0.23 away from the solution on
-    well-conditioned n = 8 box QPs (tests/test_backends.py), and at ``eps_abs=1e-10`` still
-    1.7e-7 away. For accuracy set ``eps_abs`` AND ``check_duality_gap=True`` with
-    ``eps_duality_gap_abs`` (e.g. all 1e-12: <= 1e-9 at cond(P) ~ 1e3, <= 0.12 eps_abs cond(P) at
-    cond ~ 1e6).
+    well-conditioned n = 8 box QPs (median 2.7e-6; tests/test_backends.py), and at
+    ``eps_abs=1e-10`` still 1.7e-7 away. For accuracy set ``eps_abs`` AND
+    ``check_duality_gap=True`` with ``eps_duality_gap_abs`` (all 1e-12: measured <= 5e-13 at
+    cond(P) ~ 1e3 and <= 7.5e-8 at cond(P) ~ 1e6).
     """
 
     name = "proxqp"
