@@ -94,8 +94,8 @@ class DaqpBackend(Backend):
     def reset(self) -> None:
         self._model: Any = None
         self._key: tuple[int, bool] | None = None
-        self._A0: np.ndarray | None = None
-        self._sense0: np.ndarray | None = None
+        self._A0: Any = None
+        self._sense0: Any = None  # all constraints inactive (a cold start)
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()

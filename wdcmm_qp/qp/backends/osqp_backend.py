@@ -138,7 +138,7 @@ class OsqpBackend(Backend):
         self._osqp: Any = None  # the osqp.OSQP object (kept alive: it owns the workspace)
         self._ext: Any = None  # its extension-level solver (osqp.OSQP._solver)
         self._key: tuple[int, bool] | None = None
-        self._Px: np.ndarray | None = None
+        self._Px: Any = None  # the CSC data of the P of the workspace
 
     def _setup(self, n: int, bounded: bool, Px: np.ndarray, q: np.ndarray, lo: np.ndarray | None,
                up: np.ndarray | None) -> str | None:

@@ -109,7 +109,7 @@ class ProxqpBackend(Backend):
     def reset(self) -> None:
         self._qp: Any = None
         self._key: tuple[int, bool] | None = None
-        self._P: np.ndarray | None = None
+        self._P: Any = None  # the P of the workspace
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
