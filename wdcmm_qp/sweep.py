@@ -1145,7 +1145,9 @@ def _median(vals: Iterable[float | None]) -> float | None:
     return float(np.median(v)) if v else None
 
 
-def _trend_word(rho: float | None) -> str:
+def _trend_word(rho: float | None, span: float | None = None) -> str:
+    if span is not None and span < 1.05:
+        return "flat (within 5 %)"
     if rho is None:
         return "no clear trend"
     if rho > 0.8:
@@ -1243,6 +1245,8 @@ def summarize(table: SweepTable, spec: SweepSpec, *, elapsed_s: float | None = N
             ("min_w_arm", "min w_arm"), ("final_w", "final w")]
     keys = [(k, lab) for k, lab in keys if k in E]
 
+    L += _tradeoffs(spec, E, nus, etas, ref_nu, pos_idx, has_zero)
+
     # -- the eta = 0 discontinuity ------------------------------------------------------------
     L += ["## The discontinuity at eta = 0", ""]
     if has_zero and pos_idx:
@@ -1314,7 +1318,8 @@ def summarize(table: SweepTable, spec: SweepSpec, *, elapsed_s: float | None = N
                     spans.append(float(fin.max() / fin.min()))
                 rhos.append(_rank_corr(np.log10(ep), row))
             rho = _median(rhos)
-            L.append(f"| {lab} | {_g(_median(spans))} | {_trend_word(rho)} ({_g(rho)}) | {_g(sub[iref, 0])} | "
+            L.append(f"| {lab} | {_g(_median(spans))} | {_trend_word(rho, _median(spans))} ({_g(rho)}) | "
+                     f"{_g(sub[iref, 0])} | "
                      f"{_g(sub[iref, -1])} |")
             base = sub[iref, 0]
             upto = None
@@ -1354,7 +1359,8 @@ def summarize(table: SweepTable, spec: SweepSpec, *, elapsed_s: float | None = N
                 rho = _rank_corr(nu_arr, col)
                 fin = col[np.isfinite(col)]
                 rng = f"{_g(fin.min())} .. {_g(fin.max())}" if fin.size else "n/a"
-                parts.append(f"{_trend_word(rho)} ({_g(rho)}) | {rng}")
+                span = float(fin.max() / fin.min()) if fin.size and np.all(fin > 0) else None
+                parts.append(f"{_trend_word(rho, span)} ({_g(rho)}) | {rng}")
             L.append(f"| {lab} | " + " | ".join(parts) + " |")
         L.append("")
         L.append("(The paper's dilemma: too small a nu is near the MVN scheme, which does not avoid "
@@ -1403,6 +1409,89 @@ def summarize(table: SweepTable, spec: SweepSpec, *, elapsed_s: float | None = N
     L += ["Heatmaps: `heatmap_<metric>.png` (eta = 0 is its own column at the left; eta > 0 on a log axis). "
           "Table: `table.csv`, `table.json`.", ""]
     return "\n".join(L)
+
+
+def _factor(f: float | None) -> str:
+    return "n/a" if f is None else f"{f:.3f}" if f < 10 else _g(f)
+
+
+def _fold(f: float | None) -> str:
+    """'rises 12-fold' / 'falls 3.4-fold' / 'is unchanged' for a ratio new/old."""
+    if f is None or not math.isfinite(f) or f <= 0:
+        return "changes by an undefined factor"
+    if abs(f - 1) < 0.05:
+        return "is unchanged, within 5 %"
+    return f"rises {_g(f)}-fold" if f > 1 else f"falls {_g(1 / f)}-fold"
+
+
+def _tradeoffs(spec: SweepSpec, E: dict[str, np.ndarray], nus: list[float], etas: list[float], ref_nu: float,
+               pos_idx: list[int], has_zero: bool) -> list[str]:
+    """The "Trade-offs seen" bullets, every number computed from the metric grids ``E``."""
+    L = ["## Trade-offs seen", ""]
+    iref = nus.index(ref_nu)
+    n = len(nus)
+    motion = [("max_abs_theta_dot_rad_s", "max |theta-dot|"), ("saltus_theta_rad_s2", "the theta-dot saltus"),
+              ("min_w_arm", "min w_arm"), ("final_w", "final w")]
+    motion = [(k, lab) for k, lab in motion if k in E]
+    err = E.get("max_position_error_m")
+    if has_zero and pos_idx:
+        j1 = pos_idx[0]
+        parts = [f"{lab} {_fold(_median(_ratio(E[k][i, j1], E[k][i, 0]) for i in range(n)))}" for k, lab in motion]
+        if err is not None:
+            parts.append(f"the max position error {_fold(_median(_ratio(err[i, j1], err[i, 0]) for i in range(n)))}")
+        L.append(f"- **eta = 0 against eta > 0 (the discontinuity).** Switching the damping on at all is the big "
+                 f"step: from eta = 0 to eta = {_g(etas[j1])}, " + ", ".join(parts)
+                 + f" (medians over the {n} nu values).")
+    if len(pos_idx) >= 2:
+        ep = np.array([etas[j] for j in pos_idx])
+        spans = {}
+        for k, _ in motion:
+            sub = E[k][:, pos_idx]
+            vals = []
+            for i in range(n):
+                fin = sub[i][np.isfinite(sub[i])]
+                if fin.size >= 2 and np.all(fin > 0):
+                    vals.append(float(fin.max() / fin.min()))
+            spans[k] = _median(vals)
+        worst = max((v for v in spans.values() if v is not None), default=None)
+        head = ("eta matters little for the motion" if worst is not None and worst < 1.5 else
+                "eta still shapes the motion")
+        s = (f"- **Beyond the jump (eta = {_g(ep[0])} .. {_g(ep[-1])}), {head}:** "
+             + ", ".join(f"{lab} varies by a factor {_factor(spans[k])}" for k, lab in motion)
+             + " across eta (median over nu)")
+        if err is not None:
+            e_row = err[iref, pos_idx]
+            fin = np.isfinite(e_row) & (e_row > 0)
+            s += (f"; but it costs accuracy: at nu = {_g(ref_nu)} the max position error grows from "
+                  f"{_g(e_row[0])} m to {_g(e_row[-1])} m")
+            floor = np.nanmin(np.where(fin, e_row, np.nan)) if fin.any() else None
+            if floor is not None:
+                above = fin & (e_row >= 10 * floor)
+                if above.sum() >= 2:
+                    slope = np.polyfit(np.log10(ep[above]), np.log10(e_row[above]), 1)[0]
+                    s += f", about as eta^{slope:.2g} for eta >= {_g(ep[above][0])}"
+            bound = {"circle": 2.5e-6, "v": 2.5e-5}.get(spec.task.name)
+            if bound is not None:
+                ok_all = [float(e) for jj, e in zip(pos_idx, ep, strict=True)
+                          if np.all(np.isfinite(err[:, jj])) and np.all(err[:, jj] < bound)]
+                s += (f"; eta <= {_g(max(ok_all))} keeps it under the paper's {_g(bound)} m for every nu"
+                      if ok_all else f"; no positive eta keeps it under the paper's {_g(bound)} m for every nu")
+        L.append(s + ".")
+    if n >= 3:
+        cols = ([0] if has_zero else []) + ([etas.index(_pick([etas[j] for j in pos_idx], 0.01))] if pos_idx else [])
+        for j in cols:
+            parts = []
+            for k, lab in [*motion, ("max_position_error_m", "max position error")]:
+                if k not in E:
+                    continue
+                a, b = E[k][0, j], E[k][-1, j]
+                parts.append(f"{lab} {_g(a)} -> {_g(b)} ({_fold(_ratio(b, a))})")
+            L.append(f"- **nu at eta = {_g(etas[j])}:** from nu = {_g(nus[0])} to nu = {_g(nus[-1])}: "
+                     + "; ".join(parts) + ".")
+    if len(L) == 2:
+        L.append("- The grid is too small to show a trade-off (need eta = 0 and two positive etas, or three nu).")
+    L.append("")
+    return L
 
 
 def _failed_section(table: SweepTable) -> list[str]:
