@@ -6,7 +6,7 @@ law with DAQP for the limited ones) and captures, at every recorded step k, exac
 saw: ``J``, ``xi``, ``r'``, the joint state ``q`` and ``qdot_{k-1}``. From these it builds the QP of
 paper eq. (4) (:func:`wdcmm_qp.qp.problem.build_wdcmm_qp`), with the formulation's box
 (:meth:`wdcmm_qp.qp.limits.LimitSet.box`) for the constrained sets, and its exact reference
-(:mod:`.reference`). The sets are subsampled with a stride (1 = every step; ``--quick`` uses a
+(:mod:`.reference`). The sets are subsampled with a stride (full run: 2, every other step; ``--quick`` uses a
 coarse stride) and saved as ``sets/<name>-<variant>.npz`` with a format version and a SHA-256
 checksum over the arrays, so a run can be repeated on the very same instances.
 """
@@ -69,7 +69,7 @@ SETS: dict[str, SetSpec] = {s.name: s for s in (
 #: The sets of ``--quick`` (subsampled with QUICK_STRIDE).
 QUICK_SETS = ("circle_s2", "v_s1", "circle_s2_limits", "v_s2_accel")
 QUICK_STRIDE = 60
-FULL_STRIDE = 1
+FULL_STRIDE = 2  # every other control step (0.02 s apart): the full run stays under 15 min on 2 cores
 
 
 @dataclass

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .settings import BASELINES, HIGH_ACCURACY, SETTINGS, TOL_ACCURATE, TOL_EXACT
+from .settings import BASELINES, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
 
 
 def _load(out: Path, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
@@ -178,6 +178,10 @@ def exactness_verdict(pools_u: dict, pools_c: dict, cond_max: float, cond_med: f
                  "(1e-3 .. 1e-8) miss eq. (4) by far more than rounding. Active-set and direct solvers "
                  "(DAQP, quadprog, the closed forms) factor the reduced system exactly and land at rounding "
                  "(~cond(H) * 1e-16). Scheme 1 (eta = 0) has cond(H) ~ 1e2-1e3 and is easier for every solver.")
+    names = {k[0].removeprefix("qpsolvers:") for k in list(pools_u) + list(pools_c)}
+    notes = [f"* {n}: {t}." for n, t in ROUTING_NOTES.items() if n in names]
+    if notes:
+        lines += ["", "Caveats:", *notes]
     return lines
 
 
@@ -227,7 +231,7 @@ def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
     if items:
         fig, ax = plt.subplots(figsize=(8, 0.45 * len(items) + 1.5))
         data = [np.maximum(p.arrays["call_s"] * 1e6, 1e-3) for _, p in items]
-        ax.boxplot(data, vert=False, whis=(5, 95), showfliers=False)
+        ax.boxplot(data, orientation="horizontal", whis=(5, 95), showfliers=False)
         for i, d in enumerate(data, start=1):
             ax.plot([np.max(d)], [i], "k|", ms=8)
         ax.set_yticks(range(1, len(items) + 1), [k[0] for k, _ in items])

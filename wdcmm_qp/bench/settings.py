@@ -72,3 +72,14 @@ def solver_settings(solver: str, setting: str) -> dict[str, Any]:
         raise ConfigError(f"no high-accuracy settings declared for solver {solver!r}", name="setting",
                           value=solver)
     return dict(HIGH_ACCURACY[bare])
+
+
+#: What a row does not measure, stated in the report next to the verdict.
+ROUTING_NOTES: dict[str, str] = {
+    "clarabel": "on the unconstrained sets qpsolvers never calls Clarabel: a QP without constraints goes to its "
+                "own solve_unconstrained (SciPy LSQR), whose unboundedness check rejects ~half of the Scheme-2 "
+                "problems (cond(H) ~ 1e5); those rows measure that fallback, not Clarabel",
+    "scs": "same as Clarabel: unconstrained QPs go to qpsolvers' LSQR fallback, not to SCS",
+    "highs": "through qpsolvers; default and high_accuracy give identical iterates here (HiGHS' QP solver keeps "
+             "primal feasibility and ignores the primal tolerance, per qpbenchmark's note)",
+}

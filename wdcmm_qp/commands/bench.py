@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
         from ..bench.qpbenchmark_export import write_test_set_file
 
         path = write_test_set_file(args.out)
-        print(f"qpbenchmark test set: {path}  (run: qpbenchmark {path} run)")
+        print(f"qpbenchmark test set: {path}  (run: qpbenchmark {path} --results-path "
+              f"{path.parent / 'results.csv'} run --author NAME)")
     fails = [r for r in data["records"].values() if r.get("status") not in ("ok", "not_applicable")]
     if fails:
         print(f"{len(fails)} record(s) failed (crash / timeout / rejected settings): see report.md")

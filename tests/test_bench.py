@@ -1,0 +1,210 @@
+"""The solver-comparison benchmark (wdcmm_qp.bench) on tiny sets: records, resume, crash isolation,
+corrupted sets, bad input, references, the qpbenchmark export."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wdcmm_qp.bench import problem_sets as psm
+from wdcmm_qp.bench.runner import BenchConfig, record_key, run_benchmark
+from wdcmm_qp.bench.settings import BASELINES, HIGH_ACCURACY
+from wdcmm_qp.errors import ConfigError, OutputError
+
+STRIDE = 600  # circle: 6 problems, V: 4 problems
+SETS = ["circle_s2", "circle_s2_limits"]
+
+
+def _cfg(out: Path, **kw) -> BenchConfig:
+    base = dict(out=out, sets=SETS, stride=STRIDE, solvers=["daqp", "closed_form_pinv"], kinematics=False,
+                progress=False, report=True, timeout=60)
+    base.update(kw)
+    return BenchConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def bench_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    data = run_benchmark(_cfg(out), log=lambda s: None)
+    return out, data
+
+
+def test_one_record_per_solver_setting_start_and_set(bench_run):
+    out, data = bench_run
+    keys = set(data["records"])
+    variant = "full-s600"
+    want = {record_key("closed_form_pinv", "default", False, s, variant) for s in SETS}
+    for setting in ("default", "high_accuracy"):
+        for warm in (False, True):
+            want |= {record_key("daqp", setting, warm, s, variant) for s in SETS}
+    assert keys == want
+    recs = data["records"]
+    for k in want:
+        if k.startswith("closed_form_pinv") and "limits" in k:
+            assert recs[k]["status"] == "not_applicable"
+        else:
+            assert recs[k]["status"] == "ok", recs[k]
+            assert recs[k]["n_problems"] == 6
+    r = recs[record_key("daqp", "default", False, "circle_s2", variant)]
+    assert r["success_rate_exact"] == 1.0 and r["err_max"] < 1e-9
+    assert r["step_us"]["median"] >= r["solve_us"]["median"] > 0
+    assert (out / "report.md").is_file() and (out / "results.json").is_file()
+    assert (out / "latency.png").is_file() and (out / "accuracy_vs_time.png").is_file()
+    on_disk = json.loads((out / "results.json").read_text())
+    assert set(on_disk["records"]) == want
+    env = on_disk["runs"][-1]["environment"]
+    assert env["cpu"] and env["cores"] and env["versions"]["numpy"]
+    report = (out / "report.md").read_text()
+    assert "Which solvers are exact enough for eq. (4)" in report and "ratio QP+DAQP / closed form" in report
+
+
+def test_resume_computes_nothing_new(bench_run, monkeypatch):
+    out, data = bench_run
+    import wdcmm_qp.bench.runner as runner
+
+    def boom(job, timeout):  # any record actually run would call this
+        raise AssertionError(f"record re-run: {job}")
+
+    monkeypatch.setattr(runner, "run_isolated", boom)
+    before = json.loads((out / "results.json").read_text())["records"]
+    again = run_benchmark(_cfg(out), log=lambda s: None)
+    assert again["records"] == before
+
+
+def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
+    cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["abort", "exit", "good"], settings=["default"], report=False,
+               factories={"abort": "wdcmm_qp.bench.testing:AbortBackend",
+                          "exit": "wdcmm_qp.bench.testing:ExitBackend",
+                          "good": "wdcmm_qp.bench.testing:ExactBackend"})
+    data = run_benchmark(cfg, log=lambda s: None)
+    recs = {r["solver"]: r for r in data["records"].values()}
+    assert recs["abort"]["status"] == "crashed" and "SIGABRT" in recs["abort"]["message"]
+    assert recs["exit"]["status"] == "crashed" and "code 3" in recs["exit"]["message"]
+    assert recs["good"]["status"] == "ok" and recs["good"]["success_rate_exact"] == 1.0
+
+
+def test_a_hanging_backend_times_out(tmp_path):
+    cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["hang"], settings=["default"], report=False, timeout=3,
+               factories={"hang": "wdcmm_qp.bench.testing:HangBackend"})
+    data = run_benchmark(cfg, log=lambda s: None)
+    (rec,) = data["records"].values()
+    assert rec["status"] == "timeout"
+
+
+def test_saved_set_roundtrip_and_corruption(bench_run, tmp_path):
+    out, _ = bench_run
+    src = psm.set_path(out, "circle_s2", "full-s600")
+    ps = psm.load_set(src)
+    assert len(ps) == 6 and ps.meta["format_version"] == psm.FORMAT_VERSION
+    # flipped bytes in the middle: the zip or the checksum catches it
+    bad = tmp_path / "bad.npz"
+    raw = bytearray(src.read_bytes())
+    mid = len(raw) // 2
+    raw[mid:mid + 64] = bytes(64)
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ConfigError, match="corrupted|checksum"):
+        psm.load_set(bad)
+    # a valid npz whose arrays were changed: checksum mismatch
+    tampered = tmp_path / "tampered.npz"
+    arrays = dict(ps.arrays)
+    arrays["q"] = arrays["q"] + 1e-12
+    np.savez(tampered, __meta__=np.array(json.dumps(ps.meta)), **arrays)
+    with pytest.raises(ConfigError, match="checksum"):
+        psm.load_set(tampered)
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_text("not a zip")
+    with pytest.raises(ConfigError, match="corrupted"):
+        psm.load_set(garbage)
+
+
+def test_corrupted_set_in_out_dir_is_a_clear_error(tmp_path):
+    sets = tmp_path / "sets"
+    sets.mkdir()
+    (sets / "circle_s2-full-s600.npz").write_text("garbage")
+    with pytest.raises(ConfigError, match="corrupted"):
+        run_benchmark(_cfg(tmp_path, sets=["circle_s2"]), log=lambda s: None)
+
+
+def test_bad_names_list_the_valid_ones(tmp_path):
+    with pytest.raises(ConfigError, match="valid:.*circle_s2"):
+        run_benchmark(_cfg(tmp_path, sets=["nope"]), log=lambda s: None)
+    with pytest.raises(ConfigError, match="valid:.*closed_form_pinv"):
+        run_benchmark(_cfg(tmp_path, solvers=["nosuchsolver"]), log=lambda s: None)
+    with pytest.raises(ConfigError, match="valid:.*high_accuracy"):
+        run_benchmark(_cfg(tmp_path, settings=["fast"]), log=lambda s: None)
+
+
+def test_unwritable_out_dir(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("")
+    with pytest.raises(OutputError):
+        run_benchmark(_cfg(f / "sub"), log=lambda s: None)
+
+
+def test_cli_bad_input_exit_code(tmp_path, capsys):
+    from wdcmm_qp.cli import main
+
+    assert main(["bench", "--out", str(tmp_path), "--sets", "nope"]) == 2
+    assert "valid:" in capsys.readouterr().err
+
+
+def test_references_are_exact(bench_run):
+    out, _ = bench_run
+    from wdcmm_qp.laws import wdcmm_velocity
+
+    u = psm.load_set(psm.set_path(out, "circle_s2", "full-s600"))
+    a = u.arrays
+    for i in range(len(u)):
+        p = u.problem(i)
+        x = np.linalg.solve(p.P, -p.q)  # the QP's minimizer, another way
+        assert np.max(np.abs(x - a["x_ref"][i])) < 1e-8
+        ref = wdcmm_velocity(a["J"][i], a["xi"][i], a["r_prime"][i], nu=u.meta["nu"], eta=u.meta["eta"],
+                             Lambda=np.array(u.meta["Lambda"]))
+        assert np.array_equal(ref, a["x_ref"][i])
+    assert np.max(a["ref_kkt"]) < 1e-10
+    c = psm.load_set(psm.set_path(out, "circle_s2_limits", "full-s600"))
+    assert c.constrained and np.max(c.arrays["ref_kkt"]) < 1e-12 and np.max(c.arrays["ref_viol"]) == 0.0
+    assert np.any(c.arrays["n_active"] > 0)  # the limits do bind along the circle
+    # independent check of the constrained reference: quadprog agrees
+    from wdcmm_qp.bench.reference import _quadprog
+
+    for i in range(len(c)):
+        p = c.problem(i)
+        assert np.max(np.abs(_quadprog(p.P, p.q, p.lb, p.ub) - c.arrays["x_ref"][i])) < 1e-8
+    assert 1e4 < np.median(a["cond_H"]) < 1e7  # eta = 0.01: cond(H) ~ 1e5
+
+
+def test_high_accuracy_names_match_qpbenchmark():
+    """Every option we set is one qpbenchmark 2.7 sets for that solver, except the declared extras."""
+    qb = pytest.importorskip("qpbenchmark")
+    ss = qb.solver_settings.SolverSettings()
+    ss.set_eps_abs(1e-9)
+    ss.set_eps_rel(1e-9)
+    extras = {"cvxopt": {"abstol", "reltol"}, "ecos": {"abstol", "reltol"}, "proxqp": {"check_duality_gap"}}
+    for solver, opts in HIGH_ACCURACY.items():
+        known = set(ss[solver]) if solver in ss.IMPLEMENTED_SOLVERS else set()
+        assert set(opts) <= known | extras.get(solver, set()), (solver, set(opts) - known)
+    assert set(BASELINES) & set(HIGH_ACCURACY) == set()
+
+
+def test_qpbenchmark_export_loads_and_iterates(bench_run, tmp_path):
+    pytest.importorskip("qpbenchmark")
+    out, _ = bench_run
+    from wdcmm_qp.bench.qpbenchmark_export import WdcmmQpSets, write_test_set_file
+
+    ts = WdcmmQpSets(out / "sets")
+    probs = list(ts)
+    assert len(probs) == 12 and ts.count_problems() == 12
+    assert {"default", "high_accuracy"} <= set(ts.solver_settings)
+    p = probs[0]
+    assert p.P.shape == (8, 8) and p.name.startswith("circle_s2")
+    path = write_test_set_file(out)
+    from qpbenchmark.benchmark import load_test_set
+
+    loaded = load_test_set(str(path))
+    assert loaded.count_problems() == 12
+    with pytest.raises(ConfigError):
+        WdcmmQpSets(tmp_path)
