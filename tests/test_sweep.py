@@ -179,6 +179,21 @@ def test_pool_and_dask_give_the_same_table():
     assert serial.without_timing().columns == [c for c in serial.columns if not is_timing_column(c)]
 
 
+def test_scheduler_address(tmp_path):
+    """--scheduler ADDRESS: connect to a running scheduler (here a LocalCluster on loopback) by address."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        t = small(tmp_path / "s", nu="6", eta="0,1e-2", scheduler=cluster.scheduler_address)
+        res = subprocess.run(_cli("--task-param", "duration=1", "--nu", "6", "--eta", "0,1e-2", "--no-plots",
+                                  "--no-progress", "--scheduler", cluster.scheduler_address,
+                                  "--out", str(tmp_path / "c")), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert f"dask scheduler {cluster.scheduler_address}" in res.stderr
+    assert t.equals(small(None, nu="6", eta="0,1e-2"))
+    assert SweepTable.from_json(tmp_path / "c" / "table.json").equals(t)
+
+
 def test_dask_local_cluster_option(tmp_path):
     pytest.importorskip("distributed")
     t = small(tmp_path / "d", nu="6", eta="0,1e-2", dask="local", workers=2)
