@@ -101,8 +101,8 @@ class _Buffered:
         self._out = np.zeros(self.n_out)
         try:
             self._buf, self._eval = f.buffer()
-            self._buf.set_arg(0, memoryview(self._in), self._in.nbytes)  # type: ignore[arg-type]
-            self._buf.set_res(0, memoryview(self._out), self._out.nbytes)  # type: ignore[arg-type]
+            self._buf.set_arg(0, memoryview(self._in))  # type: ignore[arg-type, call-arg]
+            self._buf.set_res(0, memoryview(self._out))  # type: ignore[arg-type, call-arg]
         except Exception:  # pragma: no cover - older CasADi without buffer()
             self._buf = None  # type: ignore[assignment]
 
