@@ -76,7 +76,7 @@ def make_backend(name: str, n: int, *, settings: dict[str, Any] | None = None,
         return direct[name](n, settings=settings, warm_start=warm_start)
     qs = _qpsolvers_names()
     bare = name.removeprefix("qpsolvers:")
-    if bare in qs and (name.startswith("qpsolvers:") or name not in _DIRECT):
+    if bare in qs and (name.startswith("qpsolvers:") or name not in direct):
         from .qpsolvers_backend import QpsolversBackend
 
         return QpsolversBackend(n, solver=bare, settings=settings, warm_start=warm_start)
