@@ -10,8 +10,9 @@ Time scaling ``s(t)`` on [0, T] goes from 0 to 1; ``"sin2"`` (default, MODEL.md)
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
