@@ -11,7 +11,7 @@ __version__ = "0.1.0"
 
 from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
 from .formulation import Formulation, available_formulations, load_formulation
-from .kinematics import KinematicState, Kinematics
+from .kinematics import Kinematics, KinematicState
 from .laws import ClosedFormLaw, make_law, wdcmm_velocity
 from .result import SimulationResult
 from .robot import Platform, Robot, load_robot

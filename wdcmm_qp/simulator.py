@@ -190,7 +190,7 @@ def simulate(
             grid = np.linspace(0.0, task.duration, n_steps + 1)
             sol = solve_ivp(lambda tt, yy: rates(tt, yy)[0], (0.0, task.duration), y, method=integrator,
                             t_eval=grid, rtol=rtol, atol=atol)
-            for k, (tk, yk) in enumerate(zip(sol.t, sol.y.T)):
+            for k, (tk, yk) in enumerate(zip(sol.t, sol.y.T, strict=True)):  # noqa: B007 - k names the failed step
                 t = float(tk)
                 record(t, yk)
             if sol.status != 0:
