@@ -115,7 +115,7 @@ def test_report_mentions_every_claim_and_figure(repro: tuple[int, Path, str], cl
     assert "Wall time" in text and "dt = 0.01 s" in text
     for c in claims_doc["claims"]:
         if not c["holds"]:
-            assert c["reason"][:40] in text
+            assert c["reason"][1:40] in text  # the report capitalises it
 
 
 def test_claims_agree_with_the_arrays(repro: tuple[int, Path, str], claims_doc: dict) -> None:
