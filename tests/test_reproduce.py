@@ -198,3 +198,33 @@ def test_worker_processes_give_the_same_runs_as_one_process(tmp_path: Path) -> N
             assert np.array_equal(getattr(ra, key), getattr(rb, key)), (name, key)
     assert [c.to_dict()["measured"] for c in a.claims] == [c.to_dict()["measured"] for c in b.claims]
     assert not list((tmp_path / "pool").glob("*.png"))
+
+
+def test_a_run_that_stops_early_is_kept_and_its_claims_do_not_hold(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import wdcmm_qp.simulator as simulator
+    from wdcmm_qp.errors import SimulationError
+    from wdcmm_qp.result import SimulationResult
+
+    real = simulator.simulate
+
+    def failing_on_v(robot, formulation, task, **kw):  # type: ignore[no-untyped-def]
+        res = real(robot, formulation, task, **kw)
+        if task.name != "v" or formulation != "wdcmm":
+            return res
+        k = 50
+        part = SimulationResult(*(getattr(res, a)[:k] for a in ("t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm",
+                                                               "compute_time")),
+                                params=res.params, events={"error": "injected failure"})
+        raise SimulationError("injected failure", result=part, step=k, time=float(res.t[k]))
+
+    monkeypatch.setattr(simulator, "simulate", failing_on_v)
+    rep = reproduce(tmp_path, dt=0.05, figures=False, workers=1)
+    assert set(rep.errors) == {"v_scheme2"} and not rep.complete
+    with np.load(tmp_path / "v_scheme2.npz") as z:
+        assert z["t"].shape == (50,)
+    for c in rep.claims:
+        if "v_scheme2" in c.runs:
+            assert not c.holds and "stopped early" in c.reason
+    assert "stopped early" not in rep.claim("circle.s2.max_error").reason
+    assert "v_scheme2" in (tmp_path / "report.md").read_text()

@@ -29,10 +29,12 @@ from typing import Any
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, Claim, evaluate_claims, write_claims_json, write_report
 from .errors import ConfigError, SimulationError
 from .figures import FIGURES
+from .formulation import load_formulation
 from .kinematics import Kinematics
 from .result import SimulationResult, ensure_out_dir
 from .robot import Robot, load_robot
 from .simulator import INTEGRATORS
+from .tasks import make_task
 
 
 @dataclass(frozen=True)
@@ -110,10 +112,9 @@ def _model(robot: str) -> tuple[Robot, Kinematics]:
 
 
 def _run_job(robot: str, spec: RunSpec, dt: float, integrator: str,
-             out_dir: str) -> tuple[SimulationResult, str | None, float]:
-    """Simulate one run and save it; returns (result, error or None, seconds)."""
+             out_dir: str) -> tuple[SimulationResult, str | None, float, tuple[Path, Path]]:
+    """Simulate one run and save it; returns (result, error or None, seconds, (npz, json))."""
     from .simulator import simulate
-    from .tasks import make_task
 
     t0 = time.perf_counter()
     rob, kin = _model(robot)
@@ -124,8 +125,8 @@ def _run_job(robot: str, spec: RunSpec, dt: float, integrator: str,
         if exc.result is None:
             raise
         res, error = exc.result, str(exc)
-    res.save(out_dir, spec.name)
-    return res, error, time.perf_counter() - t0
+    files = res.save(out_dir, spec.name)
+    return res, error, time.perf_counter() - t0, files
 
 
 def _figure_job(robot: str, name: str, runs: dict[str, SimulationResult], out_dir: str) -> tuple[Path, float]:
@@ -211,6 +212,9 @@ def reproduce(
     _check(dt, integrator, workers)
     n_workers = workers if workers is not None else default_workers()
     rob, kin = _model(robot)  # validates the robot here; serves the claims (and inline jobs)
+    for s in RUNS:  # formulations and initial states valid for this robot, before any worker starts
+        load_formulation(s.formulation)
+        make_task(s.task).initial_p(rob.n_arm)
     say = progress or (lambda _msg: None)
     params: dict[str, Any] = {
         "robot": rob.name, "dt_s": dt, "integrator": integrator, "workers": n_workers, "version": __version__,
@@ -223,6 +227,7 @@ def reproduce(
     errors: dict[str, str] = {}
     timings: dict[str, float] = {}
     fig_paths: dict[str, Path] = {}
+    paths: dict[str, Path] = {}
     try:
         pending: dict[Future, tuple[str, Any]] = {
             pool.submit(_run_job, robot, s, dt, integrator, str(out)): ("run", s) for s in RUNS}
@@ -232,8 +237,9 @@ def reproduce(
             for fut in done:
                 kind, what = pending.pop(fut)
                 if kind == "run":
-                    res, err, sec = fut.result()
+                    res, err, sec, files = fut.result()
                     runs[what.name] = res
+                    paths[f"{what.name}.npz"], paths[f"{what.name}.json"] = files
                     timings[f"run:{what.name}"] = sec
                     if err:
                         errors[what.name] = err
@@ -251,14 +257,12 @@ def reproduce(
                     say(f"{fig_paths[what].name}: {sec:.2f} s")
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    runs = {s.name: runs[s.name] for s in RUNS}  # report order, not completion order
     timings["figures_s"] = sum(v for k, v in timings.items() if k.startswith("figure:"))
     t0 = time.perf_counter()
     claims = evaluate_claims(runs, kin)
     timings["claims_s"] = time.perf_counter() - t0
 
-    paths: dict[str, Path] = {}
-    for s in RUNS:
-        paths[f"{s.name}.npz"], paths[f"{s.name}.json"] = out / f"{s.name}.npz", out / f"{s.name}.json"
     figs = {f.name: fig_paths[f.name] for f in FIGURES if f.name in fig_paths}
     paths.update(figs)
     paths["claims"] = out / "claims.json"
