@@ -436,16 +436,12 @@ def claim_ids() -> list[str]:
     return [s["id"] for s in _claim_specs()]
 
 
-def evaluate_claims(runs: Mapping[str, SimulationResult], kin: Kinematics,
-                    measurements: Mapping[str, dict[str, Any]] | None = None) -> list[Claim]:
+def evaluate_claims(runs: Mapping[str, SimulationResult], kin: Kinematics) -> list[Claim]:
     """Evaluate every claim on the runs (by name: ``circle_scheme1``, ``circle_scheme2``, ``v_scheme2``).
 
     A claim whose run is missing or stopped early does not hold, with that as its reason.
     """
-    M: dict[str, dict[str, Any]] = dict(measurements or {})
-    for name, res in runs.items():
-        if name not in M:
-            M[name] = measure(kin, res)
+    M = {name: measure(kin, res) for name, res in runs.items()}
     out: list[Claim] = []
     for s in _claim_specs():
         evaluate: Callable[[dict[str, dict[str, Any]]], tuple[bool, str, dict[str, Any]]] = s["evaluate"]
