@@ -52,6 +52,7 @@ def _save(fig: Any, path: Path) -> Path:
 
 def _motion(ax: Any, kin: Kinematics, res: SimulationResult, title: str) -> None:
     """3-D motion: C's path on the ground, arm sticks at intervals, end-effector actual/desired."""
+    from matplotlib import colormaps
     from matplotlib.ticker import MaxNLocator
 
     pts = frame_points_series(kin, res)
@@ -60,7 +61,7 @@ def _motion(ax: Any, kin: Kinematics, res: SimulationResult, title: str) -> None
     ax.plot(res.pose[:, 0], res.pose[:, 1], np.zeros(n), color="tab:green", lw=1.5, label="platform (C)")
     ax.plot(*res.r_d.T, color="k", ls="--", lw=1.2, label="desired path")
     ax.plot(*res.r.T, color="tab:red", lw=1.0, label="end-effector")
-    cmap = _cmap()
+    cmap = colormaps["viridis"]  # stick colour: early (dark) to late (yellow)
     for j, k in enumerate(idx):
         c = cmap(j / max(1, len(idx) - 1))
         ax.plot(*pts[k].T, color=c, lw=1.2, marker="o", ms=1.8)
@@ -77,12 +78,6 @@ def _motion(ax: Any, kin: Kinematics, res: SimulationResult, title: str) -> None
     ax.zaxis.set_major_locator(MaxNLocator(3))
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7, loc="upper left")
-
-
-def _cmap() -> Any:
-    from matplotlib import colormaps
-
-    return colormaps["viridis"]
 
 
 def _manip(ax: Any, res: SimulationResult, title: str) -> None:
