@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, SimulationError, SolverError, WdcmmError
+from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation, load_formulation
 from .kinematics import Kinematics
 from .laws import Law, make_law
@@ -203,10 +203,6 @@ def simulate(
     except SolverError as exc:
         msg = f"QP solve failed at t = {t:.6g} s (step {k}): {exc}"
         raise SimulationError(msg, result=rec.result(params, {"error": msg}), step=k, time=t) from exc
-    except SimulationError:
-        raise
-    except WdcmmError:
-        raise
     events = dict(getattr(the_law, "events", {}) or {})
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
