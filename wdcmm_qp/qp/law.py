@@ -36,7 +36,7 @@ from ..kinematics import KinematicState
 from ..laws import wdcmm_velocity
 from .backends import make_backend
 from .limits import LimitSet, parse_limits
-from .problem import build_wdcmm_qp
+from .problem import bound_violation, build_wdcmm_qp
 
 POLICIES = ("raise", "clip", "zero")
 
@@ -180,9 +180,7 @@ class ClippedLaw(_BoxLaw):
         if infeasible:
             self.events["infeasible_steps"] += 1
             lb, ub = self.limits.box(q, qdot_prev, self.dt, with_acceleration=False)  # type: ignore[arg-type]
-        viol = 0.0
         if lb is not None:
             x = np.clip(x, lb, ub)
-            viol = float(max(np.max(lb - x), np.max(x - ub), 0.0))  # type: ignore[operator]
-        self.last_info = {"bound_violation": viol}
+        self.last_info = {"bound_violation": bound_violation(x, lb, ub)}
         return x

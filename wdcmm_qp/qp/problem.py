@@ -23,6 +23,16 @@ import numpy as np
 from ..errors import ConfigError
 
 
+def bound_violation(x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> float:
+    """max(lb - x, x - ub, 0) over all entries (a side that is None is absent) [rad/s]."""
+    v = 0.0
+    if lb is not None:
+        v = max(v, float(np.max(lb - x)))
+    if ub is not None:
+        v = max(v, float(np.max(x - ub)))
+    return v
+
+
 @dataclass
 class QPProblem:
     """``min 1/2 x^T P x + q^T x  s.t.  lb <= x <= ub`` (box constraints only).
@@ -55,12 +65,7 @@ class QPProblem:
 
     def bound_violation(self, x: np.ndarray) -> float:
         """max(lb - x, x - ub, 0) over all entries [rad/s]."""
-        v = 0.0
-        if self.lb is not None:
-            v = max(v, float(np.max(self.lb - x)))
-        if self.ub is not None:
-            v = max(v, float(np.max(x - self.ub)))
-        return max(v, 0.0)
+        return bound_violation(x, self.lb, self.ub)
 
     def check_bounds(self) -> None:
         """Raise ConfigError on NaN bounds or lb > ub (an infeasible box)."""
