@@ -1,4 +1,4 @@
-"""The QP of formulations/qp_derivation.md reproduces paper eq. (4) exactly (issue: QP, part 1)."""
+"""The QP of formulations/qp_derivation.md reproduces paper eq. (4) exactly."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import wdcmm_qp as w
-from wdcmm_qp.qp import build_wdcmm_qp
+from wdcmm_qp.qp import build_wdcmm_qp, build_wdcmm_step
 from wdcmm_qp.qp.backends import available_solvers, is_exact, make_backend
 
 EXACT = [s for s in available_solvers() if is_exact(s)]
@@ -126,9 +126,12 @@ def test_eq4_is_discontinuous_at_eta_zero(kin: w.Kinematics) -> None:
         assert np.linalg.norm(x - x0) > 1.0  # far from J^+ r' however small eta is
     assert gaps[0] < 1e-4 and gaps[1] < 1e-8 and gaps[2] < 1e-11  # converges as O(eta^2)
     assert np.allclose(w.wdcmm_velocity(J, ks.xi, rp, nu=0.0, eta=0.0, Lambda=LAMBDA), x0, atol=1e-12)
-    # and the QP reproduces both sides (eta small but not so small that cond(H) ~ 1/eta^2 ruins it)
-    x_small = w.wdcmm_velocity(J, ks.xi, rp, nu=0.0, eta=1e-3, Lambda=LAMBDA)
-    assert np.linalg.norm(x_small - x_lam) < 1e-6
-    for eta, target in ((1e-3, x_small), (0.0, x0)):
-        prob = build_wdcmm_qp(J, ks.xi, rp, nu=0.0, eta=eta, Lambda=LAMBDA, with_reference=True)
-        assert np.linalg.norm(prob.reference - target) <= 1e-9 * np.linalg.norm(target)
+    # and the QP (deviation form, solved by every exact solver) reproduces both sides, however small eta
+    x_tiny = w.wdcmm_velocity(J, ks.xi, rp, nu=0.0, eta=1e-8, Lambda=LAMBDA)
+    assert np.linalg.norm(x_tiny - x_lam) < 1e-12
+    for solver in EXACT:
+        for eta, target in ((1e-8, x_tiny), (0.0, x0)):
+            step = build_wdcmm_step(J, ks.xi, rp, nu=0.0, eta=eta, Lambda=LAMBDA)
+            sol = make_backend(solver, 8).solve(step.problem)
+            assert sol.success, sol.status
+            assert np.linalg.norm(step.qdot(sol.x) - target) <= 1e-9 * np.linalg.norm(target)

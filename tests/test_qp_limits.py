@@ -68,18 +68,42 @@ def test_joint_position_limits_respected(kin: w.Kinematics) -> None:
     assert np.max(np.abs(free.q[:, 2:] - th0)) > 0.05  # unconstrained it leaves the window
 
 
-def test_infeasible_box_raises_with_problem(kin: w.Kinematics) -> None:
-    # joint window that excludes the start by more than gain*window allows under the velocity cap
+def _conflicting(policy: str) -> w.Formulation:
+    """A joint window that excludes the start, approached from rest under a tiny acceleration bound:
+    the position bounds ask for 0.3 rad/s at once, the acceleration bound allows 0.05 rad/s^2 * dt."""
     th0 = np.array(SHORT.theta0)
-    f = _form("wdcmm_qp_limits", joint_velocity=0.01,
+    f = _form("wdcmm_qp_accel", acceleration=0.05,
               joint_position={"gain": 5.0, "lower": (th0 + 0.5).tolist(), "upper": (th0 + 1.0).tolist()})
-    f = f.with_params(tables={**f.tables, "limits": {k: v for k, v in f.tables["limits"].items()}})
+    return f.with_params(tables={**f.tables, "fallback": {"policy": policy}})
+
+
+def test_infeasible_box_raises_with_problem(kin: w.Kinematics) -> None:
     with pytest.raises(SimulationError) as ei:
-        w.simulate("wmsdm", f, SHORT, kinematics=kin, law_options={"solver": SOLVER})
+        w.simulate("wmsdm", _conflicting("raise"), SHORT, kinematics=kin, law_options={"solver": SOLVER})
     cause = ei.value.__cause__
     assert isinstance(cause, SolverError) and cause.status == "infeasible"
     assert cause.problem is not None and np.any(cause.problem.lb > cause.problem.ub)
     assert ei.value.result is not None and len(ei.value.result.t) == 0
+
+
+@pytest.mark.parametrize("policy", ["clip", "zero"])
+@pytest.mark.parametrize("name", ["qp", "clipped"])
+def test_conflicting_limits_never_leave_the_velocity_box(kin: w.Kinematics, policy: str, name: str) -> None:
+    """An empty box is an infeasible event under every policy, and what is integrated instead lies in
+    the relaxed box: velocity limits held exactly, the acceleration bound kept, the joints driven
+    toward their window as fast as it allows."""
+    f = _conflicting(policy)
+    if name == "clipped":
+        f = f.with_params(law="clipped", tables={"limits": f.tables["limits"]})
+    opts = {"solver": SOLVER} if name == "qp" else None
+    res = w.simulate("wmsdm", f, w.CircleTask(duration=2.0), kinematics=kin, law_options=opts)
+    m = res.metrics
+    assert m["infeasible_steps"] > 0 and m["complete"]
+    assert np.max(np.abs(res.qdot[:, 2:])) <= 0.3 and np.max(np.abs(res.qdot[:, :2])) <= 4.0
+    dt = res.params["dt_s"]
+    assert np.max(np.abs(np.diff(res.qdot, axis=0))) <= 0.05 * dt * (1 + 1e-12)
+    assert np.all(np.diff(res.q[:, 2:], axis=0) >= -1e-15)  # every joint moves toward its window
+    assert m["max_bound_violation"] <= 1e-9
 
 
 def test_fallback_counts_events(kin: w.Kinematics) -> None:

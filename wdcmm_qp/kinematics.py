@@ -12,7 +12,7 @@ Everything below is derived symbolically from the URDF chain and the platform (r
 * ``J(vartheta)``: the integrated 3 x (2 + n) Jacobian of paper eq. (1), ``r_w' = J q'``, through
   the differential-drive map ``v = r/2 (phidot_l + phidot_r)``, ``omega = r/(2b)(phidot_r - phidot_l)``.
 * ``w = det(J J^T)`` and ``w_arm = det(J_arm J_arm^T)`` (paper section IV-A) [m^6/s^0, unitless per rad].
-* ``xi = dw/dq`` (paper section III-B). The wheel angles act only through phi, so
+* ``xi = dw/dq`` (paper section III-B) and ``xi_arm = d w_arm / dq``. The wheel angles act only through phi, so
   ``dw/dphi_l = -r/(2b) dw/dphi`` and ``dw/dphi_r = +r/(2b) dw/dphi``.
 
 All of it is exposed as one compiled-graph CasADi function per quantity group, evaluated through
@@ -81,6 +81,7 @@ class KinematicState:
         w: det(J J^T), whole-system manipulability.
         w_arm: det(J_arm J_arm^T), arm manipulability.
         xi: dw/dq (2+n,), paper section III-B.
+        xi_arm: d w_arm / dq (2+n,; zero in the wheel entries), for the manipulability damper.
     """
 
     position: np.ndarray
@@ -88,6 +89,7 @@ class KinematicState:
     w: float
     w_arm: float
     xi: np.ndarray
+    xi_arm: np.ndarray | None = None
 
 
 class _Buffered:
@@ -158,8 +160,10 @@ class Kinematics:
         w_arm = ca.det(J_arm @ J_arm.T)
         dw = ca.gradient(w, p)  # d w / d p; zero in x_C, y_C
         xi = ca.vertcat(-c * dw[2], c * dw[2], dw[3:])
-        out = ca.vertcat(g, ca.vec(J), w, w_arm, xi)
-        self._sym = {"p": p, "g": g, "J": J, "J_arm": J_arm, "w": w, "w_arm": w_arm, "xi": xi, "T": T}
+        xi_arm = ca.vertcat(0, 0, ca.gradient(w_arm, theta))  # w_arm does not depend on the wheels
+        out = ca.vertcat(g, ca.vec(J), w, w_arm, xi, xi_arm)
+        self._sym = {"p": p, "g": g, "J": J, "J_arm": J_arm, "w": w, "w_arm": w_arm, "xi": xi,
+                     "xi_arm": xi_arm, "T": T}
         self.f_all = ca.Function("wmm_kinematics", [p], [out], ["p"], ["out"])
         self.f_position = ca.Function("wmm_position", [p], [g])
         self.f_jacobian = ca.Function("wmm_jacobian", [p], [J])
@@ -185,7 +189,7 @@ class Kinematics:
         n2 = 2 + self.n
         J = v[3:3 + 3 * n2].reshape((3, n2), order="F")
         k = 3 + 3 * n2
-        return KinematicState(v[:3], J, float(v[k]), float(v[k + 1]), v[k + 2:])
+        return KinematicState(v[:3], J, float(v[k]), float(v[k + 1]), v[k + 2:k + 2 + n2], v[k + 2 + n2:])
 
     def position(self, p: np.ndarray) -> np.ndarray:
         """g(p): end-effector world position [m]."""

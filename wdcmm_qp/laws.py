@@ -21,6 +21,9 @@ import numpy as np
 from .errors import ConfigError
 from .formulation import Formulation
 from .kinematics import KinematicState
+from .qp.limits import BoxLaw
+from .qp.problem import bound_violation
+from .resolution import null_space_projector, null_space_term, pinv_solve, wdcmm_velocity
 
 
 class Law(Protocol):
@@ -30,28 +33,6 @@ class Law(Protocol):
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray,
                  qdot_prev: np.ndarray | None) -> np.ndarray: ...
-
-
-def null_space_projector(J: np.ndarray) -> np.ndarray:
-    """I - J^+ J, the orthogonal projector onto the null space of J."""
-    return np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
-
-
-def wdcmm_velocity(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu: float, eta: float,
-                   Lambda: np.ndarray) -> np.ndarray:
-    """Paper eq. (4): ``[J; eta Lambda]^+ [r'; 0] + nu (I - J^+ J) xi`` [rad/s].
-
-    Args:
-        J: integrated Jacobian (m, 2+n) [m/rad].
-        xi: manipulability gradient dw/dq (2+n,).
-        r_prime: commanded task velocity (m,) [m/s], feedback included.
-        nu: null-space gain [-]. eta: damping coefficient [-]. Lambda: diag of Lambda (2+n,).
-    """
-    nq = J.shape[1]
-    A = np.vstack([J, eta * np.diag(Lambda)])
-    b = np.concatenate([r_prime, np.zeros(nq)])
-    Jp = np.linalg.pinv(J)
-    return np.linalg.pinv(A) @ b + nu * (xi - Jp @ (J @ xi))
 
 
 class ClosedFormLaw:
@@ -72,11 +53,35 @@ class ClosedFormLaw:
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         J = ks.J
         if self.kind == "mvn":
-            return np.linalg.pinv(J) @ r_prime
+            return pinv_solve(J, r_prime)
         if self.kind == "gradient_projection":
-            Jp = np.linalg.pinv(J)
-            return Jp @ r_prime + self.nu * (ks.xi - Jp @ (J @ ks.xi))
+            return pinv_solve(J, r_prime) + self.nu * null_space_term(J, ks.xi)
         return wdcmm_velocity(J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
+
+
+class ClippedLaw(BoxLaw):
+    """The naive baseline: closed-form eq. (4), then clipped into the limits' box (law = "clipped").
+
+    Where the limits conflict (an empty box) it clips into
+    :meth:`~wdcmm_qp.qp.limits.LimitSet.relaxed_box`, which keeps the velocity limits.
+    """
+
+    def __init__(self, formulation: Formulation, n_q: int, *, robot: Any = None) -> None:
+        super().__init__(formulation, n_q, robot)
+        self.events["relaxed_steps"] = 0
+
+    def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
+                 qdot_prev: np.ndarray | None = None) -> np.ndarray:
+        x = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
+        lb, ub, infeasible = self.box(q, qdot_prev)
+        if infeasible:
+            self.events["infeasible_steps"] += 1
+            self.events["relaxed_steps"] += 1
+            lb, ub = self.limits.relaxed_box(q, qdot_prev, self.dt)  # type: ignore[arg-type]
+        if lb is not None:
+            x = np.minimum(np.maximum(x, lb), ub)  # type: ignore[arg-type]
+        self.last_info = {"bound_violation": bound_violation(x, lb, ub), "box_relaxed": float(infeasible)}
+        return x
 
 
 def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any) -> Law:
@@ -91,8 +96,6 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
 
         return QPLaw(formulation, n_q, robot=robot, **kw)
     if formulation.law == "clipped":
-        from .qp.law import ClippedLaw
-
         if kw:
             raise ConfigError(f"options {sorted(kw)} apply only to QP formulations", name="options",
                               value=sorted(kw))
@@ -101,3 +104,6 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
         raise ConfigError(f"options {sorted(kw)} apply only to QP formulations, not law "
                           f"{formulation.law!r}", name="options", value=sorted(kw))
     return ClosedFormLaw(formulation, n_q)
+
+
+__all__ = ["ClippedLaw", "ClosedFormLaw", "Law", "make_law", "null_space_projector", "wdcmm_velocity"]

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..laws import wdcmm_velocity
-from ..qp.problem import wdcmm_qp_matrices
+from ..qp.eq4 import wdcmm_qp_matrices
 
 Step = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, float, float]]
 

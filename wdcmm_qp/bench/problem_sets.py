@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from ..qp.problem import QPProblem, build_wdcmm_qp
+from ..qp.eq4 import build_wdcmm_qp
+from ..qp.problem import QPProblem
 
 #: Format of the saved sets; a file of another version is refused (regenerate it).
 FORMAT_VERSION = 1

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..qp.problem import build_wdcmm_qp
+from ..qp.eq4 import build_wdcmm_qp
 from .baselines import make_baseline
 from .problem_sets import load_set
 from .settings import BASELINES, TOL_ACCURATE, TOL_EXACT

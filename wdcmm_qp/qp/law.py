@@ -1,17 +1,26 @@
-"""The QP law: paper eq. (4) solved as a QP (problem.py), with optional limits (limits.py).
+"""The QP law: a controller that owns the solver workspace and turns each control step into a
+certified joint/wheel velocity (paper eq. (4) as a QP, with optional limits).
 
-Per control step: build the QP (H, f of eq. (4), the limits' box), solve it with the named backend,
-check the answer, and either return it or apply the formulation's fallback. A solve that fails,
-returns a non-finite x, or an x that violates its bounds by more than the solver's stated
-tolerance is never returned as if it were good: by ``[fallback] policy``
+Per control step: the limits' box at (q, dt, qdot_{k-1}); the step's QP (:mod:`.eq4`, in deviation
+form, or the tracking-first / time-scaled stages of :mod:`.priority`); the solve; then the
+project's own checks, never the solver's word:
+
+1. x is projected into the box (so no integrated velocity exceeds a bound by rounding or by a
+   solver's tolerance), and
+2. the certificate (:mod:`.certificate`) is computed at that x: bound violation, relative KKT
+   stationarity and, when no bound is active, the distance to eq. (4). A step that fails it is a
+   solver failure.
+
+A failed step is never integrated: by ``[fallback] policy``
 
 * ``"raise"`` (default): :class:`~wdcmm_qp.errors.SolverError` carrying the problem;
-* ``"clip"``: the unconstrained eq. (4) solution clipped into the box;
-* ``"zero"``: zero velocity clipped into the box (stop where the box allows).
+* ``"clip"``: eq. (4) projected into the box;
+* ``"zero"``: zero velocity projected into the box (stop where the box allows).
 
-An empty box (limits in conflict) is an ``infeasible`` event: with ``raise`` it raises; otherwise
-the acceleration bound (the only soft limit) is dropped for that step. Every event is counted in
-:attr:`QPLaw.events`, which the simulator stores in the run's metrics.
+An empty box (a joint-position bound in conflict with the acceleration bound) is an ``infeasible``
+event: with ``raise`` it raises; with ``clip`` / ``zero`` the step is solved in
+:meth:`~.limits.LimitSet.relaxed_box`, which keeps the velocity limits. Every event is counted in
+:attr:`QPLaw.events` (the run's metrics) and every step's certificate is recorded (the run's npz).
 
 Formulation tables used::
 
@@ -21,10 +30,13 @@ Formulation tables used::
     [solver.settings]      # backend settings (e.g. eps_abs = 1e-10)
     [fallback]
     policy = "raise"
+    [certificate]
+    stationarity = 1e-8    # relative KKT stationarity a step must meet [-]
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -33,48 +45,23 @@ import numpy as np
 from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
-from ..laws import wdcmm_velocity
 from .backends import make_backend
-from .limits import LimitSet, parse_limits
-from .problem import bound_violation, build_wdcmm_qp
+from .certificate import Certificate, certify
+from .eq4 import build_wdcmm_step
+from .limits import BoxLaw
 
 POLICIES = ("raise", "clip", "zero")
+_CERT_KEYS = {"stationarity"}
 
 
-class _BoxLaw:
-    """What QP and clipped laws share: parameters, limits, the step size, event counters."""
-
-    stateful: bool
-
-    def __init__(self, formulation: Formulation, n_q: int, robot: Any = None) -> None:
-        self.formulation = formulation
-        self.nu, self.eta = formulation.nu, formulation.eta
-        self.Lambda = formulation.Lambda_diag(n_q)
-        self.n_q = n_q
-        self.limits: LimitSet = parse_limits(formulation.tables.get("limits"), n_q - 2, robot=robot)
-        self.stateful = self.limits.stateful
-        self.dt: float | None = None
-        self.events: dict[str, int] = {"fallbacks": 0, "solver_failures": 0, "infeasible_steps": 0}
-        self.last_info: dict[str, Any] = {}
-
-    def bind(self, *, dt: float) -> None:
-        """Called by the simulator with its step [s] (used by the acceleration bound)."""
-        self.dt = dt
-
-    def _box(self, q: np.ndarray | None, qdot_prev: np.ndarray | None
-             ) -> tuple[np.ndarray | None, np.ndarray | None, bool]:
-        """(lb, ub, infeasible); None, None when no limit is on."""
-        if not self.limits.any:
-            return None, None, False
-        if q is None:
-            raise ConfigError("this formulation has limits; the law needs the joint state q", name="q", value=None)
-        lb, ub = self.limits.box(q, qdot_prev, self.dt)
-        if np.any(lb > ub):
-            return lb, ub, True
-        return lb, ub, False
+def _positive(table: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"[{table}] {key} must be a finite number > 0, got {value!r}", name=f"{table}.{key}",
+                          value=value)
+    return float(value)
 
 
-class QPLaw(_BoxLaw):
+class QPLaw(BoxLaw):
     """Paper eq. (4) as a QP with optional limits (see module docstring).
 
     Args:
@@ -89,14 +76,16 @@ class QPLaw(_BoxLaw):
 
     Raises:
         ConfigError: no solver named, unknown solver (the message lists the installed ones),
-            settings the backend rejects, bad limits, unknown fallback policy.
+            settings the backend rejects, bad limits, unknown fallback policy or certificate key.
     """
 
     def __init__(self, formulation: Formulation, n_q: int, *, robot: Any = None, solver: str | None = None,
                  settings: dict[str, Any] | None = None, warm_start: bool | None = None,
                  fallback: str | None = None) -> None:
         super().__init__(formulation, n_q, robot)
-        st = dict(formulation.tables.get("solver", {}))
+        st = formulation.tables.get("solver", {})
+        if not isinstance(st, dict):
+            raise ConfigError(f"[solver] must be a table, got {st!r}", name="solver", value=st)
         unknown = set(st) - {"name", "warm_start", "settings"}
         if unknown:
             raise ConfigError(f"unknown [solver] keys {sorted(unknown)}", name="solver", value=sorted(unknown))
@@ -106,81 +95,93 @@ class QPLaw(_BoxLaw):
 
             raise ConfigError(f"formulation {formulation.name!r} names no solver: give solver= (CLI "
                               f"--solver); installed: {available_solvers()}", name="solver", value=None)
-        ws = bool(st.get("warm_start", False)) if warm_start is None else bool(warm_start)
+        ws = st.get("warm_start", False) if warm_start is None else warm_start
+        if not isinstance(ws, bool):
+            raise ConfigError(f"[solver] warm_start must be true or false, got {ws!r}", name="warm_start", value=ws)
         merged = {**dict(st.get("settings", {})), **(settings or {})}
-        self.backend = make_backend(str(name), n_q, settings=merged, warm_start=ws)
-        fb = dict(formulation.tables.get("fallback", {}))
+        self.solver_name = str(name)
+        self.backend = make_backend(self.solver_name, n_q, settings=merged, warm_start=ws)
+        fb = formulation.tables.get("fallback", {})
+        if not isinstance(fb, dict) or set(fb) - {"policy"}:
+            raise ConfigError(f"[fallback] takes only policy = {list(POLICIES)}, got {fb!r}", name="fallback",
+                              value=fb)
         self.policy = fallback if fallback is not None else fb.get("policy", "raise")
         if self.policy not in POLICIES:
             raise ConfigError(f"unknown fallback policy {self.policy!r}; known: {list(POLICIES)}",
                               name="fallback", value=self.policy)
-        self.solver_name = str(name)
+        cert = formulation.tables.get("certificate", {})
+        if not isinstance(cert, dict) or set(cert) - _CERT_KEYS:
+            raise ConfigError(f"[certificate] takes only {sorted(_CERT_KEYS)}, got {cert!r}", name="certificate",
+                              value=cert)
+        self.stationarity_tol = _positive("certificate", "stationarity", cert.get("stationarity", 1e-8))
+        self.events["relaxed_steps"] = 0
+        self.meta = {"formulation": formulation.name, "nu": self.nu, "eta": self.eta, "solver": self.solver_name}
 
     def describe(self) -> dict[str, Any]:
-        return {"backend": self.backend.describe(), "fallback": self.policy, "limits": self.limits.to_dict()}
+        return {"backend": self.backend.describe(), "fallback": self.policy, "limits": self.limits.to_dict(),
+                "certificate": {"stationarity": self.stationarity_tol}}
+
+    def _limits_box(self, q: np.ndarray | None, qdot_prev: np.ndarray | None, build: Any
+                    ) -> tuple[np.ndarray | None, np.ndarray | None, bool]:
+        lb, ub, infeasible = self.box(q, qdot_prev)
+        if not infeasible:
+            return lb, ub, False
+        self.events["infeasible_steps"] += 1
+        if self.policy == "raise":
+            i = int(np.argmax(lb - ub))  # type: ignore[operator]
+            raise SolverError(f"limits in conflict: lb[{i}] = {lb[i]:.6g} > ub[{i}] = {ub[i]:.6g} "  # type: ignore[index]
+                              "(infeasible box)", problem=build(lb, ub), solver=self.solver_name,
+                              status="infeasible")
+        self.events["relaxed_steps"] += 1
+        lb, ub = self.limits.relaxed_box(q, qdot_prev, self.dt)  # type: ignore[arg-type]
+        return lb, ub, True
+
+    def _fail(self, status: str, problem: Any) -> None:
+        self.events["solver_failures"] += 1
+        if self.policy == "raise":
+            raise SolverError(f"solver {self.solver_name!r} failed: {status}", problem=problem,
+                              solver=self.solver_name, status=status)
+        self.events["fallbacks"] += 1
+
+    def _fallback_x(self, x4: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> np.ndarray:
+        x = x4.copy() if self.policy == "clip" else np.zeros(self.n_q)
+        if lb is not None:
+            x = np.minimum(np.maximum(x, lb), ub)  # type: ignore[arg-type]
+        return x
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
-        lb, ub, infeasible = self._box(q, qdot_prev)
-        if infeasible:
-            self.events["infeasible_steps"] += 1
-            if self.policy == "raise":
-                prob = build_wdcmm_qp(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda,
-                                      lb=lb, ub=ub)
-                i = int(np.argmax(lb - ub))  # type: ignore[operator]
-                raise SolverError(f"limits in conflict: lb[{i}] = {lb[i]:.6g} > ub[{i}] = {ub[i]:.6g} "  # type: ignore[index]
-                                  "(infeasible box)", problem=prob, solver=self.solver_name, status="infeasible")
-            lb, ub = self.limits.box(q, qdot_prev, self.dt, with_acceleration=False)  # type: ignore[arg-type]
-        prob = build_wdcmm_qp(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda, lb=lb, ub=ub)
-        build = time.perf_counter() - t0
-        sol = self.backend.solve(prob)
-        ok = sol.success and sol.x is not None
-        viol = prob.bound_violation(sol.x) if ok else float("nan")  # type: ignore[arg-type]
+
+        def build(lb: np.ndarray | None, ub: np.ndarray | None) -> Any:
+            return build_wdcmm_step(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda,
+                                    lb=lb, ub=ub, meta=self.meta)
+
+        lb, ub, relaxed = self._limits_box(q, qdot_prev, lambda a, b: build(a, b).problem)
+        step = build(lb, ub)
+        build_time = time.perf_counter() - t0
+        sol = self.backend.solve(step.problem)
         status = sol.status
-        if ok and viol > self.backend.tolerance:
-            ok = False
-            status = f"{status} (bound violation {viol:.3g} > tolerance {self.backend.tolerance:.3g})"
-        used_fallback = 0.0
-        if ok:
-            x = np.asarray(sol.x, dtype=float)
-        else:
-            self.events["solver_failures"] += 1
-            if self.policy == "raise":
-                raise SolverError(f"solver {self.solver_name!r} failed: {status}", problem=prob,
-                                  solver=self.solver_name, status=status)
-            self.events["fallbacks"] += 1
-            used_fallback = 1.0
-            if self.policy == "clip":
-                x = np.linalg.solve(prob.P, -prob.q)
-            else:
-                x = np.zeros(self.n_q)
-            if lb is not None:
-                x = np.clip(x, lb, ub)
-            viol = prob.bound_violation(x)
+        cert: Certificate | None = None
+        raw_viol = math.nan
+        if sol.success and sol.x is not None:
+            raw_viol = step.problem.bound_violation(sol.x)
+            x = step.qdot(sol.x)
+            cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=self.stationarity_tol)
+            if not cert.ok:
+                outside = f"; the solver's answer had a bound violation of {raw_viol:.3g}" if raw_viol > 0 else ""
+                status = f"{status} (certificate failed: {cert.reason}{outside})"
+        ok = cert is not None and cert.ok
+        if not ok:
+            self._fail(status, step.problem)
+            x = self._fallback_x(step.x4, lb, ub)
+            cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=math.inf)
         self.last_info = {
             "solver_status": status, "solver_success": float(sol.success), "solver_iterations":
-            float(sol.iterations) if sol.iterations is not None else np.nan, "build_time": build,
-            "setup_time": sol.setup_time, "solve_time": sol.solve_time, "bound_violation": viol,
-            "fallback_used": used_fallback,
+            float(sol.iterations) if sol.iterations is not None else np.nan, "build_time": build_time,
+            "setup_time": sol.setup_time, "solve_time": sol.solve_time, "solver_bound_violation": raw_viol,
+            "bound_violation": cert.primal, "cert_stationarity": cert.stationarity,
+            "cert_eq4_distance": cert.eq4_distance, "cert_ok": float(ok), "fallback_used": float(not ok),
+            "box_relaxed": float(relaxed),
         }
-        return x
-
-
-class ClippedLaw(_BoxLaw):
-    """The naive baseline: closed-form eq. (4), then clipped into the limits' box (law = "clipped")."""
-
-    def __init__(self, formulation: Formulation, n_q: int, *, robot: Any = None) -> None:
-        super().__init__(formulation, n_q, robot)
-
-    def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
-                 qdot_prev: np.ndarray | None = None) -> np.ndarray:
-        x = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
-        lb, ub, infeasible = self._box(q, qdot_prev)
-        if infeasible:
-            self.events["infeasible_steps"] += 1
-            lb, ub = self.limits.box(q, qdot_prev, self.dt, with_acceleration=False)  # type: ignore[arg-type]
-        if lb is not None:
-            x = np.clip(x, lb, ub)
-        self.last_info = {"bound_violation": bound_violation(x, lb, ub)}
         return x

@@ -12,9 +12,11 @@ Declared in a formulation's ``[limits]`` table; every entry is independent and o
     acceleration = 2.0            # |qdot_k - qdot_{k-1}| <= a_max dt [rad/s^2] (scalar or list of 2+n)
     initial_velocity = "zero"     # qdot_{-1} for the acceleration bound: "zero" (start at rest) or "free"
 
-A limit gives ``(lb, ub)`` on qdot; :class:`LimitSet` intersects them. When the intersection is
-empty (lb > ub) the step is infeasible, which the QP law reports (and, by its fallback policy,
-relaxes the acceleration bound, the only soft one).
+A limit gives ``(lb, ub)`` on qdot; :class:`LimitSet` intersects them. The velocity limits are
+hard: the joint-position bounds are clamped into them, and the acceleration bound always meets
+them, so the intersection can only be empty (lb > ub) where a position bound and the acceleration
+bound conflict. The QP law reports such a step as infeasible and, by its fallback policy, raises or
+uses :meth:`LimitSet.relaxed_box` (never a velocity outside the velocity limits).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..formulation import Formulation
 
 KNOWN = {"wheel_velocity", "joint_velocity", "joint_position", "acceleration", "initial_velocity"}
 
@@ -91,23 +94,55 @@ class LimitSet:
             ub[2:] = self.joint_vmax
         return -ub, ub
 
+    def position_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Joint angles as velocity bounds ``gain (limit - theta)`` [rad/s], clamped into the
+        velocity box (a joint outside its window returns at the speed limit), or None when off."""
+        if self.pos_gain is None:
+            return None
+        lb, ub = self.velocity_box()
+        th = q[2:]
+        lo = np.full(2 + self.n, -np.inf)
+        hi = np.full(2 + self.n, np.inf)
+        lo[2:] = self.pos_gain * (self.pos_lower - th)  # type: ignore[operator]
+        hi[2:] = self.pos_gain * (self.pos_upper - th)  # type: ignore[operator]
+        return np.clip(lo, lb, ub), np.clip(hi, lb, ub)
+
+    def acceleration_box(self, qdot_prev: np.ndarray | None, dt: float | None
+                         ) -> tuple[np.ndarray, np.ndarray] | None:
+        """``qdot_{k-1} -+ a_max dt`` [rad/s], or None when off (or no previous velocity)."""
+        if self.acc_max is None or dt is None:
+            return None
+        prev = qdot_prev
+        if prev is None and self.initial_velocity == "zero":
+            prev = np.zeros(2 + self.n)
+        if prev is None:
+            return None
+        return prev - self.acc_max * dt, prev + self.acc_max * dt
+
     def box(self, q: np.ndarray, qdot_prev: np.ndarray | None, dt: float | None, *,
             with_acceleration: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdot at joint state q = [phi_l, phi_r, theta] [rad] (may be empty: lb > ub)."""
+        """(lb, ub) on qdot at joint state q = [phi_l, phi_r, theta] [rad]: the intersection of
+        every limit's box; may be empty (lb > ub) when the position and acceleration bounds conflict."""
         lb, ub = self.velocity_box()
-        if self.pos_gain is not None:
-            th = q[2:]
-            lo = self.pos_gain * (self.pos_lower - th)  # type: ignore[operator]
-            hi = self.pos_gain * (self.pos_upper - th)  # type: ignore[operator]
-            lb[2:] = np.maximum(lb[2:], lo)
-            ub[2:] = np.minimum(ub[2:], hi)
-        if with_acceleration and self.acc_max is not None and dt is not None:
-            prev = qdot_prev
-            if prev is None and self.initial_velocity == "zero":
-                prev = np.zeros(2 + self.n)
-            if prev is not None:
-                lb = np.maximum(lb, prev - self.acc_max * dt)
-                ub = np.minimum(ub, prev + self.acc_max * dt)
+        for part in (self.position_box(q), self.acceleration_box(qdot_prev, dt) if with_acceleration else None):
+            if part is not None:
+                lb, ub = np.maximum(lb, part[0]), np.minimum(ub, part[1])
+        return lb, ub
+
+    def relaxed_box(self, q: np.ndarray, qdot_prev: np.ndarray | None, dt: float | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """A non-empty box for a step whose limits conflict: the velocity limits (hard) and the
+        acceleration bound are kept (they always intersect: the previous velocity lies in the
+        velocity box), and each coordinate's position bound is replaced, where it misses that
+        interval, by the interval's nearest end (decelerate toward the window as fast as allowed)."""
+        lb, ub = self.velocity_box()
+        acc = self.acceleration_box(qdot_prev, dt)
+        if acc is not None:
+            lb, ub = np.clip(acc[0], lb, ub), np.clip(acc[1], lb, ub)
+        pos = self.position_box(q)
+        if pos is not None:
+            lo, hi = np.clip(pos[0], lb, ub), np.clip(pos[1], lb, ub)
+            lb, ub = np.maximum(lb, lo), np.minimum(ub, hi)
         return lb, ub
 
     def to_dict(self) -> dict[str, Any]:
@@ -192,3 +227,34 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
                           value=iv)
     ls.initial_velocity = iv
     return ls
+
+
+class BoxLaw:
+    """What QP and clipped laws share: parameters, limits, the step size, event counters."""
+
+    stateful: bool
+
+    def __init__(self, formulation: Formulation, n_q: int, robot: Any = None) -> None:
+        self.formulation = formulation
+        self.nu, self.eta = formulation.nu, formulation.eta
+        self.Lambda = formulation.Lambda_diag(n_q)
+        self.n_q = n_q
+        self.limits: LimitSet = parse_limits(formulation.tables.get("limits"), n_q - 2, robot=robot)
+        self.stateful = self.limits.stateful
+        self.dt: float | None = None
+        self.events: dict[str, int] = {"fallbacks": 0, "solver_failures": 0, "infeasible_steps": 0}
+        self.last_info: dict[str, Any] = {}
+
+    def bind(self, *, dt: float) -> None:
+        """Called by the simulator with its step [s] (used by the acceleration bound)."""
+        self.dt = dt
+
+    def box(self, q: np.ndarray | None, qdot_prev: np.ndarray | None
+            ) -> tuple[np.ndarray | None, np.ndarray | None, bool]:
+        """(lb, ub, infeasible); None, None when no limit is on."""
+        if not self.limits.any:
+            return None, None, False
+        if q is None:
+            raise ConfigError("this formulation has limits; the law needs the joint state q", name="q", value=None)
+        lb, ub = self.limits.box(q, qdot_prev, self.dt)
+        return lb, ub, bool(np.any(lb > ub))

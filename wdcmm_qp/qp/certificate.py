@@ -1,0 +1,60 @@
+"""The project's own accuracy certificate of a control step (never the solver's status).
+
+At the velocity x = x4 + d that would be integrated (already projected into the box):
+
+* ``primal``: how far x lies outside its bounds and constraint rows [rad/s]; must be <= ``PRIMAL_TOL``;
+* ``stationarity``: the KKT stationarity residual of the step's QP at d, with the multipliers the
+  active constraints can supply, relative to ``||H||_inf max(1, ||x4||_inf)``; must be <= the
+  formulation's ``[certificate] stationarity``;
+* ``eq4_distance``: when no bound is active at x, ``||x - x4||_inf / max(1, ||x4||_inf)``, the
+  distance to the unconstrained solution, paper eq. (4); must be <= ``EQ4_TOL`` (NaN otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import QPProblem
+
+#: Largest bound or constraint violation an integrated velocity may have [rad/s].
+PRIMAL_TOL = 1e-9
+#: Largest relative distance to eq. (4) of a step with no active bound [-].
+EQ4_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Outcome of :func:`certify` (see module docstring)."""
+
+    primal: float
+    stationarity: float
+    eq4_distance: float
+    ok: bool
+    reason: str = ""
+
+
+def _active(d: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
+    tol = 1e-12 * (1.0 + np.abs(d))
+    return bool((lb is not None and np.any(d <= lb + tol)) or (ub is not None and np.any(d >= ub - tol)))
+
+
+def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float) -> Certificate:
+    """Certificate of the deviation ``d = x - x4`` as a solution of ``problem`` (module docstring)."""
+    primal = problem.bound_violation(d)
+    H = problem.P if not hasattr(problem, "H") else problem.H
+    scale = float(np.max(np.sum(np.abs(H), axis=1))) * max(1.0, float(np.max(np.abs(x4))))
+    stat = problem.kkt_residual(d) / scale if scale > 0 else math.inf
+    dist = math.nan
+    if not _active(d, problem.lb, problem.ub):
+        dist = float(np.max(np.abs(d))) / max(1.0, float(np.max(np.abs(x4))))
+    reasons = []
+    if not primal <= PRIMAL_TOL:
+        reasons.append(f"bound violation {primal:.3g} > {PRIMAL_TOL:g}")
+    if not stat <= stationarity_tol:
+        reasons.append(f"KKT stationarity {stat:.3g} > {stationarity_tol:g}")
+    if not (math.isnan(dist) or dist <= EQ4_TOL):
+        reasons.append(f"distance to eq. (4) {dist:.3g} > {EQ4_TOL:g}")
+    return Certificate(primal, stat, dist, not reasons, "; ".join(reasons))
