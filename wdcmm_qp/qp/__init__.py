@@ -6,7 +6,7 @@ each step.
   ``formulations/qp_derivation.md``.
 * :mod:`.problem`: :class:`QPProblem`, the inspectable problem every backend takes.
 * :mod:`.limits`: velocity, joint-position and acceleration limits as box constraints.
-* :mod:`.certificate`: the project's own check of a solution (bounds, KKT, distance to eq. (4)).
+* :mod:`.step_certificate`: the project's own check of a solution (bounds, KKT, distance to eq. (4)).
 * :mod:`.backends`: one module per solver backend behind one signature.
 * :mod:`.law`: the QP law used by the simulator (build, solve, certify, fallback).
 

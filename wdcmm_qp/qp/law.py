@@ -7,7 +7,7 @@ project's own checks, never the solver's word:
 
 1. x is projected into the box (so no integrated velocity exceeds a bound by rounding or by a
    solver's tolerance), and
-2. the certificate (:mod:`.certificate`) is computed at that x: bound violation, relative KKT
+2. the certificate (:mod:`.step_certificate`) is computed at that x: bound violation, relative KKT
    stationarity and, when no bound is active, the distance to eq. (4). A step that fails it is a
    solver failure.
 
@@ -46,7 +46,7 @@ from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
 from .backends import make_backend
-from .certificate import Certificate, certify
+from .step_certificate import StepCertificate, certify
 from .eq4 import build_wdcmm_step
 from .limits import BoxLaw
 
@@ -162,7 +162,7 @@ class QPLaw(BoxLaw):
         build_time = time.perf_counter() - t0
         sol = self.backend.solve(step.problem)
         status = sol.status
-        cert: Certificate | None = None
+        cert: StepCertificate | None = None
         raw_viol = math.nan
         if sol.success and sol.x is not None:
             raw_viol = step.problem.bound_violation(sol.x)

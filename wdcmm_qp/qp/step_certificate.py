@@ -26,7 +26,7 @@ EQ4_TOL = 1e-9
 
 
 @dataclass(frozen=True)
-class Certificate:
+class StepCertificate:
     """Outcome of :func:`certify` (see module docstring)."""
 
     primal: float
@@ -41,7 +41,7 @@ def _active(d: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool
     return bool((lb is not None and np.any(d <= lb + tol)) or (ub is not None and np.any(d >= ub - tol)))
 
 
-def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float) -> Certificate:
+def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float) -> StepCertificate:
     """Certificate of the deviation ``d = x - x4`` as a solution of ``problem`` (module docstring)."""
     primal = problem.bound_violation(d)
     H = problem.P if not hasattr(problem, "H") else problem.H
@@ -57,4 +57,4 @@ def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_t
         reasons.append(f"KKT stationarity {stat:.3g} > {stationarity_tol:g}")
     if not (math.isnan(dist) or dist <= EQ4_TOL):
         reasons.append(f"distance to eq. (4) {dist:.3g} > {EQ4_TOL:g}")
-    return Certificate(primal, stat, dist, not reasons, "; ".join(reasons))
+    return StepCertificate(primal, stat, dist, not reasons, "; ".join(reasons))
