@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from wdcmm_qp.cli import main
-from wdcmm_qp.limits_experiment import JOINT_VMAX, WHEEL_VMAX
+from wdcmm_qp.experiments.limits_experiment import JOINT_VMAX, WHEEL_VMAX
 from wdcmm_qp.result import SimulationResult
 
 

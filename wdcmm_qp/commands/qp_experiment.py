@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..limits_experiment import run_limits_experiment
+    from ..experiments.limits_experiment import run_limits_experiment
 
     exp = run_limits_experiment(args.out, solver=args.solver, dt=args.dt, workers=args.workers,
                                 figures=not args.no_figures)

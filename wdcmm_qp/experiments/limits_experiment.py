@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .result import SimulationResult, _jsonable, ensure_out_dir
+from ..result import SimulationResult, _jsonable, ensure_out_dir
 
 WHEEL_VMAX = 4.0  # [rad/s]
 JOINT_VMAX = 0.3  # [rad/s]
@@ -57,8 +57,8 @@ def violations(res: SimulationResult, *, accel: bool) -> dict[str, float]:
 
 
 def _run(args: tuple[str, str, str | None, float]) -> tuple[str, dict[str, Any]]:
-    from .simulator import simulate
-    from .tasks import CircleTask
+    from ..simulator import simulate
+    from ..tasks import CircleTask
 
     form, out, solver, dt = args
     opts = {"solver": solver} if solver else None
@@ -87,7 +87,7 @@ def run_limits_experiment(out_dir: str | Path = "results/qp_experiment", *, solv
         solver: QP solver for the QP variants (an exact one gives bounds to 1e-9).
         dt: step [s]. workers: processes (runs are independent).
     """
-    from .qp.backends import make_backend
+    from ..qp.backends import make_backend
 
     out = ensure_out_dir(out_dir)
     make_backend(solver, 8)  # unknown solver: ConfigError now, not in a worker
