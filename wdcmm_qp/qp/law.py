@@ -46,9 +46,11 @@ from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
 from .backends import make_backend
-from .step_certificate import StepCertificate, certify
-from .eq4 import build_wdcmm_step
+from .damper import parse_damper
+from .eq4 import WdcmmQP, build_wdcmm_step
 from .limits import BoxLaw
+from .problem import QPProblem
+from .step_certificate import StepCertificate, certify
 
 POLICIES = ("raise", "clip", "zero")
 _CERT_KEYS = {"stationarity"}
@@ -98,9 +100,11 @@ class QPLaw(BoxLaw):
         ws = st.get("warm_start", False) if warm_start is None else warm_start
         if not isinstance(ws, bool):
             raise ConfigError(f"[solver] warm_start must be true or false, got {ws!r}", name="warm_start", value=ws)
-        merged = {**dict(st.get("settings", {})), **(settings or {})}
+        self._settings = {**dict(st.get("settings", {})), **(settings or {})}
+        self._warm_start = ws
         self.solver_name = str(name)
-        self.backend = make_backend(self.solver_name, n_q, settings=merged, warm_start=ws)
+        self.backend = self._new_backend(n_q)
+        self.damper = parse_damper(formulation.tables.get("damper"))
         fb = formulation.tables.get("fallback", {})
         if not isinstance(fb, dict) or set(fb) - {"policy"}:
             raise ConfigError(f"[fallback] takes only policy = {list(POLICIES)}, got {fb!r}", name="fallback",
@@ -119,7 +123,8 @@ class QPLaw(BoxLaw):
 
     def describe(self) -> dict[str, Any]:
         return {"backend": self.backend.describe(), "fallback": self.policy, "limits": self.limits.to_dict(),
-                "certificate": {"stationarity": self.stationarity_tol}}
+                "certificate": {"stationarity": self.stationarity_tol},
+                "damper": self.damper.to_dict() if self.damper is not None else None}
 
     def _limits_box(self, q: np.ndarray | None, qdot_prev: np.ndarray | None, build: Any
                     ) -> tuple[np.ndarray | None, np.ndarray | None, bool]:
@@ -149,39 +154,71 @@ class QPLaw(BoxLaw):
             x = np.minimum(np.maximum(x, lb), ub)  # type: ignore[arg-type]
         return x
 
+    def _new_backend(self, n: int) -> Any:
+        """A fresh backend workspace of the formulation's solver, for problems of size n."""
+        return make_backend(self.solver_name, n, settings=self._settings, warm_start=self._warm_start)
+
+    def _solve(self, backend: Any, problem: QPProblem, x4: np.ndarray, *, eq4: bool = True,
+               box: tuple[np.ndarray | None, np.ndarray | None] | None = None
+               ) -> tuple[np.ndarray | None, StepCertificate | None, str, Any]:
+        """Solve ``problem`` (in a deviation d from x4) and certify it. With ``box`` (the limits on x)
+        the result is ``x = x4 + d`` projected into the box, certified there; without, the raw
+        solution. ``(result, certificate, status, solution)``, result None when the step failed."""
+        sol = backend.solve(problem)
+        status = sol.status
+        if not (sol.success and sol.x is not None):
+            return None, None, status, sol
+        z = np.asarray(sol.x, dtype=float)
+        raw_viol = problem.bound_violation(z)
+        if box is not None:
+            z = x4 + z
+            if box[0] is not None:
+                z = np.minimum(np.maximum(z, box[0]), box[1])
+        cert = certify(problem, z - x4 if box is not None else z, x4=x4, stationarity_tol=self.stationarity_tol,
+                       eq4=eq4)
+        if not cert.ok:
+            outside = f"; the solver's answer had a bound violation of {raw_viol:.3g}" if raw_viol > 0 else ""
+            status = f"{status} (certificate failed: {cert.reason}{outside})"
+            return None, cert, status, sol
+        return z, cert, status, sol
+
+    def _info(self, sol: Any, status: str, cert: StepCertificate, ok: bool, build_time: float,
+              relaxed: bool) -> dict[str, Any]:
+        return {
+            "solver_status": status, "solver_success": float(sol.success) if sol is not None else 1.0,
+            "solver_iterations": float(sol.iterations) if sol is not None and sol.iterations is not None else np.nan,
+            "build_time": build_time, "setup_time": sol.setup_time if sol is not None else 0.0,
+            "solve_time": sol.solve_time if sol is not None else 0.0, "bound_violation": cert.primal,
+            "cert_stationarity": cert.stationarity, "cert_eq4_distance": cert.eq4_distance, "cert_ok": float(ok),
+            "fallback_used": float(not ok), "box_relaxed": float(relaxed),
+        }
+
+    def _damper_row(self, ks: KinematicState) -> tuple[np.ndarray, float] | None:
+        return self.damper.row(ks) if self.damper is not None else None
+
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
+        row = self._damper_row(ks)
 
-        def build(lb: np.ndarray | None, ub: np.ndarray | None) -> Any:
-            return build_wdcmm_step(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda,
+        def build(lb: np.ndarray | None, ub: np.ndarray | None) -> WdcmmQP:
+            step = build_wdcmm_step(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda,
                                     lb=lb, ub=ub, meta=self.meta)
+            if row is not None:
+                step.problem.C = row[0][None, :]
+                step.problem.lc = np.array([row[1] - row[0] @ step.x4])
+                step.problem.uc = np.array([np.inf])
+            return step
 
         lb, ub, relaxed = self._limits_box(q, qdot_prev, lambda a, b: build(a, b).problem)
         step = build(lb, ub)
         build_time = time.perf_counter() - t0
-        sol = self.backend.solve(step.problem)
-        status = sol.status
-        cert: StepCertificate | None = None
-        raw_viol = math.nan
-        if sol.success and sol.x is not None:
-            raw_viol = step.problem.bound_violation(sol.x)
-            x = step.qdot(sol.x)
-            cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=self.stationarity_tol)
-            if not cert.ok:
-                outside = f"; the solver's answer had a bound violation of {raw_viol:.3g}" if raw_viol > 0 else ""
-                status = f"{status} (certificate failed: {cert.reason}{outside})"
-        ok = cert is not None and cert.ok
-        if not ok:
+        x, cert, status, sol = self._solve(self.backend, step.problem, step.x4, box=(lb, ub))
+        ok = x is not None
+        if x is None:
             self._fail(status, step.problem)
             x = self._fallback_x(step.x4, lb, ub)
+        if not ok or cert is None:
             cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=math.inf)
-        self.last_info = {
-            "solver_status": status, "solver_success": float(sol.success), "solver_iterations":
-            float(sol.iterations) if sol.iterations is not None else np.nan, "build_time": build_time,
-            "setup_time": sol.setup_time, "solve_time": sol.solve_time, "solver_bound_violation": raw_viol,
-            "bound_violation": cert.primal, "cert_stationarity": cert.stationarity,
-            "cert_eq4_distance": cert.eq4_distance, "cert_ok": float(ok), "fallback_used": float(not ok),
-            "box_relaxed": float(relaxed),
-        }
+        self.last_info = self._info(sol, status, cert, ok, build_time, relaxed)
         return x

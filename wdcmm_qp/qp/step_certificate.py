@@ -36,19 +36,31 @@ class StepCertificate:
     reason: str = ""
 
 
-def _active(d: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
-    tol = 1e-12 * (1.0 + np.abs(d))
-    return bool((lb is not None and np.any(d <= lb + tol)) or (ub is not None and np.any(d >= ub - tol)))
+def _touches(v: np.ndarray, lo: np.ndarray | None, hi: np.ndarray | None) -> bool:
+    tol = 1e-12 * (1.0 + np.abs(v))
+    return bool((lo is not None and np.any(v <= lo + tol)) or (hi is not None and np.any(v >= hi - tol)))
 
 
-def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float) -> StepCertificate:
-    """Certificate of the deviation ``d = x - x4`` as a solution of ``problem`` (module docstring)."""
+def _active(problem: QPProblem, d: np.ndarray) -> bool:
+    """Whether a bound or a constraint row is active at d."""
+    if _touches(d, problem.lb, problem.ub):
+        return True
+    C = getattr(problem, "C", None)
+    return C is not None and _touches(C @ d, problem.lc, problem.uc)
+
+
+def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float,
+            eq4: bool = True) -> StepCertificate:
+    """Certificate of the deviation ``d = x - x4`` as a solution of ``problem`` (module docstring);
+    ``eq4=False`` for a stage whose unconstrained solution is not eq. (4) (no distance measured)."""
     primal = problem.bound_violation(d)
-    H = problem.P if not hasattr(problem, "H") else problem.H
-    scale = float(np.max(np.sum(np.abs(H), axis=1))) * max(1.0, float(np.max(np.abs(x4))))
+    H = problem.H if hasattr(problem, "H") else problem.P
+    f = problem.f if hasattr(problem, "f") else problem.q
+    xs = max(1.0, float(np.max(np.abs(x4))), float(np.max(np.abs(d))))
+    scale = max(float(np.max(np.sum(np.abs(H), axis=1))) * xs, float(np.max(np.abs(f))))
     stat = problem.kkt_residual(d) / scale if scale > 0 else math.inf
     dist = math.nan
-    if not _active(d, problem.lb, problem.ub):
+    if eq4 and not _active(problem, d):
         dist = float(np.max(np.abs(d))) / max(1.0, float(np.max(np.abs(x4))))
     reasons = []
     if not primal <= PRIMAL_TOL:

@@ -1,0 +1,95 @@
+"""Lexicographic stages: tracking first, and path-preserving time scaling (derivation:
+``formulations/qp_derivation.md``, "Tracking first" and "Time scaling").
+
+All stages are QPs in the deviation ``d = x - x4`` from eq. (4), with the limits' box and the
+optional damper row ``a^T x >= lower`` (:mod:`.damper`):
+
+* **tracking stage**: ``min 1/2 ||J d||^2 + mu/2 d^T M d``: the task velocity closest to eq. (4)'s
+  own, ``t4 = J x4``, that the limits allow (the tiny ``mu = MU_TRACK`` makes the Hessian positive
+  definite; it moves the achieved task velocity by O(mu)). Its result is ``delta = J d1``.
+* **WDCMM stage**: ``min 1/2 d^T M d`` with ``|J d - delta| <= tau`` (the tracking of stage 1 kept,
+  to ``tau = TAU_REL max(1, |t4|)`` [m/s]): the eq. (4) objective, i.e. the point closest to eq. (4)
+  in its own metric among the best-tracking velocities.
+* **progress stage** (time scaling): eq. (4) is linear in the progress rate sigma,
+  ``x4(sigma) = sigma p + q0`` with ``p = A^+ [v; 0]`` for the path tangent v. In ``d0 = x - x4(1)``
+  and the lag rate ``s = 1 - sigma`` it is the LP ``min s`` s.t. the box, the damper,
+  ``J d0 + s J p = 0`` (the path's tracking, exactly) and ``0 <= s <= 1``, solved as the QP
+  ``min s + mu/2 (d0^T M d0 + s^2)`` (``mu = MU_LP``; a small enough proximal term leaves the LP's
+  solution exact, Mangasarian and Meyer 1979). Then the WDCMM stage runs at ``sigma* = 1 - s*``.
+
+When x4 already satisfies every limit, every stage's solution is d = 0, and no solver is called.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import QPProblem
+
+#: Regularisation of the tracking stage (relative to J^T J ~ 1) [-].
+MU_TRACK = 1e-8
+#: Proximal weight of the progress stage's LP [-].
+MU_LP = 1e-6
+#: Width of the kept tracking, relative to max(1, |t4|) [-].
+TAU_REL = 1e-9
+
+Row = tuple[np.ndarray, float]
+
+
+def feasible(x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None, row: Row | None) -> bool:
+    """Whether x satisfies the box and the damper row exactly."""
+    if lb is not None and np.any(x < lb):
+        return False
+    if ub is not None and np.any(x > ub):
+        return False
+    return row is None or float(row[0] @ x) >= row[1]
+
+
+def _shift(x0: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> tuple[np.ndarray | None, ...]:
+    return None if lb is None else lb - x0, None if ub is None else ub - x0
+
+
+def tracking_stage(J: np.ndarray, M: np.ndarray, x4: np.ndarray, lb: np.ndarray | None,
+                   ub: np.ndarray | None, row: Row | None, *, meta: dict | None = None) -> QPProblem:
+    """Stage 1 of the tracking-first step (module docstring), in d = x - x4."""
+    dlb, dub = _shift(x4, lb, ub)
+    kw = {}
+    if row is not None:
+        kw = {"C": row[0][None, :], "lc": np.array([row[1] - row[0] @ x4]), "uc": np.array([np.inf])}
+    return QPProblem(J.T @ J + MU_TRACK * M, np.zeros_like(x4), dlb, dub, meta={"stage": "tracking", **(meta or {})},
+                     **kw)
+
+
+def wdcmm_stage(J: np.ndarray, M: np.ndarray, x4: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None,
+                row: Row | None, delta: np.ndarray, *, meta: dict | None = None) -> QPProblem:
+    """Stage 2 (module docstring): the eq. (4) metric, tracking ``J d = delta`` kept to tau."""
+    dlb, dub = _shift(x4, lb, ub)
+    tau = TAU_REL * max(1.0, float(np.max(np.abs(J @ x4))))
+    C, lc, uc = J, delta - tau, delta + tau
+    if row is not None:
+        C = np.vstack([J, row[0]])
+        lc = np.r_[lc, row[1] - row[0] @ x4]
+        uc = np.r_[uc, np.inf]
+    return QPProblem(M, np.zeros_like(x4), dlb, dub, meta={"stage": "wdcmm", **(meta or {})}, C=C, lc=lc, uc=uc)
+
+
+def progress_stage(J: np.ndarray, M: np.ndarray, x4_nominal: np.ndarray, p: np.ndarray,
+                   lb: np.ndarray | None, ub: np.ndarray | None, row: Row | None, *,
+                   meta: dict | None = None) -> QPProblem:
+    """The progress stage (module docstring) in z = (d0, s), d0 = x - x4(1), s = 1 - sigma."""
+    n = x4_nominal.size
+    dlb, dub = _shift(x4_nominal, lb, ub)
+    lo = np.r_[np.full(n, -np.inf) if dlb is None else dlb, 0.0]
+    hi = np.r_[np.full(n, np.inf) if dub is None else dub, 1.0]
+    H = np.zeros((n + 1, n + 1))
+    H[:n, :n] = MU_LP * M
+    H[n, n] = MU_LP
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    C = np.hstack([J, (J @ p)[:, None]])
+    lc = uc = np.zeros(J.shape[0])
+    if row is not None:
+        C = np.vstack([C, np.r_[row[0], 0.0]])  # a^T (x4(1) + d0) >= lower
+        lc = np.r_[lc, row[1] - row[0] @ x4_nominal]
+        uc = np.r_[uc, np.inf]
+    return QPProblem(H, f, lo, hi, meta={"stage": "progress", **(meta or {})}, C=C, lc=lc, uc=uc)
