@@ -92,9 +92,9 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
         robot: the robot model, for limits that read the URDF.
     """
     if formulation.law == "qp":
-        from .qp.law import QPLaw  # the QP layer; imported lazily
+        from .qp import make_qp_law  # the QP layer; imported lazily (it is the heavier part)
 
-        return QPLaw(formulation, n_q, robot=robot, **kw)
+        return make_qp_law(formulation, n_q, robot=robot, **kw)
     if formulation.law == "clipped":
         if kw:
             raise ConfigError(f"options {sorted(kw)} apply only to QP formulations", name="options",

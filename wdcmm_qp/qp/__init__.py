@@ -13,7 +13,47 @@ each step.
 May import the core (errors, formulation, kinematics, resolution); never the applications.
 """
 
+from typing import Any
+
+from ..errors import ConfigError
+from ..formulation import Formulation
 from .eq4 import WdcmmQP, build_wdcmm_qp, build_wdcmm_step, metric, wdcmm_qp_matrices
 from .problem import QPProblem
 
-__all__ = ["QPProblem", "WdcmmQP", "build_wdcmm_qp", "build_wdcmm_step", "metric", "wdcmm_qp_matrices"]
+#: ``[qp] objective`` values and what they solve.
+OBJECTIVES = {
+    "weighted": "eq. (4)'s weighted least squares over the limits (H-metric projection of eq. (4))",
+    "tracking_first": "best tracking the limits allow, then eq. (4)'s objective (lexicographic)",
+    "time_scaled": "fastest progress along the path that keeps it tracked, then eq. (4)'s objective",
+}
+
+
+def qp_objective(formulation: Formulation) -> str:
+    """The formulation's ``[qp] objective`` (default ``"weighted"``).
+
+    Raises:
+        ConfigError: ``[qp]`` not a table, an unknown key, or an unknown objective.
+    """
+    table = formulation.tables.get("qp", {})
+    if not isinstance(table, dict) or set(table) - {"objective"}:
+        raise ConfigError(f"[qp] takes only objective = one of {sorted(OBJECTIVES)}, got {table!r}", name="qp",
+                          value=table)
+    objective = table.get("objective", "weighted")
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"unknown [qp] objective {objective!r}; known: {sorted(OBJECTIVES)}", name="qp.objective",
+                          value=objective)
+    return str(objective)
+
+
+def make_qp_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any) -> Any:
+    """The QP law of the formulation's objective (options: ``solver=``, ``settings=``,
+    ``warm_start=``, ``fallback=``; see :class:`.law.QPLaw`)."""
+    from .law import QPLaw
+    from .priority_law import TimeScaledLaw, TrackingFirstLaw
+
+    cls = {"weighted": QPLaw, "tracking_first": TrackingFirstLaw, "time_scaled": TimeScaledLaw}
+    return cls[qp_objective(formulation)](formulation, n_q, robot=robot, **kw)
+
+
+__all__ = ["OBJECTIVES", "QPProblem", "WdcmmQP", "build_wdcmm_qp", "build_wdcmm_step", "make_qp_law", "metric",
+           "qp_objective", "wdcmm_qp_matrices"]

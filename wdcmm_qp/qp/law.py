@@ -50,7 +50,7 @@ from .damper import parse_damper
 from .eq4 import WdcmmQP, build_wdcmm_step
 from .limits import BoxLaw
 from .problem import QPProblem
-from .step_certificate import StepCertificate, certify
+from .step_certificate import PRIMAL_TOL, StepCertificate, certify
 
 POLICIES = ("raise", "clip", "zero")
 _CERT_KEYS = {"stationarity"}
@@ -101,6 +101,10 @@ class QPLaw(BoxLaw):
         if not isinstance(ws, bool):
             raise ConfigError(f"[solver] warm_start must be true or false, got {ws!r}", name="warm_start", value=ws)
         self._settings = {**dict(st.get("settings", {})), **(settings or {})}
+        if str(name) == "daqp":
+            # DAQP leaves a bound violated by less than primal_tol (default 1e-6) inactive; the
+            # certificate asks for 1e-9, so the law asks DAQP for it unless told otherwise
+            self._settings.setdefault("primal_tol", PRIMAL_TOL)
         self._warm_start = ws
         self.solver_name = str(name)
         self.backend = self._new_backend(n_q)
@@ -159,8 +163,8 @@ class QPLaw(BoxLaw):
         return make_backend(self.solver_name, n, settings=self._settings, warm_start=self._warm_start)
 
     def _solve(self, backend: Any, problem: QPProblem, x4: np.ndarray, *, eq4: bool = True,
-               box: tuple[np.ndarray | None, np.ndarray | None] | None = None
-               ) -> tuple[np.ndarray | None, StepCertificate | None, str, Any]:
+               box: tuple[np.ndarray | None, np.ndarray | None] | None = None,
+               stationarity_tol: float | None = None) -> tuple[np.ndarray | None, StepCertificate | None, str, Any]:
         """Solve ``problem`` (in a deviation d from x4) and certify it. With ``box`` (the limits on x)
         the result is ``x = x4 + d`` projected into the box, certified there; without, the raw
         solution. ``(result, certificate, status, solution)``, result None when the step failed."""
@@ -174,8 +178,9 @@ class QPLaw(BoxLaw):
             z = x4 + z
             if box[0] is not None:
                 z = np.minimum(np.maximum(z, box[0]), box[1])
-        cert = certify(problem, z - x4 if box is not None else z, x4=x4, stationarity_tol=self.stationarity_tol,
-                       eq4=eq4)
+        tol = self.stationarity_tol if stationarity_tol is None else stationarity_tol
+        cert = certify(problem, z - x4 if box is not None else z, x4=x4, stationarity_tol=tol, eq4=eq4,
+                       row_tol=max(PRIMAL_TOL, backend.tolerance))
         if not cert.ok:
             outside = f"; the solver's answer had a bound violation of {raw_viol:.3g}" if raw_viol > 0 else ""
             status = f"{status} (certificate failed: {cert.reason}{outside})"
@@ -190,6 +195,7 @@ class QPLaw(BoxLaw):
             "build_time": build_time, "setup_time": sol.setup_time if sol is not None else 0.0,
             "solve_time": sol.solve_time if sol is not None else 0.0, "bound_violation": cert.primal,
             "cert_stationarity": cert.stationarity, "cert_eq4_distance": cert.eq4_distance, "cert_ok": float(ok),
+            "cert_row_violation": cert.row_violation,
             "fallback_used": float(not ok), "box_relaxed": float(relaxed),
         }
 

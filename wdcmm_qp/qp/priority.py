@@ -4,12 +4,15 @@
 All stages are QPs in the deviation ``d = x - x4`` from eq. (4), with the limits' box and the
 optional damper row ``a^T x >= lower`` (:mod:`.damper`):
 
-* **tracking stage**: ``min 1/2 ||J d||^2 + mu/2 d^T M d``: the task velocity closest to eq. (4)'s
+* **tracking stage**: ``min 1/2 ||J d||^2 + mu/2 ||d||^2``: the task velocity closest to eq. (4)'s
   own, ``t4 = J x4``, that the limits allow (the tiny ``mu = MU_TRACK`` makes the Hessian positive
-  definite; it moves the achieved task velocity by O(mu)). Its result is ``delta = J d1``.
-* **WDCMM stage**: ``min 1/2 d^T M d`` with ``|J d - delta| <= tau`` (the tracking of stage 1 kept,
-  to ``tau = TAU_REL max(1, |t4|)`` [m/s]): the eq. (4) objective, i.e. the point closest to eq. (4)
-  in its own metric among the best-tracking velocities.
+  definite, cond ~ 1/mu; it moves the achieved task velocity by O(mu)). Its result is
+  ``delta = J d1``; only delta is used, so its certificate is checked at ``STAGE1_STATIONARITY``.
+* **WDCMM stage**: ``min 1/2 d^T M d`` with ``|J d - delta| <= tau`` (the tracking of stage 1 kept
+  to ``tau = TAU_REL max(1, |t4|)`` [m/s], 1e-7: stage 1's own point is feasible, and the slab gives
+  the feasible set an interior where stage 1's optimum lies on a face of the box, which keeps
+  active-set solvers off degenerate working sets): the eq. (4) objective, i.e. the point closest to
+  eq. (4) in its own metric among the best-tracking velocities.
 * **progress stage** (time scaling): eq. (4) is linear in the progress rate sigma,
   ``x4(sigma) = sigma p + q0`` with ``p = A^+ [v; 0]`` for the path tangent v. In ``d0 = x - x4(1)``
   and the lag rate ``s = 1 - sigma`` it is the LP ``min s`` s.t. the box, the damper,
@@ -28,11 +31,12 @@ from .problem import QPProblem
 
 #: Regularisation of the tracking stage (relative to J^T J ~ 1) [-].
 MU_TRACK = 1e-8
+#: Relative KKT stationarity the tracking stage must meet (it is regularised at MU_TRACK) [-].
+STAGE1_STATIONARITY = 1e-6
+#: Width of the kept tracking, relative to max(1, |t4|) [-].
+TAU_REL = 1e-7
 #: Proximal weight of the progress stage's LP [-].
 MU_LP = 1e-6
-#: Width of the kept tracking, relative to max(1, |t4|) [-].
-TAU_REL = 1e-9
-
 Row = tuple[np.ndarray, float]
 
 
@@ -49,20 +53,20 @@ def _shift(x0: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> tupl
     return None if lb is None else lb - x0, None if ub is None else ub - x0
 
 
-def tracking_stage(J: np.ndarray, M: np.ndarray, x4: np.ndarray, lb: np.ndarray | None,
+def tracking_stage(J: np.ndarray, x4: np.ndarray, lb: np.ndarray | None,
                    ub: np.ndarray | None, row: Row | None, *, meta: dict | None = None) -> QPProblem:
     """Stage 1 of the tracking-first step (module docstring), in d = x - x4."""
     dlb, dub = _shift(x4, lb, ub)
     kw = {}
     if row is not None:
         kw = {"C": row[0][None, :], "lc": np.array([row[1] - row[0] @ x4]), "uc": np.array([np.inf])}
-    return QPProblem(J.T @ J + MU_TRACK * M, np.zeros_like(x4), dlb, dub, meta={"stage": "tracking", **(meta or {})},
-                     **kw)
+    H = J.T @ J + MU_TRACK * np.eye(x4.size)
+    return QPProblem(H, np.zeros_like(x4), dlb, dub, meta={"stage": "tracking", **(meta or {})}, **kw)
 
 
 def wdcmm_stage(J: np.ndarray, M: np.ndarray, x4: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None,
                 row: Row | None, delta: np.ndarray, *, meta: dict | None = None) -> QPProblem:
-    """Stage 2 (module docstring): the eq. (4) metric, tracking ``J d = delta`` kept to tau."""
+    """Stage 2 (module docstring): the eq. (4) metric, the tracking ``J d = delta`` kept to tau."""
     dlb, dub = _shift(x4, lb, ub)
     tau = TAU_REL * max(1.0, float(np.max(np.abs(J @ x4))))
     C, lc, uc = J, delta - tau, delta + tau

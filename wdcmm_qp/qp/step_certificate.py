@@ -2,7 +2,10 @@
 
 At the velocity x = x4 + d that would be integrated (already projected into the box):
 
-* ``primal``: how far x lies outside its bounds and constraint rows [rad/s]; must be <= ``PRIMAL_TOL``;
+* ``primal``: how far x lies outside its bounds [rad/s]; must be <= ``PRIMAL_TOL`` (the law projects
+  x into the box, so this holds whatever the solver's tolerance);
+* ``row_violation``: how far the constraint rows (damper, kept tracking) are violated [their units];
+  must be <= the solver's stated tolerance (rows cannot be projected onto);
 * ``stationarity``: the KKT stationarity residual of the step's QP at d, with the multipliers the
   active constraints can supply, relative to ``||H||_inf max(1, ||x4||_inf)``; must be <= the
   formulation's ``[certificate] stationarity``;
@@ -17,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import QPProblem
+from .problem import QPProblem, bound_violation
 
 #: Largest bound or constraint violation an integrated velocity may have [rad/s].
 PRIMAL_TOL = 1e-9
@@ -34,6 +37,7 @@ class StepCertificate:
     eq4_distance: float
     ok: bool
     reason: str = ""
+    row_violation: float = 0.0
 
 
 def _touches(v: np.ndarray, lo: np.ndarray | None, hi: np.ndarray | None) -> bool:
@@ -50,10 +54,12 @@ def _active(problem: QPProblem, d: np.ndarray) -> bool:
 
 
 def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_tol: float,
-            eq4: bool = True) -> StepCertificate:
+            eq4: bool = True, row_tol: float = PRIMAL_TOL) -> StepCertificate:
     """Certificate of the deviation ``d = x - x4`` as a solution of ``problem`` (module docstring);
     ``eq4=False`` for a stage whose unconstrained solution is not eq. (4) (no distance measured)."""
-    primal = problem.bound_violation(d)
+    primal = bound_violation(d, problem.lb, problem.ub)
+    C = getattr(problem, "C", None)
+    rows = bound_violation(C @ d, problem.lc, problem.uc) if C is not None else 0.0
     H = problem.H if hasattr(problem, "H") else problem.P
     f = problem.f if hasattr(problem, "f") else problem.q
     xs = max(1.0, float(np.max(np.abs(x4))), float(np.max(np.abs(d))))
@@ -65,8 +71,10 @@ def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_t
     reasons = []
     if not primal <= PRIMAL_TOL:
         reasons.append(f"bound violation {primal:.3g} > {PRIMAL_TOL:g}")
+    if not rows <= row_tol:
+        reasons.append(f"constraint row violation {rows:.3g} > {row_tol:g}")
     if not stat <= stationarity_tol:
         reasons.append(f"KKT stationarity {stat:.3g} > {stationarity_tol:g}")
     if not (math.isnan(dist) or dist <= EQ4_TOL):
         reasons.append(f"distance to eq. (4) {dist:.3g} > {EQ4_TOL:g}")
-    return StepCertificate(primal, stat, dist, not reasons, "; ".join(reasons))
+    return StepCertificate(primal, stat, dist, not reasons, "; ".join(reasons), rows)
