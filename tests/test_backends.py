@@ -87,11 +87,11 @@ def exact_box_qp(p: QPProblem) -> np.ndarray:
     quadprog = pytest.importorskip("quadprog", reason="the exact reference takes its active-set guess from quadprog")
     n = p.n
     C = np.vstack([np.eye(n), -np.eye(n)]).T
-    guess = quadprog.solve_qp(p.P, -p.q, C, np.concatenate([p.lb, -p.ub]))[0]
+    guess = quadprog.solve_qp(p.H, -p.f, C, np.concatenate([p.lb, -p.ub]))[0]
     at_lb = np.abs(guess - p.lb) <= 1e-7 * (1 + np.abs(p.lb))
     at_ub = ~at_lb & (np.abs(guess - p.ub) <= 1e-7 * (1 + np.abs(p.ub)))
-    P = [[Fraction(float(v)) for v in row] for row in p.P]
-    q = [Fraction(float(v)) for v in p.q]
+    P = [[Fraction(float(v)) for v in row] for row in p.H]
+    q = [Fraction(float(v)) for v in p.f]
     lb = [Fraction(float(v)) for v in p.lb]
     ub = [Fraction(float(v)) for v in p.ub]
     x: list[Fraction | None] = [lb[i] if at_lb[i] else ub[i] if at_ub[i] else None for i in range(n)]
@@ -171,7 +171,7 @@ def allowed_error(name: str, p: QPProblem) -> float:
     """The stated accuracy of a backend at HIGH settings on problem p (see the module docstring)."""
     if name == "daqp":
         return 1e-9
-    return max(1e-9, HIGH[name]["eps_abs"] * float(np.linalg.cond(p.P)))
+    return max(1e-9, HIGH[name]["eps_abs"] * float(np.linalg.cond(p.H)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,13 +180,13 @@ def allowed_error(name: str, p: QPProblem) -> float:
 
 def test_reference_is_exact_against_kkt() -> None:
     for p, x in cached_set("spd")[:5] + cached_set("ill")[:5]:
-        assert p.kkt_residual(x) <= 1e-9 * max(1.0, float(np.max(np.abs(p.q))))
+        assert p.kkt_residual(x) <= 1e-9 * max(1.0, float(np.max(np.abs(p.f))))
         assert p.bound_violation(x) == 0.0
 
 
 def test_problem_sets_are_what_they_claim() -> None:
-    spd = [np.linalg.cond(p.P) for p, _ in cached_set("spd")]
-    ill = [np.linalg.cond(p.P) for p, _ in cached_set("ill")]
+    spd = [np.linalg.cond(p.H) for p, _ in cached_set("spd")]
+    ill = [np.linalg.cond(p.H) for p, _ in cached_set("ill")]
     assert max(spd) < 1e4 and min(ill) >= 3e5
     # some bounds active, some not, in both sets
     for s in (cached_set("spd"), cached_set("ill")):
@@ -209,7 +209,7 @@ def test_accuracy_against_exact_reference(name: str, kind: str) -> None:
         assert s.success, s.status
         err = rel_err(s.x, ref)
         tol = 1e-9 if kind == "spd" else allowed_error(name, p)
-        assert err <= tol, f"{name} {kind}: rel. error {err:.3g} > {tol:.3g} (cond {np.linalg.cond(p.P):.2g})"
+        assert err <= tol, f"{name} {kind}: rel. error {err:.3g} > {tol:.3g} (cond {np.linalg.cond(p.H):.2g})"
         assert p.kkt_residual(s.x) <= 1e-9, p.kkt_residual(s.x)
         assert p.bound_violation(s.x) <= 1e-9, p.bound_violation(s.x)
         worst = max(worst, err)
@@ -338,7 +338,7 @@ def test_warm_start_saves_iterations(name: str, settings: dict) -> None:
 def test_bounds_on_off_and_infinite_bounds(name: str) -> None:
     rng = np.random.default_rng(7)
     p0 = spd_problem(rng)
-    P, q = p0.P, p0.q
+    P, q = p0.H, p0.f
     unc = np.linalg.solve(P, -q)
     lb_inf = p0.lb.copy()
     lb_inf[[1, 4]] = -np.inf
@@ -406,7 +406,7 @@ def test_size_change_and_reset_set_up_again(name: str) -> None:
 def test_failures_are_reported_and_recovered(name: str) -> None:
     rng = np.random.default_rng(13)
     p = spd_problem(rng)
-    hard = QPProblem(p.P, p.q * 10, p.lb, p.ub)  # many active bounds: more than one iteration
+    hard = QPProblem(p.H, p.f * 10, p.lb, p.ub)  # many active bounds: more than one iteration
     b = make_backend(name, N, settings=ONE_ITER[name], warm_start=True)
     s = b.solve(hard)
     assert not s.success and s.x is None and s.status
@@ -415,11 +415,11 @@ def test_failures_are_reported_and_recovered(name: str) -> None:
     # lb > ub is refused before the solver (ProxQP would say solved, OSQP would keep old bounds)
     lb = p.lb.copy()
     lb[3] = p.ub[3] + 0.5
-    s = good.solve(QPProblem(p.P, p.q, lb, p.ub))
+    s = good.solve(QPProblem(p.H, p.f, lb, p.ub))
     assert not s.success and s.x is None and "lb > ub" in s.status
     nan = p.lb.copy()
     nan[0] = np.nan
-    assert not good.solve(QPProblem(p.P, p.q, nan, p.ub)).success
+    assert not good.solve(QPProblem(p.H, p.f, nan, p.ub)).success
     s = good.solve(p)  # and the next good problem is solved correctly
     assert s.success and rel_err(s.x, exact_box_qp(p)) <= 1e-9
 
@@ -432,13 +432,18 @@ def test_osqp_rejected_update_is_a_failure_not_the_old_solution() -> None:
     p = spd_problem(rng)
     b = make_backend("osqp", N, warm_start=True)
     assert b.solve(p).success
-    bad_P = p.P.copy()
-    bad_P[2, 2] = np.nan  # OSQP refuses it: the new KKT matrix is not quasi-definite
-    s = b.solve(QPProblem(bad_P, p.q, p.lb, p.ub))
+    bad_P = p.H.copy()
+    bad_P[2, 2] = -1e3  # OSQP refuses it: the new KKT matrix is not quasi-definite
+    s = b.solve(QPProblem(bad_P, p.f, p.lb, p.ub))
     assert not s.success and s.x is None and "update failed" in s.status, s.status
     s = b.solve(p)
+    assert s.success and rel_err(s.x, exact_box_qp(p)) <= 1e-2
+    bad_P[2, 2] = np.nan  # refused before OSQP sees it
+    s = b.solve(QPProblem(bad_P, p.f, p.lb, p.ub))
+    assert not s.success and s.x is None and "invalid problem" in s.status and "H[2, 2]" in s.status, s.status
+    s = b.solve(p)
     assert s.success and rel_err(s.x, exact_box_qp(p)) <= 1e-2  # default (loose) settings
-    assert not b.solve(QPProblem(-np.eye(N), p.q, p.lb, p.ub)).success  # indefinite
+    assert not b.solve(QPProblem(-np.eye(N), p.f, p.lb, p.ub)).success  # indefinite
 
 
 def test_nonconvex_is_a_failure_for_daqp_and_osqp() -> None:

@@ -159,7 +159,7 @@ def test_references_are_exact(bench_run):
     a = u.arrays
     for i in range(len(u)):
         p = u.problem(i)
-        x = np.linalg.solve(p.P, -p.q)  # the QP's minimizer, another way
+        x = np.linalg.solve(p.H, -p.f)  # the QP's minimizer, another way
         assert np.max(np.abs(x - a["x_ref"][i])) < 1e-8
         ref = wdcmm_velocity(a["J"][i], a["xi"][i], a["r_prime"][i], nu=u.meta["nu"], eta=u.meta["eta"],
                              Lambda=np.array(u.meta["Lambda"]))
@@ -173,7 +173,7 @@ def test_references_are_exact(bench_run):
 
     for i in range(len(c)):
         p = c.problem(i)
-        assert np.max(np.abs(_quadprog(p.P, p.q, p.lb, p.ub) - c.arrays["x_ref"][i])) < 1e-8
+        assert np.max(np.abs(_quadprog(p.H, p.f, p.lb, p.ub) - c.arrays["x_ref"][i])) < 1e-8
     assert 1e4 < np.median(a["cond_H"]) < 1e7  # eta = 0.01: cond(H) ~ 1e5
 
 

@@ -59,7 +59,7 @@ def test_unconstrained_minimizer_is_eq4(kin: w.Kinematics, eta: float, nu: float
         prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=LAMBDA, with_reference=True)
         x4 = w.wdcmm_velocity(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=LAMBDA)
         worst = max(worst, np.linalg.norm(prob.reference - x4) / np.linalg.norm(x4))
-        assert np.all(np.linalg.eigvalsh(prob.P) > 0), "H must be positive definite"
+        assert np.all(np.linalg.eigvalsh(prob.H) > 0), "H must be positive definite"
     assert worst <= 1e-9, worst
 
 

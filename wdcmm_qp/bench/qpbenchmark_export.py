@@ -58,7 +58,7 @@ class WdcmmQpSets(qpbenchmark.TestSet):
             ps = load_set(f)
             for i in range(len(ps)):
                 p = ps.problem(i)
-                yield qpbenchmark.Problem(p.P, p.q, None, None, None, None, p.lb, p.ub, name=f"{f.stem}_{i:05d}")
+                yield qpbenchmark.Problem(p.H, p.f, None, None, None, None, p.lb, p.ub, name=f"{f.stem}_{i:05d}")
 
 
 TEMPLATE = '''"""qpbenchmark test set of the wdcmm-qp benchmark sets in {sets_dir!r} (written by wdcmm-qp bench)."""

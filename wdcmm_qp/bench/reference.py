@@ -37,7 +37,7 @@ def exact_box_qp(prob: QPProblem, *, max_iter: int = 50) -> tuple[np.ndarray, st
         (x, method): method is ``"active-set"`` when the primal-dual active-set iteration
         converged and verified, ``"quadprog"`` when quadprog's answer is kept as is.
     """
-    P, q = prob.P, prob.q
+    P, q = prob.H, prob.f
     n = prob.n
     lb = prob.lb if prob.lb is not None else np.full(n, -np.inf)
     ub = prob.ub if prob.ub is not None else np.full(n, np.inf)

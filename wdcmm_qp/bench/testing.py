@@ -50,4 +50,4 @@ class ExactBackend(Backend):
     exact = True
 
     def _solve(self, problem: QPProblem) -> QPSolution:
-        return QPSolution(np.linalg.solve(problem.P, -problem.q), True, "solved", 1)
+        return QPSolution(np.linalg.solve(problem.H, -problem.f), True, "solved", 1)

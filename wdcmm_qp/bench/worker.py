@@ -136,7 +136,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                     X[i] = sol.x
                 ok[i] = bool(sol.success and sol.x is not None)
                 st = sol.status
-                rebuild = max(rebuild, float(np.max(np.abs(prob.P - a["P"][i]))))
+                rebuild = max(rebuild, float(np.max(np.abs(prob.H - a["P"][i]))))
             statuses[st] = statuses.get(st, 0) + 1
             cols["kin"][i], cols["build"][i] = t1 - t0, t2 - t1
             cols["call"][i], cols["step"][i] = t3 - t2, t3 - t0

@@ -5,6 +5,10 @@
 * direct, workspace-keeping backends (when importable): ``daqp``, ``proxqp``, ``osqp``;
 * every solver qpsolvers reports installed as ``qpsolvers:<name>``, and under its bare name when
   no direct backend has that name (``quadprog``, ``clarabel``, ``piqp``, ``highs``, ...).
+
+:func:`capabilities` tells what a solver supports (general constraint rows, a singular H) without
+creating it, and :func:`require` raises a ConfigError when a formulation needs more than the
+named solver supports, before any run starts.
 """
 
 from __future__ import annotations
@@ -60,6 +64,60 @@ def is_exact(name: str) -> bool:
     return name.removeprefix("qpsolvers:") in EXACT
 
 
+def _resolve(name: str) -> tuple[str, Callable[..., Backend] | None, str | None]:
+    """(canonical name, direct backend class or None, qpsolvers solver name or None)."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"a solver name is required; installed: {available_solvers()}", name="solver",
+                          value=name)
+    direct = _direct_factories()
+    if name in direct:
+        return name, direct[name], None
+    bare = name.removeprefix("qpsolvers:")
+    if bare in _qpsolvers_names() and (name.startswith("qpsolvers:") or name not in direct):
+        return f"qpsolvers:{bare}", None, bare
+    raise ConfigError(f"unknown or uninstalled solver {name!r}; installed: {available_solvers()}",
+                      name="solver", value=name)
+
+
+def capabilities(name: str) -> dict[str, bool]:
+    """What the named solver supports: ``{"constraints": ..., "semidefinite": ...}`` (general
+    rows ``lc <= C x <= uc``; a positive semidefinite, singular H).
+
+    Raises:
+        ConfigError: unknown or uninstalled solver.
+    """
+    _, cls, bare = _resolve(name)
+    if cls is not None:
+        return {"constraints": bool(getattr(cls, "supports_constraints", False)),
+                "semidefinite": bool(getattr(cls, "supports_semidefinite", False))}
+    from .qpsolvers_backend import SEMIDEFINITE, QpsolversBackend
+
+    return {"constraints": QpsolversBackend.supports_constraints, "semidefinite": bare in SEMIDEFINITE}
+
+
+def require(name: str, *, constraints: bool = False, semidefinite: bool = False) -> None:
+    """Check that the named solver supports what a formulation needs.
+
+    Args:
+        constraints: the problems have general rows ``lc <= C x <= uc``.
+        semidefinite: H may be singular (positive semidefinite).
+
+    Raises:
+        ConfigError: unknown solver, or one that lacks a needed feature; the message names the
+            solver and lists the installed solvers that have every needed feature.
+    """
+    have = capabilities(name)
+    need = {"constraints": constraints, "semidefinite": semidefinite}
+    missing = [k for k, v in need.items() if v and not have[k]]
+    if not missing:
+        return
+    wanted = [k for k, v in need.items() if v]
+    able = [s for s in available_solvers() if all(capabilities(s)[k] for k in wanted)]
+    what = {"constraints": "general constraint rows (C)", "semidefinite": "a positive semidefinite (singular) H"}
+    raise ConfigError(f"solver {name!r} does not support {' and '.join(what[k] for k in missing)}; "
+                      f"installed solvers that do: {able}", name="solver", value=name)
+
+
 def make_backend(name: str, n: int, *, settings: dict[str, Any] | None = None,
                  warm_start: bool = False) -> Backend:
     """Create the named backend for problems of size n.
@@ -68,20 +126,13 @@ def make_backend(name: str, n: int, *, settings: dict[str, Any] | None = None,
         ConfigError: unknown or uninstalled solver (the message lists the installed ones), or
             settings the backend does not accept.
     """
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"a solver name is required; installed: {available_solvers()}", name="solver",
-                          value=name)
-    direct = _direct_factories()
-    if name in direct:
-        return direct[name](n, settings=settings, warm_start=warm_start)
-    qs = _qpsolvers_names()
-    bare = name.removeprefix("qpsolvers:")
-    if bare in qs and (name.startswith("qpsolvers:") or name not in direct):
-        from .qpsolvers_backend import QpsolversBackend
+    _, cls, bare = _resolve(name)
+    if cls is not None:
+        return cls(n, settings=settings, warm_start=warm_start)
+    from .qpsolvers_backend import QpsolversBackend
 
-        return QpsolversBackend(n, solver=bare, settings=settings, warm_start=warm_start)
-    raise ConfigError(f"unknown or uninstalled solver {name!r}; installed: {available_solvers()}",
-                      name="solver", value=name)
+    return QpsolversBackend(n, solver=str(bare), settings=settings, warm_start=warm_start)
 
 
-__all__ = ["Backend", "QPSolution", "available_solvers", "is_exact", "make_backend", "sanitize_bounds"]
+__all__ = ["Backend", "QPSolution", "available_solvers", "capabilities", "is_exact", "make_backend", "require",
+           "sanitize_bounds"]

@@ -1,4 +1,4 @@
-"""Helpers of the direct backends: cheap setting type checks, fast box-bound sanitising."""
+"""Helpers of the direct backends: cheap setting type checks, fast bound sanitising."""
 
 from __future__ import annotations
 
@@ -18,7 +18,13 @@ Kind = str | tuple[Any, ...]
 #: themselves: with such a box ProxQP 0.8.0 reports PROXQP_SOLVED for a point violating a bound,
 #: and OSQP 1.1's ``update`` prints a validation error but leaves the OLD bounds in place (the
 #: Python wrapper drops the return code), so the next solve silently solves the previous problem.
-INFEASIBLE_BOUNDS = "infeasible bounds: lb > ub (or NaN)"
+INFEASIBLE_BOUNDS = "infeasible bounds: lb > ub (or NaN, lb = +inf, ub = -inf)"
+#: Status of a solve refused because some lc > uc (or a row bound is NaN, lc = +inf, uc = -inf).
+INFEASIBLE_ROWS = "infeasible row bounds: lc > uc (or NaN, lc = +inf, uc = -inf)"
+
+
+class InfeasibleBounds(Exception):
+    """Raised by :func:`box_bounds` / :func:`row_bounds`; carries the status to report."""
 
 
 def _ok(value: Any, kind: Kind) -> bool:
@@ -68,9 +74,31 @@ def box_bounds(lb: np.ndarray | None, ub: np.ndarray | None, n: int, big: float
     The same sanitising as :func:`~.base.sanitize_bounds` (a test checks it), in fewer numpy
     calls: at n = 8 this is ~4 us instead of ~11 us, which is of the order of a whole DAQP solve.
     New arrays every call (solvers may keep pointers into them).
+
+    Raises:
+        InfeasibleBounds: some lb > ub, a NaN, an lb >= big or an ub <= -big (which would
+            otherwise read as an absent bound).
     """
     lo = _full(n, -big) if lb is None else np.minimum(np.maximum(lb, -big), big)
     up = _full(n, big) if ub is None else np.minimum(np.maximum(ub, -big), big)
-    if lo.max() <= -big and up.min() >= big:
+    top, bottom = lo.max(), up.min()
+    if not ((lo <= up).all() and top < big and bottom > -big):  # NaN fails too
+        raise InfeasibleBounds(INFEASIBLE_BOUNDS)
+    if top <= -big and bottom >= big:
         return None
     return lo, up
+
+
+def row_bounds(lc: np.ndarray | None, uc: np.ndarray | None, m: int, big: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, up, eq) for m constraint rows: the bounds sanitised like :func:`box_bounds` (always
+    full arrays) and the mask of equality rows (lo == up). New arrays every call.
+
+    Raises:
+        InfeasibleBounds: some lc > uc, a NaN, an lc >= big or a uc <= -big.
+    """
+    lo = _full(m, -big) if lc is None else np.minimum(np.maximum(lc, -big), big)
+    up = _full(m, big) if uc is None else np.minimum(np.maximum(uc, -big), big)
+    if m and not ((lo <= up).all() and lo.max() < big and up.min() > -big):
+        raise InfeasibleBounds(INFEASIBLE_ROWS)
+    return lo, up, lo == up

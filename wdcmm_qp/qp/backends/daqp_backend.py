@@ -1,19 +1,29 @@
 """DAQP (dual active-set, exact to rounding) through a persistent ``daqp.Model`` workspace.
 
-The box ``lb <= x <= ub`` is given to DAQP as *simple bounds*: ``bupper``/``blower`` of length n
-with a constraint matrix A of 0 rows (DAQP reads the first ``len(bupper) - rows(A)`` entries as
-bounds on x). An absent bound is DAQP's own infinity ``DAQP_INF = 1e30`` (DAQP never activates a
-bound at +-1e30); a problem without any bound is set up with no constraints at all.
+The box ``lb <= x <= ub`` is given to DAQP as *simple bounds* and the rows ``lc <= C x <= uc`` as
+its general constraints: ``A = C`` and ``bupper``/``blower`` of length n + m (DAQP reads the
+first ``len(bupper) - rows(A)`` entries as bounds on x). Rows with ``lc == uc`` are declared
+equalities (``sense = 5``: active and immutable). An absent bound is DAQP's own infinity
+``DAQP_INF = 1e30`` (DAQP never activates a bound at +-1e30); without any finite box bound no
+simple bounds are declared.
 
-Workspace: the first solve calls ``Model.setup``; later solves with the same n and the same bound
-presence (some finite bound vs none) call ``Model.update`` (H, f and the bounds) and re-solve in
-the same memory. Anything else, a failed solve, or :meth:`reset` sets up a new model.
+Singular H (``supports_semidefinite``): at DAQP 0.11's default ``eps_prox = -1e-6`` (negative:
+automatic) DAQP detects a numerically singular H in its Cholesky factorisation and then solves
+by proximal-point iterations (each an exact active-set solve of the problem regularised by
+``eps/2 ||x - x_k||^2``) until x is a fixed point; with ``eps_prox = 0`` it refuses such an H
+(exitflag -5). On singular problems the result is therefore exact only to the proximal
+stopping tolerance (measured <= 1e-9 relative, tests/test_constraints.py), not to rounding.
+
+Workspace: the first solve calls ``Model.setup``; later solves with the same structure (n, box
+presence, number of rows and which rows are equalities) call ``Model.update`` (H, f, A and the
+bounds) and re-solve in the same memory. Anything else, a failed solve, or :meth:`reset` sets
+up a new model.
 
 Warm start (``warm_start=True``): DAQP's ``Model.update`` keeps the working set of the previous
 solve unless a ``sense`` array is passed, so a warm solve starts from the previous active set
 (typically 1 iteration on slowly varying problems, against one per active bound from scratch).
-A cold backend passes ``sense = 0`` (all constraints inactive) at every update, which is exactly a
-fresh solve. A new setup always starts cold.
+A cold backend passes the initial ``sense`` (every inequality inactive, the equalities) at every
+update, which is exactly a fresh solve. A new setup always starts cold.
 
 Success is DAQP exitflag 1 (``DAQP_EXIT_OPTIMAL``) only. Exitflag 2 (``SOFT_OPTIMAL``: optimal
 with some *soft* constraint violated) cannot happen here because no constraint is declared soft,
@@ -32,7 +42,7 @@ import numpy as np
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
+from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
 from .base import Backend, QPSolution
 
 #: DAQP's infinity: bounds at or beyond it are never activated.
@@ -42,10 +52,13 @@ EXITFLAGS = {2: "soft_optimal", 1: "optimal", -1: "infeasible", -2: "cycling", -
              -4: "iteration_limit", -5: "nonconvex", -6: "overdetermined_initial",
              -7: "time_limit", -8: "unsupported"}
 
-#: Accepted settings and their kinds. Left out, because they concern features a box QP does not
-#: use: ``rho_soft``/``w_soft`` (soft constraints), ``eq_reduction`` (equalities), ``presolve``
-#: (mixed-integer).
+#: Equality row: active (1) and immutable (4).
+SENSE_EQUALITY = 5
+
+#: Accepted settings and their kinds. Left out, because they concern features these QPs do not
+#: use: ``rho_soft``/``w_soft`` (soft constraints), ``presolve`` (mixed-integer).
 _KINDS: dict[str, Kind] = {
+    "eq_reduction": (-1, 0, 1),
     "primal_tol": "float", "dual_tol": "float", "zero_tol": "float", "pivot_tol": "float",
     "progress_tol": "float", "cycle_tol": "int", "iter_limit": "int", "fval_bound": "float",
     "eps_prox": "real", "eta_prox": "real", "rel_subopt": "float", "abs_subopt": "float",
@@ -66,17 +79,20 @@ class DaqpBackend(Backend):
     ``progress_tol=1e-14``, ``cycle_tol=10``, ``iter_limit=10000``, ``fval_bound=1e30``,
     ``eps_prox=-1e-6`` (negative: proximal regularisation only if H is found singular),
     ``eta_prox=-1.0``, ``rel_subopt=0``, ``abs_subopt=0``, ``sing_tol=3.7e-11``,
-    ``refactor_tol=1e-9``, ``time_limit=0`` (none).
+    ``refactor_tol=1e-9``, ``time_limit=0`` (none), ``eq_reduction=0`` (automatic elimination
+    of equality rows).
     """
 
     name = "daqp"
     exact = True
     supports_warm_start = True
+    supports_constraints = True
+    supports_semidefinite = True
     default_settings: dict[str, Any] = {
         "primal_tol": 1e-6, "dual_tol": 1e-12, "zero_tol": 1e-11, "pivot_tol": 1e-8,
         "progress_tol": 1e-14, "cycle_tol": 10, "iter_limit": 10000, "fval_bound": 1e30,
         "eps_prox": -1e-6, "eta_prox": -1.0, "rel_subopt": 0.0, "abs_subopt": 0.0,
-        "sing_tol": 3.7e-11, "refactor_tol": 1e-9, "time_limit": 0.0,
+        "sing_tol": 3.7e-11, "refactor_tol": 1e-9, "time_limit": 0.0, "eq_reduction": 0,
     }
     allowed_settings = frozenset(_KINDS)
 
@@ -93,46 +109,55 @@ class DaqpBackend(Backend):
 
     def reset(self) -> None:
         self._model: Any = None
-        self._key: tuple[int, bool] | None = None
-        self._A0: Any = None
-        self._sense0: Any = None  # all constraints inactive (a cold start)
+        self._key: tuple[Any, ...] | None = None
+        self._sense0: Any = None  # every inequality inactive, the equalities (a cold start)
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
-        n = problem.n
-        box = box_bounds(problem.lb, problem.ub, n, DAQP_INF)
-        bounded = box is not None
+        n, C = problem.n, problem.C
+        m = 0 if C is None else C.shape[0]
+        try:
+            box = box_bounds(problem.lb, problem.ub, n, DAQP_INF)
+            rows = row_bounds(problem.lc, problem.uc, m, DAQP_INF) if m else None
+        except InfeasibleBounds as exc:
+            return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         # own copies: DAQP keeps pointers into the arrays it is given
-        P = np.array(problem.P, dtype=np.float64, order="C")
-        q = np.array(problem.q, dtype=np.float64)
+        H = np.array(problem.H, dtype=np.float64, order="C")
+        f = np.array(problem.f, dtype=np.float64)
+        A = np.array(C, dtype=np.float64, order="C") if m else np.zeros((0, n))
+        parts_u, parts_l = [], []
         if box is not None:
-            bl, bu = box
-            if not (bl <= bu).all():  # also NaN (see INFEASIBLE_BOUNDS)
-                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
-        key = (n, bounded)
+            parts_l.append(box[0])
+            parts_u.append(box[1])
+        if rows is not None:
+            parts_l.append(rows[0])
+            parts_u.append(rows[1])
+        bl = np.concatenate(parts_l) if parts_l else np.zeros(0)
+        bu = np.concatenate(parts_u) if parts_u else np.zeros(0)
+        key = (n, box is not None, m, None if rows is None else rows[2].tobytes())
         if self._model is None or key != self._key:
             self.reset()
-            m = n if bounded else 0
-            self._A0 = np.zeros((0, n))
-            self._sense0 = np.zeros(m, dtype=np.intc)
+            ms = n if box is not None else 0
+            sense0 = np.zeros(ms + m, dtype=np.intc)
+            if rows is not None:
+                sense0[ms:][rows[2]] = SENSE_EQUALITY
             model = daqp.Model()
             model.settings = self.settings
-            if bounded:
-                flag, _ = model.setup(P, q, self._A0, bu, bl, self._sense0.copy())
-            else:
-                flag, _ = model.setup(P, q, self._A0, np.zeros(0), np.zeros(0), self._sense0.copy())
+            flag, _ = model.setup(H, f, A, bu, bl, sense0.copy())
             if flag < 0:
                 return QPSolution(None, False, f"setup failed: {_status(flag)}", None,
                                   time.perf_counter() - t0, 0.0)
-            self._model, self._key = model, key
+            self._model, self._key, self._sense0 = model, key, sense0
             self.setups += 1
         else:
-            kw: dict[str, Any] = {"f": q}
-            if bounded:
+            kw: dict[str, Any] = {"f": f}
+            if bu.size:
                 kw["bupper"], kw["blower"] = bu, bl
                 if not self.warm_start:
                     kw["sense"] = self._sense0.copy()
-            kw["H"] = P  # refactoring H (~1 us at n = 8) is cheaper than comparing it with the last P
+            if m:
+                kw["A"] = A
+            kw["H"] = H  # refactoring H (~1 us at n = 8) is cheaper than comparing it with the last H
             flag = self._model.update(**kw)
             if flag < 0:
                 self.reset()
@@ -144,5 +169,9 @@ class DaqpBackend(Backend):
         ok = int(exitflag) == 1
         if not ok:
             self.reset()  # do not warm-start from a failed working set
-        return QPSolution(np.asarray(x, dtype=np.float64) if ok else None, ok, _status(exitflag),
-                          int(info["iterations"]), t1 - t0, t2 - t1)
+            return QPSolution(None, False, _status(exitflag), int(info["iterations"]), t1 - t0, t2 - t1)
+        lam = np.asarray(info["lam"], dtype=np.float64)
+        ms = n if box is not None else 0
+        dual_box = lam[:n].copy() if ms else np.zeros(n)
+        return QPSolution(np.asarray(x, dtype=np.float64), True, _status(exitflag), int(info["iterations"]),
+                          t1 - t0, t2 - t1, dual_box=dual_box, dual_rows=lam[ms:].copy())

@@ -1,17 +1,21 @@
 """OSQP (ADMM, tolerance-based) through a persistent ``osqp.OSQP`` workspace (osqp 1.x API).
 
-The box ``lb <= x <= ub`` is the constraint ``l <= A x <= u`` with A the sparse n x n identity;
-absent bounds are OSQP's own infinity ``OSQP_INFTY = 1e30`` (what OSQP clips +-inf to). A problem
-without any bound is set up with no constraint rows at all (A = None).
+The box ``lb <= x <= ub`` and the rows ``lc <= C x <= uc`` are the constraint ``l <= A x <= u``
+with ``A = [I; C]`` (sparse: the n x n identity, then C with every entry structural); rows with
+``l == u`` are OSQP's equalities. Absent bounds are OSQP's own infinity ``OSQP_INFTY = 1e30``
+(what OSQP clips +-inf to). Without any finite box bound the identity block is left out, and a
+problem without bounds and rows is set up with no constraint rows at all (A = None). ADMM
+accepts a positive semidefinite P (``supports_semidefinite``).
 
 P is passed as its FULL upper triangle in CSC form, built here with every entry kept even when it
 is zero, so the sparsity pattern never changes and ``update(Px=...)`` can overwrite the values of
 any later P of the same size (``scipy.sparse.triu(P)`` would drop structural zeros and break
 later updates).
 
-Workspace: the first solve calls ``OSQP.setup``; later solves with the same n and the same bound
-presence update the data in place (``Px`` only when P changed, which refactors the KKT matrix;
-``q``, ``l``, ``u`` always) and re-solve. Anything else, a failed solve or update, or
+Workspace: the first solve calls ``OSQP.setup``; later solves with the same structure (n, box
+presence, number of rows and which rows are equalities) update the data in place (``Px``/``Ax``
+only when P resp. C changed, which refactors the KKT matrix; ``q``, ``l``, ``u`` always) and
+re-solve. Anything else, a failed solve or update, or
 :meth:`reset` sets up again. Updates and solves call the extension-level solver ``OSQP._solver``
 (``update_data_vec``, ``update_data_mat``, ``solve``, ``info``, ``solution``) rather than
 ``OSQP.update``/``OSQP.solve``: in osqp 1.1.3 ``OSQP.update`` discards the error code of the
@@ -44,7 +48,7 @@ import scipy.sparse as sp
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
+from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
 from .base import Backend, QPSolution
 
 #: OSQP's infinity (``osqp.constant("OSQP_INFTY")``): bounds beyond it are treated as absent.
@@ -81,6 +85,23 @@ def triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, indptr, rows * n + cols
 
 
+def stacked_pattern(n: int, m: int, bounded: bool) -> tuple[np.ndarray, np.ndarray]:
+    """CSC (row index of every entry, column pointer) of ``[I; C]`` (of C alone when not bounded)
+    with all m x n entries of C structural; the matching data is :func:`stacked_data`."""
+    first = n if bounded else 0  # row of C's first row in A
+    rows = np.concatenate([np.r_[[j] if bounded else [], first + np.arange(m)] for j in range(n)])
+    return rows.astype(np.int64), np.arange(n + 1, dtype=np.int64) * (m + int(bounded))
+
+
+def stacked_data(C: np.ndarray | None, n: int, bounded: bool) -> np.ndarray:
+    """The CSC data of :func:`stacked_pattern` for this C (a new array)."""
+    if C is None:
+        return np.ones(n)
+    if bounded:
+        return np.concatenate([np.ones((n, 1)), C.T], axis=1).ravel()
+    return C.T.ravel()
+
+
 class OsqpBackend(Backend):
     """OSQP with a kept workspace (see the module docstring).
 
@@ -106,6 +127,8 @@ class OsqpBackend(Backend):
     name = "osqp"
     exact = False
     supports_warm_start = True
+    supports_constraints = True
+    supports_semidefinite = True
     default_settings: dict[str, Any] = {
         "verbose": False, "eps_abs": 1e-3, "eps_rel": 1e-3, "eps_prim_inf": 1e-4, "eps_dual_inf": 1e-4,
         "max_iter": 4000, "time_limit": 1e10, "polishing": False, "polish_refine_iter": 3, "delta": 1e-6,
@@ -137,16 +160,21 @@ class OsqpBackend(Backend):
     def reset(self) -> None:
         self._osqp: Any = None  # the osqp.OSQP object (kept alive: it owns the workspace)
         self._ext: Any = None  # its extension-level solver (osqp.OSQP._solver)
-        self._key: tuple[int, bool] | None = None
+        self._key: tuple[Any, ...] | None = None
         self._Px: Any = None  # the CSC data of the P of the workspace
+        self._Ax: Any = None  # the CSC data of its A
 
-    def _setup(self, n: int, bounded: bool, Px: np.ndarray, q: np.ndarray, lo: np.ndarray | None,
-               up: np.ndarray | None) -> str | None:
+    def _setup(self, key: tuple[Any, ...], Px: np.ndarray, q: np.ndarray, Ax: np.ndarray | None,
+               lo: np.ndarray | None, up: np.ndarray | None) -> str | None:
         """New workspace; returns a failure status or None."""
+        n, bounded, m = key[0], key[1], key[2]
         rows, indptr, _ = self._pattern
         P = sp.csc_matrix((Px, rows.copy(), indptr.copy()), shape=(n, n))  # zeros stay structural
+        A = None
+        if Ax is not None:
+            a_rows, a_ptr = stacked_pattern(n, m, bounded)
+            A = sp.csc_matrix((Ax, a_rows, a_ptr), shape=((n if bounded else 0) + m, n))
         solver = osqp.OSQP()
-        A = sp.identity(n, format="csc") if bounded else None
         try:
             solver.setup(P, q, A, lo, up, **self._setup_settings())
         except osqp.OSQPException as exc:
@@ -154,27 +182,38 @@ class OsqpBackend(Backend):
         ext = getattr(solver, "_solver", None)
         if not all(hasattr(ext, a) for a in ("update_data_vec", "update_data_mat", "solve", "info", "solution")):
             raise RuntimeError("osqp.OSQP._solver does not have the osqp 1.x extension API this backend uses")
-        self._osqp, self._ext, self._key, self._Px = solver, ext, (n, bounded), Px
+        self._osqp, self._ext, self._key, self._Px, self._Ax = solver, ext, key, Px, Ax
         self.setups += 1
         return None
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
-        n = problem.n
-        box = box_bounds(problem.lb, problem.ub, n, OSQP_INFTY)
+        n, C = problem.n, problem.C
+        m = 0 if C is None else C.shape[0]
+        try:
+            box = box_bounds(problem.lb, problem.ub, n, OSQP_INFTY)
+            rows = row_bounds(problem.lc, problem.uc, m, OSQP_INFTY) if m else None
+        except InfeasibleBounds as exc:
+            return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         bounded = box is not None
-        lo = up = None
-        if box is not None:
-            lo, up = box
-            if not (lo <= up).all():  # also NaN (see INFEASIBLE_BOUNDS)
-                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
+        lo = up = Ax = None
+        if rows is None:
+            if box is not None:
+                lo, up = box
+        elif box is None:
+            lo, up = rows[0], rows[1]
+        else:
+            lo, up = np.concatenate([box[0], rows[0]]), np.concatenate([box[1], rows[1]])
+        if bounded or m:
+            Ax = stacked_data(np.asarray(C, dtype=np.float64) if m else None, n, bounded)
         if self._pattern[1].shape[0] != n + 1:
             self._pattern = triu_pattern(n)
-        Px = np.asarray(problem.P, dtype=np.float64).take(self._pattern[2])  # new array: OSQP may keep it
-        q = np.array(problem.q, dtype=np.float64)
-        if self._ext is None or (n, bounded) != self._key:
+        Px = np.asarray(problem.H, dtype=np.float64).take(self._pattern[2])  # new array: OSQP may keep it
+        q = np.array(problem.f, dtype=np.float64)
+        key = (n, bounded, m, None if rows is None else rows[2].tobytes())
+        if self._ext is None or key != self._key:
             self.reset()
-            failed = self._setup(n, bounded, Px, q, lo, up)
+            failed = self._setup(key, Px, q, Ax, lo, up)
             if failed is not None:
                 return QPSolution(None, False, failed, None, time.perf_counter() - t0, 0.0)
         else:
@@ -182,9 +221,12 @@ class OsqpBackend(Backend):
             # rejected update would silently leave the previous data in place); they also skip
             # ~25 us of Python in the wrapper
             err = self._ext.update_data_vec(q=q, l=lo, u=up)
-            if err == 0 and not np.array_equal(Px, self._Px):
-                err = self._ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
-                self._Px = Px
+            new_P = not np.array_equal(Px, self._Px)
+            new_A = m > 0 and not np.array_equal(Ax, self._Ax)  # type: ignore[arg-type]
+            if err == 0 and (new_P or new_A):
+                err = self._ext.update_data_mat(P_x=Px if new_P else None, P_i=None,
+                                                A_x=Ax if new_A else None, A_i=None)
+                self._Px, self._Ax = Px, Ax
             if err != 0:
                 self.reset()
                 return QPSolution(None, False, f"update failed: {_error_name(err)}", None,
@@ -193,9 +235,12 @@ class OsqpBackend(Backend):
         self._ext.solve()
         t2 = time.perf_counter()
         info = self._ext.info
-        ok = info.status_val == _SOLVED
-        x = np.array(self._ext.solution.x, dtype=np.float64) if ok else None
         status, iters = str(info.status), int(info.iter)
-        if not ok:
+        if info.status_val != _SOLVED:
             self.reset()  # do not warm-start from a failed iterate
-        return QPSolution(x, ok, status, iters, t1 - t0, t2 - t1)
+            return QPSolution(None, False, status, iters, t1 - t0, t2 - t1)
+        sol = self._ext.solution
+        y = np.array(sol.y, dtype=np.float64) if (bounded or m) else np.zeros(0)
+        nb = n if bounded else 0
+        return QPSolution(np.array(sol.x, dtype=np.float64), True, status, iters, t1 - t0, t2 - t1,
+                          dual_box=y[:n].copy() if bounded else np.zeros(n), dual_rows=y[nb:].copy())

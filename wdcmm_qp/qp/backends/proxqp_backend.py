@@ -1,15 +1,17 @@
 """ProxQP (proximal augmented Lagrangian, tolerance-based) through a persistent dense ``proxqp`` QP.
 
 The box ``lb <= x <= ub`` uses ProxQP's native box constraints
-(``proxsuite.proxqp.dense.QP(n, 0, 0, box_constraints=True)``, ``l_box``/``u_box``), with no
-equality and no general inequality rows. Absent bounds (+-inf) are replaced by +-1e20
-(:data:`~.base.BIG`, the sanitising of :func:`~.base.sanitize_bounds`) before ProxQP sees them; a
-problem without any bound is set up without box constraints.
+(``proxsuite.proxqp.dense.QP(n, n_eq, n_in, box_constraints=True)``, ``l_box``/``u_box``); the
+rows ``lc <= C x <= uc`` with ``lc == uc`` are its equalities ``A x = b``, the others its
+inequalities ``l <= C x <= u``. Absent bounds (+-inf) are replaced by +-1e20 (:data:`~.base.BIG`,
+the sanitising of :func:`~.base.sanitize_bounds`) before ProxQP sees them; a problem without any
+finite box bound is set up without box constraints. ProxQP is a proximal method and accepts a
+positive semidefinite H (``supports_semidefinite``).
 
 Workspace: the first solve builds the QP object, applies every setting and calls ``init``; later
-solves with the same n and the same bound presence call ``update`` (H only when P changed, g and
-the box always) and re-solve in place. Anything else, a failed solve, or :meth:`reset` builds a
-new object.
+solves with the same structure (n, box presence, which rows are equalities) call ``update`` (H,
+A, C only when they changed; g and the bounds always) and re-solve in place. Anything else, a
+failed solve, or :meth:`reset` builds a new object.
 
 Warm start (``warm_start=True``): ``settings.initial_guess = WARM_START_WITH_PREVIOUS_RESULT``, so
 each solve starts from the previous primal and dual solution (the first solve of a workspace from
@@ -35,7 +37,7 @@ from proxsuite import proxqp
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import INFEASIBLE_BOUNDS, Kind, box_bounds, check_setting_types
+from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
 from .base import BIG, Backend, QPSolution
 
 _KINDS: dict[str, Kind] = {
@@ -79,6 +81,8 @@ class ProxqpBackend(Backend):
     name = "proxqp"
     exact = False
     supports_warm_start = True
+    supports_constraints = True
+    supports_semidefinite = True
     default_settings: dict[str, Any] = {
         "eps_abs": 1e-5, "eps_rel": 0.0, "max_iter": 10000, "max_iter_in": 1500, "verbose": False,
         "compute_timings": False, "check_duality_gap": False, "eps_primal_inf": 1e-4, "eps_dual_inf": 1e-4,
@@ -108,49 +112,71 @@ class ProxqpBackend(Backend):
 
     def reset(self) -> None:
         self._qp: Any = None
-        self._key: tuple[int, bool] | None = None
-        self._P: Any = None  # the P of the workspace
+        self._key: tuple[Any, ...] | None = None
+        self._mats: tuple[Any, Any, Any] = (None, None, None)  # the H, A, C of the workspace
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
-        n = problem.n
-        box = box_bounds(problem.lb, problem.ub, n, BIG)
+        n, Cm = problem.n, problem.C
+        m = 0 if Cm is None else Cm.shape[0]
+        try:
+            box = box_bounds(problem.lb, problem.ub, n, BIG)
+            rows = row_bounds(problem.lc, problem.uc, m, BIG) if m else None
+        except InfeasibleBounds as exc:
+            return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         bounded = box is not None
-        P = np.array(problem.P, dtype=np.float64, order="F")
-        q = np.array(problem.q, dtype=np.float64)
-        if box is not None:
-            bl, bu = box
-            if not (bl <= bu).all():  # also NaN (see INFEASIBLE_BOUNDS)
-                return QPSolution(None, False, INFEASIBLE_BOUNDS, None, time.perf_counter() - t0, 0.0)
-        key = (n, bounded)
+        H = np.array(problem.H, dtype=np.float64, order="F")
+        g = np.array(problem.f, dtype=np.float64)
+        A = b = C = lo = up = None
+        eq = None
+        if rows is not None:
+            rlo, rup, eq = rows
+            if eq.any():
+                A, b = np.array(Cm[eq], dtype=np.float64), rlo[eq]  # type: ignore[index]
+            if not eq.all():
+                C, lo, up = np.array(Cm[~eq], dtype=np.float64), rlo[~eq], rup[~eq]  # type: ignore[index]
+        n_eq = 0 if A is None else A.shape[0]
+        n_in = 0 if C is None else C.shape[0]
+        key = (n, bounded, m, None if eq is None else eq.tobytes())
         if self._qp is None or key != self._key:
             self.reset()
-            qp = proxqp.dense.QP(n, 0, 0, bounded)
+            qp = proxqp.dense.QP(n, n_eq, n_in, bounded)
             self._apply_settings(qp)  # all settings before init() (see the module docstring)
             cp = bool(self.settings.get("compute_preconditioner", True))
             if bounded:
-                qp.init(P, q, None, None, None, None, None, bl, bu, compute_preconditioner=cp)
+                qp.init(H, g, A, b, C, lo, up, box[0], box[1], compute_preconditioner=cp)  # type: ignore[index]
             else:
-                qp.init(P, q, None, None, None, None, None, compute_preconditioner=cp)
-            self._qp, self._key, self._P = qp, key, P
+                qp.init(H, g, A, b, C, lo, up, compute_preconditioner=cp)
+            self._qp, self._key, self._mats = qp, key, (H, A, C)
             self.setups += 1
         else:
-            kw: dict[str, Any] = {"g": q,
+            kw: dict[str, Any] = {"g": g,
                                   "update_preconditioner": bool(self.settings.get("update_preconditioner", False))}
             if bounded:
-                kw["l_box"], kw["u_box"] = bl, bu
-            if not np.array_equal(P, self._P):
-                kw["H"] = P
-                self._P = P
+                kw["l_box"], kw["u_box"] = box  # type: ignore[misc]
+            if n_eq:
+                kw["b"] = b
+            if n_in:
+                kw["l"], kw["u"] = lo, up
+            for name, new, old in zip(("H", "A", "C"), (H, A, C), self._mats, strict=True):
+                if new is not None and not np.array_equal(new, old):
+                    kw[name] = new
+            self._mats = (H, A, C)
             self._qp.update(**kw)
         t1 = time.perf_counter()
         self._qp.solve()
         t2 = time.perf_counter()
         res = self._qp.results
         status = res.info.status
-        ok = status == _SOLVED
-        x = np.array(res.x, dtype=np.float64) if ok else None
         iters = int(res.info.iter)
-        if not ok:
+        if status != _SOLVED:
             self.reset()  # do not warm-start from a failed iterate
-        return QPSolution(x, ok, status.name, iters, t1 - t0, t2 - t1)
+            return QPSolution(None, False, status.name, iters, t1 - t0, t2 - t1)
+        z = np.array(res.z, dtype=np.float64)  # inequality rows, then the box
+        dual_rows = np.zeros(m)
+        if eq is not None:
+            dual_rows[eq] = np.asarray(res.y, dtype=np.float64)
+            dual_rows[~eq] = z[:n_in]
+        dual_box = z[n_in:n_in + n].copy() if bounded else np.zeros(n)
+        return QPSolution(np.array(res.x, dtype=np.float64), True, status.name, iters, t1 - t0, t2 - t1,
+                          dual_box=dual_box, dual_rows=dual_rows)

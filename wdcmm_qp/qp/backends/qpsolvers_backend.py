@@ -3,6 +3,11 @@
 Registered as ``qpsolvers:<name>`` for every solver qpsolvers reports installed, and under the
 bare name for those without a direct backend here. Settings are passed to the solver as keyword
 arguments; they are checked once, on a tiny probe problem, when the backend is created.
+
+The C rows go in as qpsolvers' ``G x <= h`` (each finite side of an inequality row) and
+``A x = b`` (the equality rows), see :meth:`QPProblem.qpsolvers_rows`; every qpsolvers solver
+takes them. A singular H is passed on only to the solvers in :data:`SEMIDEFINITE` (checked on
+this machine by tests/test_constraints.py); the others refuse it before solving.
 """
 
 from __future__ import annotations
@@ -18,16 +23,22 @@ from .base import Backend, QPSolution, sanitize_bounds, timed
 
 #: Solvers that are active-set or direct (exact to rounding) rather than tolerance-based.
 EXACT = {"quadprog", "daqp", "qpoases", "cvxopt_exact"}
+#: Solvers that accept a positive semidefinite H (proximal, ADMM or interior-point methods, and
+#: DAQP's automatic proximal regularisation). quadprog (Goldfarb-Idnani needs a Cholesky factor
+#: of H) is not one; solvers not listed are treated as not accepting it.
+SEMIDEFINITE = {"clarabel", "daqp", "osqp", "piqp", "proxqp"}
 
 
 class QpsolversBackend(Backend):
     supports_warm_start = False
+    supports_constraints = True
 
     def __init__(self, n: int, *, solver: str, settings: dict[str, Any] | None = None,
                  warm_start: bool = False) -> None:
         self.solver = solver
         self.name = f"qpsolvers:{solver}"
         self.exact = solver in EXACT
+        self.supports_semidefinite = solver in SEMIDEFINITE
         super().__init__(n, settings=settings, warm_start=warm_start)
         self._probe()
 
@@ -54,11 +65,11 @@ class QpsolversBackend(Backend):
         import qpsolvers
 
         lb, ub = sanitize_bounds(problem.lb, problem.ub)
-        prob, setup = timed(qpsolvers.Problem, problem.P, problem.q, lb=lb, ub=ub)
+        G, h, A, b = problem.qpsolvers_rows()
+        prob, setup = timed(qpsolvers.Problem, problem.H, problem.f, G, h, A, b, lb=lb, ub=ub)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sol, t = timed(qpsolvers.solve_problem, prob, solver=self.solver, **self.settings)
-        x = sol.x if sol.found else None
         extras = sol.extras or {}
         it = None
         for key in ("iter", "iterations", "niter"):
@@ -72,5 +83,33 @@ class QpsolversBackend(Backend):
             for key in ("iter", "iterations"):
                 if hasattr(info, key):
                     it = int(getattr(info, key))
-        status = "solved" if sol.found else "not found"
-        return QPSolution(x, bool(sol.found), status, it, setup, t)
+        if not sol.found:
+            return QPSolution(None, False, "not found", it, setup, t)
+        dual_box, dual_rows = self._duals(problem, sol, lb is not None or ub is not None)
+        return QPSolution(sol.x, True, "solved", it, setup, t, dual_box=dual_box, dual_rows=dual_rows)
+
+    @staticmethod
+    def _duals(problem: QPProblem, sol: Any, boxed: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """qpsolvers' (z_box, z, y) in this project's convention, where the solver gave them."""
+        n, m = problem.n, problem.m
+        dual_box = None
+        if sol.z_box is not None and len(sol.z_box) == n:
+            dual_box = np.asarray(sol.z_box, dtype=np.float64)
+        elif not boxed:
+            dual_box = np.zeros(n)
+        if not m:
+            return dual_box, np.zeros(0)
+        lc, uc = problem.row_bounds()
+        eq = lc == uc
+        up, lo = ~eq & np.isfinite(uc), ~eq & np.isfinite(lc)
+        n_g, n_eq = int(up.sum() + lo.sum()), int(eq.sum())
+        z = np.zeros(0) if sol.z is None else np.asarray(sol.z, dtype=np.float64)
+        y = np.zeros(0) if sol.y is None else np.asarray(sol.y, dtype=np.float64)
+        if z.shape != (n_g,) or y.shape != (n_eq,):
+            return dual_box, None
+        rows = np.zeros(m)
+        rows[eq] = y
+        k = int(up.sum())
+        rows[up] += z[:k]
+        rows[lo] -= z[k:]
+        return dual_box, rows
