@@ -16,11 +16,27 @@ from .laws import ClosedFormLaw, make_law, wdcmm_velocity
 from .result import SimulationResult
 from .robot import Platform, Robot, load_robot
 from .simulator import simulate
-from .tasks import CircleTask, Task, VTask, make_task
+from .tasks import CircleTask, Task, VTask, make_task  # deprecated aliases of the trajectory names
+from .trajectories import (
+    CallableTrajectory,
+    CircleTrajectory,
+    Reference,
+    SampledTrajectory,
+    Trajectory,
+    VTrajectory,
+    WaypointTrajectory,
+    from_callable,
+    from_csv,
+    from_samples,
+    from_waypoints,
+    make_trajectory,
+)
 
 __all__ = [
     "__version__", "WdcmmError", "ConfigError", "ModelError", "OutputError", "SimulationError",
     "SolverError", "Formulation", "load_formulation", "available_formulations", "Kinematics",
     "KinematicState", "ClosedFormLaw", "make_law", "wdcmm_velocity", "SimulationResult", "Platform",
-    "Robot", "load_robot", "simulate", "CircleTask", "VTask", "Task", "make_task",
+    "Robot", "load_robot", "simulate", "Trajectory", "Reference", "CircleTrajectory", "VTrajectory",
+    "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
+    "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
 ]

@@ -7,6 +7,14 @@ at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)).
 Integrators: fixed-step classical RK4 (default; the law's output at each recorded state is the
 first RK4 stage, so the recorded ``qdot`` is exactly what the law gives there), or an adaptive
 scipy ``solve_ivp`` method (recorded on the same uniform grid, the law re-evaluated there).
+
+Breakpoints (times where the desired velocity jumps, ``Trajectory.breakpoints``): no step
+straddles one. RK4 keeps the uniform recording grid t_k = k D / N; a grid point within
+``1e-9 h`` of a breakpoint is moved onto it, and a step whose interior holds breakpoints is
+split into sub-steps ending on them (not recorded). Every (sub-)step uses the reference's
+right-hand values at its start and left-hand values at its end, so each RK4 stage sees one
+smooth piece; a state recorded at a breakpoint is evaluated with the right-hand values. An
+adaptive integrator is restarted at every breakpoint, each stretch with its own one-sided values.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot, load_robot
-from .tasks import Task
+from .trajectories import Reference, Trajectory
 
 INTEGRATORS = ("rk4", "RK45", "DOP853", "Radau", "LSODA")
 
@@ -74,7 +82,7 @@ class _Recorder:
 def simulate(
     robot: Robot | str = "wmsdm",
     formulation: Formulation | str = "wdcmm",
-    task: Task | None = None,
+    task: Trajectory | None = None,
     *,
     dt: float = 0.01,
     integrator: str = "rk4",
@@ -89,7 +97,7 @@ def simulate(
     Args:
         robot: a :class:`Robot` or a shipped robot name.
         formulation: a :class:`Formulation`, shipped name or TOML path.
-        task: the task (default: the paper's circle).
+        task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
         rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
@@ -105,12 +113,15 @@ def simulate(
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
     from . import __version__
-    from .tasks import CircleTask
+    from .trajectories import CircleTrajectory
 
     if isinstance(robot, str):
         robot = load_robot(robot)
     form = load_formulation(formulation)
-    task = task if task is not None else CircleTask()
+    task = task if task is not None else CircleTrajectory()
+    if not isinstance(task, Trajectory):
+        hint = " (wrap a function with wdcmm_qp.from_callable(f, duration=...))" if callable(task) else ""
+        raise ConfigError(f"task must be a Trajectory, got {task!r}{hint}", name="task", value=task)
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
         raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
     if integrator not in INTEGRATORS:
@@ -131,7 +142,8 @@ def simulate(
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
         the_law.bind(dt=h)
-    ref = task.reference(kin.evaluate(p0).position)
+    ref = _anchored(task, kin.evaluate(p0).position)
+    times, inner = _grid(task.duration, n_steps, ref.breakpoints)
     lam = form.lambda_p
     n_p = 3 + n
     rec = _Recorder(robot.n_q)
@@ -148,10 +160,10 @@ def simulate(
         params.update(rtol=rtol, atol=atol)
     state = {"qdot_prev": None}
 
-    def rates(t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+    def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:
         p = y[:n_p]
         ks = kin.evaluate(p)
-        r_d, v_d = ref(t)
+        r_d, v_d = ref(t, side)
         rp = v_d + lam * (r_d - ks.position)
         q = np.r_[y[n_p:], y[3:n_p]]
         qdot = the_law(ks, rp, q=q, qdot_prev=state["qdot_prev"])
@@ -173,30 +185,31 @@ def simulate(
     try:
         if integrator == "rk4":
             for k in range(n_steps + 1):
-                t = k * h
+                t = times[k]
                 k1 = record(t, y)
                 state["qdot_prev"] = rec.rows["qdot"][-1]
                 if k == n_steps:
                     break
-                k2 = rates(t + h / 2, y + h / 2 * k1)[0]
-                k3 = rates(t + h / 2, y + h / 2 * k2)[0]
-                k4 = rates(t + h, y + h * k3)[0]
-                y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                y = _rk4_step(rates, [t, *inner.get(k, ()), times[k + 1]], y, k1)
                 if not np.all(np.isfinite(y)):
-                    raise _NonFinite(t + h, y)
+                    raise _NonFinite(times[k + 1], y)
         else:
             from scipy.integrate import solve_ivp
 
-            grid = np.linspace(0.0, task.duration, n_steps + 1)
-            sol = solve_ivp(lambda tt, yy: rates(tt, yy)[0], (0.0, task.duration), y, method=integrator,
-                            t_eval=grid, rtol=rtol, atol=atol)
-            for k, (tk, yk) in enumerate(zip(sol.t, sol.y.T, strict=True)):  # noqa: B007 - k names the failed step
-                t = float(tk)
-                record(t, yk)
-            if sol.status != 0:
-                raise SimulationError(f"integrator {integrator} stopped at t = {sol.t[-1]:.6g} s: {sol.message}",
-                                      result=rec.result(params, {"error": sol.message}), step=len(sol.t),
-                                      time=float(sol.t[-1]))
+            ends = [0.0, *ref.breakpoints, task.duration]
+            for a, b in zip(ends[:-1], ends[1:], strict=True):  # restarted at every breakpoint
+                grid = [tk for tk in times if a <= tk < b] + ([b] if b == task.duration else [])
+                sol = solve_ivp(lambda tt, yy, b=b: rates(tt, yy, -1 if tt >= b else 1)[0], (a, b), y,
+                                method=integrator, t_eval=sorted({*grid, b}), rtol=rtol, atol=atol)
+                for tk, yk in zip(sol.t, sol.y.T, strict=True):
+                    if tk in grid:
+                        t, k = float(tk), len(rec.rows["t"])
+                        record(t, yk)
+                if sol.status != 0:
+                    raise SimulationError(f"integrator {integrator} stopped at t = {sol.t[-1]:.6g} s: {sol.message}",
+                                          result=rec.result(params, {"error": sol.message}), step=len(rec.rows["t"]),
+                                          time=float(sol.t[-1]))
+                y = sol.y[:, -1]
     except _NonFinite as exc:
         msg = f"non-finite velocity or state at t = {exc.t:.6g} s (step {k}): {exc.value}"
         raise SimulationError(msg, result=rec.result(params, {"error": msg}), step=k, time=exc.t) from None
@@ -207,6 +220,43 @@ def simulate(
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
     return rec.result(params, events)
+
+
+def _anchored(task: Trajectory, r0: np.ndarray) -> Reference:
+    """``task.reference(r0)`` as a :class:`Reference` (a subclass's plain ``t -> (r_d, v_d)`` closure wrapped)."""
+    ref = task.reference(r0)
+    if isinstance(ref, Reference):
+        return ref
+    return Reference(lambda t, side: ref(t), task.duration, breakpoints=tuple(task.breakpoints), has_path=False)
+
+
+def _grid(duration: float, n_steps: int, breakpoints: tuple[float, ...]) -> tuple[list[float], dict[int, list[float]]]:
+    """Recording times t_k (those within 1e-9 h of a breakpoint moved onto it) and the breakpoints inside each step."""
+    h = duration / n_steps
+    times = [k * h for k in range(n_steps)] + [duration]
+    inner: dict[int, list[float]] = {}
+    for b in breakpoints:
+        k = int(round(b / h))
+        if abs(b - k * h) <= 1e-9 * h and 0 < k < n_steps:
+            times[k] = b
+        else:
+            inner.setdefault(min(int(b // h), n_steps - 1), []).append(b)
+    return times, inner
+
+
+def _rk4_step(rates: Any, knots: list[float], y: np.ndarray, k1: np.ndarray) -> np.ndarray:
+    """Classical RK4 over the sub-steps between ``knots`` (one step when there are two), ``k1`` the first stage.
+
+    Each sub-step takes the right-hand reference values at its start and the left-hand ones at its end.
+    """
+    for i, (a, b) in enumerate(zip(knots[:-1], knots[1:], strict=True)):
+        h = b - a
+        s1 = k1 if i == 0 else rates(a, y, 1)[0]
+        s2 = rates(a + h / 2, y + h / 2 * s1)[0]
+        s3 = rates(a + h / 2, y + h / 2 * s2)[0]
+        s4 = rates(b, y + h * s3, -1)[0]
+        y = y + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+    return y
 
 
 class _NonFinite(Exception):

@@ -35,9 +35,12 @@ def parse_assignments(items: list[str] | None, what: str) -> dict[str, Any]:
 def add_model_args(p: argparse.ArgumentParser) -> None:
     """--robot, --task, --task-param, --formulation, --param, --dt, --integrator."""
     p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
-    p.add_argument("--task", default="circle", help="circle or v (default: circle)")
+    p.add_argument("--task", default="circle", metavar="NAME|FILE.csv|MODULE:FUNCTION",
+                   help="the trajectory: circle, v, waypoints, a CSV of t,x,y,z samples, or module:function "
+                        "(or file.py:function) giving the position at t (default: circle; docs/trajectories.md)")
     p.add_argument("--task-param", action="append", metavar="KEY=VALUE",
-                   help="override a task parameter, e.g. radius=1.0, duration=20, theta0=[...]")
+                   help="set a trajectory parameter, e.g. radius=1.0, duration=20, theta0=[...], phi0=0.5, "
+                        "xy0=[0,0], start=shift")
     p.add_argument("--formulation", default="wdcmm", help="shipped formulation name or .toml path")
     p.add_argument("--param", action="append", metavar="KEY=VALUE",
                    help="override a formulation parameter, e.g. nu=3, eta=0.05")
@@ -48,8 +51,9 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
 def build_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     """(robot, formulation, task) from parsed arguments; validated, before any work."""
     from ..formulation import load_formulation
+    from ..kinematics import Kinematics
     from ..robot import load_robot
-    from ..tasks import make_task
+    from ..trajectories import make_trajectory
 
     robot = load_robot(args.robot)
     form = load_formulation(args.formulation)
@@ -62,11 +66,7 @@ def build_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
             raise ConfigError(f"unknown formulation parameters {sorted(unknown)}", name="--param",
                               value=sorted(unknown))
         form = form.with_params(**over)
-    tp = parse_assignments(args.task_param, "--task-param")
-    for key in ("theta0", "xy0"):
-        if key in tp and isinstance(tp[key], list):
-            tp[key] = tuple(tp[key])
-    task = make_task(args.task, **tp)
-    task.initial_p(robot.n_arm)
+    task = make_trajectory(args.task, **parse_assignments(args.task_param, "--task-param"))
+    task.reference(Kinematics(robot).evaluate(task.initial_p(robot.n_arm)).position)  # checks the start
     form.Lambda_diag(robot.n_q)
     return robot, form, task
