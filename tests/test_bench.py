@@ -76,9 +76,9 @@ def test_resume_computes_nothing_new(bench_run, monkeypatch):
 
 def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["abort", "exit", "good"], settings=["default"], report=False,
-               factories={"abort": "wdcmm_qp.bench.testing:AbortBackend",
-                          "exit": "wdcmm_qp.bench.testing:ExitBackend",
-                          "good": "wdcmm_qp.bench.testing:ExactBackend"})
+               factories={"abort": "fault_backends:AbortBackend",
+                          "exit": "fault_backends:ExitBackend",
+                          "good": "fault_backends:ExactBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
     recs = {r["solver"]: r for r in data["records"].values()}
     assert recs["abort"]["status"] == "crashed" and "SIGABRT" in recs["abort"]["message"]
@@ -88,7 +88,7 @@ def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
 
 def test_a_hanging_backend_times_out(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["hang"], settings=["default"], report=False, timeout=3,
-               factories={"hang": "wdcmm_qp.bench.testing:HangBackend"})
+               factories={"hang": "fault_backends:HangBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
     (rec,) = data["records"].values()
     assert rec["status"] == "timeout"

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from wdcmm_qp import cli
-from wdcmm_qp.claims import claim_ids
 from wdcmm_qp.errors import OutputError
-from wdcmm_qp.figures import FIGURES
-from wdcmm_qp.reproduce import RUNS, reproduce
+from wdcmm_qp.paper.claims import claim_ids
+from wdcmm_qp.paper.figures import FIGURES
+from wdcmm_qp.paper.reproduce import RUNS, reproduce
 
 STEPS = {"circle": 3001, "v": 2001}  # D / dt + 1 at dt = 0.01 (30 s, 20 s)
 ARRAYS = {"t": (), "q": (8,), "pose": (3,), "qdot": (8,), "r": (3,), "r_d": (3,), "w": (), "w_arm": (),
@@ -119,7 +119,7 @@ def test_report_mentions_every_claim_and_figure(repro: tuple[int, Path, str], cl
 
 
 def test_claims_agree_with_the_arrays(repro: tuple[int, Path, str], claims_doc: dict) -> None:
-    """A few claims recomputed here from the npz files, independently of wdcmm_qp.claims."""
+    """A few claims recomputed here from the npz files, independently of wdcmm_qp.paper.claims."""
     out = repro[1]
     c2 = _load(out, "circle_scheme2")
     err = np.linalg.norm(c2["r_d"] - c2["r"], axis=1).max()

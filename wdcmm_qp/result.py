@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,43 +10,10 @@ from typing import Any
 import numpy as np
 
 from .errors import OutputError
+from .infra.files import atomic_write_text, ensure_out_dir, json_text
 from .metrics import compute_metrics
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
-def ensure_out_dir(out: str | Path) -> Path:
-    """Create ``out`` if needed and check it is writable.
-
-    Raises:
-        OutputError: it cannot be created or written.
-    """
-    p = Path(out)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".wdcmm_write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputError(f"output directory {str(p)!r} cannot be written: {exc}") from exc
-    return p
+__all__ = ["SimulationResult", "ensure_out_dir"]
 
 
 @dataclass
@@ -133,7 +99,7 @@ class SimulationResult:
                "events": self.events}
         try:
             np.savez_compressed(npz, **self.arrays())  # type: ignore[arg-type]
-            js.write_text(json.dumps(_jsonable(doc), indent=2) + "\n")
+            atomic_write_text(js, json_text(doc, indent=2))
         except OSError as exc:
             raise OutputError(f"cannot write run {name!r} to {str(d)!r}: {exc}") from exc
         return npz, js

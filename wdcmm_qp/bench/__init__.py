@@ -12,7 +12,6 @@ One concept per module:
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
 * :mod:`.report`: report.md and the PNG plots;
 * :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark);
-* :mod:`.testing`: fault-injection backends (crash, hang) used to test the isolation.
 """
 
 from __future__ import annotations

@@ -309,14 +309,10 @@ def ensure_sets(out_dir: Path, names: list[str], *, variant: str, stride: int, j
         else:
             missing.append(n)
     if missing:
-        import multiprocessing as mp
+        from ..infra.parallel import process_pool
 
-        args = [(n, stride, variant) for n in missing]
-        if jobs > 1 and len(missing) > 1:
-            with mp.get_context("spawn").Pool(min(jobs, len(missing))) as pool:
-                results = pool.starmap(_generate_by_name, args)
-        else:
-            results = [_generate_by_name(*a) for a in args]
+        with process_pool(min(jobs, len(missing))) as pool:
+            results = list(pool.map(_generate_by_name, missing, [stride] * len(missing), [variant] * len(missing)))
         for ps in results:
             save_set(ps, set_path(out_dir, ps.name, variant))
             out[ps.name] = ps

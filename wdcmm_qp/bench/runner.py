@@ -1,7 +1,7 @@
 """Run the benchmark: one record per solver x setting x start (cold/warm) x problem set.
 
-Each record runs in its own subprocess (multiprocessing ``forkserver``: a clean single-threaded
-server that has imported the numeric stack once, forked per record), with a timeout. A record
+Each record runs in its own subprocess (:func:`wdcmm_qp.infra.parallel.mp_context`: forked from a
+clean single-threaded server that has imported the numeric stack once), with a timeout. A record
 whose process dies (segfault, abort, ``os._exit``) or runs past the timeout is recorded as a
 failure of that solver (``status = "crashed"`` with the exit code / signal, or ``"timeout"``);
 the benchmark goes on. Records run one after another (never two timed at once on the 2 cores).
@@ -14,7 +14,6 @@ record) and the per-problem arrays in ``<out>/records/<key>.npz``. Re-running wi
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import signal
 import sys
 import time
@@ -26,14 +25,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from ..result import _jsonable, ensure_out_dir
+from ..infra.files import ensure_out_dir, write_json
+from ..infra.parallel import mp_context
 from .environment import environment
 from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets, set_path
 from .settings import BASELINES, SETTINGS, solver_settings
 
 RESULTS_FORMAT = 1
 DEFAULT_SETS = tuple(SETS)
-PRELOAD = ["wdcmm_qp.bench.worker", "wdcmm_qp.qp.backends", "qpsolvers", "casadi", "scipy.linalg"]
 
 
 @dataclass
@@ -48,7 +47,8 @@ class BenchConfig:
         settings: setting names (None: all of SETTINGS).
         warm: also run warm-start records for backends that support it.
         timeout: per record [s] (None: 60 quick, 600 full).
-        factories: extra backends ``name -> "module:Class"`` (fault injection in tests).
+        factories: extra backends ``name -> "module:Class"``, imported in the record's process (on this
+            process's ``sys.path``); the tests inject crashing and hanging backends this way.
         stride: override the subsampling stride.
         kinematics: also time CasADi vs generated C vs Pinocchio kinematics.
         progress: tqdm bar on stderr.
@@ -162,35 +162,18 @@ class Results:
         self.save()
 
     def save(self) -> None:
-        tmp = self.path.with_suffix(".json.tmp")
-        try:
-            tmp.write_text(json.dumps(_jsonable(self.data), indent=1))
-            tmp.replace(self.path)
-        except OSError as exc:
-            raise OutputError(f"cannot write {str(self.path)!r}: {exc}") from exc
+        write_json(self.path, self.data)
 
     @property
     def records(self) -> list[dict[str, Any]]:
         return list(self.data["records"].values())
 
 
-_CTX: Any = None
-
-
-def _context() -> Any:
-    global _CTX
-    if _CTX is None:
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
-        _CTX = ctx
-    return _CTX
-
-
 def run_isolated(job: dict[str, Any], timeout: float) -> dict[str, Any]:
     """Run :func:`worker.child_main` in a subprocess; crashes and timeouts become failure outcomes."""
     from .worker import child_main
 
-    ctx = _context()
+    ctx: Any = mp_context()
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=child_main, args=(job, send), daemon=True)
     t0 = time.perf_counter()
@@ -321,7 +304,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
 
             first = psets[sets[0]]
             res = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
-            kt.write_text(json.dumps(_jsonable(res), indent=1))
+            write_json(kt, res)
         results.data["kinematics_timing"] = json.loads(kt.read_text())
         results.save()
     results.data["elapsed_s_last_run"] = time.perf_counter() - t0

@@ -23,7 +23,7 @@ def _short(text: str, width: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reproduce import reproduce
+    from ..paper import reproduce
     from ..result import ensure_out_dir
 
     out = ensure_out_dir(args.out)  # OutputError before any work

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ..result import SimulationResult, _jsonable, ensure_out_dir
+from ..infra.files import ensure_out_dir, to_jsonable
+from ..result import SimulationResult
 
 WHEEL_VMAX = 4.0  # [rad/s]
 JOINT_VMAX = 0.3  # [rad/s]
@@ -122,7 +123,7 @@ def run_limits_experiment(out_dir: str | Path = "results/qp_experiment", *, solv
             rows.append(row)
     wall = time.perf_counter() - t0
     exp = LimitsExperiment(rows, out, wall)
-    (out / "experiment.json").write_text(json.dumps(_jsonable(
+    (out / "experiment.json").write_text(json.dumps(to_jsonable(
         {"rows": rows, "wall_time_s": wall, "solver": solver, "dt_s": dt,
          "limits": {"wheel_velocity_rad_s": WHEEL_VMAX, "joint_velocity_rad_s": JOINT_VMAX,
                     "acceleration_rad_s2": ACC_MAX}}), indent=2) + "\n")

@@ -1,6 +1,6 @@
 """Fault-injection backends, to test that the benchmark survives a crashing or hanging solver.
 
-Use them through the runner's ``factories`` (``{"name": "wdcmm_qp.bench.testing:AbortBackend"}``);
+Use them through the runner's ``factories`` (``{"name": "fault_backends:AbortBackend"}``);
 they are never registered as solvers.
 """
 
@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from ..qp.backends.base import Backend, QPSolution
-from ..qp.problem import QPProblem
+from wdcmm_qp.qp.backends.base import Backend, QPSolution
+from wdcmm_qp.qp.problem import QPProblem
 
 
 class AbortBackend(Backend):

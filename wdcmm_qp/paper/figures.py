@@ -1,4 +1,4 @@
-"""The paper's figures (section IV, Figs. 2-5) as PNG files, from recorded runs (issue: reproduce).
+"""The paper's figures (section IV, Figs. 2-5) as PNG files, from recorded runs.
 
 * Fig. 2: per scheme on the circle, (a)/(c) the 3-D motion (platform path of C on the ground, arm
   stick figures at intervals, end-effector actual and desired path) and (b)/(d) w and w_arm.
@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import OutputError
+from ..kinematics import Kinematics
+from ..result import SimulationResult
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, frame_points_series
-from .errors import OutputError
-from .kinematics import Kinematics
-from .result import SimulationResult
 
 N_STICKS = 11  # arm stick figures drawn per 3-D motion plot
 

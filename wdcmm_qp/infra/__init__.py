@@ -1,0 +1,11 @@
+"""Shared infrastructure, one place each, used by the core and the applications alike.
+
+* :mod:`.files`: output directories, atomic file writing, and the one JSON encoding of results
+  (numpy arrays and scalars, paths, non-finite floats);
+* :mod:`.parallel`: the process pool (one start method, justified there) and an in-process
+  stand-in with the same interface;
+* :mod:`.numbers`: how numbers are written in reports and tables.
+
+Imports only :mod:`wdcmm_qp.errors`, the standard library and numpy; nothing here knows about
+robots, laws or the paper.
+"""

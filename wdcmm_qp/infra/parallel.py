@@ -1,0 +1,80 @@
+"""Worker processes: one start method for every pool and isolated process the package starts.
+
+The start method is ``forkserver`` (``spawn`` where the platform has no forkserver, i.e. Windows).
+Why:
+
+* not ``fork``: the calling process may hold threads (BLAS pools, a tqdm monitor, a dask client,
+  a test runner), and forking a threaded process can deadlock a child on a lock held by a thread
+  that does not exist there (Python 3.12 warns about it; 3.14 no longer forks by default);
+* not plain ``spawn``: every worker would import numpy, scipy, CasADi and the solvers again
+  (~1 s each). The fork server is a fresh single-threaded process that imports :data:`PRELOAD`
+  once; each worker is forked from it, so it starts fast and safe;
+* the cost is the same as spawn's: what a worker runs and gets (functions, arguments) must be
+  picklable and importable, so jobs are module-level functions and each worker builds its own
+  CasADi :class:`~wdcmm_qp.kinematics.Kinematics` (CasADi functions do not pickle).
+
+:func:`process_pool` gives a :class:`concurrent.futures.ProcessPoolExecutor` on this context, or,
+for one worker, an :class:`InlineExecutor` that runs each job at once in the calling process.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from multiprocessing.context import BaseContext
+from typing import Any
+
+START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+"""The start method of every worker process."""
+
+PRELOAD = ("numpy", "scipy.linalg", "casadi", "qpsolvers", "wdcmm_qp.simulator", "wdcmm_qp.qp.backends")
+"""Modules the fork server imports once, before it forks the workers (a missing one is skipped)."""
+
+_CTX: BaseContext | None = None
+
+
+def mp_context() -> BaseContext:
+    """The multiprocessing context of :data:`START_METHOD` (fork server preloaded with :data:`PRELOAD`)."""
+    global _CTX
+    if _CTX is None:
+        ctx = multiprocessing.get_context(START_METHOD)
+        if START_METHOD == "forkserver":
+            ctx.set_forkserver_preload(list(PRELOAD))  # type: ignore[attr-defined]
+        _CTX = ctx
+    return _CTX
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the platform reports it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class InlineExecutor(Executor):
+    """Runs each submitted job at once in this process; the interface of a process pool.
+
+    An exception raised by the job is kept in its future (``future.result()`` raises it), as a pool
+    would do.
+    """
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed over to .result(), like a pool would
+            f.set_exception(exc)
+        return f
+
+
+def process_pool(workers: int) -> Executor:
+    """A pool of ``workers`` processes on :func:`mp_context`, or an :class:`InlineExecutor` for one.
+
+    Use as a context manager, or call ``shutdown()``.
+    """
+    if workers <= 1:
+        return InlineExecutor()
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context())
