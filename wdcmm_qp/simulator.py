@@ -8,6 +8,12 @@ Integrators: fixed-step classical RK4 (default; the law's output at each recorde
 first RK4 stage, so the recorded ``qdot`` is exactly what the law gives there), or an adaptive
 scipy ``solve_ivp`` method (recorded on the same uniform grid, the law re-evaluated there).
 
+Time-scaled QP laws (``[qp] objective = "time_scaled"``) choose the progress rate
+``sigma = d tau / dt`` in [0, 1] along the trajectory's geometric path; the nominal time tau is
+then one more state, the reference is the path's point and tangent at tau, and the run goes on past
+the duration D until tau reaches D (at most ``MAX_TIME_FACTOR`` D). Recorded: ``progress_tau`` per
+step, and in the metrics the lag ``D - tau(D)`` and the extra time to finish.
+
 Breakpoints (times where the desired velocity jumps, ``Trajectory.breakpoints``): no step
 straddles one. RK4 keeps the uniform recording grid t_k = k D / N; a grid point within
 ``1e-9 h`` of a breakpoint is moved onto it, and a step whose interior holds breakpoints is
@@ -35,6 +41,8 @@ from .robot import Robot, load_robot
 from .trajectories import Reference, Trajectory
 
 INTEGRATORS = ("rk4", "RK45", "DOP853", "Radau", "LSODA")
+#: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
+MAX_TIME_FACTOR = 3
 
 
 @dataclass
@@ -138,6 +146,13 @@ def simulate(
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
                           "bound); use the fixed-step rk4 integrator", name="integrator", value=integrator)
+    scaled = bool(getattr(the_law, "time_scaled", False))
+    if scaled and integrator != "rk4":
+        raise ConfigError(f"formulation {form.name!r} is time-scaled; use the fixed-step rk4 integrator",
+                          name="integrator", value=integrator)
+    if scaled and not task.has_path:
+        raise ConfigError(f"formulation {form.name!r} is time-scaled but the trajectory {task.name!r} has no "
+                          "geometric path", name="task", value=task.name)
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
@@ -163,27 +178,48 @@ def simulate(
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:
         p = y[:n_p]
         ks = kin.evaluate(p)
-        r_d, v_d = ref(t, side)
-        rp = v_d + lam * (r_d - ks.position)
-        q = np.r_[y[n_p:], y[3:n_p]]
-        qdot = the_law(ks, rp, q=q, qdot_prev=state["qdot_prev"])
+        q = np.r_[y[n_p:n_p + 2], y[3:n_p]]
+        if scaled:  # the state's last entry is the progress tau along the path [s]
+            r_d, tangent = ref.path(y[-1])
+            qdot, sigma = the_law.step(ks, tangent, lam * (r_d - ks.position), q=q,  # type: ignore[attr-defined]
+                                       qdot_prev=state["qdot_prev"])
+        else:
+            r_d, v_d = ref(t, side)
+            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
         ydot = np.r_[kin.platform_rates(p[2], qdot), qdot[:2]]
+        if scaled:
+            ydot = np.r_[ydot, sigma]
         return ydot, qdot, (ks, r_d)
 
     def record(t: float, y: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         ydot, qdot, (ks, r_d) = rates(t, y)
         ct = time.perf_counter() - t0
-        rec.add(t, y, qdot, ks.position, r_d, ks.w, ks.w_arm, ct, dict(getattr(the_law, "last_info", {}) or {}))
+        info = dict(getattr(the_law, "last_info", {}) or {})
+        if scaled:
+            info["progress_tau"] = float(y[-1])
+        rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
         return ydot
 
-    y = np.r_[p0, 0.0, 0.0]
+    y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]
     t = 0.0
     k = 0
     try:
-        if integrator == "rk4":
+        if scaled:
+            # steps of h until the progress reaches the path's end (lagging runs finish late),
+            # at most MAX_TIME_FACTOR times the nominal duration
+            for k in range(MAX_TIME_FACTOR * n_steps + 1):
+                t = k * h
+                k1 = record(t, y)
+                state["qdot_prev"] = rec.rows["qdot"][-1]
+                if k >= n_steps and y[-1] >= task.duration - 1e-9 * h:
+                    break
+                y = _rk4_step(rates, [t, t + h], y, k1)
+                if not np.all(np.isfinite(y)):
+                    raise _NonFinite(t + h, y)
+        elif integrator == "rk4":
             for k in range(n_steps + 1):
                 t = times[k]
                 k1 = record(t, y)
@@ -217,6 +253,11 @@ def simulate(
         msg = f"QP solve failed at t = {t:.6g} s (step {k}): {exc}"
         raise SimulationError(msg, result=rec.result(params, {"error": msg}), step=k, time=t) from exc
     events = dict(getattr(the_law, "events", {}) or {})
+    if scaled:
+        tau = np.array([d["progress_tau"] for d in rec.info])
+        events.update(path_completed=bool(tau[-1] >= task.duration - 1e-9 * h),
+                      lag_at_nominal_end_s=float(task.duration - tau[min(n_steps, len(tau) - 1)]),
+                      extra_time_s=float(rec.rows["t"][-1] - task.duration))
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
     return rec.result(params, events)

@@ -7,7 +7,7 @@ solve proper, "solve" the rest:
   SVD pseudo-inverses); no build.
 * ``closed_form_lstsq``: ``lstsq([J; eta Lambda], [r'; 0]) + nu (xi - J^T (J J^T)^{-1} J xi)``
   (minimum-norm least squares on the stacked system, LAPACK gelsd).
-* ``closed_form_cholesky``: build H, f of the QP (:func:`wdcmm_qp.qp.problem.wdcmm_qp_matrices`),
+* ``closed_form_cholesky``: build H, f of the QP (:func:`wdcmm_qp.qp.eq4.wdcmm_qp_matrices`),
   then ``x = -H^{-1} f`` by Cholesky (scipy cho_factor / cho_solve).
 """
 

@@ -4,7 +4,7 @@ A set is declared by a :class:`SetSpec` (task, formulation). Generating it runs 
 (RK4, dt = 0.01 s) with the formulation's own law (closed form for the unconstrained sets, the QP
 law with DAQP for the limited ones) and captures, at every recorded step k, exactly what the law
 saw: ``J``, ``xi``, ``r'``, the joint state ``q`` and ``qdot_{k-1}``. From these it builds the QP of
-paper eq. (4) (:func:`wdcmm_qp.qp.problem.build_wdcmm_qp`), with the formulation's box
+paper eq. (4) (:func:`wdcmm_qp.qp.eq4.build_wdcmm_qp`), with the formulation's box
 (:meth:`wdcmm_qp.qp.limits.LimitSet.box`) for the constrained sets, and its exact reference
 (:mod:`.reference`). The sets are subsampled with a stride (full run: 2, every other step; ``--quick`` uses a
 coarse stride) and saved as ``sets/<name>-<variant>.npz`` with a format version and a SHA-256

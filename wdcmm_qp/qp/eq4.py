@@ -9,8 +9,9 @@ where the textbook form ``H = J^T J + eta^2 Lambda^2 (+ N_A)``, ``f = -J^T r' - 
   form (:mod:`wdcmm_qp.resolution`); the QP is ``min 1/2 d^T M d`` over ``lb - x4 <= d <= ub - x4``.
   With no active bound its solution is d = 0 exactly, whatever the conditioning of M.
 * **A floored metric.** ``M = J^T J + max(eta, eta_floor)^2 Lambda^2 + N_A`` for eta > 0 and
-  ``M = J^T J (singular values floored at eta_floor) + N_J`` for eta = 0, so
-  ``cond(M) <= ~||J||^2 / eta_floor^2`` (1e8 for the default ``eta_floor = 1e-4``) and a
+  ``M = J^T J (singular values floored at eta_floor) + N_J`` for eta = 0, its eigenvalues then
+  floored at ``eta_floor^2 max(1, lambda_max)`` (which acts only where the undamped columns of J are
+  nearly dependent), so ``cond(M) <= 1 / eta_floor^2`` (1e8 for the default ``eta_floor = 1e-4``) and a
   Cholesky-based solver keeps 8 digits in a constrained step. For eta >= eta_floor and a J that is
   not nearly singular, M is the textbook H, so constrained steps are today's H-metric projection of
   eq. (4); for eta < eta_floor the constrained step is that of eta_floor, which differs from the
@@ -55,7 +56,14 @@ def metric(J: np.ndarray, *, eta: float, Lambda: np.ndarray, eta_floor: float = 
         # Scheme 1 (A = [J; 0]): M = J^T J + N_J, the kept singular values floored
         sk = np.maximum(s[:k], eta_floor)
         M = (V.T * sk**2) @ V + np.eye(nq) - V.T @ V
-    return 0.5 * (M + M.T)
+    M = 0.5 * (M + M.T)
+    lam = np.linalg.eigvalsh(M)
+    floor = eta_floor**2 * max(1.0, float(lam[-1]))
+    if lam[0] < floor:  # nearly dependent undamped columns: floor the spectrum, cond(M) <= 1/eta_floor^2
+        lam, Q = np.linalg.eigh(M)
+        M = (Q * np.maximum(lam, floor)) @ Q.T
+        M = 0.5 * (M + M.T)
+    return M
 
 
 @dataclass

@@ -166,8 +166,9 @@ class QPLaw(BoxLaw):
                box: tuple[np.ndarray | None, np.ndarray | None] | None = None,
                stationarity_tol: float | None = None) -> tuple[np.ndarray | None, StepCertificate | None, str, Any]:
         """Solve ``problem`` (in a deviation d from x4) and certify it. With ``box`` (the limits on x)
-        the result is ``x = x4 + d`` projected into the box, certified there; without, the raw
-        solution. ``(result, certificate, status, solution)``, result None when the step failed."""
+        the result is ``x = x4 + d`` projected into the box, certified there; without, the solution
+        projected into the problem's own bounds. ``(result, certificate, status, solution)``, result
+        None when the step failed."""
         sol = backend.solve(problem)
         status = sol.status
         if not (sol.success and sol.x is not None):
@@ -178,6 +179,8 @@ class QPLaw(BoxLaw):
             z = x4 + z
             if box[0] is not None:
                 z = np.minimum(np.maximum(z, box[0]), box[1])
+        elif problem.lb is not None and problem.ub is not None:
+            z = np.minimum(np.maximum(z, problem.lb), problem.ub)
         tol = self.stationarity_tol if stationarity_tol is None else stationarity_tol
         cert = certify(problem, z - x4 if box is not None else z, x4=x4, stationarity_tol=tol, eq4=eq4,
                        row_tol=max(PRIMAL_TOL, backend.tolerance))

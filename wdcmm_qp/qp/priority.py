@@ -9,7 +9,7 @@ optional damper row ``a^T x >= lower`` (:mod:`.damper`):
   definite, cond ~ 1/mu; it moves the achieved task velocity by O(mu)). Its result is
   ``delta = J d1``; only delta is used, so its certificate is checked at ``STAGE1_STATIONARITY``.
 * **WDCMM stage**: ``min 1/2 d^T M d`` with ``|J d - delta| <= tau`` (the tracking of stage 1 kept
-  to ``tau = TAU_REL max(1, |t4|)`` [m/s], 1e-7: stage 1's own point is feasible, and the slab gives
+  to ``tau = TAU_REL max(1, |t4|)`` [m/s], 1e-8: stage 1's own point is feasible, and the slab gives
   the feasible set an interior where stage 1's optimum lies on a face of the box, which keeps
   active-set solvers off degenerate working sets): the eq. (4) objective, i.e. the point closest to
   eq. (4) in its own metric among the best-tracking velocities.
@@ -30,11 +30,11 @@ import numpy as np
 from .problem import QPProblem
 
 #: Regularisation of the tracking stage (relative to J^T J ~ 1) [-].
-MU_TRACK = 1e-8
+MU_TRACK = 1e-10
 #: Relative KKT stationarity the tracking stage must meet (it is regularised at MU_TRACK) [-].
 STAGE1_STATIONARITY = 1e-6
 #: Width of the kept tracking, relative to max(1, |t4|) [-].
-TAU_REL = 1e-7
+TAU_REL = 1e-8
 #: Proximal weight of the progress stage's LP [-].
 MU_LP = 1e-6
 Row = tuple[np.ndarray, float]

@@ -127,15 +127,23 @@ class TimeScaledLaw(TrackingFirstLaw):
         else:
             prob = progress_stage(J, M, x4_nominal, p, lb, ub, row, meta=self.meta)
             z, c0, status, sol = self._solve(self.backend_progress, prob, x4_nominal, eq4=False)
-            if z is None:
+            if z is None:  # not even sigma = 0 keeps the path inside the limits
                 self.events["path_left_steps"] += 1
                 sigma = 0.0
+                x, cert, status, sol = self._resolve(ks, q0, M, lb, ub, row)
             else:
                 sigma = float(min(1.0, max(0.0, 1.0 - z[-1])))
-            x4 = sigma * p + q0
-            x, cert, status, sol = self._resolve(ks, x4, M, lb, ub, row)
-            if c0 is not None and cert is not None:
-                cert = _worst(c0, cert)
+                x4 = sigma * p + q0
+                xp = x4_nominal + z[:-1]  # on the path at rate sigma, inside the limits (certified)
+                if lb is not None:
+                    xp = np.minimum(np.maximum(xp, lb), ub)  # type: ignore[arg-type]
+                p2 = wdcmm_stage(J, M, x4, lb, ub, row, J @ (xp - x4), meta=self.meta)
+                x, c2, status2, sol2 = self._solve(self.backend_stage2, p2, x4, box=(lb, ub), eq4=False)
+                if x is None:
+                    self.events["secondary_failures"] += 1
+                    x, cert, status = xp, c0, f"progress stage only (WDCMM stage: {status2})"
+                else:
+                    cert, status, sol = _worst(c0, c2), status2, sol2
         x4 = sigma * p + q0
         x = self._finish(x, cert, status, sol, x4, M, lb, ub, row, time.perf_counter() - t0, relaxed, ks)
         self.last_info.update(progress_rate=sigma, tracking_loss=float(np.linalg.norm(J @ (x - x4))))

@@ -1,21 +1,9 @@
-"""The QP problem type, and the QP whose unconstrained minimizer is paper eq. (4).
+"""The QP problem type every backend takes.
 
 :class:`QPProblem` is ``min 1/2 x^T H x + f^T x  s.t.  lb <= x <= ub,  lc <= C x <= uc`` (rows with
 ``lc == uc`` are equalities); :meth:`QPProblem.check` validates it and :meth:`QPProblem.certificate`
-measures how optimal a point is, independently of any solver (:mod:`.certificate`).
-
-The eq. (4) builder (derivation: formulations/qp_derivation.md), with ``A = [J; eta Lambda]``,
-``b = [r'; 0]``, ``N_J = I - J^+ J`` and ``N_A = I - A^+ A``::
-
-    minimize   1/2 x^T H x + f^T x       over x = qdot [rad/s]
-    H = A^T A + N_A          = J^T J + eta^2 Lambda^2 + N_A
-    f = -A^T b - H (nu N_J xi) = -J^T r' - nu H N_J xi
-    subject to lb <= x <= ub  (optional limits, see limits.py)
-
-The unconstrained minimizer is ``x* = A^+ b + nu N_J xi``, i.e. eq. (4) exactly, for eta > 0 and for
-eta = 0 (Scheme 1; then H = J^T J + N_J, positive definite although J^T J is singular). N_A is
-zero when A has full column rank (eta > 0 and the columns of J that Lambda does not damp are
-independent), so it is only formed when needed.
+measures how optimal a point is, independently of any solver (:mod:`.certificate`). The QPs of
+paper eq. (4) are built in :mod:`.eq4` and :mod:`.priority`.
 """
 
 from __future__ import annotations
@@ -180,55 +168,3 @@ class QPProblem:
 
         G, h, A, b = self.qpsolvers_rows()
         return qpsolvers.Problem(self.H, self.f, G, h, A, b, lb=self.lb, ub=self.ub)
-
-
-def _independent_columns(M: np.ndarray, rtol: float = 1e-10) -> bool:
-    """Whether the columns of M are linearly independent (Gram determinant test, no SVD)."""
-    G = M.T @ M
-    scale = float(np.prod(np.diag(G)))
-    return scale > 0.0 and float(np.linalg.det(G)) > rtol * scale
-
-
-def wdcmm_qp_matrices(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu: float, eta: float,
-                      Lambda: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """H and f of the module docstring (paper eq. (4) as a QP).
-
-    Args:
-        J: (m, 2+n) integrated Jacobian [m/rad]; full row rank (w > 0).
-        xi: (2+n,) manipulability gradient dw/dq.
-        r_prime: (m,) commanded task velocity [m/s].
-        nu: null-space gain [-]. eta: damping coefficient [-]. Lambda: (2+n,) diag of Lambda.
-    """
-    nq = J.shape[1]
-    JJt = J @ J.T
-    # N_J = I - J^T (J J^T)^{-1} J (J has full row rank away from singularities)
-    JtJJti = np.linalg.solve(JJt, J).T
-    N_J = np.eye(nq) - JtJJti @ J
-    H = J.T @ J
-    if eta > 0.0:
-        H = H + np.diag((eta * Lambda) ** 2)
-        free = Lambda == 0.0
-        if np.any(free) and not _independent_columns(J[:, free]):
-            A = np.vstack([J, eta * np.diag(Lambda)])
-            H = H + (np.eye(nq) - np.linalg.pinv(A) @ A)
-    else:
-        H = H + N_J
-    H = 0.5 * (H + H.T)
-    f = -(J.T @ r_prime) - nu * (H @ (N_J @ xi))
-    return H, f
-
-
-def build_wdcmm_qp(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, *, nu: float, eta: float,
-                   Lambda: np.ndarray, lb: np.ndarray | None = None, ub: np.ndarray | None = None,
-                   with_reference: bool = False, meta: dict[str, Any] | None = None) -> QPProblem:
-    """Build the (optionally bounded) QP of paper eq. (4); see :func:`wdcmm_qp_matrices`.
-
-    Args:
-        lb, ub: bounds on qdot [rad/s] (None: unbounded).
-        with_reference: also store the unconstrained minimizer H^{-1}(-f) (= eq. (4)).
-    """
-    H, f = wdcmm_qp_matrices(J, xi, r_prime, nu=nu, eta=eta, Lambda=Lambda)
-    prob = QPProblem(H, f, lb, ub, meta=dict(meta or {}))
-    if with_reference:
-        prob.reference = np.linalg.solve(H, -f)
-    return prob
