@@ -9,10 +9,12 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, Step, VelocityLimit
 from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
 from .formulation import Formulation, available_formulations, load_formulation
 from .kinematics import Kinematics, KinematicState
 from .laws import ClosedFormLaw, make_law, wdcmm_velocity
+from .qp.damper import ManipulabilityDamper
 from .result import SimulationResult
 from .robot import Platform, Robot, load_robot
 from .simulator import simulate
@@ -39,4 +41,6 @@ __all__ = [
     "Robot", "load_robot", "simulate", "Trajectory", "Reference", "CircleTrajectory", "VTrajectory",
     "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
     "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
+    "Controller", "Parameters", "Step", "VelocityLimit", "JointPositionLimit", "AccelerationLimit",
+    "ManipulabilityDamper",
 ]
