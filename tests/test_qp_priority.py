@@ -135,3 +135,17 @@ def test_time_scaling_needs_a_path_and_rk4(kin: w.Kinematics) -> None:
     with pytest.raises(ConfigError, match="rk4"):
         w.simulate("wmsdm", "wdcmm_qp_timescaled_limits", w.CircleTask(duration=1.0), kinematics=kin,
                    integrator="RK45")
+
+
+@pytest.mark.parametrize("objective", ["weighted", "tracking_first", "time_scaled"])
+def test_non_finite_input_is_refused_before_any_solver(states, objective: str) -> None:
+    law = _law(objective, 0.01)
+    ks, rp = states[0]
+    bad = np.array([np.nan, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="not finite"):
+        if objective == "time_scaled":
+            law.step(ks, bad, rp, q=np.zeros(8))
+        else:
+            law(ks, bad, q=np.zeros(8))
+    with pytest.raises(ConfigError, match="q"):
+        law(ks, rp, q=np.full(8, np.inf)) if objective != "time_scaled" else law.step(ks, rp, rp, q=np.full(8, np.inf))

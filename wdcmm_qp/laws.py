@@ -72,6 +72,7 @@ class ClippedLaw(BoxLaw):
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         x = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
         lb, ub, infeasible = self.box(q, qdot_prev)
         if infeasible:

@@ -208,6 +208,7 @@ class QPLaw(BoxLaw):
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         row = self._damper_row(ks)
 
         def build(lb: np.ndarray | None, ub: np.ndarray | None) -> WdcmmQP:

@@ -245,6 +245,14 @@ class BoxLaw:
         self.events: dict[str, int] = {"fallbacks": 0, "solver_failures": 0, "infeasible_steps": 0}
         self.last_info: dict[str, Any] = {}
 
+    @staticmethod
+    def check_inputs(ks: Any, **vectors: Any) -> None:
+        """Raise ConfigError if the kinematic state or a command is not finite (before any solver
+        sees it: a NaN would otherwise run some solvers to their iteration cap)."""
+        for name, v in (("J", ks.J), ("xi", ks.xi), *vectors.items()):
+            if v is not None and not np.all(np.isfinite(v)):
+                raise ConfigError(f"law input {name} is not finite: {np.asarray(v).tolist()}", name=name, value=v)
+
     def bind(self, *, dt: float) -> None:
         """Called by the simulator with its step [s] (used by the acceleration bound)."""
         self.dt = dt

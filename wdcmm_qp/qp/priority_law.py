@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..kinematics import KinematicState
-from ..resolution import damped_term, null_space_term
+from ..resolution import damped_term, null_space_term, wdcmm_velocity
 from .eq4 import metric
 from .law import QPLaw
 from .priority import STAGE1_STATIONARITY, feasible, progress_stage, tracking_stage, wdcmm_stage
@@ -65,8 +65,7 @@ class TrackingFirstLaw(QPLaw):
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
-        from ..resolution import wdcmm_velocity
-
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         x4 = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
         M = metric(ks.J, eta=self.eta, Lambda=self.Lambda)
         row = self._damper_row(ks)
@@ -114,6 +113,7 @@ class TimeScaledLaw(TrackingFirstLaw):
             feedback: ``lambda_p (r_d(tau) - g(p))`` [m/s].
         """
         t0 = time.perf_counter()
+        self.check_inputs(ks, tangent=tangent, feedback=feedback, q=q, qdot_prev=qdot_prev)
         J = ks.J
         p = damped_term(J, tangent, eta=self.eta, Lambda=self.Lambda)
         q0 = damped_term(J, feedback, eta=self.eta, Lambda=self.Lambda) + self.nu * null_space_term(J, ks.xi)
