@@ -155,18 +155,18 @@ class QPProblem:
         active at x (within 1e-9 relative) can supply [unit of f]."""
         return self.certificate(x).stationarity
 
-    def qpsolvers_rows(self) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None,
-                                      np.ndarray | None]:
-        """The C rows in qpsolvers' form ``(G, h, A, b)``: ``G x <= h`` holds every finite side
-        of the inequality rows (``C_i x <= uc_i`` and ``-C_i x <= -lc_i``), ``A x = b`` the
-        equality rows; None where empty."""
+    def qpsolvers_rows(self, *, big: float = np.inf) -> tuple[np.ndarray | None, np.ndarray | None,
+                                                             np.ndarray | None, np.ndarray | None]:
+        """The C rows in qpsolvers' form ``(G, h, A, b)``: ``G x <= h`` holds every present side
+        of the inequality rows (``C_i x <= uc_i`` and ``-C_i x <= -lc_i``; a side counts as
+        absent when ``|bound| >= big``), ``A x = b`` the equality rows; None where empty."""
         if not self.m:
             return None, None, None, None
         C = self.C
         lc, uc = self.row_bounds()
         eq = lc == uc
-        up = ~eq & np.isfinite(uc)
-        lo = ~eq & np.isfinite(lc)
+        up = ~eq & (np.abs(uc) < big)
+        lo = ~eq & (np.abs(lc) < big)
         h = np.concatenate([uc[up], -lc[lo]])
         G = np.vstack([C[up], -C[lo]]) if h.size else None  # type: ignore[index]
         b = lc[eq]

@@ -1,8 +1,9 @@
 """Validation of a :class:`~.problem.QPProblem` before any backend sees it.
 
 :func:`problem_defect` finds the first bad value (what :meth:`QPProblem.check` raises as a
-ConfigError); :func:`quick_defect` is the cheap per-solve guard the backends run (shapes and
-finiteness of H, f, C; the bounds are checked by each backend while it sanitises them).
+ConfigError); :func:`quick_defect` is the cheap per-solve guard the backends run (shapes,
+finiteness of H, f, C, symmetry of H; the bounds are checked by each backend while it
+sanitises them).
 """
 
 from __future__ import annotations
@@ -57,18 +58,32 @@ def _finite_defect(name: str, a: np.ndarray) -> Defect | None:
     return None
 
 
+def _symmetry_defect(H: np.ndarray) -> Defect | None:
+    if not H.size:
+        return None
+    D = np.abs(H - H.T)
+    asym = float(D.max())
+    if asym > SYMMETRY_RTOL * max(1.0, float(np.max(np.abs(H)))):
+        i, j = (int(k) for k in np.unravel_index(np.argmax(D), H.shape))
+        return f"QP matrix H is not symmetric: H[{i}, {j}] = {H[i, j]:.17g} != H[{j}, {i}] = {H[j, i]:.17g}", "H", asym
+    return None
+
+
 def quick_defect(p: QPProblem) -> Defect | None:
-    """Shapes, and NaN or inf in H, f or C (one sum each on the fast path) [~2 us at n = 9]."""
+    """Shapes, NaN or inf in H, f or C, an asymmetric H (one sum each and one exact comparison
+    on the fast path) [a few us at n = 9]."""
     bad = _shape_defect(p)
     if bad is not None:
         return bad
-    s = float(p.H.sum()) + float(p.f.sum()) + (float(p.C.sum()) if p.C is not None else 0.0)
-    if math.isfinite(s):
-        return None
-    for name in ("H", "f", "C"):  # the sum overflowed or something is not finite: look
-        a = getattr(p, name)
-        if a is not None and (bad := _finite_defect(name, a)) is not None:
-            return bad
+    H = p.H
+    s = float(H.sum()) + float(p.f.sum()) + (float(p.C.sum()) if p.C is not None else 0.0)
+    if not math.isfinite(s):
+        for name in ("H", "f", "C"):  # the sum overflowed or something is not finite: look
+            a = getattr(p, name)
+            if a is not None and (bad := _finite_defect(name, a)) is not None:
+                return bad
+    if not (H == H.T).all():
+        return _symmetry_defect(H)
     return None
 
 
@@ -94,9 +109,4 @@ def problem_defect(p: QPProblem) -> Defect | None:
     bad = quick_defect(p)
     if bad is not None:
         return bad
-    H = p.H
-    asym = float(np.max(np.abs(H - H.T))) if H.size else 0.0
-    if asym > SYMMETRY_RTOL * max(1.0, float(np.max(np.abs(H))) if H.size else 1.0):
-        i, j = (int(k) for k in np.unravel_index(np.argmax(np.abs(H - H.T)), H.shape))
-        return f"QP matrix H is not symmetric: H[{i}, {j}] = {H[i, j]:.17g} != H[{j}, {i}] = {H[j, i]:.17g}", "H", asym
     return _bound_pair_defect(p.lb, p.ub, ("lb", "ub")) or _bound_pair_defect(p.lc, p.uc, ("lc", "uc"))

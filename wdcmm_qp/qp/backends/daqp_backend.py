@@ -12,7 +12,9 @@ automatic) DAQP detects a numerically singular H in its Cholesky factorisation a
 by proximal-point iterations (each an exact active-set solve of the problem regularised by
 ``eps/2 ||x - x_k||^2``) until x is a fixed point; with ``eps_prox = 0`` it refuses such an H
 (exitflag -5). On singular problems the result is therefore exact only to the proximal
-stopping tolerance (measured <= 1e-9 relative, tests/test_constraints.py), not to rounding.
+stopping tolerance, not to rounding: at the defaults (``eta_prox = -1``, automatic) measured up to
+8.3e-8 relative (median ~1e-10), with ``eta_prox = 1e-10`` up to 4e-11 at similar cost
+(tests/test_constraints.py; ``eta_prox = 1e-16`` no longer converges).
 
 Workspace: the first solve calls ``Model.setup``; later solves with the same structure (n, box
 presence, number of rows and which rows are equalities) call ``Model.update`` (H, f, A and the

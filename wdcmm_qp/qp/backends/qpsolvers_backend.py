@@ -4,8 +4,9 @@ Registered as ``qpsolvers:<name>`` for every solver qpsolvers reports installed,
 bare name for those without a direct backend here. Settings are passed to the solver as keyword
 arguments; they are checked once, on a tiny probe problem, when the backend is created.
 
-The C rows go in as qpsolvers' ``G x <= h`` (each finite side of an inequality row) and
-``A x = b`` (the equality rows), see :meth:`QPProblem.qpsolvers_rows`; every qpsolvers solver
+The C rows go in as qpsolvers' ``G x <= h`` (each side of an inequality row below 1e20 in
+magnitude; beyond that a side is absent, like a box bound) and ``A x = b`` (the equality rows),
+see :meth:`QPProblem.qpsolvers_rows`; every qpsolvers solver
 takes them. A singular H is passed on only to the solvers in :data:`SEMIDEFINITE` (checked on
 this machine by tests/test_constraints.py); the others refuse it before solving.
 """
@@ -19,7 +20,8 @@ import numpy as np
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from .base import Backend, QPSolution, sanitize_bounds, timed
+from ._common import InfeasibleBounds, box_bounds, row_bounds
+from .base import BIG, Backend, QPSolution, sanitize_bounds, timed
 
 #: Solvers that are active-set or direct (exact to rounding) rather than tolerance-based.
 EXACT = {"quadprog", "daqp", "qpoases", "cvxopt_exact"}
@@ -64,8 +66,13 @@ class QpsolversBackend(Backend):
     def _solve(self, problem: QPProblem) -> QPSolution:
         import qpsolvers
 
+        try:  # refuse what the direct backends refuse (an lb or lc at +inf would read as absent)
+            box_bounds(problem.lb, problem.ub, problem.n, BIG)
+            row_bounds(problem.lc, problem.uc, problem.m, BIG)
+        except InfeasibleBounds as exc:
+            return QPSolution(None, False, str(exc))
         lb, ub = sanitize_bounds(problem.lb, problem.ub)
-        G, h, A, b = problem.qpsolvers_rows()
+        G, h, A, b = problem.qpsolvers_rows(big=BIG)
         prob, setup = timed(qpsolvers.Problem, problem.H, problem.f, G, h, A, b, lb=lb, ub=ub)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -101,7 +108,7 @@ class QpsolversBackend(Backend):
             return dual_box, np.zeros(0)
         lc, uc = problem.row_bounds()
         eq = lc == uc
-        up, lo = ~eq & np.isfinite(uc), ~eq & np.isfinite(lc)
+        up, lo = ~eq & (np.abs(uc) < BIG), ~eq & (np.abs(lc) < BIG)
         n_g, n_eq = int(up.sum() + lo.sum()), int(eq.sum())
         z = np.zeros(0) if sol.z is None else np.asarray(sol.z, dtype=np.float64)
         y = np.zeros(0) if sol.y is None else np.asarray(sol.y, dtype=np.float64)
