@@ -4,7 +4,7 @@ A set is declared by a :class:`SetSpec` (task, formulation). Generating it runs 
 (RK4, dt = 0.01 s) with the formulation's own law (closed form for the unconstrained sets, the QP
 law with DAQP for the limited ones) and captures, at every recorded step k, exactly what the law
 saw: ``J``, ``xi``, ``r'``, the joint state ``q`` and ``qdot_{k-1}``. From these it builds the QP of
-paper eq. (4) (:func:`wdcmm_qp.qp.problem.build_wdcmm_qp`), with the formulation's box
+paper eq. (4) (:func:`wdcmm_qp.qp.eq4.build_wdcmm_qp`), with the formulation's box
 (:meth:`wdcmm_qp.qp.limits.LimitSet.box`) for the constrained sets, and its exact reference
 (:mod:`.reference`). The sets are subsampled with a stride (full run: 2, every other step; ``--quick`` uses a
 coarse stride) and saved as ``sets/<name>-<variant>.npz`` with a format version and a SHA-256
@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from ..qp.problem import QPProblem, build_wdcmm_qp
+from ..qp.eq4 import build_wdcmm_qp
+from ..qp.problem import QPProblem
 
 #: Format of the saved sets; a file of another version is refused (regenerate it).
 FORMAT_VERSION = 1
@@ -309,14 +310,10 @@ def ensure_sets(out_dir: Path, names: list[str], *, variant: str, stride: int, j
         else:
             missing.append(n)
     if missing:
-        import multiprocessing as mp
+        from ..infra.parallel import process_pool
 
-        args = [(n, stride, variant) for n in missing]
-        if jobs > 1 and len(missing) > 1:
-            with mp.get_context("spawn").Pool(min(jobs, len(missing))) as pool:
-                results = pool.starmap(_generate_by_name, args)
-        else:
-            results = [_generate_by_name(*a) for a in args]
+        with process_pool(min(jobs, len(missing))) as pool:
+            results = list(pool.map(_generate_by_name, missing, [stride] * len(missing), [variant] * len(missing)))
         for ps in results:
             save_set(ps, set_path(out_dir, ps.name, variant))
             out[ps.name] = ps

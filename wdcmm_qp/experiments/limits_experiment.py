@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from .result import SimulationResult, _jsonable, ensure_out_dir
+from ..infra.files import ensure_out_dir, to_jsonable
+from ..result import SimulationResult
 
 WHEEL_VMAX = 4.0  # [rad/s]
 JOINT_VMAX = 0.3  # [rad/s]
@@ -57,8 +58,8 @@ def violations(res: SimulationResult, *, accel: bool) -> dict[str, float]:
 
 
 def _run(args: tuple[str, str, str | None, float]) -> tuple[str, dict[str, Any]]:
-    from .simulator import simulate
-    from .tasks import CircleTask
+    from ..simulator import simulate
+    from ..tasks import CircleTask
 
     form, out, solver, dt = args
     opts = {"solver": solver} if solver else None
@@ -87,7 +88,7 @@ def run_limits_experiment(out_dir: str | Path = "results/qp_experiment", *, solv
         solver: QP solver for the QP variants (an exact one gives bounds to 1e-9).
         dt: step [s]. workers: processes (runs are independent).
     """
-    from .qp.backends import make_backend
+    from ..qp.backends import make_backend
 
     out = ensure_out_dir(out_dir)
     make_backend(solver, 8)  # unknown solver: ConfigError now, not in a worker
@@ -122,7 +123,7 @@ def run_limits_experiment(out_dir: str | Path = "results/qp_experiment", *, solv
             rows.append(row)
     wall = time.perf_counter() - t0
     exp = LimitsExperiment(rows, out, wall)
-    (out / "experiment.json").write_text(json.dumps(_jsonable(
+    (out / "experiment.json").write_text(json.dumps(to_jsonable(
         {"rows": rows, "wall_time_s": wall, "solver": solver, "dt_s": dt,
          "limits": {"wheel_velocity_rad_s": WHEEL_VMAX, "joint_velocity_rad_s": JOINT_VMAX,
                     "acceleration_rad_s2": ACC_MAX}}), indent=2) + "\n")
