@@ -76,9 +76,9 @@ def test_resume_computes_nothing_new(bench_run, monkeypatch):
 
 def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["abort", "exit", "good"], settings=["default"], report=False,
-               factories={"abort": "wdcmm_qp.bench.testing:AbortBackend",
-                          "exit": "wdcmm_qp.bench.testing:ExitBackend",
-                          "good": "wdcmm_qp.bench.testing:ExactBackend"})
+               factories={"abort": "fault_backends:AbortBackend",
+                          "exit": "fault_backends:ExitBackend",
+                          "good": "fault_backends:ExactBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
     recs = {r["solver"]: r for r in data["records"].values()}
     assert recs["abort"]["status"] == "crashed" and "SIGABRT" in recs["abort"]["message"]
@@ -88,7 +88,7 @@ def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
 
 def test_a_hanging_backend_times_out(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["hang"], settings=["default"], report=False, timeout=3,
-               factories={"hang": "wdcmm_qp.bench.testing:HangBackend"})
+               factories={"hang": "fault_backends:HangBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
     (rec,) = data["records"].values()
     assert rec["status"] == "timeout"
@@ -159,7 +159,7 @@ def test_references_are_exact(bench_run):
     a = u.arrays
     for i in range(len(u)):
         p = u.problem(i)
-        x = np.linalg.solve(p.P, -p.q)  # the QP's minimizer, another way
+        x = np.linalg.solve(p.H, -p.f)  # the QP's minimizer, another way
         assert np.max(np.abs(x - a["x_ref"][i])) < 1e-8
         ref = wdcmm_velocity(a["J"][i], a["xi"][i], a["r_prime"][i], nu=u.meta["nu"], eta=u.meta["eta"],
                              Lambda=np.array(u.meta["Lambda"]))
@@ -173,7 +173,7 @@ def test_references_are_exact(bench_run):
 
     for i in range(len(c)):
         p = c.problem(i)
-        assert np.max(np.abs(_quadprog(p.P, p.q, p.lb, p.ub) - c.arrays["x_ref"][i])) < 1e-8
+        assert np.max(np.abs(_quadprog(p.H, p.f, p.lb, p.ub) - c.arrays["x_ref"][i])) < 1e-8
     assert 1e4 < np.median(a["cond_H"]) < 1e7  # eta = 0.01: cond(H) ~ 1e5
 
 
