@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from wdcmm_qp import cli
-from wdcmm_qp.errors import OutputError
+from wdcmm_qp.errors import ConfigError, OutputError
 from wdcmm_qp.paper.claims import claim_ids
 from wdcmm_qp.paper.figures import FIGURES
+from wdcmm_qp.paper.readings import DEFAULT_READING, READINGS
 from wdcmm_qp.paper.reproduce import RUNS, reproduce
 
 STEPS = {"circle": 3001, "v": 2001}  # D / dt + 1 at dt = 0.01 (30 s, 20 s)
@@ -27,7 +28,7 @@ def repro(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path, str]:
     out = tmp_path_factory.mktemp("paper")
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = cli.main(["reproduce", "--out", str(out)])
+        rc = cli.main(["reproduce", "--out", str(out), "--compare", "baseline"])
     return rc, out, buf.getvalue()
 
 
@@ -219,7 +220,7 @@ def test_a_run_that_stops_early_is_kept_and_its_claims_do_not_hold(tmp_path: Pat
         raise SimulationError("injected failure", result=part, step=k, time=float(res.t[k]))
 
     monkeypatch.setattr(simulator, "simulate", failing_on_v)
-    rep = reproduce(tmp_path, dt=0.05, figures=False, workers=1)
+    rep = reproduce(tmp_path, dt=0.05, figures=False, workers=1, compare=())
     assert set(rep.errors) == {"v_scheme2"} and not rep.complete
     with np.load(tmp_path / "v_scheme2.npz") as z:
         assert z["t"].shape == (50,)
@@ -228,3 +229,88 @@ def test_a_run_that_stops_early_is_kept_and_its_claims_do_not_hold(tmp_path: Pat
             assert not c.holds and "stopped early" in c.reason
     assert "stopped early" not in rep.claim("circle.s2.max_error").reason
     assert "v_scheme2" in (tmp_path / "report.md").read_text()
+
+
+# -- readings ------------------------------------------------------------------------------------
+def _saltus(arr: dict[str, np.ndarray]) -> tuple[float, float]:
+    """(time of the peak joint acceleration [s], max |theta-dot| [rad/s]) from the arrays alone."""
+    thd = arr["qdot"][:, 2:]
+    acc = np.abs(np.diff(thd, axis=0)).max(axis=1) / np.diff(arr["t"])
+    return float(arr["t"][int(np.argmax(acc))]), float(np.abs(thd).max())
+
+
+def test_default_reading_puts_the_saltus_near_8_s(repro: tuple[int, Path, str], claims_doc: dict) -> None:
+    """Under the default reading the circle's Scheme-1 saltus is near 8 s with more than 1.5 rad/s (paper:
+    about 8 s, over 1.5 rad/s); measured 8.37 s, 1.81 rad/s. Under the baseline reading: 5.02 s, 0.84 rad/s."""
+    out = repro[1]
+    assert claims_doc["params"]["reading"] == DEFAULT_READING == "behind-cw"
+    t_s, peak = _saltus(_load(out, "circle_scheme1"))
+    assert abs(t_s - 8.0) <= 1.0 and peak > 1.5, (t_s, peak)
+    assert _claim(claims_doc, "circle.s1.saltus_time")["holds"]
+    assert _claim(claims_doc, "circle.s1.max_theta_dot")["holds"]
+    t_b, peak_b = _saltus(_load(out / "readings" / "baseline", "circle_scheme1"))
+    assert abs(t_b - 5.0) < 0.5 and peak_b < 1.0, (t_b, peak_b)
+    run = json.loads((out / "circle_scheme1.json").read_text())["params"]["task"]
+    assert (run["centre_frame"], run["sense"]) == ("platform", "cw")
+    v = json.loads((out / "v_scheme2.json").read_text())["params"]["task"]
+    assert v["timing"] == "corners"
+
+
+def test_claims_under_every_reading(repro: tuple[int, Path, str], claims_doc: dict) -> None:
+    out = repro[1]
+    doc = claims_doc
+    assert list(doc["readings"]) == ["behind-cw", "baseline"]
+    ids = claim_ids()
+    for name, r in doc["readings"].items():
+        assert [c["id"] for c in r["claims"]] == ids and r["summary"]["total"] == 20
+        assert r["reading"]["name"] == name and r["reading"]["choices"]
+        assert r["summary"]["holds"] == sum(c["holds"] for c in r["claims"])
+    assert [c["holds"] for c in doc["readings"]["behind-cw"]["claims"]] == [c["holds"] for c in doc["claims"]]
+    table = doc["claim_by_reading"]
+    assert list(table) == ids
+    base = {c["id"]: c for c in doc["readings"]["baseline"]["claims"]}
+    for cid, row in table.items():
+        assert set(row["by_reading"]) == {"behind-cw", "baseline"}
+        assert row["by_reading"]["baseline"] == base[cid]["holds"]
+        assert sorted(row["holds"] + row["misses"]) == ["baseline", "behind-cw"]
+    # the baseline's saltus is at 5 s: that claim misses there, and the choices it differs in are named
+    row = table["circle.s1.saltus_time"]
+    assert row["misses"] == ["baseline"] and row["holds"] == ["behind-cw"]
+    assert set(row["nearest_holding"]["baseline"]["differs_in"]) == {"circle centre", "circle sense"}
+    assert set(table["v.s2.error_at_turn"]["depends_on"]) <= {"V corner"}  # circle choices cannot matter
+    text = (out / "report.md").read_text()
+    assert "## Every claim under every reading" in text
+    section = text.split("## Every claim under every reading")[1].split("### Criteria")[0]
+    for cid in ids:
+        assert sum(line.startswith(f"| `{cid}` |") for line in section.splitlines()) == 1
+    assert "| `behind-cw` (default) |" in section and "| `baseline` |" in section
+    assert "`circle.s1.saltus_time` misses under `baseline`" in text and "circle sense" in text
+
+
+def test_every_reading_by_default_and_shared_runs_once(tmp_path: Path) -> None:
+    msgs: list[str] = []
+    rep = reproduce(tmp_path, dt=0.1, figures=False, workers=1, progress=msgs.append)
+    assert list(rep.readings) == [DEFAULT_READING, *[n for n in READINGS if n != DEFAULT_READING]]
+    # baseline-cw shares the V runs of baseline, behind-ccw the V runs of behind-cw: 5 x 4 - 4 runs
+    assert len(msgs) == 4 * len(READINGS) - 4
+    for name, oc in rep.readings.items():
+        assert len(oc.claims) == 20 and set(oc.runs) == {s.name for s in RUNS}
+        d = tmp_path if name == DEFAULT_READING else tmp_path / "readings" / name
+        assert all((d / f"{s.name}.npz").exists() for s in RUNS)
+    a, b = rep.readings["baseline"].runs["v_scheme2"], rep.readings["baseline-cw"].runs["v_scheme2"]
+    assert a is b
+    assert rep.readings["behind-cw-rk45"].runs["circle_scheme2"].params["integrator"] == "RK45"
+    doc = json.loads((tmp_path / "claims.json").read_text())
+    assert list(doc["readings"]) == list(rep.readings)
+
+
+def test_unknown_reading_is_a_config_error_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert cli.main(["reproduce", "--out", str(tmp_path / "o"), "--reading", "upside-down"]) == 2
+    err = capsys.readouterr().err
+    assert "upside-down" in err and "behind-cw" in err
+    assert cli.main(["reproduce", "--out", str(tmp_path / "o"), "--compare", "baseline,nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(ConfigError, match="nope"):
+        reproduce(tmp_path / "p", compare=["nope"])
+    assert not list((tmp_path / "p").glob("*.npz"))

@@ -9,7 +9,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (runs, figures, claims report)")
     p.add_argument("--out", default="results/paper", help="output directory (default: results/paper)")
     p.add_argument("--dt", type=float, default=0.01, help="time step of every run [s] (default 0.01)")
-    p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
+    p.add_argument("--reading", default=None, metavar="NAME",
+                   help="the reading of the choices the paper does not print (default: the one the study "
+                        "supports; see docs/readings.md)")
+    p.add_argument("--compare", default="all", metavar="NAMES",
+                   help="readings to evaluate every claim under as well: all (default), none, or a comma list")
+    p.add_argument("--integrator", default=None,
+                   help="rk4 or a scipy method (RK45, DOP853, ...) for every run (default: each reading's own)")
     p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
     p.add_argument("--jobs", type=int, default=None,
                    help="worker processes (default: the cores available, at most 4); 1 = no worker processes")
@@ -24,11 +30,16 @@ def _short(text: str, width: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..paper import reproduce
+    from ..paper.readings import DEFAULT_READING, get_reading
     from ..result import ensure_out_dir
 
+    reading = get_reading(args.reading or DEFAULT_READING).name  # ConfigError before any work
+    compare = None if args.compare == "all" else [] if args.compare == "none" else \
+        [get_reading(n.strip()).name for n in args.compare.split(",") if n.strip()]
     out = ensure_out_dir(args.out)  # OutputError before any work
-    rep = reproduce(out, dt=args.dt, integrator=args.integrator, robot=args.robot, figures=not args.no_figures,
-                    workers=args.jobs, progress=None if args.quiet else (lambda m: print(m, flush=True)))
+    rep = reproduce(out, reading=reading, compare=compare, dt=args.dt, integrator=args.integrator,
+                    robot=args.robot, figures=not args.no_figures, workers=args.jobs,
+                    progress=None if args.quiet else (lambda m: print(m, flush=True)))
     w = max(len(c.id) for c in rep.claims)
     print()
     print(f"{'claim':<{w}}  holds  {'paper':<24}  measured")
@@ -37,7 +48,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"{c.id:<{w}}  {'yes' if c.holds else 'NO ':<5}  {_short(c.paper_value, 24):<24}  "
               f"{_short(c.measured_value, 90)}")
     print()
-    print(f"{rep.n_holds} of {len(rep.claims)} claims hold; details and reasons in {rep.paths['report']}")
+    print(f"{rep.n_holds} of {len(rep.claims)} claims hold under reading {rep.reading!r}; details and reasons in "
+          f"{rep.paths['report']}")
+    if len(rep.readings) > 1:
+        names = list(rep.readings)
+        cw = max(len(n) for n in names)
+        print()
+        print(f"{'claim':<{w}}  " + "  ".join(f"{n:<{cw}}" for n in names))
+        for i, c in enumerate(rep.claims):
+            print(f"{c.id:<{w}}  " + "  ".join(f"{'yes' if rep.readings[n].claims[i].holds else 'NO':<{cw}}"
+                                                for n in names))
+        print(f"{'claims that hold':<{w}}  " + "  ".join(f"{rep.readings[n].n_holds:<{cw}}" for n in names))
     for name, err in rep.errors.items():
         print(f"run {name} stopped early: {err}")
     print(f"wrote {len(rep.paths)} files to {rep.out_dir}; wall time {rep.wall_time_s:.1f} s "

@@ -6,6 +6,13 @@ show, Scheme 1. Each is written as ``<run>.npz`` + ``<run>.json`` (:meth:`Simula
 then the figures (:mod:`wdcmm_qp.paper.figures`), ``claims.json`` and ``report.md``
 (:mod:`wdcmm_qp.paper.claims`, :mod:`wdcmm_qp.paper.report`).
 
+Readings (:mod:`wdcmm_qp.paper.readings`): the paper does not print where the circle lies, which
+way it is traversed, how the V is timed at its corner, nor the integrator. The runs are made
+under one reading (``reading``, by default the one the study of these choices supports; its
+runs and figures at the top of ``out_dir``) and, for the claim x reading table, under every
+other reading in ``compare`` (runs in ``out_dir/readings/<name>/``; a run that two readings
+share is simulated once).
+
 With ``workers > 1`` the runs and then the figures are jobs of a process pool
 (:func:`wdcmm_qp.infra.parallel.process_pool`; CasADi functions do not pickle, so each worker
 builds its own :class:`Kinematics` once and reuses it). A figure job starts as soon as the runs
@@ -18,7 +25,7 @@ from __future__ import annotations
 import math
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -27,14 +34,15 @@ from typing import Any
 
 from ..errors import ConfigError, SimulationError
 from ..formulation import load_formulation
+from ..infra.files import json_text
 from ..infra.parallel import available_cores, process_pool
 from ..kinematics import Kinematics
 from ..result import SimulationResult, ensure_out_dir
 from ..robot import Robot, load_robot
 from ..simulator import INTEGRATORS
-from ..tasks import make_task
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, Claim, evaluate_claims
 from .figures import FIGURES
+from .readings import DEFAULT_READING, READINGS, Reading, get_reading
 from .report import write_claims_json, write_report
 
 
@@ -57,20 +65,46 @@ RUNS: tuple[RunSpec, ...] = (
 
 
 @dataclass
+class ReadingOutcome:
+    """One reading's runs and claims.
+
+    Attributes:
+        reading: the reading.
+        out_dir: where its runs are written.
+        runs: the results by run name.
+        claims: every claim evaluated on these runs.
+        errors: run name -> why it stopped early.
+    """
+
+    reading: Reading
+    out_dir: Path
+    runs: dict[str, SimulationResult] = field(default_factory=dict)
+    claims: list[Claim] = field(default_factory=list)
+    errors: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_holds(self) -> int:
+        """How many claims hold."""
+        return sum(c.holds for c in self.claims)
+
+
+@dataclass
 class ReproduceReport:
     """What :func:`reproduce` did.
 
     Attributes:
         out_dir: the output directory.
-        runs: the results by run name (a run that stopped early holds what was recorded).
-        claims: the evaluated claims of section IV.
+        runs: the results by run name under ``reading`` (a run that stopped early holds what was recorded).
+        claims: the evaluated claims of section IV under ``reading``.
         paths: every file written, by key (``<run>.npz``, ``<run>.json``, figure names, ``report``, ``claims``).
         wall_time_s: wall time of the whole reproduction [s].
         timings: ``simulations_s`` (wall time until every run was done), ``claims_s``, ``figures_s``
             (the figure jobs' summed time; they overlap the runs), ``run:<name>`` and ``figure:<name>``
             (each job's own time) [s].
-        params: dt, integrator, robot, workers, version, the runs, date, cores, Python version.
-        errors: run name -> why it stopped early (empty when every run completed).
+        params: dt, integrator, robot, workers, version, the runs, the readings, date, cores, Python version.
+        errors: run name -> why it stopped early under ``reading`` (empty when every run completed).
+        reading: the name of the reading of ``runs`` and ``claims``.
+        readings: every evaluated reading's outcome by name, ``reading`` first.
     """
 
     out_dir: Path
@@ -81,6 +115,8 @@ class ReproduceReport:
     timings: dict[str, float] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
+    reading: str = DEFAULT_READING
+    readings: dict[str, ReadingOutcome] = field(default_factory=dict)
 
     @property
     def n_holds(self) -> int:
@@ -112,22 +148,30 @@ def _model(robot: str) -> tuple[Robot, Kinematics]:
     return _KIN[robot]
 
 
-def _run_job(robot: str, spec: RunSpec, dt: float, integrator: str,
-             out_dir: str) -> tuple[SimulationResult, str | None, float, tuple[Path, Path]]:
-    """Simulate one run and save it; returns (result, error or None, seconds, (npz, json))."""
+def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
+             out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
+    """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
     from ..simulator import simulate
 
     t0 = time.perf_counter()
     rob, kin = _model(robot)
+    rd = get_reading(reading)
     error = None
     try:
-        res = simulate(rob, spec.formulation, make_task(spec.task), dt=dt, integrator=integrator, kinematics=kin)
+        res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
+                       **rd.simulate_options(integrator))
     except SimulationError as exc:
         if exc.result is None:
             raise
         res, error = exc.result, str(exc)
-    files = res.save(out_dir, spec.name)
+    files = [res.save(d, spec.name) for d in out_dirs]
     return res, error, time.perf_counter() - t0, files
+
+
+def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
+    """What makes a run: two readings with the same key share it."""
+    return json_text([rd.trajectory(spec.task).to_dict(), spec.formulation, rd.simulate_options(integrator)],
+                     sort_keys=True)
 
 
 def _figure_job(robot: str, name: str, runs: dict[str, SimulationResult], out_dir: str) -> tuple[Path, float]:
@@ -144,10 +188,10 @@ def default_workers() -> int:
     return max(1, min(available_cores(), len(RUNS)))
 
 
-def _check(dt: float, integrator: str, workers: int | None) -> None:
+def _check(dt: float, integrator: str | None, workers: int | None) -> None:
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
         raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
-    if integrator not in INTEGRATORS:
+    if integrator is not None and integrator not in INTEGRATORS:
         raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
                           name="integrator", value=integrator)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -157,21 +201,27 @@ def _check(dt: float, integrator: str, workers: int | None) -> None:
 def reproduce(
     out_dir: str | Path = "results/paper",
     *,
+    reading: str = DEFAULT_READING,
+    compare: Sequence[str] | None = None,
     dt: float = 0.01,
-    integrator: str = "rk4",
+    integrator: str | None = None,
     robot: str = "wmsdm",
     figures: bool = True,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ReproduceReport:
-    """Run the paper's four simulations, write them, the figures, ``claims.json`` and ``report.md``.
+    """Run the paper's four simulations under ``reading`` (and every reading in ``compare``), write them,
+    the figures, ``claims.json`` and ``report.md``.
 
     Args:
         out_dir: output directory (created; checked writable before any work).
-        dt: time step of every run [s] (RK4 step).
-        integrator: ``rk4`` or a scipy method (see :func:`wdcmm_qp.simulate`).
+        reading: the reading of the main runs, figures and claims (default :data:`DEFAULT_READING`).
+        compare: the other readings to evaluate every claim under (default: all of :data:`READINGS`;
+            ``()`` for none).
+        dt: time step of every run [s] (RK4 step, recording step).
+        integrator: ``rk4`` or a scipy method for every run (default: each reading's own).
         robot: shipped robot name or robot TOML path (default: the paper's WMSDM).
-        figures: draw the PNG figures.
+        figures: draw the PNG figures (of ``reading``).
         workers: worker processes (default :func:`default_workers`); 1 runs everything in this process.
         progress: called with a one-line message as each job ends.
 
@@ -181,63 +231,80 @@ def reproduce(
 
     Raises:
         OutputError: ``out_dir`` cannot be written.
-        ConfigError: a bad dt, integrator, robot or worker count (before any simulation).
+        ConfigError: a bad reading, dt, integrator, robot or worker count (before any simulation).
     """
     from .. import __version__
 
     t_start = time.perf_counter()
     out = ensure_out_dir(out_dir)
     _check(dt, integrator, workers)
+    names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
+    outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
     rob, kin = _model(robot)  # validates the robot here; serves the claims (and inline jobs)
-    for s in RUNS:  # formulations and initial states valid for this robot, before any worker starts
-        load_formulation(s.formulation)
-        make_task(s.task).initial_p(rob.n_arm)
+    jobs: dict[str, list[tuple[str, RunSpec]]] = {}  # run key -> the (reading, run) pairs it serves
+    for n, oc in outcomes.items():
+        for s in RUNS:  # formulations and initial states valid for this robot, before any worker starts
+            load_formulation(s.formulation)
+            oc.reading.trajectory(s.task).initial_p(rob.n_arm)
+            jobs.setdefault(_run_key(oc.reading, s, integrator), []).append((n, s))
+    for oc in outcomes.values():
+        if oc.out_dir != out:
+            ensure_out_dir(oc.out_dir)
     say = progress or (lambda _msg: None)
     params: dict[str, Any] = {
-        "robot": rob.name, "dt_s": dt, "integrator": integrator, "workers": n_workers, "version": __version__,
-        "runs": [vars(s) for s in RUNS], "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "cores": available_cores(), "python": platform.python_version()}
+        "robot": rob.name, "dt_s": dt, "integrator": integrator or outcomes[reading].reading.integrator,
+        "workers": n_workers, "version": __version__, "runs": [vars(s) for s in RUNS], "reading": reading,
+        "readings": {n: oc.reading.to_dict() for n, oc in outcomes.items()},
+        "date": datetime.now(UTC).isoformat(timespec="seconds"), "cores": available_cores(),
+        "python": platform.python_version()}
 
+    main = outcomes[reading]
     pool = process_pool(n_workers)
-    runs: dict[str, SimulationResult] = {}
-    errors: dict[str, str] = {}
     timings: dict[str, float] = {}
     fig_paths: dict[str, Path] = {}
     paths: dict[str, Path] = {}
     try:
-        pending: dict[Future, tuple[str, Any]] = {
-            pool.submit(_run_job, robot, s, dt, integrator, str(out)): ("run", s) for s in RUNS}
+        pending: dict[Future, tuple[str, Any]] = {}
+        for members in jobs.values():
+            n0, s0 = members[0]
+            dirs = [str(outcomes[n].out_dir) for n, _ in members]
+            pending[pool.submit(_run_job, robot, s0, n0, dt, integrator, dirs)] = ("run", members)
         figure_jobs = list(FIGURES) if figures else []
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 kind, what = pending.pop(fut)
-                if kind == "run":
-                    res, err, sec, files = fut.result()
-                    runs[what.name] = res
-                    paths[f"{what.name}.npz"], paths[f"{what.name}.json"] = files
-                    timings[f"run:{what.name}"] = sec
-                    if err:
-                        errors[what.name] = err
-                    say(f"{what.name}: {what.task} under {what.scheme} ({what.formulation}), {len(res.t)} steps, "
-                        f"{sec:.2f} s{'  STOPPED EARLY: ' + err if err else ''}")
-                    if len(runs) == len(RUNS):
-                        timings["simulations_s"] = time.perf_counter() - t_start
-                    for fig in [f for f in figure_jobs if all(r in runs for r in f.runs)]:
-                        figure_jobs.remove(fig)
-                        sub = {r: runs[r] for r in fig.runs}
-                        pending[pool.submit(_figure_job, robot, fig.name, sub, str(out))] = ("figure", fig.name)
-                else:
+                if kind == "figure":
                     fig_paths[what], sec = fut.result()
                     timings[f"figure:{what}"] = sec
                     say(f"{fig_paths[what].name}: {sec:.2f} s")
+                    continue
+                res, err, sec, files = fut.result()
+                for (n, s), (npz, js) in zip(what, files, strict=True):
+                    oc = outcomes[n]
+                    oc.runs[s.name] = res
+                    prefix = "" if n == reading else f"readings/{n}/"
+                    paths[f"{prefix}{s.name}.npz"], paths[f"{prefix}{s.name}.json"] = npz, js
+                    timings[f"run:{prefix}{s.name}"] = sec
+                    if err:
+                        oc.errors[s.name] = err
+                n0, s0 = what[0]
+                say(f"{s0.name} ({', '.join(n for n, _ in what)}): {s0.task} under {s0.scheme} ({s0.formulation}), "
+                    f"{len(res.t)} steps, {sec:.2f} s{'  STOPPED EARLY: ' + err if err else ''}")
+                if all(len(oc.runs) == len(RUNS) for oc in outcomes.values()):
+                    timings["simulations_s"] = time.perf_counter() - t_start
+                for fig in [f for f in figure_jobs if all(r in main.runs for r in f.runs)]:
+                    figure_jobs.remove(fig)
+                    sub = {r: main.runs[r] for r in fig.runs}
+                    pending[pool.submit(_figure_job, robot, fig.name, sub, str(out))] = ("figure", fig.name)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    runs = {s.name: runs[s.name] for s in RUNS}  # report order, not completion order
     timings["figures_s"] = sum(v for k, v in timings.items() if k.startswith("figure:"))
     t0 = time.perf_counter()
-    claims = evaluate_claims(runs, kin)
+    for oc in outcomes.values():
+        oc.runs = {s.name: oc.runs[s.name] for s in RUNS}  # report order, not completion order
+        oc.claims = evaluate_claims(oc.runs, kin)
     timings["claims_s"] = time.perf_counter() - t0
 
     figs = {f.name: fig_paths[f.name] for f in FIGURES if f.name in fig_paths}
@@ -245,11 +312,11 @@ def reproduce(
     paths["claims"] = out / "claims.json"
     paths["report"] = out / "report.md"
     run_rows = [{"name": s.name, "scheme": s.scheme, "seconds": timings[f"run:{s.name}"],
-                 "metrics": runs[s.name].metrics} for s in RUNS]
+                 "metrics": main.runs[s.name].metrics} for s in RUNS]
+    by_reading = {n: (oc.reading, oc.claims) for n, oc in outcomes.items()}
     wall = time.perf_counter() - t_start
-    write_claims_json(paths["claims"], claims, params=params, wall_time_s=wall)
-    write_report(paths["report"], claims, params=params, run_rows=run_rows, figures=figs, wall_time_s=wall,
-                 timings=timings)
+    write_claims_json(paths["claims"], main.claims, params=params, wall_time_s=wall, readings=by_reading)
+    write_report(paths["report"], main.claims, params=params, run_rows=run_rows, figures=figs, wall_time_s=wall,
+                 timings=timings, readings=by_reading)
     wall = time.perf_counter() - t_start
-    return ReproduceReport(out, runs, claims, paths, wall, timings, params, errors)
-
+    return ReproduceReport(out, main.runs, main.claims, paths, wall, timings, params, main.errors, reading, outcomes)

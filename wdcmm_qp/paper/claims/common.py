@@ -11,9 +11,8 @@ Evaluate = Callable[[Measurements], Evaluation]
 
 REASON_PLACEMENT = (
     "the instant and the strength of Scheme 1's passage through the singularity depend on where the "
-    "circle lies relative to the robot; the paper does not print it, and MODEL.md's choice (circle "
-    "starting at r0, centre r0 - [R, 0, 0], plane tilted about the world x axis, sin^2 time scaling) "
-    "need not be the paper's"
+    "circle lies relative to the robot and which way it is traversed; the paper prints neither, and each "
+    "reading fixes them (docs/readings.md)"
 )
 REASON_ERROR = "the error is set by lambda_p, the path's speed and the integration step (dt)"
 
