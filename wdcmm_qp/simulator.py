@@ -83,6 +83,7 @@ def simulate(
     kinematics: Kinematics | None = None,
     law: Law | None = None,
     law_options: dict[str, Any] | None = None,
+    compiled: bool = False,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -96,6 +97,8 @@ def simulate(
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
+        compiled: run a closed-form law's whole RK4 trajectory in generated C
+            (:mod:`wdcmm_qp.kernels`; the same arrays, ``compute_time`` then times the RK4 step).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -123,6 +126,10 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
+    if compiled:
+        from .kernels.run import check_compilable
+
+        check_compilable(form, integrator, law)
     the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
@@ -146,6 +153,13 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if compiled:
+        from .kernels.run import run_compiled
+
+        res = run_compiled(robot, form, ref, p0, h, n_steps, params)
+        if res is not None:
+            return res
+        params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
     state = {"qdot_prev": None}
 
     def rates(t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:

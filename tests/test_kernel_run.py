@@ -1,0 +1,125 @@
+"""``simulate(..., compiled=True)``: the whole RK4 trajectory in generated C records the same
+arrays as the Python loop (to <= 1e-10 rad / m), stops the same way, and falls back when needed."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from wdcmm_qp import CircleTask, ConfigError, SimulationError, VTask, simulate
+from wdcmm_qp.kernels import cache as kc
+
+TOL = 1e-10
+ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+
+
+def assert_same_run(a, b, tol=TOL):
+    assert np.array_equal(a.t, b.t)
+    for k in ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        assert x.shape == y.shape, k
+        assert float(np.max(np.abs(x - y))) <= tol, f"{k}: {np.max(np.abs(x - y)):.3g}"
+    assert a.compute_time.shape == b.compute_time.shape and np.all(a.compute_time > 0)
+    assert set(a.extra) == set(b.extra) and set(a.events) == set(b.events)
+    assert {k: v for k, v in a.events.items() if k != "error"} == {k: v for k, v in b.events.items() if k != "error"}
+
+
+def test_paper_circle_scheme2(robot, kin, circle_scheme2):
+    task, ref = circle_scheme2
+    res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
+    assert_same_run(res, ref)
+    assert res.params["kernel"]["compiled"]
+    m, m_ref = res.metrics, ref.metrics
+    assert set(m) == set(m_ref)
+    for k, v in m_ref.items():
+        if not k.endswith("_us"):  # timings differ
+            assert m[k] == pytest.approx(v, rel=1e-9, abs=TOL), k
+
+
+@pytest.mark.parametrize("formulation", ["scheme1", "mvn", "gradient_projection"])
+@pytest.mark.parametrize("task", [CircleTask(duration=8.0), VTask(duration=6.0)], ids=["circle", "v"])
+def test_closed_form_laws(robot, kin, formulation, task):
+    assert_same_run(simulate(robot, formulation, task, kinematics=kin, compiled=True),
+                    simulate(robot, formulation, task, kinematics=kin))
+
+
+def test_second_arm(iiwa, iiwa_kin):
+    task = CircleTask(theta0=(0.3, 0.6, 0.2, -1.2, 0.1, 0.8, 0.0), phi0=0.0, duration=5.0, radius=0.3)
+    assert_same_run(simulate(iiwa, "wdcmm", task, kinematics=iiwa_kin, compiled=True),
+                    simulate(iiwa, "wdcmm", task, kinematics=iiwa_kin))
+
+
+def test_non_unit_dt_and_parameters(robot, kin):
+    task = CircleTask(duration=3.0)
+    for form in ("wdcmm", "scheme1"):
+        from wdcmm_qp import load_formulation
+
+        f = load_formulation(form).with_params(nu=2.5, lambda_p=7.0, Lambda=(0, 0, 1, 2, 1, 0.5, 1, 3))
+        assert_same_run(simulate(robot, f, task, dt=0.0137, kinematics=kin, compiled=True),
+                        simulate(robot, f, task, dt=0.0137, kinematics=kin))
+
+
+@dataclass(frozen=True)
+class _BrokenCircle(CircleTask):
+    """The circle whose reference becomes NaN from t = 1 s."""
+
+    name: str = field(default="broken", init=False)
+
+    def reference(self, r0):
+        base = super().reference(r0)
+
+        def ref(t):
+            rd, vd = base(t)
+            return (rd * math.nan, vd) if t >= 1.0 else (rd, vd)
+        return ref
+
+
+def test_non_finite_stops_like_the_python_loop(robot, kin):
+    task = _BrokenCircle(duration=3.0)
+    errs = []
+    for compiled in (True, False):
+        with pytest.raises(SimulationError) as ei:
+            simulate(robot, "wdcmm", task, kinematics=kin, compiled=compiled)
+        errs.append(ei.value)
+    a, b = errs
+    assert a.step == b.step and str(a).split(":")[0] == str(b).split(":")[0]
+    assert_same_run(a.result, b.result)
+    assert "error" in a.result.events
+
+
+def test_degenerate_start_falls_back_to_the_svd_law(robot, kin):
+    # theta_1 where the two wheel columns of J are parallel (see test_kernel_accuracy)
+    def sine(th1):
+        J = kin.evaluate(np.r_[0.0, 0.0, 0.3, th1, 0.4, 0.5, 0.2, 0.3, 0.1]).J
+        return np.cross(J[:, 0], J[:, 1])[2]
+    a, b = -2.0, -1.5
+    for _ in range(80):
+        m = 0.5 * (a + b)
+        a, b = (a, m) if sine(a) * sine(m) <= 0 else (m, b)
+    task = CircleTask(theta0=(0.5 * (a + b), 0.4, 0.5, 0.2, 0.3, 0.1), phi0=0.3, duration=0.5, radius=0.2)
+    res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
+    assert "fallback" in res.params["kernel"]
+    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin), tol=0.0)
+
+
+def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, monkeypatch):
+    monkeypatch.setattr(kc, "_NOTICES", set())
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "cache"))
+    task = CircleTask(duration=0.5)
+    with pytest.warns(kc.KernelNotice, match="no C compiler"):
+        res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
+    assert not res.params["kernel"]["compiled"]
+    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin))
+
+
+@pytest.mark.parametrize("kw, name", [({"formulation": "wdcmm_qp"}, "compiled"),
+                                      ({"integrator": "RK45"}, "integrator")])
+def test_what_cannot_be_compiled(robot, kin, kw, name):
+    args = {"formulation": "wdcmm", **kw}
+    with pytest.raises(ConfigError) as ei:
+        simulate(robot, args.pop("formulation"), CircleTask(duration=0.1), kinematics=kin, compiled=True, **args)
+    assert ei.value.name == name

@@ -1,0 +1,21 @@
+"""Compiled kernels: a control step or a whole RK4 trajectory as generated C (CasADi codegen).
+
+One concept per module:
+
+* :mod:`.linalg`: stable small dense linear algebra as CasADi expressions (one-sided Jacobi SVD,
+  pseudo-inverse with numpy's cut-off, ridge solve);
+* :mod:`.closed_form`: paper eq. (4) in the partitioned, well-conditioned form;
+* :mod:`.functions`: the CasADi functions compiled (control step, RK4 step) and their loaders;
+* :mod:`.cache`: code generation, compilation, the on-disk cache and its fault handling;
+* :mod:`.buffer`: in-place calls through CasADi's buffer interface;
+* :mod:`.law`: :class:`CompiledClosedForm`, one control step from Python;
+* :mod:`.trajectory`: the C loop over RK4 steps and what it records;
+* :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws.
+"""
+
+from __future__ import annotations
+
+from .cache import KernelNotice, cache_dir
+from .law import CompiledClosedForm
+
+__all__ = ["CompiledClosedForm", "KernelNotice", "cache_dir"]

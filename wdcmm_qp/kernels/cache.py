@@ -1,0 +1,221 @@
+"""Compile CasADi functions to C once and keep the shared libraries in an on-disk cache.
+
+A kernel is identified by a key: the SHA-256 of its description (robot, formulation structure,
+kernel kind; given by the caller), the CasADi version, the source of this package (so a change of
+the generated mathematics never meets a stale library), the compiler command and the machine.
+The library ``<name>_<key>.so`` sits beside ``<name>_<key>.json`` (key and the library's SHA-256).
+
+* Loading checks the digest and the key embedded in the library (the string returned by its
+  ``<name>_kernel_key()``), on the file's bytes before it is opened: a corrupted, truncated or
+  foreign library is rebuilt, never loaded. A library is never rewritten in place.
+* Building takes an exclusive lock (``fcntl.flock`` on ``<name>_<key>.lock``) and re-checks, so two
+  processes building the same kernel at once compile it once; files are written under temporary
+  names and renamed into place (``os.replace``), so a reader never sees half a library.
+* An unwritable cache directory: the kernel is compiled into a private temporary directory (not
+  cached), with a one-line notice.
+* No C compiler, or a failing one: the CasADi graph is used (same results, slower), with a
+  one-line notice carrying the compiler's message, shown once per reason.
+
+Cache directory: the ``cache_dir`` argument, else ``$WDCMM_QP_KERNEL_CACHE``, else
+``$XDG_CACHE_HOME/wdcmm_qp/kernels`` (``~/.cache/wdcmm_qp/kernels``). Compiler: ``$CC`` or ``cc``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import functools
+import hashlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+CFLAGS = ("-O2", "-fPIC", "-shared")
+COMPILE_TIMEOUT_S = 600.0
+_NOTICES: set[str] = set()
+
+
+class KernelNotice(UserWarning):
+    """A compiled kernel is not available as asked (graph fallback, uncached build)."""
+
+
+def notice(message: str, once: str | None = None) -> None:
+    """Warn (category :class:`KernelNotice`) once per ``once`` key (default: the message)."""
+    key = once or message
+    if key not in _NOTICES:
+        _NOTICES.add(key)
+        warnings.warn(message, KernelNotice, stacklevel=3)
+
+
+def cache_dir(path: str | Path | None = None) -> Path:
+    """The cache directory in use (see module docstring)."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get("WDCMM_QP_KERNEL_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "wdcmm_qp" / "kernels"
+
+
+def compiler() -> list[str]:
+    """The C compiler command (``$CC`` split on spaces, default ``cc``)."""
+    return (os.environ.get("CC") or "cc").split()
+
+
+@functools.cache
+def _source_digest() -> str:
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def kernel_key(description: dict[str, Any]) -> str:
+    """The cache key of a kernel described by ``description`` (JSON-serialisable)."""
+    doc = {"description": description, "casadi": ca.CasadiMeta.version(), "source": _source_digest(),
+           "compiler": compiler(), "cflags": CFLAGS, "machine": platform.machine()}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass
+class Kernel:
+    """A loaded kernel.
+
+    Attributes:
+        name: function name. key: cache key. function: the CasADi function (external or graph).
+        library: path of the shared library (None for the graph fallback).
+        compiled: True when ``function`` runs generated C.
+        build_s: time spent generating and compiling in this process [s] (0 when loaded from cache).
+        cached: True when it was loaded from the cache without building.
+    """
+
+    name: str
+    key: str
+    function: ca.Function
+    library: Path | None
+    compiled: bool
+    build_s: float = 0.0
+    cached: bool = False
+
+
+def _valid(lib: Path, meta: Path, key: str) -> bool:
+    """The library exists, matches the digest recorded beside it and embeds our key (checked on
+    the bytes, before anything is loaded: a library is only ever opened once it is known good)."""
+    try:
+        doc = json.loads(meta.read_text())
+        data = lib.read_bytes()
+    except (OSError, ValueError):
+        return False
+    return (isinstance(doc, dict) and doc.get("key") == key and doc.get("sha256") == hashlib.sha256(data).hexdigest()
+            and f"wdcmm-kernel-key:{key}".encode() in data)
+
+
+def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, lib: Path) -> Path:
+    """Generate C for ``f`` (+ ``extra_c`` and the key symbol), compile into a temporary
+    directory inside ``out_dir``, rename into ``out_dir``; returns the library path."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}_", dir=out_dir))
+    try:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(f)
+        cg.generate(str(tmp) + os.sep)
+        src = tmp / f"{name}.c"
+        with src.open("a") as fh:
+            fh.write(f"\nCASADI_SYMBOL_EXPORT const char* {name}_kernel_key(void) "
+                     f'{{ return "wdcmm-kernel-key:{key}"; }}\n')
+            fh.write(extra_c)
+        so = tmp / f"{name}.so"
+        try:
+            proc = subprocess.run([*compiler(), *CFLAGS, str(src), "-o", str(so), "-lm"], capture_output=True,
+                                  text=True, timeout=COMPILE_TIMEOUT_S)
+        except subprocess.TimeoutExpired as exc:
+            raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
+        if proc.returncode != 0:
+            raise _CompileError((proc.stderr or proc.stdout).strip().splitlines()[:3])
+        meta = lib.with_suffix(".json")
+        meta_tmp = tmp / "meta.json"
+        meta_tmp.write_text(json.dumps({"key": key, "sha256": _sha256(so), "name": name,
+                                        "casadi": ca.CasadiMeta.version(), "compiler": compiler(),
+                                        "date": time.strftime("%Y-%m-%dT%H:%M:%S")}))
+        os.replace(so, lib)
+        os.replace(meta_tmp, meta)
+        return lib
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _CompileError(Exception):
+    pass
+
+
+def _writable(d: Path) -> str | None:
+    """None if ``d`` can hold the cache, else the reason."""
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = Path(tempfile.mkstemp(prefix=".probe_", dir=d)[1])
+        probe.unlink()
+    except OSError as exc:
+        return str(exc)
+    return None
+
+
+def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], ca.Function], *,
+                extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel:
+    """The kernel ``base`` for ``description``: from the cache, else built by ``build(name)`` and
+    compiled (see module docstring for the faults handled).
+
+    Args:
+        base: start of the C identifier; the function is named ``<base>_<key prefix>`` (distinct
+            libraries never export the same symbol).
+        description: what identifies the kernel (robot, structure, kind), JSON-serialisable.
+        build: makes the CasADi function of the given name (called only when the cache has no
+            valid library).
+        extra_c: C code appended to the generated source for the given function name (drivers).
+        cache: cache directory (default: see :func:`cache_dir`).
+    """
+    key = kernel_key(description)
+    name = f"{base}_{key[:16]}"
+    d = cache_dir(cache)
+    lib, meta = d / f"{base}_{key}.so", d / f"{base}_{key}.json"
+    if _valid(lib, meta, key):
+        return Kernel(name, key, ca.external(name, str(lib)), lib, True, cached=True)
+    t0 = time.perf_counter()
+    f = build(name)
+    if shutil.which(compiler()[0]) is None:
+        notice(f"wdcmm-qp: no C compiler ({' '.join(compiler())!r} not found); kernels run on the CasADi "
+               "graph (same results, slower)", once="no-compiler")
+        return Kernel(name, key, f, None, False, build_s=time.perf_counter() - t0)
+    reason = _writable(d)
+    try:
+        if reason is not None:
+            notice(f"wdcmm-qp: kernel cache {str(d)!r} is not writable ({reason}); compiling into a "
+                   "temporary directory (not cached)", once=f"unwritable:{d}")
+            tmpd = Path(tempfile.mkdtemp(prefix="wdcmm_kernels_"))
+            lib = _compile(name, key, f, extra_c(name) if extra_c else "", tmpd, tmpd / lib.name)
+        else:
+            with (d / f"{base}_{key}.lock").open("a") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                if _valid(lib, meta, key):  # built by another process meanwhile
+                    return Kernel(name, key, ca.external(name, str(lib)), lib, True, cached=True)
+                lib = _compile(name, key, f, extra_c(name) if extra_c else "", d, lib)
+    except (_CompileError, OSError) as exc:
+        msg = " / ".join(exc.args[0]) if isinstance(exc, _CompileError) else str(exc)
+        notice(f"wdcmm-qp: the C compiler failed ({msg}); kernels run on the CasADi graph (same results, "
+               "slower)", once=f"compile:{compiler()}")
+        return Kernel(name, key, f, None, False, build_s=time.perf_counter() - t0)
+    return Kernel(name, key, ca.external(name, str(lib)), lib, True, build_s=time.perf_counter() - t0)

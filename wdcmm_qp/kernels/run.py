@@ -1,0 +1,87 @@
+"""A simulation of a closed-form law as one compiled loop (``simulate(..., compiled=True)``).
+
+Records exactly the arrays of the Python RK4 loop (t, q, pose, qdot, r, r_d, w, w_arm,
+compute_time); ``compute_time`` is here the wall time of the compiled RK4 step (four law
+evaluations and the update), measured inside the loop. Non-finite values stop the run as in the
+Python loop (:class:`~wdcmm_qp.errors.SimulationError` with what was recorded). At a degenerate
+state of the partitioned eq. (4) (wheel columns parallel, see :mod:`.closed_form`) the caller
+falls back to the Python loop with the SVD law (``None`` is returned).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, SimulationError
+from ..formulation import Formulation
+from ..result import SimulationResult
+from ..robot import Robot
+from .closed_form import structure
+from .functions import rk4_kernel
+from .trajectory import TrajectoryArrays, references, run_loop
+
+CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
+
+
+def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
+    """Raise ConfigError unless a compiled run applies (closed-form law from the formulation, RK4)."""
+    if form.law not in CLOSED_FORM_LAWS:
+        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)}, not "
+                          f"law {form.law!r}", name="compiled", value=form.law)
+    if integrator != "rk4":
+        raise ConfigError(f"compiled runs use the fixed-step rk4 integrator, not {integrator!r}",
+                          name="integrator", value=integrator)
+    if law is not None:
+        raise ConfigError("compiled runs build the law from the formulation; do not pass law=",
+                          name="law", value=type(law).__name__)
+
+
+def to_result(arr: TrajectoryArrays, t: np.ndarray, REF: np.ndarray, n_q: int, params: dict[str, Any]
+              ) -> SimulationResult:
+    """The :class:`SimulationResult` of the recorded rows (``params`` JSON-ready)."""
+    n = len(arr.Y)
+    Y, rec = arr.Y, arr.rec
+    n_p = Y.shape[1] - 2
+    q = np.hstack([Y[:, n_p:], Y[:, 3:n_p]])
+    return SimulationResult(t[:n].copy(), q, Y[:, :3].copy(), rec[:, 5:5 + n_q].copy(), rec[:, :3].copy(),
+                            REF[:n, :3].copy(), rec[:, 3].copy(), rec[:, 4].copy(), arr.ct.copy(), extra={},
+                            params=params, events={})
+
+
+def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, h: float, n_steps: int,
+                 params: dict[str, Any], *, cache: str | Path | None = None) -> SimulationResult | None:
+    """Integrate the closed-form ``form`` on ``robot`` along ``ref`` (t -> (r_d, rdot_d)) from p0,
+    ``n_steps`` RK4 steps of h [s]; None at a degenerate state (see module docstring).
+
+    Raises:
+        SimulationError: a non-finite velocity or state (``err.result``: the recorded steps).
+    """
+    free, law_prm = structure(form, robot.n_q)
+    t0 = time.perf_counter()
+    kernel = rk4_kernel(robot, free, cache=cache)
+    load_s = time.perf_counter() - t0
+    t = np.arange(n_steps + 1) * h
+    H = np.full(n_steps + 1, h)
+    H[-1] = 0.0
+    REF = references(ref, t, H)
+    prm = np.r_[form.lambda_p, law_prm]
+    y0 = np.r_[p0, 0.0, 0.0]
+    arr = run_loop(kernel, y0, H, REF, prm, n_q=robot.n_q)
+    params = {**params, "kernel": {"name": kernel.name, "compiled": kernel.compiled, "cached": kernel.cached,
+                                   "build_s": kernel.build_s, "load_s": load_s,
+                                   "library": str(kernel.library) if kernel.library else None}}
+    if arr.status == 3:
+        return None
+    res = to_result(arr, t, REF, robot.n_q, params)
+    if arr.status in (1, 2):
+        k = arr.step
+        tk = float(t[k] + (h if arr.status == 2 else 0.0))
+        what = arr.bad if arr.status == 1 else "non-finite state after the step"
+        msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
+        res.events["error"] = msg
+        raise SimulationError(msg, result=res, step=k, time=tk)
+    return res
