@@ -11,6 +11,7 @@ import pytest
 
 from wdcmm_qp import CircleTask, ConfigError, SimulationError, VTask, simulate
 from wdcmm_qp.kernels import cache as kc
+from wdcmm_qp.trajectories import VTrajectory
 
 TOL = 1e-10
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
@@ -44,6 +45,14 @@ def test_paper_circle_scheme2(robot, kin, circle_scheme2):
 def test_closed_form_laws(robot, kin, formulation, task):
     assert_same_run(simulate(robot, formulation, task, kinematics=kin, compiled=True),
                     simulate(robot, formulation, task, kinematics=kin))
+
+
+@pytest.mark.parametrize("duration", [4.0, 4.1])  # the corner on a grid point / inside a step
+def test_breakpoints(robot, kin, duration):
+    v = VTrajectory(timing="corners", duration=duration, length=0.7)
+    assert v.breakpoints
+    assert_same_run(simulate(robot, "wdcmm", v, dt=0.02, kinematics=kin, compiled=True),
+                    simulate(robot, "wdcmm", v, dt=0.02, kinematics=kin))
 
 
 def test_second_arm(iiwa, iiwa_kin):

@@ -20,7 +20,7 @@ from typing import Any
 
 import casadi as ca
 
-from ..kinematics import Kinematics
+from ..kinematics import Kinematics, symbolic
 from ..robot import Robot
 from .cache import Kernel, cache_dir, load_kernel
 from .closed_form import law_expr
@@ -37,7 +37,8 @@ class _Parts:
     """Symbolic kinematics of a robot, split into the pieces the kernels need."""
 
     def __init__(self, robot: Robot) -> None:
-        self.kin = Kinematics(robot)
+        sym = symbolic(Kinematics(robot))
+        self._kin = ca.Function("kin", [sym["p"]], [sym[k] for k in ("g", "J", "w", "w_arm", "xi")])
         self.n_p = 3 + robot.n_arm
         self.n_q = robot.n_q
         pl = robot.platform
@@ -45,11 +46,8 @@ class _Parts:
 
     def kinematics(self, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
         """g, J, w, w_arm, xi at p (the expressions of :class:`Kinematics`)."""
-        nq = self.n_q
-        out = self.kin.f_all(p)
-        J = ca.reshape(out[3:3 + 3 * nq], 3, nq)
-        k = 3 + 3 * nq
-        return out[:3], J, out[k], out[k + 1], out[k + 2:]
+        g, J, w, w_arm, xi = self._kin(p)
+        return g, J, w, w_arm, xi
 
     def qdot(self, p: ca.SX, ref: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ...]:
         """g, w, w_arm, qdot, flag of one control step (see module docstring)."""

@@ -22,7 +22,7 @@ from ..result import SimulationResult
 from ..robot import Robot
 from .closed_form import structure
 from .functions import rk4_kernel
-from .trajectory import TrajectoryArrays, references, run_loop
+from .trajectory import TrajectoryArrays, run_loop, schedule
 
 CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
 
@@ -40,7 +40,7 @@ def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
                           name="law", value=type(law).__name__)
 
 
-def to_result(arr: TrajectoryArrays, t: np.ndarray, REF: np.ndarray, n_q: int, params: dict[str, Any]
+def to_result(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]
               ) -> SimulationResult:
     """The :class:`SimulationResult` of the recorded rows (``params`` JSON-ready)."""
     n = len(arr.Y)
@@ -48,14 +48,16 @@ def to_result(arr: TrajectoryArrays, t: np.ndarray, REF: np.ndarray, n_q: int, p
     n_p = Y.shape[1] - 2
     q = np.hstack([Y[:, n_p:], Y[:, 3:n_p]])
     return SimulationResult(t[:n].copy(), q, Y[:, :3].copy(), rec[:, 5:5 + n_q].copy(), rec[:, :3].copy(),
-                            REF[:n, :3].copy(), rec[:, 3].copy(), rec[:, 4].copy(), arr.ct.copy(), extra={},
+                            r_d[:n].copy(), rec[:, 3].copy(), rec[:, 4].copy(), arr.ct.copy(), extra={},
                             params=params, events={})
 
 
-def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, h: float, n_steps: int,
-                 params: dict[str, Any], *, cache: str | Path | None = None) -> SimulationResult | None:
-    """Integrate the closed-form ``form`` on ``robot`` along ``ref`` (t -> (r_d, rdot_d)) from p0,
-    ``n_steps`` RK4 steps of h [s]; None at a degenerate state (see module docstring).
+def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, times: list[float],
+                 inner: dict[int, list[float]], params: dict[str, Any], *,
+                 cache: str | Path | None = None) -> SimulationResult | None:
+    """Integrate the closed-form ``form`` on ``robot`` along the reference ``ref`` from p0, RK4
+    steps from ``times[k]`` to ``times[k + 1]`` [s] split at the breakpoints ``inner[k]`` (the
+    simulator's grid); None at a degenerate state (see module docstring).
 
     Raises:
         SimulationError: a non-finite velocity or state (``err.result``: the recorded steps).
@@ -64,22 +66,19 @@ def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, h: f
     t0 = time.perf_counter()
     kernel = rk4_kernel(robot, free, cache=cache)
     load_s = time.perf_counter() - t0
-    t = np.arange(n_steps + 1) * h
-    H = np.full(n_steps + 1, h)
-    H[-1] = 0.0
-    REF = references(ref, t, H)
+    sched = schedule(ref, times, inner, tuple(getattr(ref, "breakpoints", ())))
     prm = np.r_[form.lambda_p, law_prm]
-    y0 = np.r_[p0, 0.0, 0.0]
-    arr = run_loop(kernel, y0, H, REF, prm, n_q=robot.n_q)
+    arr = run_loop(kernel, np.r_[p0, 0.0, 0.0], sched, prm, n_q=robot.n_q)
     params = {**params, "kernel": {"name": kernel.name, "compiled": kernel.compiled, "cached": kernel.cached,
                                    "build_s": kernel.build_s, "load_s": load_s,
                                    "library": str(kernel.library) if kernel.library else None}}
     if arr.status == 3:
         return None
-    res = to_result(arr, t, REF, robot.n_q, params)
+    t = np.asarray(times, dtype=float)
+    res = to_result(arr, t, sched.REF[sched.ROW >= 0, :3], robot.n_q, params)
     if arr.status in (1, 2):
         k = arr.step
-        tk = float(t[k] + (h if arr.status == 2 else 0.0))
+        tk = float(t[k] if arr.bad is not None else t[min(k + 1, len(t) - 1)])
         what = arr.bad if arr.status == 1 else "non-finite state after the step"
         msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
         res.events["error"] = msg

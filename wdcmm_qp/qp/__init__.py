@@ -1,12 +1,59 @@
-"""Paper eq. (4) as an exact weighted least-squares QP, its limits, and interchangeable solvers.
+"""Paper eq. (4) as an exact QP, its limits, interchangeable solvers, and the law that certifies
+each step.
 
-* :mod:`.problem`: build the QP (``build_wdcmm_qp``) — an inspectable :class:`QPProblem`,
-  convertible to ``qpsolvers.Problem``; derivation in ``formulations/qp_derivation.md``.
+* :mod:`.eq4`: the step's QP in deviation form (``build_wdcmm_step``) and the textbook form in x
+  (``build_wdcmm_qp``), exact for every eta >= 0 and every J; derivation in
+  ``formulations/qp_derivation.md``.
+* :mod:`.problem`: :class:`QPProblem`, the inspectable problem every backend takes.
 * :mod:`.limits`: velocity, joint-position and acceleration limits as box constraints.
+* :mod:`.step_certificate`: the project's own check of a solution (bounds, KKT, distance to eq. (4)).
 * :mod:`.backends`: one module per solver backend behind one signature.
-* :mod:`.law`: the QP law used by the simulator (build, solve, check, fallback).
+* :mod:`.law`: the QP law used by the simulator (build, solve, certify, fallback).
+
+May import the core (errors, formulation, kinematics, resolution); never the applications.
 """
 
-from .problem import QPProblem, build_wdcmm_qp, wdcmm_qp_matrices
+from typing import Any
 
-__all__ = ["QPProblem", "build_wdcmm_qp", "wdcmm_qp_matrices"]
+from ..errors import ConfigError
+from ..formulation import Formulation
+from .eq4 import WdcmmQP, build_wdcmm_qp, build_wdcmm_step, metric, wdcmm_qp_matrices
+from .problem import QPProblem
+
+#: ``[qp] objective`` values and what they solve.
+OBJECTIVES = {
+    "weighted": "eq. (4)'s weighted least squares over the limits (H-metric projection of eq. (4))",
+    "tracking_first": "best tracking the limits allow, then eq. (4)'s objective (lexicographic)",
+    "time_scaled": "fastest progress along the path that keeps it tracked, then eq. (4)'s objective",
+}
+
+
+def qp_objective(formulation: Formulation) -> str:
+    """The formulation's ``[qp] objective`` (default ``"weighted"``).
+
+    Raises:
+        ConfigError: ``[qp]`` not a table, an unknown key, or an unknown objective.
+    """
+    table = formulation.tables.get("qp", {})
+    if not isinstance(table, dict) or set(table) - {"objective"}:
+        raise ConfigError(f"[qp] takes only objective = one of {sorted(OBJECTIVES)}, got {table!r}", name="qp",
+                          value=table)
+    objective = table.get("objective", "weighted")
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"unknown [qp] objective {objective!r}; known: {sorted(OBJECTIVES)}", name="qp.objective",
+                          value=objective)
+    return str(objective)
+
+
+def make_qp_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any) -> Any:
+    """The QP law of the formulation's objective (options: ``solver=``, ``settings=``,
+    ``warm_start=``, ``fallback=``; see :class:`.law.QPLaw`)."""
+    from .law import QPLaw
+    from .priority_law import TimeScaledLaw, TrackingFirstLaw
+
+    cls = {"weighted": QPLaw, "tracking_first": TrackingFirstLaw, "time_scaled": TimeScaledLaw}
+    return cls[qp_objective(formulation)](formulation, n_q, robot=robot, **kw)
+
+
+__all__ = ["OBJECTIVES", "QPProblem", "WdcmmQP", "build_wdcmm_qp", "build_wdcmm_step", "make_qp_law", "metric",
+           "qp_objective", "wdcmm_qp_matrices"]
