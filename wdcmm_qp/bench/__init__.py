@@ -11,7 +11,10 @@ One concept per module:
 * :mod:`.environment`: machine, library and BLAS facts recorded with the results;
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
 * :mod:`.report`: report.md and the PNG plots;
-* :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark);
+* :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark).
+
+May import the library core and :mod:`wdcmm_qp.infra`; nothing in the core imports this package.
+The fault-injection backends that test the isolation live with the tests (``tests/fault_backends.py``).
 """
 
 from __future__ import annotations

@@ -8,11 +8,13 @@ mean, no single score).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..infra.numbers import fmt_number, fmt_percent
 from .settings import BASELINES, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
 
 
@@ -24,24 +26,8 @@ def _load(out: Path, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
         return {k: z[k] for k in z.files}
 
 
-def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, str):
-        return v
-    if isinstance(v, float):
-        if not np.isfinite(v):
-            return str(v)
-        if v == 0:
-            return "0"
-        if abs(v) >= 1000 or abs(v) < 1e-2:
-            return f"{v:.{digits - 1}e}"
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def _pct(v: float | None) -> str:
-    return "-" if v is None else f"{100 * v:.1f}%"
+_fmt = partial(fmt_number, missing="-")
+_pct = partial(fmt_percent, digits=1, missing="-")
 
 
 def _label(rec: dict[str, Any]) -> str:

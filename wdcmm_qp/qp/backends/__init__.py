@@ -5,6 +5,8 @@
 * direct, workspace-keeping backends (when importable): ``daqp``, ``proxqp``, ``osqp``;
 * every solver qpsolvers reports installed as ``qpsolvers:<name>``, and under its bare name when
   no direct backend has that name (``quadprog``, ``clarabel``, ``piqp``, ``highs``, ...).
+
+Imports :mod:`wdcmm_qp.errors`, :mod:`wdcmm_qp.qp.problem` and the solver packages only.
 """
 
 from __future__ import annotations

@@ -1,0 +1,158 @@
+"""Run or resume a sweep: :func:`run_sweep` (what ``wdcmm-qp sweep`` calls)."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from ..formulation import Formulation
+from ..infra.files import atomic_write_text
+from ..robot import Robot
+from ..tasks import Task
+from .executors import Progress, check_reachable, connect_dask, run_dask, run_pool, run_serial
+from .grid import DEFAULT_ETA, DEFAULT_NU
+from .heatmaps import plot_heatmaps
+from .spec import Cell, make_spec
+from .store import SweepStore
+from .summary import summarize
+from .table import SweepTable
+
+
+def run_sweep(
+    task: str | Task = "circle",
+    formulation: str | Path | Formulation = "wdcmm",
+    nu: str | Sequence[float] = DEFAULT_NU,
+    eta: str | Sequence[float] = DEFAULT_ETA,
+    *,
+    solver: str | None = None,
+    out: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dask: str | None = None,
+    client: Any = None,
+    overwrite: bool = False,
+    retry_failed: bool = False,
+    dt: float = 0.01,
+    task_params: dict[str, Any] | None = None,
+    robot: str | Path | Robot = "wmsdm",
+    integrator: str = "rk4",
+    params: dict[str, Any] | None = None,
+    progress: bool = True,
+    plots: bool = True,
+    connect_timeout: float = 5.0,
+    log: Callable[[str], None] | None = None,
+) -> SweepTable:
+    """Run (or resume) a nu x eta sweep; see the module docstring.
+
+    Args:
+        task: ``"circle"``, ``"v"`` or a :class:`~wdcmm_qp.tasks.Task`.
+        formulation: shipped name, TOML path or :class:`~wdcmm_qp.formulation.Formulation`.
+        nu, eta: grids (:func:`parse_values` text or a sequence of numbers).
+        solver: QP solver, passed as ``law_options={"solver": solver}`` (QP formulations only).
+        out: output directory (cells, manifest, table, heatmaps, summary); ``None``: nothing is
+            written and nothing can be resumed.
+        workers: local pool size (default ``os.cpu_count()``; 1 runs in this process), or the
+            LocalCluster's worker count with ``dask="local"``.
+        scheduler: address of a running dask scheduler (``tcp://host:8786``).
+        dask: ``"local"`` to start a dask LocalCluster on this machine.
+        client: an existing ``dask.distributed.Client`` to use (not closed afterwards).
+        overwrite: replace a different sweep found in ``out``.
+        retry_failed: recompute failed cells found in ``out`` (by default they are kept).
+        dt: time step [s]. task_params: overrides of the task's parameters (``{"duration": 3}``).
+        robot: shipped robot name, TOML/URDF path or :class:`~wdcmm_qp.robot.Robot`.
+        integrator: ``rk4`` or a scipy method. params: fixed formulation overrides (``lambda_p``, ``Lambda``).
+        progress: show the progress bar (stderr). plots: write the heatmaps.
+        connect_timeout: seconds to wait for a dask scheduler before giving up.
+        log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
+
+    Returns:
+        The :class:`SweepTable` (also written to ``out``).
+
+    Raises:
+        ConfigError: bad input (before any cell runs), a foreign sweep in ``out``, or a
+            scheduler that does not answer.
+        OutputError: ``out`` cannot be written.
+        SimulationError: the executor broke down (a worker process died); finished cells are kept.
+    """
+    if log is None:
+        def log(msg: str) -> None:
+            if progress:
+                print(msg, file=sys.stderr)
+    n_set = sum(x is not None for x in (scheduler, dask, client))
+    if n_set > 1:
+        raise ConfigError("give at most one of scheduler, dask and client", name="scheduler", value=scheduler)
+    if dask is not None and dask != "local":
+        raise ConfigError(f"dask must be 'local' (or give a scheduler address), got {dask!r}", name="dask",
+                          value=dask)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}", name="workers", value=workers)
+    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) \
+            or not math.isfinite(connect_timeout) or connect_timeout <= 0:
+        raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
+                          name="connect_timeout", value=connect_timeout)
+    spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
+                     integrator=integrator, params=params)
+    if scheduler is not None:  # fail fast, before anything is written
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
+                              name="scheduler", value=scheduler)
+        check_reachable(scheduler, connect_timeout)
+    store = SweepStore(out, spec, overwrite=overwrite) if out is not None else None
+    records: dict[str, dict[str, Any]] = store.load(retry_failed=retry_failed) if store else {}
+    cells = spec.cells
+    todo = [c for c in cells if c.key not in records]
+    n_failed0 = sum(1 for r in records.values() if r.get("status") != "ok")
+
+    close: Callable[[], None] | None = None
+    use_dask = client is not None or scheduler is not None or dask is not None
+    if todo and use_dask and client is None:
+        client, close = connect_dask(scheduler, local_workers=workers, connect_timeout=connect_timeout)
+    n_workers = workers or os.cpu_count() or 1
+    where = (f"dask scheduler {scheduler}" if scheduler else "a dask LocalCluster" if dask else
+             "a dask client" if use_dask else "this process" if n_workers == 1 or len(todo) == 1 else
+             f"a local pool of {min(n_workers, len(todo))} processes")
+    resumed = f", {len(records)} already done in {out}" if records else ""
+    log(f"sweep: {len(cells)} cells ({len(spec.nu)} nu x {len(spec.eta)} eta) on the {spec.task.name} task"
+        f"{resumed}; " + (f"computing {len(todo)} on {where}" if todo else "nothing left to compute"))
+
+    bar = Progress(len(cells), len(records), n_failed0, progress)
+    t0 = time.perf_counter()
+
+    def on_result(c: Cell, rec: dict[str, Any]) -> None:
+        if store is not None:
+            store.write(c, rec)
+        records[c.key] = rec
+        bar.update(rec.get("status") == "ok")
+
+    try:
+        if not todo:
+            pass
+        elif use_dask:
+            run_dask(spec, todo, client, on_result)
+        elif n_workers == 1 or len(todo) == 1:
+            run_serial(spec, todo, on_result)
+        else:
+            run_pool(spec, todo, min(n_workers, len(todo)), on_result)
+    finally:
+        bar.close()
+        if close is not None:
+            close()
+    elapsed = time.perf_counter() - t0
+    table = SweepTable.from_records(spec, records)
+    if store is not None:
+        out_p = Path(out)  # type: ignore[arg-type]
+        table.to_csv(out_p / "table.csv")
+        table.to_json(out_p / "table.json")
+        if plots:
+            plot_heatmaps(table, out_p)
+        atomic_write_text(out_p / "summary.md", summarize(table, spec, elapsed_s=elapsed, computed=len(todo),
+                                                      workers=where))
+    n_bad = len(table.failed)
+    log(f"sweep: done, {len(table)} cells, {n_bad} failed" + (f"; wrote {out}" if out is not None else ""))
+    return table
