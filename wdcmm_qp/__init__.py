@@ -6,10 +6,10 @@ paper's experiments reproduced.
 
 Layout. The library core is the top-level modules -- :mod:`.robot` (URDF arm + platform),
 :mod:`.kinematics` (g, J, w, xi with CasADi), :mod:`.formulation` (the TOML files), :mod:`.laws`
-(eq. (2)/(4) in closed form), :mod:`.qp` (eq. (4) as a QP, its limits and solver backends),
-:mod:`.tasks` (reference trajectories), :mod:`.simulator`, :mod:`.result`, :mod:`.metrics`,
-:mod:`.errors` -- with the shared infrastructure of :mod:`.infra` (files and JSON, worker
-processes, number formatting). Built on it, and never imported by it: :mod:`.paper` (the paper's
+and :mod:`.resolution` (eq. (2)/(4) in closed form), :mod:`.qp` (eq. (4) as a QP, its limits and
+solver backends), :mod:`.trajectories` (desired end-effector motions), :mod:`.simulator`,
+:mod:`.result`, :mod:`.metrics`, :mod:`.errors` -- with the shared infrastructure of :mod:`.infra`
+(files and JSON, worker processes, number formatting). Built on it, and never imported by it: :mod:`.paper` (the paper's
 section IV reproduced), :mod:`.experiments` (the constrained experiment), :mod:`.sweep`
 (parameter sweeps), :mod:`.bench` (the solver benchmark), and the command line (:mod:`.cli`,
 :mod:`.commands`).
@@ -26,11 +26,27 @@ from .laws import ClosedFormLaw, make_law, wdcmm_velocity
 from .result import SimulationResult
 from .robot import Platform, Robot, load_robot
 from .simulator import simulate
-from .tasks import CircleTask, Task, VTask, make_task
+from .tasks import CircleTask, Task, VTask, make_task  # deprecated aliases of the trajectory names
+from .trajectories import (
+    CallableTrajectory,
+    CircleTrajectory,
+    Reference,
+    SampledTrajectory,
+    Trajectory,
+    VTrajectory,
+    WaypointTrajectory,
+    from_callable,
+    from_csv,
+    from_samples,
+    from_waypoints,
+    make_trajectory,
+)
 
 __all__ = [
     "__version__", "WdcmmError", "ConfigError", "ModelError", "OutputError", "SimulationError",
     "SolverError", "Formulation", "load_formulation", "available_formulations", "Kinematics",
     "KinematicState", "ClosedFormLaw", "make_law", "wdcmm_velocity", "SimulationResult", "Platform",
-    "Robot", "load_robot", "simulate", "CircleTask", "VTask", "Task", "make_task",
+    "Robot", "load_robot", "simulate", "Trajectory", "Reference", "CircleTrajectory", "VTrajectory",
+    "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
+    "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
 ]

@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from ..qp.problem import QPProblem, build_wdcmm_qp
+from ..qp.eq4 import build_wdcmm_qp
+from ..qp.problem import QPProblem
 
 #: Format of the saved sets; a file of another version is refused (regenerate it).
 FORMAT_VERSION = 1
@@ -213,14 +214,14 @@ def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, var
         cols["xi"].append(xi)
         cols["r_prime"].append(rp)
         cols["qdot_prev"].append(prev)
-        cols["P"].append(prob.P)
-        cols["q"].append(prob.q)
+        cols["P"].append(prob.H)
+        cols["q"].append(prob.f)
         cols["lb"].append(lb if lb is not None else np.full(nq, -np.inf))
         cols["ub"].append(ub if ub is not None else np.full(nq, np.inf))
         cols["x_ref"].append(x_ref)
         cols["ref_kkt"].append(prob.kkt_residual(x_ref))
         cols["ref_viol"].append(prob.bound_violation(x_ref))
-        cols["cond_H"].append(np.linalg.cond(prob.P))
+        cols["cond_H"].append(np.linalg.cond(prob.H))
         cols["n_active"].append(active_count(prob, x_ref))
     arrays = {k: np.array(v, dtype=float) for k, v in cols.items()}
     arrays["n_active"] = arrays["n_active"].astype(np.int64)
