@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
+from ..infra.files import json_text
 from ..qp.eq4 import build_wdcmm_qp
 from ..qp.problem import QPProblem
 
@@ -248,7 +249,7 @@ def save_set(ps: ProblemSet, path: Path) -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, __meta__=np.array(json.dumps(ps.meta)), **ps.arrays)
+        np.savez(tmp, __meta__=np.array(json_text(ps.meta, indent=None)), **ps.arrays)
         tmp.replace(path)
     except OSError as exc:
         raise OutputError(f"cannot write problem set {str(path)!r}: {exc}") from exc

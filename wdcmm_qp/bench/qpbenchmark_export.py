@@ -20,7 +20,8 @@ from pathlib import Path
 
 import qpbenchmark
 
-from ..errors import ConfigError, OutputError
+from ..errors import ConfigError
+from ..infra.files import atomic_write_text
 from .problem_sets import load_set
 
 
@@ -77,9 +78,4 @@ def write_test_set_file(out: str | Path) -> Path:
     out = Path(out)
     sets_dir = (out / "sets").resolve()
     path = out / "qpbenchmark" / "wdcmm_qp_sets.py"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(TEMPLATE.format(sets_dir=str(sets_dir)))
-    except OSError as exc:
-        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
-    return path
+    return atomic_write_text(path, TEMPLATE.format(sets_dir=str(sets_dir)))

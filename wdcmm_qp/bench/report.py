@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..infra.files import atomic_write_text
 from ..infra.numbers import fmt_number, fmt_percent
 from .settings import BASELINES, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
 
@@ -349,7 +350,7 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
     path = out / "report.md"
-    path.write_text("\n".join(L) + "\n")
+    atomic_write_text(path, "\n".join(L) + "\n")
     if log is not None:
         log("\n".join(["", "Unconstrained sets:", *rows_u, "", "Constrained sets:", *rows_c, "", *cf_lines, "",
                        f"report: {path}"]))

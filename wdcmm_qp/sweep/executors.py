@@ -15,6 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import ConfigError, SimulationError
+from ..infra.parallel import process_pool
 from .spec import Cell, SweepSpec
 from .worker import run_cell
 
@@ -25,19 +26,19 @@ def _common(spec: SweepSpec) -> dict[str, Any]:
             "integrator": spec.integrator, "law_options": spec.law_options}
 
 
-def run_serial(spec: SweepSpec, todo: list[Cell], on_result: Callable[[Cell, dict[str, Any]], None]) -> None:
+def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult) -> None:
     common = _common(spec)
     for c in todo:
         on_result(c, run_cell(common, c.nu, c.eta))
 
 
 def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
-              on_result: Callable[[Cell, dict[str, Any]], None]) -> None:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+             on_result: OnResult) -> None:
+    from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     common = _common(spec)
-    pool = ProcessPoolExecutor(max_workers=workers)
+    pool = process_pool(workers)
     try:
         futs = {pool.submit(run_cell, common, c.nu, c.eta): c for c in todo}
         for fut in as_completed(futs):
@@ -108,7 +109,7 @@ def connect_dask(scheduler: str | None = None, *, local_workers: int | None = No
 
 
 def run_dask(spec: SweepSpec, todo: list[Cell], client: Any,
-              on_result: Callable[[Cell, dict[str, Any]], None]) -> None:
+             on_result: OnResult) -> None:
     from dask.distributed import as_completed
 
     common = _common(spec)
