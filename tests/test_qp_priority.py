@@ -149,3 +149,21 @@ def test_non_finite_input_is_refused_before_any_solver(states, objective: str) -
             law(ks, bad, q=np.zeros(8))
     with pytest.raises(ConfigError, match="q"):
         law(ks, rp, q=np.full(8, np.inf)) if objective != "time_scaled" else law.step(ks, rp, rp, q=np.full(8, np.inf))
+
+
+@pytest.mark.parametrize("name", ["wdcmm_qp_priority_limits", "scheme1_qp_priority_limits", "wdcmm_qp_timescaled_limits"])
+def test_no_active_bound_means_the_closed_form_run(kin: w.Kinematics, name: str) -> None:
+    """With limits that never bind (and no damper), tracking-first and time-scaled runs are the
+    closed-form run to 1e-8 rad (and a time-scaled run never lags)."""
+    f = w.load_formulation(name)
+    tables = {**f.tables, "limits": {"wheel_velocity": 100.0, "joint_velocity": 50.0}}
+    tables.pop("damper")
+    f = f.with_params(tables=tables)
+    closed = "wdcmm" if f.eta > 0 else "scheme1"
+    task = w.CircleTask(duration=10.0)
+    a = w.simulate("wmsdm", closed, task, kinematics=kin)
+    b = w.simulate("wmsdm", f, task, kinematics=kin)
+    assert a.q.shape == b.q.shape
+    assert np.max(np.abs(a.q - b.q)) <= 1e-8 and np.max(np.abs(a.pose - b.pose)) <= 1e-8
+    if "timescaled" in name:
+        assert abs(b.events["lag_at_nominal_end_s"]) <= 1e-9 and np.all(b.extra["progress_rate"] == 1.0)
