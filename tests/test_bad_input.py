@@ -10,6 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
+import wdcmm_qp as w
 from wdcmm_qp import (
     CircleTask,
     ConfigError,
@@ -393,3 +394,37 @@ def test_cli_default_name(tmp_path, capsys):
     rc = main(["simulate", "--task-param", "duration=0.05", "--out", str(tmp_path)])
     assert rc == 0
     assert (tmp_path / "circle_wdcmm.npz").is_file() and (tmp_path / "circle_wdcmm.json").is_file()
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ('law="qp"\nlimits=5\n[solver]\nname="daqp"\n', r"\[limits\] must be a table"),
+    ('law="qp"\nparameters=5\n', "parameters"),
+    ('law="qp"\nsolver="daqp"\n', r"\[solver\] must be a table"),
+    ('law="qp"\nfallback=5\n[solver]\nname="daqp"\n', r"\[fallback\] must be a table"),
+    ('law="qp"\n[[parameters]]\nnu=1\n', "parameters"),
+    ('law="qp"\n[limitz]\njoint_velocity=0.3\n[solver]\nname="daqp"\n', r"did you mean \[limits\]"),
+    ('law="wdcmm"\n[limits]\njoint_velocity=0.3\n', "reads no table"),
+    ('law="clipped"\n[solver]\nname="daqp"\n', "solver"),
+    ('law="qp"\nname={a=1}\n', "name must be a string"),
+    ('law="qp"\n[solver]\nname="daqp"\nwarm_start=2\n', "warm_start"),
+    ('law="qp"\n[solver]\nname="daqp"\n[fallback]\npolicy="zero"\nextra=1\n', "fallback"),
+    ("law=" + "[" * 5000 + "]" * 5000 + "\n", "TOML"),
+])
+def test_malformed_formulation_files(tmp_path, text: str, fragment: str) -> None:
+    from wdcmm_qp.errors import ConfigError
+
+    f = tmp_path / "f.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=fragment):
+        w.simulate("wmsdm", str(f), w.CircleTask(duration=0.05))
+
+
+def test_non_utf8_formulation_and_robot_files(tmp_path) -> None:
+    from wdcmm_qp.errors import ConfigError, ModelError
+
+    f = tmp_path / "b.toml"
+    f.write_bytes(b"\xff\xfe")
+    with pytest.raises(ConfigError, match="UTF-8"):
+        w.load_formulation(str(f))
+    with pytest.raises(ModelError, match="UnicodeDecodeError"):
+        w.load_robot(str(f))

@@ -31,6 +31,31 @@ import numpy as np
 from .errors import ConfigError
 
 LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
+#: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
+LAW_TABLES = {
+    "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
+    "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
+}
+
+
+def _check_tables(law: str, tables: Any) -> None:
+    """Every table is one the law reads, and a table (closest valid name in the message)."""
+    import difflib
+
+    if not isinstance(tables, dict):
+        raise ConfigError(f"tables must be a mapping, got {tables!r}", name="tables", value=tables)
+    allowed = LAW_TABLES.get(law, ())
+    for key, value in tables.items():
+        if key not in allowed:
+            every = sorted({t for ts in LAW_TABLES.values() for t in ts})
+            close = difflib.get_close_matches(str(key), every, n=1)
+            hint = f" (did you mean [{close[0]}]?)" if close and close[0] in allowed else ""
+            why = (f"law {law!r} reads {['[' + t + ']' for t in allowed]}" if allowed
+                   else f"law {law!r} reads no table")
+            raise ConfigError(f"formulation table or key {key!r} is not used: {why}{hint}", name=str(key),
+                              value=value)
+        if not isinstance(value, dict):
+            raise ConfigError(f"[{key}] must be a table, got {value!r}", name=str(key), value=value)
 
 
 def formulations_dir() -> Path:
@@ -82,6 +107,7 @@ class Formulation:
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise ConfigError(f"unknown law {self.law!r}; known laws: {list(LAWS)}", name="law", value=self.law)
+        _check_tables(self.law, self.tables)
         for k in ("nu", "eta", "lambda_p"):
             object.__setattr__(self, k, _nonneg(k, getattr(self, k)))
         if isinstance(self.Lambda, str):
@@ -139,18 +165,23 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     except OSError as exc:
         raise ConfigError(f"cannot read formulation file {str(path)!r}: {exc}", name="formulation",
                           value=s) from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"formulation file {str(path)!r} is not valid TOML: {exc}",
-                          name="formulation", value=s) from exc
-    params = dict(data.pop("parameters", {}))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        what = "UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "valid TOML"
+        raise ConfigError(f"formulation file {str(path)!r} is not {what}: {exc}",
+                          name="formulation", value=s) from None
+    params = data.pop("parameters", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",
+                          name="parameters", value=params)
     known = {"nu", "eta", "lambda_p", "Lambda"}
     unknown = set(params) - known
     if unknown:
         raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
                           f"known: {sorted(known)}", name="parameters", value=sorted(unknown))
-    name = str(data.pop("name", path.stem))
-    law = str(data.pop("law", "wdcmm"))
-    description = str(data.pop("description", ""))
+    name, law, description = data.pop("name", path.stem), data.pop("law", "wdcmm"), data.pop("description", "")
+    for key, v in (("name", name), ("law", law), ("description", description)):
+        if not isinstance(v, str):
+            raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

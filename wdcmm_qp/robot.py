@@ -239,8 +239,8 @@ def load_robot(
                               "or give a .toml / .urdf path", name="robot", value=name_or_path)
         try:
             spec = tomllib.loads(toml_path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ModelError(f"cannot parse robot file {str(toml_path)!r}: {exc}") from exc
+        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise ModelError(f"cannot parse robot file {str(toml_path)!r}: {type(exc).__name__}: {exc}") from None
         spec_dir = toml_path.parent
         label = str(spec.get("name", toml_path.stem))
         if "urdf" not in spec:
