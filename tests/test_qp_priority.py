@@ -151,7 +151,8 @@ def test_non_finite_input_is_refused_before_any_solver(states, objective: str) -
         law(ks, rp, q=np.full(8, np.inf)) if objective != "time_scaled" else law.step(ks, rp, rp, q=np.full(8, np.inf))
 
 
-@pytest.mark.parametrize("name", ["wdcmm_qp_priority_limits", "scheme1_qp_priority_limits", "wdcmm_qp_timescaled_limits"])
+@pytest.mark.parametrize("name", ["wdcmm_qp_priority_limits", "scheme1_qp_priority_limits",
+                                  "wdcmm_qp_timescaled_limits"])
 def test_no_active_bound_means_the_closed_form_run(kin: w.Kinematics, name: str) -> None:
     """With limits that never bind (and no damper), tracking-first and time-scaled runs are the
     closed-form run to 1e-8 rad (and a time-scaled run never lags)."""

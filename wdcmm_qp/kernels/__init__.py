@@ -11,6 +11,9 @@ One concept per module:
 * :mod:`.law`: :class:`CompiledClosedForm`, one control step from Python;
 * :mod:`.trajectory`: the C loop over RK4 steps and what it records;
 * :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws.
+
+Part of the library core: may import the core (errors, formulation, kinematics, robot, result,
+resolution, trajectories); never the applications (paper, experiments, sweep, bench).
 """
 
 from __future__ import annotations
