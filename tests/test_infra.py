@@ -38,7 +38,7 @@ def test_atomic_write_replaces_whole_file_and_leaves_no_temporary(tmp_path: Path
     write_json(p, {"x": 1})
     atomic_write_text(p, "second\n")
     assert p.read_text() == "second\n"
-    assert sorted(os.listdir(p.parent)) == ["f.json"]
+    assert sorted(os.listdir(p.parent)) == [".wdcmm-qp-files", "f.json"]  # the file and its listing
 
 
 def test_atomic_write_failure_keeps_the_old_file(tmp_path: Path) -> None:

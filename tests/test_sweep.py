@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from wdcmm_qp import ConfigError, SimulationError
+from wdcmm_qp import ConfigError, OutputError, SimulationError
 from wdcmm_qp.sweep import (
     DEFAULT_ETA,
     DEFAULT_NU,
@@ -295,12 +295,22 @@ def test_foreign_sweep_refused_unless_overwrite(tmp_path):
     assert json.loads((out / "sweep.json").read_text())["spec"]["eta"] == [0.0, 1e-2]
 
 
-def test_cells_without_manifest_refused(tmp_path):
+def test_cells_without_manifest_refused(tmp_path, monkeypatch):
     out = tmp_path / "r"
     (out / "cells").mkdir(parents=True)
     (out / "cells" / "nu000_eta000.json").write_text("{}")
     with pytest.raises(ConfigError, match="no sweep.json"):
         small(out)
+    # --overwrite deletes only files wdcmm-qp wrote: this one is the user's, so it is kept and the
+    # sweep stops before any cell runs
+    import wdcmm_qp.simulator as simulator
+
+    monkeypatch.setattr(simulator, "simulate", lambda *a, **k: pytest.fail("a cell ran"))
+    with pytest.raises(OutputError, match="nu000_eta000.json.*not written by wdcmm-qp"):
+        small(out, overwrite=True)
+    assert (out / "cells" / "nu000_eta000.json").read_text() == "{}"
+    monkeypatch.undo()
+    (out / "cells" / "nu000_eta000.json").unlink()
     assert len(small(out, overwrite=True)) == 6
 
 

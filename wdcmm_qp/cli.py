@@ -2,8 +2,14 @@
 
 Each command lives in its own module under :mod:`wdcmm_qp.commands` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` (the handler, returning an exit
-code). Library errors (:class:`~wdcmm_qp.errors.WdcmmError`) are printed as one line on stderr with
-exit code 2, never as a traceback.
+code). Exit codes:
+
+* 0: done;
+* 2: bad input or unusable output -- a :class:`~wdcmm_qp.errors.WdcmmError` (or a malformed
+  command line), printed as one line on stderr, never a traceback, before anything is written;
+* 3: a run stopped early (:class:`~wdcmm_qp.errors.SimulationError`: a non-finite velocity, a
+  failed QP step); what was recorded up to the failure is written, and the error is one line;
+* 130: interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from . import __version__
 from .errors import SimulationError, WdcmmError
@@ -19,9 +26,16 @@ from .errors import SimulationError, WdcmmError
 COMMANDS = ("simulate", "reproduce", "qp_experiment", "bench", "sweep")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, like every other error (exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="wdcmm-qp", description="WDCMM coordinated motion planning "
-                                     "of wheeled mobile manipulators (closed form and QP).")
+    parser = _Parser(prog="wdcmm-qp", description="WDCMM coordinated motion planning "
+                     "of wheeled mobile manipulators (closed form and QP).")
     parser.add_argument("--version", action="version", version=f"wdcmm-qp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:

@@ -30,12 +30,17 @@ import numpy as np
 
 from .errors import ConfigError
 
+#: The parameters of ``[parameters]`` (and of :meth:`Formulation.with_params`).
+PARAMETERS = ("nu", "eta", "lambda_p", "Lambda")
 LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
 #: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
 LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
     "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
 }
+
+#: Keys of a table that must be tables themselves.
+SUBTABLES = {"solver": ("settings",)}
 
 
 def _check_tables(law: str, tables: Any) -> None:
@@ -56,6 +61,10 @@ def _check_tables(law: str, tables: Any) -> None:
                               value=value)
         if not isinstance(value, dict):
             raise ConfigError(f"[{key}] must be a table, got {value!r}", name=str(key), value=value)
+        for sub in SUBTABLES.get(key, ()):
+            if sub in value and not isinstance(value[sub], dict):
+                raise ConfigError(f"[{key}] {sub} must be a table, got {value[sub]!r}", name=f"{key}.{sub}",
+                                  value=value[sub])
 
 
 def formulations_dir() -> Path:
@@ -110,13 +119,20 @@ class Formulation:
         _check_tables(self.law, self.tables)
         for k in ("nu", "eta", "lambda_p"):
             object.__setattr__(self, k, _nonneg(k, getattr(self, k)))
+        if not isinstance(self.name, str) or not isinstance(self.description, str):
+            bad = self.name if not isinstance(self.name, str) else self.description
+            raise ConfigError(f"formulation name and description must be strings, got {bad!r}", name="name",
+                              value=bad)
         if isinstance(self.Lambda, str):
             if self.Lambda != "arm":
                 raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}",
                                   name="Lambda", value=self.Lambda)
-        else:
+        elif isinstance(self.Lambda, (list, tuple, np.ndarray)):
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
+        else:
+            raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}", name="Lambda",
+                              value=self.Lambda)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.
@@ -132,7 +148,20 @@ class Formulation:
         return np.array(self.Lambda, dtype=float)
 
     def with_params(self, **kw: Any) -> Formulation:
-        """A copy with some fields replaced (validated again)."""
+        """A copy with some of ``nu``, ``eta``, ``lambda_p``, ``Lambda`` (and other fields) replaced, validated again.
+
+        Raises:
+            ConfigError: an unknown field (the closest known name suggested) or a bad value.
+        """
+        import difflib
+
+        fields = set(self.__dataclass_fields__)
+        for key in kw:
+            if key not in fields:
+                close = difflib.get_close_matches(str(key), sorted(fields), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ConfigError(f"unknown formulation parameter {key!r}{hint}; known: {list(PARAMETERS)}",
+                                  name=str(key), value=kw[key])
         return replace(self, **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -173,7 +202,7 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not isinstance(params, dict):
         raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",
                           name="parameters", value=params)
-    known = {"nu", "eta", "lambda_p", "Lambda"}
+    known = set(PARAMETERS)
     unknown = set(params) - known
     if unknown:
         raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "

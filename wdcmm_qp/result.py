@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from .errors import OutputError
-from .infra.files import atomic_write_text, ensure_out_dir, json_text
+from .infra.files import atomic_path, atomic_write_text, ensure_out_dir, json_text, plain_name
+from .infra.manifest import check_target
 from .metrics import compute_metrics
 
 __all__ = ["SimulationResult", "ensure_out_dir"]
@@ -88,19 +89,29 @@ class SimulationResult:
     def save(self, out_dir: str | Path, name: str) -> tuple[Path, Path]:
         """Write ``<name>.npz`` (arrays) and ``<name>.json`` (params, version, metrics).
 
+        ``name`` is a plain file name; existing files are replaced only if wdcmm-qp wrote them
+        (:mod:`wdcmm_qp.infra.manifest`).
+
         Raises:
-            OutputError: the directory or files cannot be written.
+            ConfigError: ``name`` is not a plain file name.
+            OutputError: the directory or files cannot be written, or a target is refused.
         """
         from . import __version__
 
+        plain_name(name, "run name")
         d = ensure_out_dir(out_dir)
         npz, js = d / f"{name}.npz", d / f"{name}.json"
+        check_target(npz)
+        check_target(js)  # both refused before either is written
         doc = {"name": name, "version": __version__, "params": self.params, "metrics": self.metrics,
                "events": self.events}
         try:
-            np.savez_compressed(npz, **self.arrays())  # type: ignore[arg-type]
+            with atomic_path(npz) as tmp:
+                np.savez_compressed(tmp, **self.arrays())  # type: ignore[arg-type]
             atomic_write_text(js, json_text(doc, indent=2))
         except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
             raise OutputError(f"cannot write run {name!r} to {str(d)!r}: {exc}") from exc
         return npz, js
 

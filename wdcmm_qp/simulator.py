@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .budget import MAX_STEPS, check_step_count
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation, load_formulation
 from .kinematics import Kinematics
@@ -100,6 +101,7 @@ def simulate(
     law: Law | None = None,
     law_options: dict[str, Any] | None = None,
     compiled: bool = False,
+    max_steps: int | None = MAX_STEPS,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -115,6 +117,8 @@ def simulate(
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
         compiled: run a closed-form law's whole RK4 trajectory in generated C
             (:mod:`wdcmm_qp.kernels`; the same arrays, ``compute_time`` then times the RK4 step).
+        max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
+            take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -138,6 +142,7 @@ def simulate(
     if integrator not in INTEGRATORS:
         raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
                           name="integrator", value=integrator)
+    check_step_count(task.duration, dt, max_steps)
     n = robot.n_arm
     p0 = task.initial_p(n)
     kin = kinematics if kinematics is not None else Kinematics(robot)

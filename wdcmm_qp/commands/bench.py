@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,8 +25,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _check_args(args: argparse.Namespace) -> None:
+    """--stride an integer >= 1, --timeout a finite number of seconds > 0 (before anything is created)."""
+    from ..errors import ConfigError
+
+    if args.stride is not None and args.stride < 1:
+        raise ConfigError(f"--stride must be an integer >= 1, got {args.stride}", name="--stride", value=args.stride)
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ConfigError(f"--timeout must be a finite number of seconds > 0, got {args.timeout!r}",
+                          name="--timeout", value=args.timeout)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..bench.runner import BenchConfig, run_benchmark
+
+    _check_args(args)
 
     cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
                       warm=not args.no_warm, timeout=args.timeout, stride=args.stride,

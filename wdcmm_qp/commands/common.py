@@ -33,7 +33,7 @@ def parse_assignments(items: list[str] | None, what: str) -> dict[str, Any]:
 
 
 def add_model_args(p: argparse.ArgumentParser) -> None:
-    """--robot, --task, --task-param, --formulation, --param, --dt, --integrator."""
+    """--robot, --task, --task-param, --formulation, --param, --dt, --integrator, --max-steps."""
     p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
     p.add_argument("--task", default="circle", metavar="NAME|FILE.csv|MODULE:FUNCTION",
                    help="the trajectory: circle, v, waypoints, a CSV of t,x,y,z samples, or module:function "
@@ -46,6 +46,15 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                    help="override a formulation parameter, e.g. nu=3, eta=0.05")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
+    add_max_steps_arg(p)
+
+
+def add_max_steps_arg(p: argparse.ArgumentParser) -> None:
+    """--max-steps: the cap on the steps of one run (0 lifts it)."""
+    from ..budget import MAX_STEPS
+
+    p.add_argument("--max-steps", type=int, default=MAX_STEPS, metavar="N",
+                   help=f"refuse a run of more than N steps (duration / dt; default {MAX_STEPS}; 0: no cap)")
 
 
 def build_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:

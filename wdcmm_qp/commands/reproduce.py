@@ -29,14 +29,14 @@ def _short(text: str, width: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..infra.files import check_out_dir
     from ..paper import reproduce
     from ..paper.readings import DEFAULT_READING, get_reading
-    from ..result import ensure_out_dir
 
     reading = get_reading(args.reading or DEFAULT_READING).name  # ConfigError before any work
     compare = None if args.compare == "all" else [] if args.compare == "none" else \
         [get_reading(n.strip()).name for n in args.compare.split(",") if n.strip()]
-    out = ensure_out_dir(args.out)  # OutputError before any work
+    out = check_out_dir(args.out)  # OutputError before any work, nothing created yet
     rep = reproduce(out, reading=reading, compare=compare, dt=args.dt, integrator=args.integrator,
                     robot=args.robot, figures=not args.no_figures, workers=args.jobs,
                     progress=None if args.quiet else (lambda m: print(m, flush=True)))

@@ -25,11 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import SimulationError
-    from ..result import ensure_out_dir
+    from ..infra.files import check_out_dir, plain_name
+    from ..infra.lock import OutputLock
     from ..simulator import simulate
 
     robot, form, task = build_inputs(args)
-    out = ensure_out_dir(args.out)
+    name = plain_name(args.name or f"{task.name}_{form.name}", "--name")
+    out = check_out_dir(args.out)  # created only when the run is written
     law_options = {}
     if args.solver is not None:
         law_options["solver"] = args.solver
@@ -45,15 +47,17 @@ def run(args: argparse.Namespace) -> int:
 
         raise ConfigError(f"--solver/--solver-option/--warm-start/--fallback apply to QP formulations; "
                           f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
-    name = args.name or f"{task.name}_{form.name}"
     try:
-        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options)
+        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options,
+                       max_steps=args.max_steps or None)
     except SimulationError as exc:
         if exc.result is not None:
-            exc.result.save(out, name)
+            with OutputLock(out, command="wdcmm-qp simulate"):
+                exc.result.save(out, name)
             print(f"partial run ({len(exc.result.t)} steps) written to {out / name}.npz/.json")
         raise
-    npz, js = res.save(out, name)
+    with OutputLock(out, command="wdcmm-qp simulate"):
+        npz, js = res.save(out, name)
     m = res.metrics
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
             "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",

@@ -13,6 +13,7 @@ from .common import add_model_args, parse_assignments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..budget import MAX_CELLS
     from ..sweep import DEFAULT_ETA, DEFAULT_NU
 
     p = sub.add_parser(
@@ -43,6 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace a different sweep found in --out (otherwise refused)")
     p.add_argument("--retry-failed", action="store_true", help="recompute the failed cells of a resumed sweep")
+    p.add_argument("--max-cells", type=int, default=MAX_CELLS, metavar="N",
+                   help=f"refuse a sweep of more than N cells (default {MAX_CELLS}; 0: no cap)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
     p.set_defaults(func=run)
@@ -64,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
-        log=lambda msg: print(msg, file=sys.stderr, flush=True),
+        log=lambda msg: print(msg, file=sys.stderr, flush=True), max_cells=args.max_cells or None,
+        max_steps=args.max_steps or None,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"
           + ("" if args.no_plots else ", heatmap_*.png"))

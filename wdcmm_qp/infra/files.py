@@ -1,9 +1,11 @@
-"""Output files: a checked output directory, atomic writes, and the JSON encoding of results.
+"""Output files: checked output directories and names, atomic writes, and the JSON encoding of results.
 
-Every JSON file the package writes goes through :func:`to_jsonable` (numpy arrays and scalars,
-tuples, paths; non-finite floats as the text ``"nan"``/``"inf"``/``"-inf"``, or as ``null`` where
-a reader wants a missing number) and :func:`atomic_write_text`, so that a reader, or a crash in
-the middle of a write, sees either the old file or the whole new one.
+Every file the package writes goes through :func:`atomic_path` (or :func:`atomic_write_text`,
+:func:`atomic_write_bytes`, :func:`write_json` built on it), so that a reader, or a crash in the
+middle of a write, sees either the old file or the whole new one, and an existing file is
+replaced only under the rule of :mod:`.manifest`. Every JSON file goes through :func:`to_jsonable`
+(numpy arrays and scalars, tuples, paths; non-finite floats as the text ``"nan"``/``"inf"``/
+``"-inf"``, or as ``null`` where a reader wants a missing number).
 """
 
 from __future__ import annotations
@@ -12,12 +14,15 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import OutputError
+from ..errors import ConfigError, OutputError
+from .manifest import check_target, record
 
 NonFinite = Literal["text", "null"]
 
@@ -56,7 +61,7 @@ def json_text(doc: Any, *, indent: int | None = 1, nonfinite: NonFinite = "text"
 
 
 def ensure_out_dir(out: str | Path) -> Path:
-    """Create ``out`` if needed and check it is writable.
+    """Create ``out`` if needed and check it is writable (with a probe file of a fresh name, removed).
 
     Raises:
         OutputError: it cannot be created or written.
@@ -64,41 +69,127 @@ def ensure_out_dir(out: str | Path) -> Path:
     p = Path(out)
     try:
         p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".wdcmm_write_test"
-        probe.write_text("")
-        probe.unlink()
+        fd, probe = tempfile.mkstemp(prefix=".wdcmm-qp-probe.", dir=p)
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
         raise OutputError(f"output directory {str(p)!r} cannot be written: {exc}") from exc
     return p
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` (parents created) through a temporary file and a rename.
-
-    The temporary file sits beside ``path`` as ``.<name>.<random>.tmp``; it is removed on failure.
+def check_out_dir(out: str | Path) -> Path:
+    """Check that ``out`` is, or can be created as, a writable directory -- creating nothing.
 
     Raises:
-        OutputError: the file cannot be written.
+        OutputError: ``out`` or an ancestor is not a directory, or the nearest existing one is not writable.
+    """
+    p = Path(out)
+    anc = p
+    while not anc.exists() and not anc.is_symlink() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"output directory {str(p)!r} cannot be created: {str(anc)!r} is not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputError(f"output directory {str(p)!r} cannot be written: {str(anc)!r} is not writable")
+    return p
+
+
+def plain_name(name: Any, what: str = "name") -> str:
+    """``name`` if it is a plain file name (no directory part, not hidden, not ``.``/``..``).
+
+    Raises:
+        ConfigError: anything that could put a file outside its directory, or is no name.
+    """
+    seps = [s for s in (os.sep, os.altsep, "/", "\\") if s]
+    if not isinstance(name, str) or not name.strip() or name in (".", "..") or name.startswith(".") \
+            or any(s in name for s in seps) or "\0" in name or len(name.encode()) > 200:
+        raise ConfigError(f"{what} must be a plain file name (no '/', not starting with '.', at most 200 "
+                          f"bytes), got {name!r}", name=what, value=name)
+    return name
+
+
+TMP_MARK = ".wdcmm-tmp"
+"""In the name of every temporary output file (``.<name>.<random>.wdcmm-tmp<suffix>``)."""
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to; renamed over ``path`` when the block ends.
+
+    The target must be a new file or one wdcmm-qp wrote (:func:`.manifest.check_target`; the one rule
+    for replacing outputs); it is listed in the directory's manifest before the rename. The temporary
+    keeps the target's suffix (for writers that pick a format by it) and is removed on failure, so a
+    reader sees the old file or the whole new one.
+
+    Raises:
+        OutputError: the target is refused, or cannot be written.
     """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
     except OSError as exc:
         raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
-    return path
+    check_target(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_MARK + path.suffix, dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        record(path)
+        check_target(path)
+        os.replace(tmp, path)
+    except OSError as exc:
+        _unlink(tmp)
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
+    except BaseException:
+        _unlink(tmp)
+        raise
+
+
+def _unlink(p: str | Path) -> None:
+    try:
+        os.unlink(p)
+    except OSError:
+        pass
+
+
+def remove_temporaries(directory: str | Path) -> None:
+    """Remove the temporaries a killed writer left in ``directory`` (names with :data:`TMP_MARK` only)."""
+    d = Path(directory)
+    if d.is_dir():
+        for p in d.glob(f".*{TMP_MARK}*"):
+            if p.is_file() and not p.is_symlink():
+                _unlink(p)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` (parents created) through :func:`atomic_path`.
+
+    Raises:
+        OutputError: the file is refused or cannot be written.
+    """
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` (parents created) through :func:`atomic_path`.
+
+    Raises:
+        OutputError: the file is refused or cannot be written.
+    """
+    if not isinstance(text, str):
+        raise TypeError(f"text must be a str, got {type(text).__name__}")
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
 
 
 def write_json(path: str | Path, doc: Any, *, indent: int | None = 1, nonfinite: NonFinite = "text") -> Path:

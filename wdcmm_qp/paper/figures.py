@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError
+from ..infra.files import atomic_path
 from ..kinematics import Kinematics
 from ..result import SimulationResult
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, frame_points_series
@@ -44,7 +45,10 @@ def _figure(w: float, h: float) -> Any:
 
 def _save(fig: Any, path: Path) -> Path:
     try:
-        fig.savefig(path, dpi=100)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=100)
+    except OutputError:
+        raise
     except OSError as exc:
         raise OutputError(f"cannot write figure {str(path)!r}: {exc}") from exc
     return path

@@ -32,9 +32,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from ..budget import check_step_count
 from ..errors import ConfigError, SimulationError
 from ..formulation import load_formulation
-from ..infra.files import json_text
+from ..infra.files import check_out_dir, json_text
+from ..infra.lock import OutputLock
 from ..infra.parallel import available_cores, process_pool
 from ..kinematics import Kinematics
 from ..result import SimulationResult, ensure_out_dir
@@ -230,14 +232,13 @@ def reproduce(
         in ``errors``; the claims about them do not hold.
 
     Raises:
-        OutputError: ``out_dir`` cannot be written.
-        ConfigError: a bad reading, dt, integrator, robot or worker count (before any simulation).
+        OutputError: ``out_dir`` cannot be written, or is in use by another process (locked).
+        ConfigError: a bad reading, dt, integrator, robot or worker count (before anything is written).
     """
-    from .. import __version__
 
     t_start = time.perf_counter()
-    out = ensure_out_dir(out_dir)
     _check(dt, integrator, workers)
+    out = check_out_dir(out_dir)  # nothing is created before every input is checked
     names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
     outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
@@ -246,8 +247,23 @@ def reproduce(
     for n, oc in outcomes.items():
         for s in RUNS:  # formulations and initial states valid for this robot, before any worker starts
             load_formulation(s.formulation)
-            oc.reading.trajectory(s.task).initial_p(rob.n_arm)
+            traj = oc.reading.trajectory(s.task)
+            traj.initial_p(rob.n_arm)
+            check_step_count(traj.duration, dt)
             jobs.setdefault(_run_key(oc.reading, s, integrator), []).append((n, s))
+    with OutputLock(out, command="wdcmm-qp reproduce"):
+        return _reproduce(out, outcomes, jobs, reading, dt, integrator, robot, figures, n_workers, progress,
+                          rob, kin, t_start)
+
+
+def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, list[tuple[str, RunSpec]]],
+               reading: str, dt: float, integrator: str | None, robot: str, figures: bool, n_workers: int,
+               progress: Callable[[str], None] | None, rob: Robot, kin: Kinematics,
+               t_start: float) -> ReproduceReport:
+    """The runs, figures and reports of :func:`reproduce` (inputs checked, ``out`` locked)."""
+    from .. import __version__
+
+    ensure_out_dir(out)
     for oc in outcomes.values():
         if oc.out_dir != out:
             ensure_out_dir(oc.out_dir)

@@ -23,7 +23,7 @@ OnResult = Callable[[Cell, dict[str, Any]], None]
 
 def _common(spec: SweepSpec) -> dict[str, Any]:
     return {"robot": spec.robot, "formulation": spec.formulation, "task": spec.task, "dt": spec.dt,
-            "integrator": spec.integrator, "law_options": spec.law_options}
+            "integrator": spec.integrator, "law_options": spec.law_options, "max_steps": spec.max_steps}
 
 
 def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult) -> None:

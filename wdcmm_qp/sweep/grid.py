@@ -29,7 +29,7 @@ def _number(tok: str, name: str, text: str) -> float:
     return v
 
 
-def _range(item: str, name: str, text: str) -> list[float]:
+def _range(item: str, name: str, text: str, max_count: int) -> list[float]:
     parts = item.split(":")
     kind = parts[0].strip().lower()
     if len(parts) != 4:
@@ -42,6 +42,9 @@ def _range(item: str, name: str, text: str) -> list[float]:
         raise ConfigError(f"{name}: range {item!r} in {text!r}: COUNT must be an integer >= 1, got {n_txt!r}",
                           name=name, value=text)
     n = int(n_txt)
+    if n > max_count:
+        raise ConfigError(f"{name}: range {item!r} in {text!r} has {n} values, more than the cap of {max_count} "
+                          "(--max-cells)", name=name, value=text)
     if a > b or (a == b) != (n == 1):
         raise ConfigError(f"{name}: range {item!r} in {text!r}: need START < STOP with COUNT >= 2 "
                           "(or START = STOP with COUNT = 1)", name=name, value=text)
@@ -55,15 +58,24 @@ def _range(item: str, name: str, text: str) -> list[float]:
     return [float(v) for v in vals]
 
 
-def parse_values(text: str | float | Sequence[float], name: str = "value") -> tuple[float, ...]:
+#: Most values one ``lin:``/``log:`` range may have when no cap is given.
+MAX_RANGE = 10_000_000
+
+
+def parse_values(text: str | float | Sequence[float], name: str = "value", *,
+                 max_count: int | None = None) -> tuple[float, ...]:
     """Parse a grid (``"0,3,6"``, ``"lin:0:12:13"``, ``"0,log:1e-4:1e-1:6"``, or a sequence of numbers).
 
     Returns the values sorted ascending.
 
+    Args:
+        max_count: refuse a range of more values than this before building it (default :data:`MAX_RANGE`).
+
     Raises:
         ConfigError: empty text or item, malformed number or range, NaN/inf, a negative value,
-            or a duplicate; the message quotes the bad text.
+            a duplicate, or a range beyond ``max_count``; the message quotes the bad text.
     """
+    max_count = MAX_RANGE if max_count is None else max_count
     vals: list[float] = []
     if isinstance(text, str):
         if not text.strip():
@@ -77,7 +89,7 @@ def parse_values(text: str | float | Sequence[float], name: str = "value") -> tu
                 if head not in ("lin", "log"):
                     raise ConfigError(f"{name}: unknown range kind {head!r} in {text!r}; use lin:A:B:N or "
                                       "log:A:B:N", name=name, value=text)
-                vals.extend(_range(it, name, text))
+                vals.extend(_range(it, name, text, max_count))
             else:
                 vals.append(_number(it, name, text))
     else:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..infra.files import atomic_path
 from .table import SweepTable
 
 HEATMAPS: tuple[tuple[str, str, bool], ...] = (
@@ -146,7 +147,10 @@ def plot_heatmaps(table: SweepTable, out: str | Path,
             cb = fig.colorbar(mesh, cax=cax)
             cb.set_label(("log scale" if logc else "linear scale"), fontsize=8)
         p = out / f"heatmap_{metric}.png"
-        fig.savefig(p, dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        try:
+            with atomic_path(p) as tmp:
+                fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        finally:
+            plt.close(fig)
         paths.append(p)
     return paths

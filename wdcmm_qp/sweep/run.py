@@ -10,15 +10,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..budget import MAX_CELLS, MAX_STEPS
 from ..errors import ConfigError
 from ..formulation import Formulation
-from ..infra.files import atomic_write_text
+from ..infra.files import atomic_write_text, check_out_dir
+from ..infra.lock import OutputLock
 from ..robot import Robot
 from ..tasks import Task
 from .executors import Progress, check_reachable, connect_dask, run_dask, run_pool, run_serial
 from .grid import DEFAULT_ETA, DEFAULT_NU
 from .heatmaps import plot_heatmaps
-from .spec import Cell, make_spec
+from .spec import Cell, SweepSpec, make_spec
 from .store import SweepStore
 from .summary import summarize
 from .table import SweepTable
@@ -47,6 +49,8 @@ def run_sweep(
     plots: bool = True,
     connect_timeout: float = 5.0,
     log: Callable[[str], None] | None = None,
+    max_cells: int | None = MAX_CELLS,
+    max_steps: int | None = MAX_STEPS,
 ) -> SweepTable:
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
@@ -70,14 +74,17 @@ def run_sweep(
         progress: show the progress bar (stderr). plots: write the heatmaps.
         connect_timeout: seconds to wait for a dask scheduler before giving up.
         log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
+        max_cells: refuse a sweep of more cells than this; max_steps: a cell's run of more steps
+            (``None``: no cap; :mod:`wdcmm_qp.budget`).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
 
     Raises:
-        ConfigError: bad input (before any cell runs), a foreign sweep in ``out``, or a
+        ConfigError: bad input (before anything is written), a foreign sweep in ``out``, or a
             scheduler that does not answer.
-        OutputError: ``out`` cannot be written.
+        OutputError: ``out`` cannot be written, is in use by another process (locked), or holds
+            a file at an output path that wdcmm-qp did not write.
         SimulationError: the executor broke down (a worker process died); finished cells are kept.
     """
     if log is None:
@@ -97,13 +104,26 @@ def run_sweep(
         raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
                           name="connect_timeout", value=connect_timeout)
     spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
-                     integrator=integrator, params=params)
+                     integrator=integrator, params=params, max_cells=max_cells, max_steps=max_steps)
     if scheduler is not None:  # fail fast, before anything is written
         if not isinstance(scheduler, str) or not scheduler.strip():
             raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
                               name="scheduler", value=scheduler)
         check_reachable(scheduler, connect_timeout)
-    store = SweepStore(out, spec, overwrite=overwrite) if out is not None else None
+    if out is None:
+        return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
+                    connect_timeout, log)
+    check_out_dir(out)
+    with OutputLock(out, command="wdcmm-qp sweep"):
+        store = SweepStore(out, spec, overwrite=overwrite, log=log)
+        return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                    connect_timeout, log)
+
+
+def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, workers: int | None,
+         scheduler: str | None, dask: str | None, client: Any, retry_failed: bool, progress: bool, plots: bool,
+         connect_timeout: float, log: Callable[[str], None]) -> SweepTable:
+    """The sweep of a validated ``spec`` (``out`` locked by the caller)."""
     records: dict[str, dict[str, Any]] = store.load(retry_failed=retry_failed) if store else {}
     cells = spec.cells
     todo = [c for c in cells if c.key not in records]

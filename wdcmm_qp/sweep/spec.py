@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 import warnings
 from collections.abc import Sequence
@@ -11,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..budget import MAX_CELLS, MAX_STEPS, check_cap, check_cell_count, check_step_count
 from ..errors import ConfigError
 from ..formulation import Formulation, load_formulation
 from ..infra.files import json_text, to_jsonable
@@ -53,6 +55,7 @@ class SweepSpec:
     integrator: str = "rk4"
     solver: str | None = None
     notes: tuple[str, ...] = field(default=(), compare=False)
+    max_steps: int | None = field(default=MAX_STEPS, compare=False)
 
     @property
     def law_options(self) -> dict[str, Any] | None:
@@ -83,6 +86,11 @@ class SweepSpec:
         return hashlib.sha256(json_text(self.identity(), indent=None, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _probe_values(vals: tuple[float, ...]) -> list[float]:
+    """The values a law is checked at before a sweep: the extremes and the smallest positive one."""
+    return sorted({vals[0], vals[-1], *[v for v in vals if v > 0][:1]})
+
+
 def make_spec(
     task: str | Task = "circle",
     formulation: str | Path | Formulation = "wdcmm",
@@ -95,18 +103,26 @@ def make_spec(
     robot: str | Path | Robot = "wmsdm",
     integrator: str = "rk4",
     params: dict[str, Any] | None = None,
+    max_cells: int | None = MAX_CELLS,
+    max_steps: int | None = MAX_STEPS,
 ) -> SweepSpec:
-    """Validate the inputs of a sweep and check the first cell can be built (no simulation is run).
+    """Validate the inputs of a sweep and check its cells can be built (no simulation is run).
+
+    Args:
+        max_cells: refuse more cells than this (``None``: no cap). max_steps: the same for the steps
+            of each cell's run.
 
     Raises:
         ConfigError: a bad grid, task, formulation, option, or ``solver`` given for a closed-form
-            formulation / unknown to the QP layer.
+            formulation / unknown to the QP layer; too many cells or steps.
     """
     from ..laws import make_law
     from ..simulator import INTEGRATORS
 
-    nus = parse_values(nu, "nu")
-    etas = parse_values(eta, "eta")
+    cap = check_cap(max_cells, "max_cells")
+    nus = parse_values(nu, "nu", max_count=cap)
+    etas = parse_values(eta, "eta", max_count=cap)
+    check_cell_count(len(nus), len(etas), cap)
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     form = load_formulation(formulation)
     if params:
@@ -140,6 +156,7 @@ def make_spec(
     if integrator not in INTEGRATORS:
         raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
                           name="integrator", value=integrator)
+    check_step_count(tk.duration, dt, max_steps)
     if solver is not None and (not isinstance(solver, str) or not solver.strip()):
         raise ConfigError(f"solver must be a solver name, got {solver!r}", name="solver", value=solver)
     notes: list[str] = []
@@ -151,11 +168,12 @@ def make_spec(
                      "use eta: the eta columns repeat")
     for msg in notes:
         warnings.warn(msg, stacklevel=2)
-    spec = SweepSpec(rob, form, tk, nus, etas, float(dt), integrator, solver, tuple(notes))
-    # Pre-flight: build the law of every cell (cheap) so bad options fail before any work.
-    for c in spec.cells:
+    spec = SweepSpec(rob, form, tk, nus, etas, float(dt), integrator, solver, tuple(notes), max_steps)
+    # Pre-flight: build the law at the grids' extremes (and their smallest non-zero values), so bad
+    # options fail before any work, in a time independent of the grid size.
+    for c_nu, c_eta in itertools.product(_probe_values(nus), _probe_values(etas)):
         try:
-            law = make_law(form.with_params(nu=c.nu, eta=c.eta), rob.n_q, robot=rob, **(spec.law_options or {}))
+            law = make_law(form.with_params(nu=c_nu, eta=c_eta), rob.n_q, robot=rob, **(spec.law_options or {}))
         except ConfigError:
             raise
         except ImportError as exc:

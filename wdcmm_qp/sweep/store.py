@@ -1,19 +1,26 @@
 """The files of one sweep in its output directory: the manifest and one file per finished cell.
 
 Every file is written atomically (:func:`wdcmm_qp.infra.files.write_json`), so a sweep killed at
-any moment leaves only whole files behind, and a restart recomputes just the missing cells.
+any moment leaves only whole files behind, and a restart recomputes just the missing cells. Each
+cell file carries a checksum of its content: a cell file that is not a record of this sweep (of
+any shape, edited, emptied) is recomputed, with a warning.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, OutputError
-from ..infra.files import write_json
+from ..infra.files import json_text, remove_temporaries, to_jsonable, write_json
+from ..infra.manifest import check_target, remove_listed
 from .grid import format_grid
+from .heatmaps import HEATMAPS
 from .spec import Cell, SweepSpec
 
 MANIFEST = "sweep.json"
@@ -24,9 +31,11 @@ OUTPUT_FILES = ("table.csv", "table.json", "summary.md")
 class SweepStore:
     """The files of one sweep in ``out``: ``sweep.json`` (manifest) and ``cells/<key>.json``."""
 
-    def __init__(self, out: str | Path, spec: SweepSpec, *, overwrite: bool = False) -> None:
+    def __init__(self, out: str | Path, spec: SweepSpec, *, overwrite: bool = False,
+                 log: Callable[[str], None] | None = None) -> None:
         from .. import __version__
 
+        self.log = log or (lambda _msg: None)
         self.out = Path(out)
         self.cells_dir = self.out / CELLS
         self.spec = spec
@@ -64,25 +73,26 @@ class SweepStore:
                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cells": len(spec.cells),
                    "grids": {"nu": format_grid(spec.nu), "eta": format_grid(spec.eta)}, "spec": ident}
             write_json(manifest, doc)
-        for tmp in self.cells_dir.glob(".*.tmp"):  # left by a killed run
-            try:
-                tmp.unlink()
-            except OSError:
-                pass
+        remove_temporaries(self.cells_dir)  # left by a killed run
+        self.check_targets()
+
+    def check_targets(self) -> None:
+        """Refuse, before any cell runs, an output path holding a file wdcmm-qp did not write, or a link.
+
+        Raises:
+            OutputError: naming the first such path.
+        """
+        names = [MANIFEST, *OUTPUT_FILES, *(f"heatmap_{m}.png" for m, _, _ in HEATMAPS)]
+        for p in [*(self.out / n for n in names), *(self.path(c) for c in self.spec.cells)]:
+            if p.exists() or p.is_symlink():
+                check_target(p)
 
     def clear(self) -> None:
-        """Remove this module's files from ``out`` (cells, manifest, table, plots, summary), nothing else."""
-        try:
-            if self.cells_dir.is_dir():
-                for p in self.cells_dir.iterdir():
-                    if p.is_file() and (p.suffix == ".json" or p.name.endswith(".tmp")):
-                        p.unlink()
-            for name in (MANIFEST, *OUTPUT_FILES):
-                (self.out / name).unlink(missing_ok=True)
-            for p in self.out.glob("heatmap_*.png"):
-                p.unlink()
-        except OSError as exc:
-            raise OutputError(f"cannot clear the sweep in {str(self.out)!r}: {exc}") from exc
+        """Remove the sweep's files from ``out`` (cells, manifest, table, plots, summary) that wdcmm-qp
+        wrote (listed in the directories' manifests); nothing else."""
+        remove_listed(self.cells_dir, lambda n: n.endswith(".json"))
+        remove_listed(self.out, lambda n: n in (MANIFEST, *OUTPUT_FILES)
+                      or (n.startswith("heatmap_") and n.endswith(".png")))
 
     def path(self, cell: Cell) -> Path:
         return self.cells_dir / f"{cell.key}.json"
@@ -96,15 +106,43 @@ class SweepStore:
                 continue
             try:
                 rec = json.loads(p.read_text())
-            except (OSError, ValueError):
-                continue
-            if rec.get("digest") != self.digest or rec.get("nu") != c.nu or rec.get("eta") != c.eta:
+                why = self._invalid(rec, c)
+            except (OSError, ValueError, RecursionError) as exc:
+                why = f"unreadable: {type(exc).__name__}"
+            if why:
+                self.log(f"sweep: warning: {CELLS}/{p.name} is not a valid cell record of this sweep ({why}); "
+                         "recomputing it")
                 continue
             if rec.get("status") != "ok" and (retry_failed or not rec.get("expected", True)):
                 continue
             done[c.key] = rec
         return done
 
+    def _invalid(self, rec: Any, c: Cell) -> str | None:
+        """Why ``rec`` is not a record of cell ``c`` of this sweep, or ``None``."""
+        if not isinstance(rec, dict):
+            return f"a JSON {type(rec).__name__}, not an object"
+        if rec.get("checksum") != _checksum(rec):
+            return "checksum mismatch: edited or damaged"
+        if rec.get("digest") != self.digest or rec.get("nu") != c.nu or rec.get("eta") != c.eta:
+            return "another sweep's or another cell's record"
+        m = rec.get("metrics")
+        if rec.get("status") not in ("ok", "failed") or not isinstance(m, dict):
+            return "no status or metrics"
+        if rec["status"] == "ok" and not m:
+            return "no metrics"
+        bad = [k for k, v in m.items() if not isinstance(v, (bool, int, float, str))
+               or (isinstance(v, float) and not math.isfinite(v))]
+        return f"bad metric values {bad[:3]}" if bad else None
+
     def write(self, cell: Cell, rec: dict[str, Any]) -> None:
-        doc = dict(rec, key=cell.key, i_nu=cell.i_nu, i_eta=cell.i_eta, digest=self.digest)
+        doc = to_jsonable(dict(rec, key=cell.key, i_nu=cell.i_nu, i_eta=cell.i_eta, digest=self.digest))
+        doc.pop("checksum", None)
+        doc["checksum"] = _checksum(doc)
         write_json(self.path(cell), doc)
+
+
+def _checksum(rec: dict[str, Any]) -> str:
+    """SHA-256 of a cell record's canonical JSON, the ``checksum`` entry left out."""
+    body = {k: v for k, v in rec.items() if k != "checksum"}
+    return hashlib.sha256(json_text(body, indent=None, sort_keys=True).encode()).hexdigest()

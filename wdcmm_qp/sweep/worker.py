@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..budget import MAX_STEPS
 from ..errors import SimulationError, WdcmmError
 
 
@@ -40,7 +41,8 @@ def _nonfinite(m: dict[str, Any]) -> list[str]:
 def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
     """Simulate one cell and return its record (runs in a worker; never raises for a failed run).
 
-    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``.
+    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``,
+    ``max_steps``.
     """
     from .. import __version__
     from ..simulator import simulate
@@ -53,7 +55,8 @@ def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
         with np.errstate(all="ignore"):
             form = common["formulation"].with_params(nu=float(nu), eta=float(eta))
             res = simulate(common["robot"], form, common["task"], dt=common["dt"],
-                           integrator=common["integrator"], law_options=common["law_options"])
+                           integrator=common["integrator"], law_options=common["law_options"],
+                           max_steps=common.get("max_steps", MAX_STEPS))
             metrics = _clean_metrics(res.metrics)
         bad = _nonfinite(metrics)
         if bad:

@@ -1,0 +1,141 @@
+"""One writer per output directory: :class:`OutputLock`.
+
+A command that writes into a directory for a long time (sweep, bench, reproduce, qp-experiment)
+holds ``<dir>/.wdcmm-qp.lock`` while it runs. The lock is an advisory ``flock`` on that file, so
+the kernel releases it when the holder exits, however it exits; the file's text names the holder
+(pid, host, command) for the message a second writer gets. A lock file left behind by a process
+that died is taken over: the kernel no longer holds its lock, whatever pid the file names.
+
+Re-entrant within one process: a function that locks a directory its caller already holds nests.
+POSIX only (``fcntl``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import socket
+import time
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from ..errors import OutputError
+
+LOCK_NAME = ".wdcmm-qp.lock"
+"""The lock file in a locked output directory."""
+
+_HELD: dict[str, list[Any]] = {}  # resolved directory -> [fd, depth] of the locks this process holds
+
+
+def _holder(fd: int) -> dict[str, Any]:
+    """The holder's record in the lock file (retried briefly: the holder writes it just after locking)."""
+    for _ in range(50):
+        try:
+            text = os.pread(fd, 4096, 0).decode("utf-8", "replace")
+            doc = json.loads(text)
+            if isinstance(doc, dict) and "pid" in doc:
+                return doc
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.01)
+    return {}
+
+
+class OutputLock:
+    """Exclusive lock on an output directory (created if needed), as a context manager.
+
+    Attributes:
+        directory: the locked directory.
+        command: what holds it (shown to a refused second writer).
+        took_over: the record of a dead holder whose lock file was taken over, else ``None``.
+
+    Raises (on entry):
+        OutputError: another process holds the lock (its pid in the message), or the directory or
+            lock file cannot be created.
+    """
+
+    def __init__(self, directory: str | Path, *, command: str = "wdcmm-qp") -> None:
+        self.directory = Path(directory)
+        self.command = command
+        self.took_over: dict[str, Any] | None = None
+        self._key: str | None = None
+
+    @property
+    def path(self) -> Path:
+        return self.directory / LOCK_NAME
+
+    def acquire(self) -> OutputLock:
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            key = str(self.directory.resolve())
+        except OSError as exc:
+            raise OutputError(f"output directory {str(self.directory)!r} cannot be created: {exc}") from exc
+        if key in _HELD:
+            _HELD[key][1] += 1
+            self._key = key
+            return self
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                raise OutputError(f"cannot create the lock {str(self.path)!r}: {exc}") from exc
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                who = _holder(fd)
+                os.close(fd)
+                pid = who.get("pid", "unknown")
+                what = f"{who.get('command', 'another wdcmm-qp command')} (pid {pid}"
+                what += f" on {who['host']})" if who.get("host") not in (None, socket.gethostname()) else ")"
+                raise OutputError(f"output directory {str(self.directory)!r} is in use by {what}; wait for it "
+                                  f"to finish, or choose another --out (lock file {str(self.path)!r})") from None
+            except OSError as exc:
+                os.close(fd)
+                raise OutputError(f"cannot lock {str(self.path)!r}: {exc}") from exc
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
+            except OSError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # the file was removed by its releasing holder between open and flock: again
+        old = _holder_nowait(fd)
+        if old and old.get("pid") != os.getpid():
+            self.took_over = old
+        doc = {"pid": os.getpid(), "host": socket.gethostname(), "command": self.command,
+               "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(doc) + "\n").encode(), 0)
+        _HELD[key] = [fd, 1]
+        self._key = key
+        return self
+
+    def release(self) -> None:
+        key, self._key = self._key, None
+        if key is None or key not in _HELD:
+            return
+        _HELD[key][1] -= 1
+        if _HELD[key][1] > 0:
+            return
+        fd = _HELD.pop(key)[0]
+        try:
+            os.unlink(self.path)  # while still holding it: a waiter re-checks the inode
+        except OSError:
+            pass
+        os.close(fd)
+
+    def __enter__(self) -> OutputLock:
+        return self.acquire()
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        self.release()
+
+
+def _holder_nowait(fd: int) -> dict[str, Any]:
+    try:
+        doc = json.loads(os.pread(fd, 4096, 0).decode("utf-8", "replace") or "{}")
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
