@@ -15,6 +15,7 @@ from test_constraints import N, cached_set, rows_problem
 
 from wdcmm_qp.errors import ConfigError
 from wdcmm_qp.qp.backends import available_solvers, capabilities, make_backend, require
+from wdcmm_qp.qp.backends.base import Backend, QPSolution
 from wdcmm_qp.qp.problem import QPProblem
 
 KINDS = ["eq", "ineq", "psd"]
@@ -261,11 +262,23 @@ def test_capabilities_match_the_backends() -> None:
         assert capabilities(name) == {"constraints": b.supports_constraints, "semidefinite": b.supports_semidefinite}
 
 
-def test_a_backend_without_row_support_refuses_rows() -> None:
-    from wdcmm_qp.bench.testing import ExactBackend
+class _Unconstrained(Backend):
+    """A backend that only minimises without constraints (the base class's defaults: no rows, no
+    singular H)."""
 
-    b = ExactBackend(N)
+    name = "unconstrained"
+
+    def _solve(self, problem: QPProblem) -> QPSolution:
+        return QPSolution(np.linalg.solve(problem.H, -problem.f), True, "solved")
+
+
+def test_a_backend_refuses_what_it_does_not_support() -> None:
+    b = _Unconstrained(N)
     p = cached_set("eq")[0][0]
     s = b.solve(p)
     assert not s.success and s.x is None and "does not support general constraint rows" in s.status
     assert b.solve(QPProblem(p.H, p.f)).success
+    s = b.solve(QPProblem(cached_set("psd")[0][0].H, p.f))
+    assert not s.success and "needs a positive definite H; H is singular" in s.status, s.status
+    s = b.solve(QPProblem(-p.H, p.f))
+    assert not s.success and "H is indefinite" in s.status, s.status

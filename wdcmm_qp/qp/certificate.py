@@ -25,6 +25,7 @@ constraint wrongly taken as active shows up in ``complementarity``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -70,12 +71,15 @@ class Certificate:
         return bool(self.primal <= primal_tol and self.rel_stationarity <= rtol and self.rel_complementarity <= rtol)
 
 
-def _full(v: np.ndarray | None, k: int, fill: float) -> np.ndarray:
-    return np.full(k, fill) if v is None else v
+def _bounds(v: np.ndarray | None, k: int, fill: float) -> list[float]:
+    return [fill] * k if v is None else v.tolist()
 
 
 def certificate(p: QPProblem, x: np.ndarray, *, active_tol: float = 1e-9) -> Certificate:
     """The certificate of x for p; see the module docstring.
+
+    The per-constraint work is a loop over Python floats: for n + m ~ 10..20 constraints that is
+    ~3x faster than the ~40 small numpy calls of the vectorised form (benchmarks/qp_rows.py).
 
     Args:
         x: (n,) the point.
@@ -87,48 +91,55 @@ def certificate(p: QPProblem, x: np.ndarray, *, active_tol: float = 1e-9) -> Cer
     n = f.shape[0]
     m = 0 if C is None else C.shape[0]
     g = H @ x + f
-    ax = np.abs(x)
-    x_norm = max(1.0, float(ax.max()))
-    scale = max(1.0, float(np.abs(H).sum(axis=1).max()) * x_norm, float(np.abs(f).max()))
-    # every constraint at once: values v = (x, C x) against lo = (lb, lc) and up = (ub, uc)
-    if m:
-        v = np.concatenate([x, C @ x])  # type: ignore[operator]
-        lo = np.concatenate([_full(p.lb, n, -np.inf), _full(p.lc, m, -np.inf)])
-        up = np.concatenate([_full(p.ub, n, np.inf), _full(p.uc, m, np.inf)])
-        av = np.abs(v)
-    else:
-        v, lo, up, av = x, _full(p.lb, n, -np.inf), _full(p.ub, n, np.inf), ax
-    s_lo, s_up = v - lo, up - v
-    tol = (av + 1.0) * active_tol
-    eq = lo == up
-    a_lo = (s_lo <= tol) | eq
-    a_up = (s_up <= tol) | eq
-    primal = max(0.0, -float(s_lo.min()), -float(s_up.min()))
-    # the slack complementarity charges: 0 on an equality, clipped to [0, tol] otherwise (a
-    # candidate side has slack <= tol; the clip keeps 0 * inf out for absent sides)
-    tol[eq] = 0.0
-    u_lo = np.minimum(np.maximum(s_lo, 0.0), tol)
-    u_up = np.minimum(np.maximum(s_up, 0.0), tol)
-    if not m or not (a_lo[n:].any() or a_up[n:].any()):
-        # bounds only: separable, mu_lo = max(g, 0) on a lower candidate, mu_up = max(-g, 0) on an upper
-        mu_lo, mu_up = np.maximum(g, 0.0) * a_lo[:n], np.maximum(-g, 0.0) * a_up[:n]
-        y_box = mu_up - mu_lo
-        stat = float(np.abs(g + y_box).max())
-        comp = max(float((mu_lo * u_lo[:n]).max()), float((mu_up * u_up[:n]).max()))
-        return Certificate(primal, stat, comp, scale, x_norm, y_box, np.zeros(m))
-    # the general case: nonnegative least squares over the candidate sides (columns -a, then +a)
-    A = np.concatenate([np.eye(n), C.T], axis=1)  # type: ignore[union-attr]
-    act = np.concatenate([a_lo, a_up])
-    idx = np.flatnonzero(act)
-    cols = np.concatenate([-A, A], axis=1)[:, idx]
+    xs = x.tolist()
+    vals = xs + (C @ x).tolist() if m else xs  # type: ignore[operator]
+    lo = _bounds(p.lb, n, -math.inf) + (_bounds(p.lc, m, -math.inf) if m else [])
+    up = _bounds(p.ub, n, math.inf) + (_bounds(p.uc, m, math.inf) if m else [])
+    primal = 0.0
+    # candidate sides: (constraint k, sign -1 lower / +1 upper, slack charged by complementarity)
+    cand: list[tuple[int, float, float]] = []
+    for k in range(n + m):
+        v, lk, uk = vals[k], lo[k], up[k]
+        s_lo, s_up = v - lk, uk - v
+        primal = max(primal, -s_lo, -s_up)
+        tol = active_tol * (1.0 + abs(v))
+        if lk == uk:  # an equality: both sides, free sign, nothing charged
+            cand += [(k, -1.0, 0.0), (k, 1.0, 0.0)]
+            continue
+        if s_lo <= tol:
+            cand.append((k, -1.0, max(s_lo, 0.0)))
+        if s_up <= tol:
+            cand.append((k, 1.0, max(s_up, 0.0)))
+    x_norm = max(1.0, max(map(abs, xs))) if n else 1.0
+    h_inf = float(np.abs(H).sum(axis=1).max()) if n else 0.0
+    scale = max(1.0, h_inf * x_norm, max(map(abs, f.tolist()), default=0.0))
+    y = [0.0] * (n + m)
+    comp = 0.0
+    if all(k < n for k, _, _ in cand):
+        # bounds only: separable, mu = max(-sign g_k, 0) (mu_lo = max(g, 0), mu_up = max(-g, 0))
+        gl = g.tolist()
+        for k, sign, charged in cand:
+            mu = max(-sign * gl[k], 0.0)
+            y[k] += sign * mu
+            comp = max(comp, mu * charged)
+        stat = max(abs(gk + yk) for gk, yk in zip(gl, y, strict=False)) if n else 0.0
+        return Certificate(primal, stat, comp, scale, x_norm, np.array(y), np.zeros(m))
+    # the general case: nonnegative least squares over the candidate sides
+    colsT = np.zeros((len(cand), n))  # row j: the column a_s of side j, times its sign
+    assert C is not None  # a row side is a candidate
+    rowsC = (C, -C)
+    for j, (k, sign, _) in enumerate(cand):
+        if k < n:
+            colsT[j, k] = sign
+        else:
+            colsT[j] = rowsC[sign < 0][k - n]
+    cols = colsT.T
     try:
-        mu, _ = nnls(cols, -g, maxiter=50 * idx.size + 10)
+        mu, _ = nnls(cols, -g, maxiter=50 * len(cand) + 10)
     except RuntimeError:  # no convergence: certify nothing rather than guess
-        mu = np.zeros(idx.size)
-    k = n + m
-    mu_all = np.zeros(2 * k)
-    mu_all[idx] = mu
-    y = mu_all[k:] - mu_all[:k]
+        mu = np.zeros(len(cand))
     stat = float(np.abs(g + cols @ mu).max())
-    comp = float((mu_all * np.concatenate([u_lo, u_up])).max())
-    return Certificate(primal, stat, comp, scale, x_norm, y[:n], y[n:])
+    for (k, sign, charged), mk in zip(cand, mu.tolist(), strict=True):
+        y[k] += sign * mk
+        comp = max(comp, mk * charged)
+    return Certificate(primal, stat, comp, scale, x_norm, np.array(y[:n]), np.array(y[n:]))

@@ -70,21 +70,24 @@ def _symmetry_defect(H: np.ndarray) -> Defect | None:
 
 
 def quick_defect(p: QPProblem) -> Defect | None:
-    """Shapes, NaN or inf in H, f or C, an asymmetric H (one sum each and one exact comparison
-    on the fast path) [a few us at n = 9]."""
+    """Shapes, NaN or inf in H, f or C, an asymmetric H [~3 us at n = 9].
+
+    Fast path: ``d = vec(H - H^T)`` has ``d . d == 0`` exactly when H is symmetric and finite (a
+    NaN or inf makes it NaN), and ``f . f + vec(C) . vec(C)`` is finite when f and C are; only
+    otherwise is each check made one by one (a sum of squares that merely overflows passes)."""
     bad = _shape_defect(p)
     if bad is not None:
         return bad
-    H = p.H
-    s = float(H.sum()) + float(p.f.sum()) + (float(p.C.sum()) if p.C is not None else 0.0)
-    if not math.isfinite(s):
-        for name in ("H", "f", "C"):  # the sum overflowed or something is not finite: look
-            a = getattr(p, name)
-            if a is not None and (bad := _finite_defect(name, a)) is not None:
-                return bad
-    if not (H == H.T).all():
-        return _symmetry_defect(H)
-    return None
+    H, C = p.H, p.C
+    d = (H - H.T).ravel()
+    rest = float(p.f @ p.f) + (float(C.ravel() @ C.ravel()) if C is not None else 0.0)
+    if float(d @ d) == 0.0 and math.isfinite(rest):
+        return None
+    for name in ("H", "f", "C"):
+        a = getattr(p, name)
+        if a is not None and (bad := _finite_defect(name, a)) is not None:
+            return bad
+    return _symmetry_defect(H)
 
 
 def _bound_pair_defect(lo: np.ndarray | None, up: np.ndarray | None, names: tuple[str, str]) -> Defect | None:
