@@ -196,6 +196,18 @@ def test_sequence_reuses_the_workspace(name: str, warm: bool) -> None:
         assert iters < 0.8 * sum(cold.solve(p).iterations for p in sequence(5))
 
 
+def test_warm_proxqp_retries_a_spurious_infeasibility_cold() -> None:
+    """Warm-started from an unrelated problem with rows, ProxQP 0.8.0 reports PRIMAL_INFEASIBLE
+    on some feasible ones (9 of these 45); the backend retries them cold (a new workspace each)."""
+    pytest.importorskip("proxsuite")
+    b = make_backend("proxqp", N, settings=SOLVERS["proxqp"], warm_start=True)
+    for kind in ("eq", "ineq", "psd"):
+        for p, ex in cached_set(kind):
+            s = b.solve(p)
+            assert s.success and rel_err(s.x, ex.x) <= 1e-9, s.status
+    assert b.setups > 1  # some solves were retried
+
+
 @pytest.mark.parametrize("name", DIRECT)
 def test_structure_change_sets_up_again(name: str) -> None:
     b = make_backend(name, N, settings=SOLVERS[name], warm_start=True)
@@ -209,6 +221,26 @@ def test_structure_change_sets_up_again(name: str) -> None:
         s = b.solve(p)
         assert s.success and rel_err(s.x, exact_qp(p).x) <= 1e-9
         assert b.setups == setups
+
+
+@pytest.mark.parametrize("name", INSTALLED)
+def test_fixed_coordinates_and_rows_without_a_box(name: str) -> None:
+    """lb == ub on two coordinates (with rows); rows with no bounds at all on x; also one side
+    beyond every solver's infinity (1e25: absent)."""
+    rng = np.random.default_rng(5)
+    cases = []
+    for kind in ("eq", "ineq"):
+        p = rows_problem(rng, kind)
+        lb, ub = p.lb.copy(), p.ub.copy()  # type: ignore[union-attr]
+        lb[2] = ub[2] = 0.1
+        lb[5] = ub[5] = -0.2
+        cases.append(QPProblem(p.H, p.f, lb, ub, C=p.C, lc=p.lc, uc=p.uc))
+        cases.append(QPProblem(p.H, p.f, np.full(N, -1e25), None, C=p.C, lc=p.lc, uc=p.uc))
+    for warm in ([False, True] if name in DIRECT else [False]):
+        b = make_backend(name, N, settings=SOLVERS[name], warm_start=warm)
+        for p in cases + cases:
+            s = b.solve(p)
+            assert s.success and rel_err(s.x, exact_qp(p).x) <= 1e-9, (name, warm, s.status)
 
 
 def test_redundant_equalities_are_solved() -> None:

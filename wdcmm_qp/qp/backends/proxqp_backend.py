@@ -21,7 +21,11 @@ the first ``init`` (``update_preconditioner=False``), so it agrees with fresh so
 tolerance, not bit for bit. ``initial_guess`` is therefore not a user setting. All settings,
 including ``initial_guess``, are set BEFORE ``init()``: proxsuite 0.8.0 crashes the process when
 the warm-start mode is changed after ``init()`` and before the first ``solve()`` of a problem
-with box constraints. A re-setup starts cold.
+with box constraints. A re-setup starts cold. Warm-started from the result of an unrelated
+problem with constraint rows, ProxQP 0.8.0 can stop after 2-3 iterations with
+``PROXQP_PRIMAL_INFEASIBLE`` on a feasible problem (2 of 40 random n = 9 problems, also at
+eps 1e-12); a warm backend therefore retries such a solve once, cold, in a new workspace (a truly
+infeasible problem costs two solves).
 
 Success is ``PROXQP_SOLVED`` only (not ``PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE``, max-iter or
 infeasibility statuses).
@@ -55,6 +59,7 @@ _KINDS: dict[str, Kind] = {
 }
 
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
+_PRIMAL_INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
 
 
 class ProxqpBackend(Backend):
@@ -117,6 +122,7 @@ class ProxqpBackend(Backend):
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
+        setups_before = self.setups
         n, Cm = problem.n, problem.C
         m = 0 if Cm is None else Cm.shape[0]
         try:
@@ -170,7 +176,10 @@ class ProxqpBackend(Backend):
         status = res.info.status
         iters = int(res.info.iter)
         if status != _SOLVED:
+            fresh = self.setups > setups_before  # this solve set up its own (cold) workspace
             self.reset()  # do not warm-start from a failed iterate
+            if self.warm_start and not fresh and status == _PRIMAL_INFEASIBLE:
+                return self._solve(problem)  # the once-only cold retry (module docstring)
             return QPSolution(None, False, status.name, iters, t1 - t0, t2 - t1)
         z = np.array(res.z, dtype=np.float64)  # inequality rows, then the box
         dual_rows = np.zeros(m)
