@@ -103,7 +103,7 @@ def discussion_md(outcomes: Mapping[str, tuple[Reading, list[Claim]]]) -> list[s
             parts = [f"the {k} is {' or '.join(v['holds'])}" for k, v in d["depends_on"].items()]
             dep = "among these readings it holds exactly where " + ", and where ".join(parts)
         else:
-            dep = "no single choice separates the readings where it holds from those where it misses"
+            dep = "among these readings no single choice decides it"
         near = []
         for m, nh in d["nearest_holding"].items():
             diff = " and ".join(f"the {k} ({v['here']} instead of {v['there']})" for k, v in nh["differs_in"].items())
