@@ -16,6 +16,8 @@ initial state (``theta0``, ``phi0``, ``xy0``). Kinds:
 :class:`Reference`: ``ref(t, side=1) -> (r_d, v_d)``, ``ref.path(tau)`` (the geometric path at
 nominal time tau), ``ref.breakpoints`` (the times where the desired velocity jumps) and
 ``ref.has_path``. See docs/trajectories.md.
+
+Part of the library core: imports :mod:`wdcmm_qp.errors` and numpy/scipy, never the applications.
 """
 
 from __future__ import annotations
