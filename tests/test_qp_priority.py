@@ -109,9 +109,8 @@ def test_time_scaled_progress_rate_is_the_largest_feasible(states, eta: float) -
     ({"objective": "lexicographic"}, "objective"), ({"objective": "weighted", "x": 1}, r"\[qp\]"), (5, r"\[qp\]"),
 ])
 def test_bad_qp_table(table: object, fragment: str) -> None:
-    form = w.Formulation("t", law="qp", tables={"qp": table, "solver": {"name": "daqp"}})
     with pytest.raises(ConfigError, match=fragment):
-        make_qp_law(form, 8)
+        make_qp_law(w.Formulation("t", law="qp", tables={"qp": table, "solver": {"name": "daqp"}}), 8)
 
 
 @pytest.mark.parametrize("damper, fragment", [
@@ -119,9 +118,8 @@ def test_bad_qp_table(table: object, fragment: str) -> None:
     ("on", "table"),
 ])
 def test_bad_damper(damper: object, fragment: str) -> None:
-    form = w.Formulation("t", law="qp", tables={"damper": damper, "solver": {"name": "daqp"}})
     with pytest.raises(ConfigError, match=fragment):
-        make_qp_law(form, 8)
+        make_qp_law(w.Formulation("t", law="qp", tables={"damper": damper, "solver": {"name": "daqp"}}), 8)
 
 
 def test_time_scaling_needs_a_path_and_rk4(kin: w.Kinematics) -> None:

@@ -262,7 +262,7 @@ def test_capabilities_match_the_backends() -> None:
 
 
 def test_a_backend_without_row_support_refuses_rows() -> None:
-    from wdcmm_qp.bench.testing import ExactBackend
+    from fault_backends import ExactBackend
 
     b = ExactBackend(N)
     p = cached_set("eq")[0][0]
