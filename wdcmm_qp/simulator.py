@@ -1,7 +1,7 @@
 """Integrate the wheeled mobile manipulator under a law.
 
 State: ``p = [x_C, y_C, phi, theta]`` (3 + n) and the wheel angles ``[phi_l, phi_r]``; its rate is
-``p' = T(phi) qdot`` (shared/MODEL.md) and ``[phi_l', phi_r'] = qdot[:2]``, with ``qdot`` from the law
+``p' = T(phi) qdot`` (docs/model.md) and ``[phi_l', phi_r'] = qdot[:2]``, with ``qdot`` from the law
 at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)).
 
 Integrators: fixed-step classical RK4 (default; the law's output at each recorded state is the
@@ -99,6 +99,7 @@ def simulate(
     kinematics: Kinematics | None = None,
     law: Law | None = None,
     law_options: dict[str, Any] | None = None,
+    compiled: bool = False,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -112,6 +113,8 @@ def simulate(
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
+        compiled: run a closed-form law's whole RK4 trajectory in generated C
+            (:mod:`wdcmm_qp.kernels`; the same arrays, ``compute_time`` then times the RK4 step).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -142,6 +145,10 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
+    if compiled:
+        from .kernels.run import check_compilable
+
+        check_compilable(form, integrator, law)
     the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
@@ -173,6 +180,13 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if compiled:
+        from .kernels.run import run_compiled
+
+        res = run_compiled(robot, form, ref, p0, times, inner, params)
+        if res is not None:
+            return res
+        params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
     state = {"qdot_prev": None}
 
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:
