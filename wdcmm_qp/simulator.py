@@ -105,8 +105,9 @@ def simulate(
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
-        compiled: run a closed-form law's whole RK4 trajectory in generated C
-            (:mod:`wdcmm_qp.kernels`; the same arrays, ``compute_time`` then times the RK4 step).
+        compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
+            law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
+            step), a QP law's step data (kinematics, eq. (4), metric) in one compiled call.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -142,6 +143,10 @@ def simulate(
 
         check_compilable(form, integrator, law)
     the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
+    if compiled and form.law == "qp":
+        from .kernels.run import compiled_qp
+
+        kin, the_law = compiled_qp(robot, form, kin, law_options or {})
     if integrator != "rk4" and getattr(the_law, "stateful", False):
         raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
                           "bound); use the fixed-step rk4 integrator", name="integrator", value=integrator)
@@ -165,7 +170,7 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
-    if compiled:
+    if compiled and form.law != "qp":
         from .kernels.run import run_compiled
 
         res = run_compiled(robot, form, ref, p0, times, inner, params)

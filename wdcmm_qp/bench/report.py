@@ -359,6 +359,12 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
                      f"{_fmt(v['max_us'])} |")
         if "codegen_error" in kt:
             L.append(f"\nCode generation failed: {kt['codegen_error']}")
+    peer_lines: list[str] = []
+    if data.get("peers"):
+        from .peers import report_lines
+
+        peer_lines = report_lines(data["peers"])
+        L += ["", "## Peer: pink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
     all_pools = {k: Pool(out, v) for k, v in _group(list(data["records"].values()), variant).items()}
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
@@ -366,5 +372,5 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
     path.write_text("\n".join(L) + "\n")
     if log is not None:
         log("\n".join(["", "Unconstrained sets:", *rows_u, "", "Constrained sets:", *rows_c, "", *cf_lines, "",
-                       f"report: {path}"]))
+                       *peer_lines, "", f"report: {path}"]))
     return path

@@ -51,6 +51,7 @@ class BenchConfig:
             process's ``sys.path``); the tests inject crashing and hanging backends this way.
         stride: override the subsampling stride.
         kinematics: also time CasADi vs generated C vs Pinocchio kinematics.
+        peers: also time our compiled control step against pink's ``solve_ik`` (:mod:`.peers`; the CLI does).
         progress: tqdm bar on stderr.
     """
 
@@ -64,6 +65,7 @@ class BenchConfig:
     factories: dict[str, str] = field(default_factory=dict)
     stride: int | None = None
     kinematics: bool = True
+    peers: bool = False
     progress: bool = True
     report: bool = True
 
@@ -306,6 +308,12 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             res = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
             write_json(kt, res)
         results.data["kinematics_timing"] = json.loads(kt.read_text())
+        results.save()
+    if cfg.peers:
+        from .peers import peer_comparison
+
+        log("bench: peer column (our compiled step vs pink solve_ik) ...")
+        results.data["peers"] = peer_comparison(steps=1000 if cfg.quick else 3001)
         results.save()
     results.data["elapsed_s_last_run"] = time.perf_counter() - t0
     results.save()

@@ -19,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=None, help="per record [s] (default 60 quick, 600 full)")
     p.add_argument("--stride", type=int, default=None, help="use every k-th step of the tasks")
     p.add_argument("--no-kinematics", action="store_true", help="skip the kinematics timing section")
+    p.add_argument("--no-peers", action="store_true", help="skip the peer column (pink solve_ik vs our step)")
     p.add_argument("--export-qpbenchmark", action="store_true",
                    help="also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set of these sets")
     p.set_defaults(func=run)
@@ -29,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
                       warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
-                      kinematics=not args.no_kinematics)
+                      kinematics=not args.no_kinematics, peers=not args.no_peers)
     data = run_benchmark(cfg, log=print)
     if args.export_qpbenchmark:
         from ..bench.qpbenchmark_export import write_test_set_file

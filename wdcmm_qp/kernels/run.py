@@ -28,16 +28,33 @@ CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
 
 
 def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
-    """Raise ConfigError unless a compiled run applies (closed-form law from the formulation, RK4)."""
-    if form.law not in CLOSED_FORM_LAWS:
-        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)}, not "
-                          f"law {form.law!r}", name="compiled", value=form.law)
+    """Raise ConfigError unless a compiled run applies: a closed-form law, or a QP law of the
+    weighted objective without damper (:mod:`.qp_law`), built from the formulation, RK4."""
+    if form.law == "qp":
+        from .qp_law import check_qp_compilable
+
+        check_qp_compilable(form)
+    elif form.law not in CLOSED_FORM_LAWS:
+        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)} and QP laws, "
+                          f"not law {form.law!r}", name="compiled", value=form.law)
     if integrator != "rk4":
         raise ConfigError(f"compiled runs use the fixed-step rk4 integrator, not {integrator!r}",
                           name="integrator", value=integrator)
     if law is not None:
         raise ConfigError("compiled runs build the law from the formulation; do not pass law=",
                           name="law", value=type(law).__name__)
+
+
+def compiled_qp(robot: Robot, form: Formulation, kin: Any, law_options: dict[str, Any]) -> tuple[Any, Any]:
+    """(kinematics, law) of a compiled QP run: the QP-data kernel and the law on its data."""
+    from .qp_law import CompiledKinematics, CompiledQPLaw
+
+    ckin = CompiledKinematics(robot, form, kin=kin)
+    law = CompiledQPLaw(form, robot.n_q, robot=robot, **law_options)
+    k = ckin.kernel
+    law.kernel_info = {"name": k.name, "compiled": k.compiled, "cached": k.cached, "build_s": k.build_s,
+                       "library": str(k.library) if k.library else None}
+    return ckin, law
 
 
 def to_result(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]

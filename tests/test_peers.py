@@ -1,0 +1,30 @@
+"""The peer column of ``wdcmm-qp bench``: pink's solve_ik beside our compiled step (no timing asserted)."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from wdcmm_qp.bench import peers
+
+
+def test_peer_comparison_reports_both_and_the_ratio():
+    if peers.pink_version() is None:
+        pytest.skip("pink is not installed (optional extra 'peers')")
+    res = peers.peer_comparison(steps=60)
+    ours, pk = res["ours"]["closed_form"], res["pink"]
+    assert ours["n"] == 60 and pk["n"] == 60 and ours["compiled"]
+    assert 0 < ours["median_us"] <= ours["p95_us"] and 0 < pk["median_us"] <= pk["p95_us"]
+    assert res["ratio"]["closed_form"]["median"] == pytest.approx(pk["median_us"] / ours["median_us"])
+    assert pk["final_position_error_m"] < 1e-2  # pink really tracked the circle
+    text = "\n".join(peers.report_lines(res))
+    assert "Ratio pink / wdcmm-qp closed_form" in text and "target >= 8x" in text
+
+
+def test_without_pink_the_column_is_skipped_with_a_message(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pink", None)  # import pink -> ImportError
+    res = peers.peer_comparison(steps=20)
+    assert "not installed" in res["pink"]["skipped"] and "ratio" not in res
+    assert res["ours"]["closed_form"]["n"] == 20
+    assert any("skipped" in line for line in peers.report_lines(res))

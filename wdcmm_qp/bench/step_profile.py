@@ -1,0 +1,169 @@
+"""Where the time of a control step and of a whole run goes, with the compiled kernels.
+
+* :func:`control_steps`: one control step from Python along the paper's circle: the closed-form
+  step (:class:`~wdcmm_qp.kernels.CompiledClosedForm`) split into the kernel call and the Python
+  around it; the QP + DAQP step with box limits (``wdcmm_qp_limits``) split into the kernel call
+  (kinematics, eq. (4), metric), the box and the QP build, the solver (DAQP's own setup + solve,
+  and the backend wrapper), and the rest of the law (the project's certificate, bookkeeping);
+  the uncompiled steps for comparison.
+* :func:`runs`: the 30 s circle, compiled and not: wall time, and for the compiled closed form
+  the references (Python), the C loop and the result assembly.
+
+Every number is a median (and p95) in microseconds, or seconds for whole runs (median of
+``repeats``); GC off while timing single steps.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from typing import Any
+
+import numpy as np
+
+
+def _q(a: list[float] | np.ndarray, scale: float = 1e6) -> dict[str, float]:
+    v = np.asarray(a, dtype=float) * scale
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
+
+
+def control_steps(robot: Any = None, *, n: int = 3001) -> dict[str, Any]:
+    """Per-step times [us] (see module docstring)."""
+    from ..formulation import load_formulation
+    from ..kernels import CompiledClosedForm
+    from ..kernels.qp_law import CompiledKinematics, CompiledQPLaw
+    from ..kinematics import Kinematics
+    from ..laws import make_law
+    from ..robot import load_robot
+    from ..simulator import simulate
+    from ..trajectories import CircleTrajectory
+
+    robot = robot if robot is not None else load_robot("wmsdm")
+    kin = Kinematics(robot)
+    task = CircleTrajectory()
+    out: dict[str, Any] = {}
+    gc_was = gc.isenabled()
+    # closed form, along its own run
+    run = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
+    P = np.hstack([run.pose, run.q[:, 2:]])[:n]
+    ref = task.reference(run.r[0])
+    R = [ref(float(t)) for t in run.t[:n]]
+    cf = CompiledClosedForm(robot, "wdcmm")
+    law_np = make_law(load_formulation("wdcmm"), robot.n_q)
+    t_step, t_eval, t_np = [], [], []
+    gc.disable()
+    try:
+        for k in range(len(P)):
+            t0 = time.perf_counter()
+            cf.step(P[k], R[k][0], R[k][1])
+            t1 = time.perf_counter()
+            cf._eval()
+            t2 = time.perf_counter()
+            ks = kin.evaluate(P[k])
+            law_np(ks, R[k][1] + 20.0 * (R[k][0] - ks.position))
+            t3 = time.perf_counter()
+            t_step.append(t1 - t0)
+            t_eval.append(t2 - t1)
+            t_np.append(t3 - t2)
+    finally:
+        if gc_was:
+            gc.enable()
+    out["closed_form"] = {"step": _q(t_step), "kernel": _q(t_eval),
+                          "python": _q(np.array(t_step) - np.array(t_eval)), "uncompiled": _q(t_np),
+                          "compiled": cf.compiled}
+    # QP + DAQP with box limits, along its own (uncompiled) run
+    name = "wdcmm_qp_limits"
+    form = load_formulation(name)
+    qrun = simulate(robot, name, task, kinematics=kin)
+    ck = CompiledKinematics(robot, form, kin=kin)
+    law_c = CompiledQPLaw(form, robot.n_q, robot=robot)
+    law_p = make_law(form, robot.n_q, robot=robot)
+    for law in (law_c, law_p):
+        law.bind(dt=qrun.params["dt_s"])  # type: ignore[attr-defined]
+    qref = task.reference(qrun.r[0])
+    cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_own", "solver_call",
+                                                     "step", "uncompiled")}
+    gc.disable()
+    try:
+        for k in range(min(n, len(qrun.t))):
+            p = np.r_[qrun.pose[k], qrun.q[k, 2:]]
+            prev = qrun.qdot[k - 1] if k else None
+            r_d, v_d = qref(float(qrun.t[k]))
+            t0 = time.perf_counter()
+            cs = ck.evaluate(p)
+            rp = v_d + form.lambda_p * (r_d - cs.position)
+            t1 = time.perf_counter()
+            law_c(cs, rp, q=qrun.q[k], qdot_prev=prev)
+            t2 = time.perf_counter()
+            ks = kin.evaluate(p)
+            law_p(ks, v_d + form.lambda_p * (r_d - ks.position), q=qrun.q[k], qdot_prev=prev)
+            t3 = time.perf_counter()
+            info = law_c.last_info
+            own = info["setup_time"] + info["solve_time"]
+            cols["kernel"].append(t1 - t0)
+            cols["law"].append(t2 - t1)
+            cols["build"].append(info["build_time"])
+            cols["solver_own"].append(own)
+            cols["step"].append(t2 - t0)
+            cols["uncompiled"].append(t3 - t2)
+    finally:
+        if gc_was:
+            gc.enable()
+    rest = np.array(cols["law"]) - np.array(cols["build"]) - np.array(cols["solver_own"])
+    out["qp_daqp_limits"] = {**{k: _q(v) for k, v in cols.items() if v}, "law_rest": _q(rest),
+                             "compiled": ck.kernel.compiled}
+    return out
+
+
+def runs(robot: Any = None, *, repeats: int = 3) -> dict[str, Any]:
+    """Whole 30 s circle runs [s] (see module docstring)."""
+    from ..kernels.functions import rk4_kernel
+    from ..kinematics import Kinematics
+    from ..robot import load_robot
+    from ..simulator import simulate
+    from ..trajectories import CircleTrajectory
+
+    robot = robot if robot is not None else load_robot("wmsdm")
+    kin = Kinematics(robot)
+    task = CircleTrajectory()
+    res: dict[str, Any] = {}
+    for label, name, compiled in (("closed_form_compiled", "wdcmm", True), ("closed_form_python", "wdcmm", False),
+                                  ("qp_limits_compiled", "wdcmm_qp_limits", True),
+                                  ("qp_limits_python", "wdcmm_qp_limits", False)):
+        walls, loops = [], []
+        reps = repeats if compiled or label.startswith("closed") else 1
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            r = simulate(robot, name, task, kinematics=kin, compiled=compiled)
+            walls.append(time.perf_counter() - t0)
+            loops.append(float(np.sum(r.compute_time)))
+        res[label] = {"wall_s": float(np.median(walls)), "steps": len(r.t),
+                      "compute_time_sum_s": float(np.median(loops))}
+    k = rk4_kernel(robot, (0, 1))
+    res["closed_form_compiled"]["kernel_cached"] = k.cached
+    return res
+
+
+def report_lines(steps: dict[str, Any], whole: dict[str, Any]) -> list[str]:
+    """Markdown tables of :func:`control_steps` and :func:`runs` with the targets."""
+    cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
+
+    def mp(d: dict[str, float]) -> str:
+        return f"{d['median']:.2f} / {d['p95']:.2f}"
+
+    L = ["| per-step part | median / p95 [us] |", "|---|---|",
+         f"| closed form: whole step from Python (target <= 5 us median) | {mp(cf['step'])} |",
+         f"| closed form: compiled kernel (kinematics + eq. (4)) | {mp(cf['kernel'])} |",
+         f"| closed form: Python around it (input/output copies) | {mp(cf['python'])} |",
+         f"| closed form, uncompiled (Kinematics.evaluate + SVD law) | {mp(cf['uncompiled'])} |",
+         f"| QP + DAQP, box limits: whole step (target <= 12 us median) | {mp(qp['step'])} |",
+         f"| QP: compiled kernel (kinematics, eq. (4), metric) | {mp(qp['kernel'])} |",
+         f"| QP: box + QP build | {mp(qp['build'])} |",
+         f"| QP: DAQP's own setup + solve | {mp(qp['solver_own'])} |",
+         f"| QP: rest of the law (backend wrapper, certificate, bookkeeping) | {mp(qp['law_rest'])} |",
+         f"| QP + DAQP, uncompiled step | {mp(qp['uncompiled'])} |", "",
+         "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
+    targets = {"closed_form_compiled": " (target <= 0.05 s)", "qp_limits_compiled": " (target <= 0.4 s)"}
+    for label, v in whole.items():
+        L.append(f"| {label}{targets.get(label, '')} | {v['wall_s']:.3f} | {v['compute_time_sum_s']:.3f} |")
+    return L

@@ -1,0 +1,92 @@
+"""The data of one QP control step (paper eq. (4) as a QP in deviation form) as CasADi expressions.
+
+The QP of :mod:`wdcmm_qp.qp.eq4` is ``min 1/2 d^T M d`` over ``lb - x4 <= d <= ub - x4`` with
+``x4`` = eq. (4). Everything but the box (which depends on q and the previous velocity, computed
+by the law) comes from one call ``(p, prm) -> [g, w, w_arm, J, xi, G, n, M, flag]``:
+
+* ``x4 = G r' + n``: eq. (4) is linear in r', so the kernel returns ``G = A^+ [I; 0]``
+  ((2+n) x 3, the columns ``A^+ [e_i; 0]`` of the stable form of :mod:`.closed_form`) and
+  ``n = nu (I - J^+ J) xi``; r' (which needs g) is applied by the caller.
+* ``M``, the floored metric: for eta > 0, ``J^T J + max(eta, eta_floor)^2 Lambda^2``; for eta = 0,
+  ``I + sum_i (max(sigma_i, eta_floor)^2 - 1) v_i v_i^T`` over the kept singular pairs of J
+  (``= V diag(max(s, eta_floor)^2) V^T + N_J``), from the same Jacobi SVD.
+* ``flag``: the degenerate state of the closed form, or undamped columns of J with
+  ``sigma_min(J_F) <= 1e-8 max(sigma_max(J_F), 1)`` (then the metric needs ``N_A``): the caller
+  uses the numpy QP step instead.
+
+``prm = [nu, eta, Lambda_D..., eta_floor]``. Units: p as in :mod:`.functions`, G [rad/m], n and
+x4 [rad/s].
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..robot import Robot
+from .closed_form import _damped
+from .functions import _Parts
+from .linalg import RCOND, pinv_apply, row_svd
+
+#: Dependence threshold of the undamped columns (as :func:`wdcmm_qp.qp.eq4.metric`).
+FREE_TOL = 1e-8
+
+
+def _free_dependent(J: ca.SX, free: tuple[int, ...]) -> ca.SX:
+    """1.0 when the undamped columns are (nearly) dependent (|F| <= 2)."""
+    if not free:
+        return ca.SX(0.0)
+    if len(free) == 1:
+        s = ca.norm_2(J[:, free[0]])
+        return ca.if_else(s <= FREE_TOL * ca.fmax(s, 1.0), 1.0, 0.0)
+    j1, j2 = J[:, free[0]], J[:, free[1]]
+    a, b, c = ca.dot(j1, j1), ca.dot(j2, j2), ca.dot(j1, j2)
+    smax = ca.sqrt((a + b) / 2 + ca.sqrt(((a - b) / 2) ** 2 + c * c))
+    smin = ca.norm_2(ca.cross(j1, j2)) / ca.fmax(smax, 1e-300)  # sigma_min sigma_max = |j1 x j2|
+    return ca.if_else(smin <= FREE_TOL * ca.fmax(smax, 1.0), 1.0, 0.0)
+
+
+def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """G, n, M, flag of the module docstring."""
+    nq = J.shape[1]
+    nu, eta, lam_d, floor = prm[0], prm[1], prm[2:-1], prm[-1]
+    V, rows = row_svd(J)
+    damped = eta > 0
+    cols, flags = [], []
+    for i in range(3):
+        e = ca.SX.zeros(3, 1)
+        e[i] = 1.0
+        jp_e, _ = pinv_apply(V, rows, e, ca.SX.zeros(nq, 1))
+        xd, fl = _damped(J, e, eta, lam_d, free)
+        cols.append(ca.if_else(damped, xd, jp_e))
+        flags.append(fl)
+    _, jpj_xi = pinv_apply(V, rows, ca.SX.zeros(3, 1), xi)
+    n = nu * (xi - jpj_xi)
+    lam = ca.SX.zeros(nq, 1)
+    dmp = [i for i in range(nq) if i not in free]
+    for k, i in enumerate(dmp):
+        lam[i] = lam_d[k]
+    e_eff = ca.fmax(eta, floor)
+    M_damped = J.T @ J + ca.diag((e_eff * lam) ** 2)
+    s2 = [ca.dot(w, w) for w in rows]
+    smax2 = s2[0]
+    for v in s2[1:]:
+        smax2 = ca.fmax(smax2, v)
+    M_plain = ca.SX.eye(nq)
+    for w, v in zip(rows, s2, strict=True):
+        # (max(sigma, floor)^2 - 1) v_i v_i^T with v_i = w_i / sigma_i
+        keep = v > RCOND * RCOND * smax2
+        M_plain += ca.if_else(keep, (ca.fmax(v, floor * floor) - 1.0) / v, 0.0) * (w.T @ w)
+    M = ca.if_else(damped, M_damped, M_plain)
+    flag = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], _free_dependent(J, free))), 0.0)
+    return ca.horzcat(*cols), n, M, flag
+
+
+def qp_data_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
+    """``(p, prm) -> [g, w, w_arm, vec(J), xi, vec(G), n, vec(M), flag]`` (column-major)."""
+    parts = _Parts(robot)
+    n_d = parts.n_q - len(free)
+    p, prm = ca.SX.sym("p", parts.n_p), ca.SX.sym("prm", 3 + n_d)
+    g, J, w, w_arm, xi = parts.kinematics(p)
+    G, n, M, flag = qp_data_expr(J, xi, prm, free)
+    out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), flag)
+    return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"])
