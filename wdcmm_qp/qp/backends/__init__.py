@@ -9,6 +9,8 @@
 :func:`capabilities` tells what a solver supports (general constraint rows, a singular H) without
 creating it, and :func:`require` raises a ConfigError when a formulation needs more than the
 named solver supports, before any run starts.
+
+Imports :mod:`wdcmm_qp.errors`, :mod:`wdcmm_qp.qp.problem` and the solver packages only.
 """
 
 from __future__ import annotations
