@@ -20,7 +20,7 @@ import pytest
 from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.kernels.qp_law import CompiledKinematics, CompiledQPLaw, KernelState
 from wdcmm_qp.qp import make_qp_law
-from wdcmm_qp.qp.eq4 import build_wdcmm_step
+from wdcmm_qp.qp.eq4 import ETA_FLOOR, build_wdcmm_step
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 
@@ -33,17 +33,27 @@ def test_step_data_matches_numpy(robot, kin, eta):
     lam = form.Lambda_diag(robot.n_q)
     states = [np.r_[rng.normal(size=2), rng.uniform(-math.pi, math.pi, 7)] for _ in range(150)]
     states += [np.r_[0.0, 0.0, 0.4, np.zeros(6)], np.r_[0.0, 0.0, 1.0, 0.3, 0.2, 0.0, 0.5, 0.0, 0.1]]
+    floored = 0
     for p in states:
         ks = kin.evaluate(p)
         cs = ck.evaluate(p)
-        assert isinstance(cs, KernelState) and not cs.degenerate
+        assert isinstance(cs, KernelState)
         rp = rng.normal(size=3)
         ref = build_wdcmm_step(ks.J, ks.xi, rp, nu=4.0, eta=eta, Lambda=lam)
         x4 = cs.G @ rp + cs.n
         assert np.linalg.norm(x4 - ref.x4) <= 1e-9 * np.linalg.norm(ref.x4)
-        assert np.linalg.norm(cs.M - ref.M) <= 1e-12 * np.linalg.norm(ref.M)
         np.testing.assert_allclose(cs.position, ks.position, rtol=0, atol=1e-14)
         assert cs.w == pytest.approx(ks.w, rel=1e-12, abs=1e-18)
+        ev = np.linalg.eigvalsh(ref.M)
+        if cs.degenerate:  # the numpy metric floors its spectrum here: the law uses the numpy step
+            floored += 1
+            trace_floor = ETA_FLOOR**2 * max(1.0, float(np.trace(ref.M)))
+            assert ev[0] <= trace_floor * (1 + 1e-9)
+            continue
+        assert ev[0] > ETA_FLOOR**2 * max(1.0, ev[-1])
+        assert np.linalg.norm(cs.M - ref.M) <= 1e-12 * np.linalg.norm(ref.M)
+    # eta below the floor: every damped direction is floored; otherwise only a few states
+    assert floored == len(states) if 0 < eta < ETA_FLOOR else floored <= 0.1 * len(states)
 
 
 @pytest.mark.parametrize("name", ["wdcmm_qp_limits", "scheme1_qp_limits", "wdcmm_qp_accel"])

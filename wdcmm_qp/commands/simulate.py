@@ -19,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fallback", choices=("raise", "clip", "zero"), default=None,
                    help="override the formulation's [fallback] policy (QP formulations)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
 
@@ -47,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
                           f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
     name = args.name or f"{task.name}_{form.name}"
     try:
-        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options)
+        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options,
+                       compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.save(out, name)

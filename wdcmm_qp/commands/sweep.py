@@ -45,6 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--retry-failed", action="store_true", help="recompute the failed cells of a resumed sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
+    p.add_argument("--compiled", action="store_true",
+                   help="run the cells with generated C (closed-form cells as batches; same table)")
     p.set_defaults(func=run)
 
 
@@ -64,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
-        log=lambda msg: print(msg, file=sys.stderr, flush=True),
+        log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"
           + ("" if args.no_plots else ", heatmap_*.png"))

@@ -10,10 +10,14 @@ One concept per module:
 * :mod:`.buffer`: in-place calls through CasADi's buffer interface;
 * :mod:`.law`: :class:`CompiledClosedForm`, one control step from Python;
 * :mod:`.trajectory`: the C loop over RK4 steps and what it records;
-* :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws.
+* :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws;
+* :mod:`.qp_data`, :mod:`.qp_law`: the QP step's data (x4, metric) in one compiled call, and the
+  QP law on it (``simulate(..., compiled=True)`` for QP laws);
+* :mod:`.batch`: many (nu, eta) runs of a closed-form formulation as one batch (sweeps).
 
 Part of the library core: may import the core (errors, formulation, kinematics, robot, result,
-resolution, trajectories); never the applications (paper, experiments, sweep, bench).
+resolution, trajectories, laws, qp, simulator); never the applications (paper, experiments,
+sweep, bench).
 """
 
 from __future__ import annotations

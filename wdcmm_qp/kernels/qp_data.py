@@ -10,9 +10,12 @@ by the law) comes from one call ``(p, prm) -> [g, w, w_arm, J, xi, G, n, M, flag
 * ``M``, the floored metric: for eta > 0, ``J^T J + max(eta, eta_floor)^2 Lambda^2``; for eta = 0,
   ``I + sum_i (max(sigma_i, eta_floor)^2 - 1) v_i v_i^T`` over the kept singular pairs of J
   (``= V diag(max(s, eta_floor)^2) V^T + N_J``), from the same Jacobi SVD.
-* ``flag``: the degenerate state of the closed form, or undamped columns of J with
-  ``sigma_min(J_F) <= 1e-8 max(sigma_max(J_F), 1)`` (then the metric needs ``N_A``): the caller
-  uses the numpy QP step instead.
+* ``flag``: the degenerate state of the closed form; undamped columns of J with
+  ``sigma_min(J_F) <= 1e-8 max(sigma_max(J_F), 1)`` (then the metric needs ``N_A``); or a metric
+  whose spectrum the numpy metric floors (``lambda_min(M) < eta_floor^2 max(1, lambda_max)``),
+  detected without an eigen-decomposition: an LDL^T factorization of ``M - c I`` with
+  ``c = eta_floor^2 max(1, trace M)`` (>= that floor) has a pivot <= 0 exactly when
+  ``lambda_min(M) <= c``. The caller then uses the numpy QP step.
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]``. Units: p as in :mod:`.functions`, G [rad/m], n and
 x4 [rad/s].
@@ -43,6 +46,22 @@ def _free_dependent(J: ca.SX, free: tuple[int, ...]) -> ca.SX:
     smax = ca.sqrt((a + b) / 2 + ca.sqrt(((a - b) / 2) ** 2 + c * c))
     smin = ca.norm_2(ca.cross(j1, j2)) / ca.fmax(smax, 1e-300)  # sigma_min sigma_max = |j1 x j2|
     return ca.if_else(smin <= FREE_TOL * ca.fmax(smax, 1.0), 1.0, 0.0)
+
+
+def _spectrum_low(M: ca.SX, c: ca.SX) -> ca.SX:
+    """1.0 when ``M - c I`` is not positive definite (an LDL^T pivot <= 0), else 0.0."""
+    n = M.shape[0]
+    A = M - c * ca.SX.eye(n)
+    L = [[ca.SX(0.0)] * n for _ in range(n)]
+    d: list[ca.SX] = []
+    low = ca.SX(0.0)
+    for k in range(n):
+        dk = A[k, k] - sum((L[k][j] * L[k][j] * d[j] for j in range(k)), ca.SX(0.0))
+        low = ca.fmax(low, ca.if_else(dk <= 0, 1.0, 0.0))
+        d.append(dk)
+        for i in range(k + 1, n):
+            L[i][k] = (A[i, k] - sum((L[i][j] * L[k][j] * d[j] for j in range(k)), ca.SX(0.0))) / dk
+    return low
 
 
 def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
@@ -78,6 +97,7 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tupl
         M_plain += ca.if_else(keep, (ca.fmax(v, floor * floor) - 1.0) / v, 0.0) * (w.T @ w)
     M = ca.if_else(damped, M_damped, M_plain)
     flag = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], _free_dependent(J, free))), 0.0)
+    flag = ca.fmax(flag, _spectrum_low(M, floor * floor * ca.fmax(1.0, ca.trace(M))))
     return ca.horzcat(*cols), n, M, flag
 
 

@@ -62,7 +62,7 @@ class CompiledKinematics:
         self._kin = kin if kin is not None else Kinematics(robot)
         self.robot, self.n = robot, robot.n_arm
         nq = robot.n_q
-        free, law_prm = structure(formulation.with_params(law="wdcmm"), nq)
+        free, law_prm = structure(formulation, nq)
         self.kernel = qp_data_kernel(robot, free, cache=cache)
         self._call = Buffered(self.kernel.function)
         self._p, prm = self._call.inputs

@@ -91,13 +91,22 @@ def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, time
                                    "library": str(kernel.library) if kernel.library else None}}
     if arr.status == 3:
         return None
-    t = np.asarray(times, dtype=float)
-    res = to_result(arr, t, sched.REF[sched.ROW >= 0, :3], robot.n_q, params)
-    if arr.status in (1, 2):
-        k = arr.step
-        tk = float(t[k] if arr.bad is not None else t[min(k + 1, len(t) - 1)])
-        what = arr.bad if arr.status == 1 else "non-finite state after the step"
-        msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
-        res.events["error"] = msg
-        raise SimulationError(msg, result=res, step=k, time=tk)
+    res = finish(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], robot.n_q, params)
+    if isinstance(res, SimulationError):
+        raise res
     return res
+
+
+def finish(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]
+           ) -> SimulationResult | SimulationError:
+    """The run's result, or the error that stopped it (``err.result``: what was recorded; the
+    message as the Python loop words it)."""
+    res = to_result(arr, t, r_d, n_q, params)
+    if arr.status not in (1, 2):
+        return res
+    k = arr.step
+    tk = float(t[k] if arr.bad is not None else t[min(k + 1, len(t) - 1)])
+    what = arr.bad if arr.status == 1 else "non-finite state after the step"
+    msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
+    res.events["error"] = msg
+    return SimulationError(msg, result=res, step=k, time=tk)

@@ -17,37 +17,67 @@ from typing import Any
 from ..errors import ConfigError, SimulationError
 from ..infra.parallel import process_pool
 from .spec import Cell, SweepSpec
-from .worker import run_cell
+from .worker import batchable, run_batch, run_cell
 
 OnResult = Callable[[Cell, dict[str, Any]], None]
+#: Batches per pool worker for compiled closed-form cells (several, for the progress bar and balance).
+BATCHES_PER_WORKER = 4
 
-def _common(spec: SweepSpec) -> dict[str, Any]:
+
+def _common(spec: SweepSpec, compiled: bool = False) -> dict[str, Any]:
     return {"robot": spec.robot, "formulation": spec.formulation, "task": spec.task, "dt": spec.dt,
-            "integrator": spec.integrator, "law_options": spec.law_options}
+            "integrator": spec.integrator, "law_options": spec.law_options, "compiled": compiled}
 
 
-def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult) -> None:
-    common = _common(spec)
+def _batches(todo: list[Cell], n: int) -> list[list[Cell]]:
+    size = max(1, -(-len(todo) // n))
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
+
+
+def _warm_kernel(common: dict[str, Any]) -> None:
+    """Build the compiled kernel once here, so the workers load it from the cache."""
+    from ..kernels.closed_form import structure
+    from ..kernels.functions import rk4_kernel
+
+    robot = common["robot"]
+    rk4_kernel(robot, structure(common["formulation"], robot.n_q)[0])
+
+
+def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult, *, compiled: bool = False) -> None:
+    common = _common(spec, compiled)
+    if batchable(common):
+        for cells in _batches(todo, BATCHES_PER_WORKER):
+            for c, rec in zip(cells, run_batch(common, [(c.nu, c.eta) for c in cells]), strict=True):
+                on_result(c, rec)
+        return
     for c in todo:
         on_result(c, run_cell(common, c.nu, c.eta))
 
 
 def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
-             on_result: OnResult) -> None:
+             on_result: OnResult, *, compiled: bool = False) -> None:
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    common = _common(spec)
+    common = _common(spec, compiled)
+    batch = batchable(common)
+    if batch:
+        _warm_kernel(common)
     pool = process_pool(workers)
     try:
-        futs = {pool.submit(run_cell, common, c.nu, c.eta): c for c in todo}
+        if batch:
+            futs = {pool.submit(run_batch, common, [(c.nu, c.eta) for c in cells]): cells
+                    for cells in _batches(todo, workers * BATCHES_PER_WORKER)}
+        else:
+            futs = {pool.submit(run_cell, common, c.nu, c.eta): [c] for c in todo}
         for fut in as_completed(futs):
             try:
-                rec = fut.result()
+                recs = fut.result()
             except BrokenProcessPool as exc:
                 raise SimulationError(f"a worker process of the pool died ({exc}); the finished cells are "
                                       "saved, run the same command again to resume") from exc
-            on_result(futs[fut], rec)
+            for c, rec in zip(futs[fut], recs if batch else [recs], strict=True):
+                on_result(c, rec)
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
@@ -109,10 +139,10 @@ def connect_dask(scheduler: str | None = None, *, local_workers: int | None = No
 
 
 def run_dask(spec: SweepSpec, todo: list[Cell], client: Any,
-             on_result: OnResult) -> None:
+             on_result: OnResult, *, compiled: bool = False) -> None:
     from dask.distributed import as_completed
 
-    common = _common(spec)
+    common = _common(spec, compiled)
     tag = uuid.uuid4().hex[:8]
     futs = {client.submit(run_cell, common, c.nu, c.eta, key=f"wdcmm-sweep-{tag}-{c.key}", pure=False): c
             for c in todo}

@@ -47,6 +47,7 @@ def run_sweep(
     plots: bool = True,
     connect_timeout: float = 5.0,
     log: Callable[[str], None] | None = None,
+    compiled: bool = False,
 ) -> SweepTable:
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
@@ -70,6 +71,9 @@ def run_sweep(
         progress: show the progress bar (stderr). plots: write the heatmaps.
         connect_timeout: seconds to wait for a dask scheduler before giving up.
         log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
+        compiled: run the cells with generated C (``simulate(..., compiled=True)``); cells of a
+            closed-form formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same
+            table (timing columns aside).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
@@ -134,11 +138,11 @@ def run_sweep(
         if not todo:
             pass
         elif use_dask:
-            run_dask(spec, todo, client, on_result)
+            run_dask(spec, todo, client, on_result, compiled=compiled)
         elif n_workers == 1 or len(todo) == 1:
-            run_serial(spec, todo, on_result)
+            run_serial(spec, todo, on_result, compiled=compiled)
         else:
-            run_pool(spec, todo, min(n_workers, len(todo)), on_result)
+            run_pool(spec, todo, min(n_workers, len(todo)), on_result, compiled=compiled)
     finally:
         bar.close()
         if close is not None:

@@ -37,10 +37,14 @@ def _nonfinite(m: dict[str, Any]) -> list[str]:
     return [k for k, v in m.items() if isinstance(v, float) and not math.isfinite(v)]
 
 
-def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
+def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = None,
+             wall_s: float | None = None) -> dict[str, Any]:
     """Simulate one cell and return its record (runs in a worker; never raises for a failed run).
 
-    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``.
+    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``
+    and optionally ``compiled`` (simulate's option). ``result``: the cell's run (a
+    SimulationResult or the SimulationError that stopped it) when it was computed in a batch
+    (:func:`run_batch`), which took ``wall_s`` per cell.
     """
     from .. import __version__
     from ..simulator import simulate
@@ -52,8 +56,14 @@ def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
     try:
         with np.errstate(all="ignore"):
             form = common["formulation"].with_params(nu=float(nu), eta=float(eta))
-            res = simulate(common["robot"], form, common["task"], dt=common["dt"],
-                           integrator=common["integrator"], law_options=common["law_options"])
+            if result is None:
+                res = simulate(common["robot"], form, common["task"], dt=common["dt"],
+                               integrator=common["integrator"], law_options=common["law_options"],
+                               compiled=bool(common.get("compiled", False)))
+            elif isinstance(result, SimulationError):
+                raise result
+            else:
+                res = result
             metrics = _clean_metrics(res.metrics)
         bad = _nonfinite(metrics)
         if bad:
@@ -75,5 +85,28 @@ def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
         tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
         rec.update(status="failed", error_type=type(exc).__name__, error=f"{type(exc).__name__}: {exc}",
                    expected=False, traceback="".join(tb[-6:]))
-    rec["wall_time_s"] = time.perf_counter() - t0
+    rec["wall_time_s"] = time.perf_counter() - t0 + (wall_s or 0.0)
     return rec
+
+
+def batchable(common: dict[str, Any]) -> bool:
+    """Whether the cells can run as one batch (compiled, closed-form law, RK4, no law options)."""
+    from ..kernels.run import CLOSED_FORM_LAWS
+
+    return bool(common.get("compiled")) and common["formulation"].law in CLOSED_FORM_LAWS \
+        and common["integrator"] == "rk4" and not common["law_options"]
+
+
+def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[dict[str, Any]]:
+    """The records of several cells of a closed-form formulation, computed as one batch
+    (:func:`wdcmm_qp.kernels.batch.simulate_batch`); same records as :func:`run_cell`."""
+    from ..kernels.batch import simulate_batch
+
+    t0 = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):
+            results = simulate_batch(common["robot"], common["formulation"], common["task"], cells, dt=common["dt"])
+    except WdcmmError:  # bad input for every cell: each record says why
+        return [run_cell(common, nu, eta) for nu, eta in cells]
+    per_cell = (time.perf_counter() - t0) / max(1, len(cells))
+    return [run_cell(common, nu, eta, result=r, wall_s=per_cell) for (nu, eta), r in zip(cells, results, strict=True)]
