@@ -28,16 +28,33 @@ CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
 
 
 def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
-    """Raise ConfigError unless a compiled run applies (closed-form law from the formulation, RK4)."""
-    if form.law not in CLOSED_FORM_LAWS:
-        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)}, not "
-                          f"law {form.law!r}", name="compiled", value=form.law)
+    """Raise ConfigError unless a compiled run applies: a closed-form law, or a QP law of the
+    weighted objective without damper (:mod:`.qp_law`), built from the formulation, RK4."""
+    if form.law == "qp":
+        from .qp_law import check_qp_compilable
+
+        check_qp_compilable(form)
+    elif form.law not in CLOSED_FORM_LAWS:
+        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)} and QP laws, "
+                          f"not law {form.law!r}", name="compiled", value=form.law)
     if integrator != "rk4":
         raise ConfigError(f"compiled runs use the fixed-step rk4 integrator, not {integrator!r}",
                           name="integrator", value=integrator)
     if law is not None:
         raise ConfigError("compiled runs build the law from the formulation; do not pass law=",
                           name="law", value=type(law).__name__)
+
+
+def compiled_qp(robot: Robot, form: Formulation, kin: Any, law_options: dict[str, Any]) -> tuple[Any, Any]:
+    """(kinematics, law) of a compiled QP run: the QP-data kernel and the law on its data."""
+    from .qp_law import CompiledKinematics, CompiledQPLaw
+
+    ckin = CompiledKinematics(robot, form, kin=kin)
+    law = CompiledQPLaw(form, robot.n_q, robot=robot, **law_options)
+    k = ckin.kernel
+    law.kernel_info = {"name": k.name, "compiled": k.compiled, "cached": k.cached, "build_s": k.build_s,
+                       "library": str(k.library) if k.library else None}
+    return ckin, law
 
 
 def to_result(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]
@@ -74,13 +91,22 @@ def run_compiled(robot: Robot, form: Formulation, ref: Any, p0: np.ndarray, time
                                    "library": str(kernel.library) if kernel.library else None}}
     if arr.status == 3:
         return None
-    t = np.asarray(times, dtype=float)
-    res = to_result(arr, t, sched.REF[sched.ROW >= 0, :3], robot.n_q, params)
-    if arr.status in (1, 2):
-        k = arr.step
-        tk = float(t[k] if arr.bad is not None else t[min(k + 1, len(t) - 1)])
-        what = arr.bad if arr.status == 1 else "non-finite state after the step"
-        msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
-        res.events["error"] = msg
-        raise SimulationError(msg, result=res, step=k, time=tk)
+    res = finish(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], robot.n_q, params)
+    if isinstance(res, SimulationError):
+        raise res
     return res
+
+
+def finish(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]
+           ) -> SimulationResult | SimulationError:
+    """The run's result, or the error that stopped it (``err.result``: what was recorded; the
+    message as the Python loop words it)."""
+    res = to_result(arr, t, r_d, n_q, params)
+    if arr.status not in (1, 2):
+        return res
+    k = arr.step
+    tk = float(t[k] if arr.bad is not None else t[min(k + 1, len(t) - 1)])
+    what = arr.bad if arr.status == 1 else "non-finite state after the step"
+    msg = f"non-finite velocity or state at t = {tk:.6g} s (step {k}): {what}"
+    res.events["error"] = msg
+    return SimulationError(msg, result=res, step=k, time=tk)
