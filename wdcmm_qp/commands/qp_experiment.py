@@ -1,24 +1,61 @@
-"""``wdcmm-qp qp-experiment``: speed limits and acceleration bound, QP vs clipped closed form."""
+"""``wdcmm-qp qp-experiment``: circle and V under velocity limits, closed form vs clipping vs the QPs;
+``--damper-sweep``: the tracking-first QP's damper trade-off instead."""
 
 from __future__ import annotations
 
 import argparse
 
+from ..errors import ConfigError
+from ..experiments.constrained.damper_sweep import FLOORS, GAINS
+from ..experiments.constrained.runs import SCHEMES, TASKS, VARIANTS
+
+
+def _names(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        return [float(s) for s in _names(text)]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"a comma-separated list of numbers, got {text!r}") from exc
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("qp-experiment", help="circle under speed/acceleration limits: QP vs naive clipping")
+    p = sub.add_parser("qp-experiment", help="circle and V under velocity limits: closed form, clipping, "
+                       "weighted / tracking-first / time-scaled QP")
     p.add_argument("--out", default="results/qp_experiment", help="output directory")
+    p.add_argument("--tasks", type=_names, default=None,
+                   help=f"comma-separated subset of {list(TASKS)} (default all; the damper sweep: circle)")
+    p.add_argument("--schemes", type=_names, default=None,
+                   help=f"comma-separated subset of {list(SCHEMES)} (default all; the damper sweep: wdcmm)")
+    p.add_argument("--variants", type=_names, default=None,
+                   help=f"comma-separated subset of {list(VARIANTS)} (default all)")
     p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--damper-sweep", action="store_true",
+                   help="run the tracking-first QP over damper floor x gain instead of the experiment")
+    p.add_argument("--floors", type=_numbers, default=list(FLOORS),
+                   help="damper floors for --damper-sweep, fractions of w_arm(0) (default %(default)s)")
+    p.add_argument("--gains", type=_numbers, default=list(GAINS),
+                   help="damper gains for --damper-sweep [1/s] (default %(default)s)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..experiments.limits_experiment import run_limits_experiment
+    from ..experiments.constrained import run_constrained_experiment, run_damper_sweep
 
-    exp = run_limits_experiment(args.out, solver=args.solver, dt=args.dt, workers=args.workers,
-                                figures=not args.no_figures)
+    common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
+              "workers": args.workers, "figures": not args.no_figures}
+    if args.damper_sweep:
+        if args.variants is not None:
+            raise ConfigError("--variants does not apply to --damper-sweep (it runs the tracking-first QP "
+                              "and its references)", name="variants", value=args.variants)
+        sweep = run_damper_sweep(args.out, floors=tuple(args.floors), gains=tuple(args.gains), **common)
+        print((sweep.out_dir / "damper_sweep.md").read_text())
+        return 0
+    exp = run_constrained_experiment(args.out, variants=args.variants, **common)
     print((exp.out_dir / "report.md").read_text())
     return 0

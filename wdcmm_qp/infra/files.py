@@ -64,9 +64,9 @@ def ensure_out_dir(out: str | Path) -> Path:
     p = Path(out)
     try:
         p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".wdcmm_write_test"
-        probe.write_text("")
-        probe.unlink()
+        fd, probe = tempfile.mkstemp(prefix=".wdcmm_write_test.", dir=p)  # unique: processes may share p
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
         raise OutputError(f"output directory {str(p)!r} cannot be written: {exc}") from exc
     return p
