@@ -16,10 +16,19 @@ The geometric path (for path-preserving time scaling). ``Reference.path(tau)`` g
 r_d(tau) [m] and the tangent d r_d / d tau [m/s] at the nominal time ``tau`` in [0, D]; a law
 that slows down along the path evaluates it at its own progress ``tau(t)``. Every built-in kind
 has a path (``has_path``); a subclass that only overrides :meth:`Trajectory.reference` does not.
+
+The desired acceleration (for acceleration-level laws). ``Reference.acceleration(t, side)`` gives
+r_d''(t) [m/s^2]: analytic for the paper's paths and the waypoint kinds, the spline's second
+derivative for samples, and otherwise (a plain callable, a subclass's own reference) a
+fourth-order finite difference of the velocity inside each smooth stretch (:mod:`.differences`).
+Where the velocity jumps the acceleration is a Dirac impulse, which is not represented: the
+one-sided values are those of the neighbouring stretches. ``acceleration_breakpoints`` lists the
+times in (0, D) where the acceleration may jump (the velocity breakpoints included).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -31,6 +40,10 @@ from ..errors import ConfigError
 
 Evaluator = Callable[[float, int], tuple[np.ndarray, np.ndarray]]
 """``(t, side) -> (r_d [m], v_d [m/s])`` on [0, D], ``side`` choosing the limit at a breakpoint."""
+Accelerator = Callable[[float, int], np.ndarray]
+"""``(t, side) -> a_d [m/s^2]`` on [0, D], ``side`` choosing the limit where the acceleration jumps."""
+#: Step of the finite-difference acceleration of a reference without an analytic one [s].
+ACCELERATION_FD_STEP = 1e-3
 
 DEFAULT_THETA0 = (math.pi / 12, 5 * math.pi / 12, math.pi / 3, math.pi / 2, math.pi / 2, 0.0)
 """Initial arm joints of the paper's circle [rad]: the default for every kind but the V."""
@@ -76,11 +89,15 @@ class Reference:
     """
 
     def __init__(self, evaluate: Evaluator, duration: float, *, breakpoints: tuple[float, ...] = (),
-                 has_path: bool = True) -> None:
+                 has_path: bool = True, accelerate: Accelerator | None = None,
+                 acceleration_breakpoints: tuple[float, ...] = ()) -> None:
         self._evaluate = evaluate
         self.duration = float(duration)
         self.breakpoints = tuple(sorted({float(b) for b in breakpoints if 0.0 < b < duration}))
         self.has_path = has_path
+        self._accelerate = accelerate
+        self.acceleration_breakpoints = tuple(sorted({*self.breakpoints, *(
+            float(b) for b in acceleration_breakpoints if 0.0 < b < duration)}))
 
     def __call__(self, t: float, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Desired position r_d [m] and velocity v_d [m/s] at time t [s] (``side``: limit at a jump)."""
@@ -89,6 +106,25 @@ class Reference:
         if t > self.duration or (t == self.duration and side > 0):
             return self._evaluate(self.duration, -1)[0], np.zeros(3)
         return self._evaluate(t, side)
+
+    def acceleration(self, t: float, side: int = 1) -> np.ndarray:
+        """Desired acceleration r_d''(t) [m/s^2] (``side``: limit at a jump; zero outside [0, D]).
+
+        Analytic where the trajectory gives it, else a finite difference of the velocity within the
+        smooth stretch that holds on ``side`` of t (module docstring).
+        """
+        if t < 0.0 or (t == 0.0 and side < 0) or t > self.duration or (t == self.duration and side > 0):
+            return np.zeros(3)
+        if self._accelerate is not None:
+            return np.asarray(self._accelerate(t, side), dtype=float)
+        from .differences import stretch_derivative
+
+        knots = [0.0, *self.acceleration_breakpoints, self.duration]
+        k = (bisect.bisect_right if side > 0 else bisect.bisect_left)(knots, t) - 1
+        k = min(max(k, 0), len(knots) - 2)
+        a, b = knots[k], knots[k + 1]
+        return stretch_derivative(lambda s: self._evaluate(s, 1 if s <= a else -1)[1], t, a, b,
+                                  h=ACCELERATION_FD_STEP)
 
     def path(self, tau: float, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Point r_d(tau) [m] and tangent d r_d / d tau [m/s] at nominal time tau, clipped to [0, D].
@@ -164,9 +200,19 @@ class Trajectory:
         """Whether the anchored reference's ``path`` is this trajectory's geometric path."""
         return type(self).reference is Trajectory.reference
 
+    @property
+    def acceleration_breakpoints(self) -> tuple[float, ...]:
+        """Sorted times in (0, D) where the desired acceleration may jump [s] (the velocity breakpoints
+        by default)."""
+        return self.breakpoints
+
     def _evaluator(self, r0: np.ndarray) -> Evaluator:  # pragma: no cover - abstract
         """``(t, side) -> (r_d, v_d)`` on [0, D] for the initial end-effector position r0 [m]."""
         raise NotImplementedError(f"{type(self).__name__} defines neither _evaluator nor reference")
+
+    def _accelerator(self, r0: np.ndarray) -> Accelerator | None:
+        """``(t, side) -> a_d`` on [0, D] [m/s^2], or None: the reference differentiates its velocity."""
+        return None
 
     def reference(self, r0: np.ndarray) -> Reference:
         """The desired motion anchored at the initial end-effector position r0 [m].
@@ -175,7 +221,8 @@ class Trajectory:
             ConfigError: an absolute trajectory does not start at r0 (``start="check"``).
         """
         r0 = np.array(r0, dtype=float).reshape(3)
-        return Reference(self._evaluator(r0), self.duration, breakpoints=self.breakpoints)
+        return Reference(self._evaluator(r0), self.duration, breakpoints=self.breakpoints,
+                         accelerate=self._accelerator(r0), acceleration_breakpoints=self.acceleration_breakpoints)
 
     def path(self, tau: float, r0: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """``self.reference(r0).path(tau, side)``: point [m] and tangent [m/s] at nominal time tau [s]."""
@@ -209,6 +256,13 @@ class AbsoluteTrajectory(Trajectory):
 
     def _absolute_evaluator(self) -> Evaluator:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def _absolute_accelerator(self) -> Accelerator | None:
+        """The acceleration in world coordinates (a shift does not change it), or None."""
+        return None
+
+    def _accelerator(self, r0: np.ndarray) -> Accelerator | None:
+        return self._absolute_accelerator()
 
     def _evaluator(self, r0: np.ndarray) -> Evaluator:
         ev = self._absolute_evaluator()

@@ -9,6 +9,10 @@ metres over seconds.
 
 Velocity jumps: list them in ``velocity_jumps``; at such a time the one-sided values are
 ``f`` just before and just after it (one floating-point step away).
+
+Acceleration: a finite difference within each smooth stretch (:mod:`.differences`, step
+``fd_step``): of ``v_d`` when ``f`` gives it, else the second difference of the position (error of
+order ``fd_step^4 |r_d^(6)|`` plus ``1e-16 |r_d| / fd_step^2``, about 1e-10 m/s^2).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from .base import AbsoluteTrajectory, Evaluator, check_number
+from .base import AbsoluteTrajectory, Accelerator, Evaluator, check_number
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,6 +136,29 @@ class CallableTrajectory(AbsoluteTrajectory):
             return f(t), v
 
         return ev
+
+    def _absolute_accelerator(self) -> Accelerator:
+        from .differences import stretch_derivative
+
+        knots, jumps, h = self._knots, self._knots[1:-1], self.fd_step  # type: ignore[attr-defined]
+        pairs = self._pairs  # type: ignore[attr-defined]
+
+        def acc(t: float, side: int) -> np.ndarray:
+            k = (bisect.bisect_right if side > 0 else bisect.bisect_left)(jumps, t)
+            a, b = knots[k], knots[k + 1]
+
+            def on_stretch(s: float) -> tuple[np.ndarray, np.ndarray | None]:
+                if s <= a and a in jumps:
+                    s = math.nextafter(a, math.inf)
+                elif s >= b and b in jumps:
+                    s = math.nextafter(b, -math.inf)
+                return self._call(s)
+
+            if pairs:
+                return stretch_derivative(lambda s: on_stretch(s)[1], t, a, b, h=h, order=1)  # type: ignore[arg-type, return-value]
+            return stretch_derivative(lambda s: on_stretch(s)[0], t, a, b, h=h, order=2)
+
+        return acc
 
     @property
     def breakpoints(self) -> tuple[float, ...]:

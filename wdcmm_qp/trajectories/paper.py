@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Evaluator, Trajectory, check_choice, check_number
+from .base import Accelerator, Evaluator, Trajectory, check_choice, check_number
 from .polyline import TIMINGS, Polyline
-from .timing import check_scaling, time_scaling
+from .timing import check_scaling, time_scaling, time_scaling_acceleration
 
 CENTRE_FRAMES = ("world", "platform")
 SENSES = ("ccw", "cw")
@@ -99,6 +99,20 @@ class CircleTrajectory(Trajectory):
 
         return ev
 
+    def _accelerator(self, r0: np.ndarray) -> Accelerator:
+        """``r_d'' = R a'' (cos a w - sin a u) - R a'^2 (cos a u + sin a w)`` [m/s^2]."""
+        R, D, sc = self.radius, self.duration, self.scaling
+        _, u, w = self.frame()
+        turn = 2 * math.pi if self.sense == "ccw" else -2 * math.pi
+
+        def acc(t: float, side: int) -> np.ndarray:
+            s, sd = time_scaling(sc, t, D, side)
+            a, ad, add = turn * s, turn * sd, turn * time_scaling_acceleration(sc, t, D, side)
+            ca, sa = math.cos(a), math.sin(a)
+            return R * add * (ca * w - sa * u) - R * ad * ad * (ca * u + sa * w)
+
+        return acc
+
 
 @dataclass(frozen=True, kw_only=True)
 class VTrajectory(Trajectory):
@@ -147,5 +161,12 @@ class VTrajectory(Trajectory):
     def breakpoints(self) -> tuple[float, ...]:
         return self.polyline(np.zeros(3)).breakpoints
 
+    @property
+    def acceleration_breakpoints(self) -> tuple[float, ...]:
+        return self.polyline(np.zeros(3)).acceleration_breakpoints
+
     def _evaluator(self, r0: np.ndarray) -> Evaluator:
         return self.polyline(r0)
+
+    def _accelerator(self, r0: np.ndarray) -> Accelerator:
+        return self.polyline(r0).acceleration

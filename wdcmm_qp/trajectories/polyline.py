@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .base import velocity_jumps
-from .timing import inverse_time_scaling, time_scaling
+from .timing import inverse_time_scaling, time_scaling, time_scaling_acceleration
 
 TIMINGS = ("stop", "corners")
 
@@ -69,7 +69,20 @@ class Polyline:
         arc = s * self.cum[-1] - self.cum[k]
         return self.points[k] + arc * self.units[k], sd * self.cum[-1] * self.units[k]
 
+    def acceleration(self, t: float, side: int = 1) -> np.ndarray:
+        """r_d''(t) [m/s^2]: ``s'' P_k P_k+1`` (``"stop"``), ``s'' L u_k`` (``"corners"``)."""
+        k = self.leg(t, side)
+        if self.timing == "stop":
+            T = self.knots[k + 1] - self.knots[k]
+            return time_scaling_acceleration(self.scaling, t - self.knots[k], T, side) * self.legs[k]
+        return time_scaling_acceleration(self.scaling, t, self.duration, side) * self.cum[-1] * self.units[k]
+
     @property
     def breakpoints(self) -> tuple[float, ...]:
         """Inner knot times where the one-sided velocities differ [s]."""
         return velocity_jumps(self, self.knots[1:-1])
+
+    @property
+    def acceleration_breakpoints(self) -> tuple[float, ...]:
+        """Inner knot times where the one-sided accelerations (or velocities) differ [s]."""
+        return velocity_jumps(lambda t, side: (self.points[0], self.acceleration(t, side)), self.knots[1:-1])

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from .base import AbsoluteTrajectory, Evaluator
+from .base import AbsoluteTrajectory, Accelerator, Evaluator
 
 MIN_SAMPLES = 4
 
@@ -78,6 +78,21 @@ class SampledTrajectory(AbsoluteTrajectory):
             return pieces[k](tt), derivs[k](tt)
 
         return ev
+
+    def _absolute_accelerator(self) -> Accelerator:
+        """The second derivative of each spline piece (continuous inside a piece: the spline is C2)."""
+        from scipy.interpolate import CubicSpline
+
+        t, pts, cuts = np.array(self.t), np.array(self.points), self._cuts  # type: ignore[attr-defined]
+        second = [CubicSpline(t[a:b + 1], pts[a:b + 1], axis=0).derivative(2)
+                  for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        inner = list(self.velocity_jumps)
+
+        def acc(tt: float, side: int) -> np.ndarray:
+            k = (bisect.bisect_right if side > 0 else bisect.bisect_left)(inner, tt)
+            return np.asarray(second[k](tt))
+
+        return acc
 
     def to_dict(self) -> dict[str, Any]:
         d = super().to_dict()

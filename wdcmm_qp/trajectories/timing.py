@@ -8,6 +8,8 @@
 
 Outside [0, T] the law holds (s = 0 before, 1 after, rate 0). At t = 0 and t = T, ``side``
 chooses the one-sided rate: ``+1`` the right-hand limit, ``-1`` the left-hand one.
+:func:`time_scaling_acceleration` gives s''(t) the same way (``sin2`` starts and ends with
+s'' = +-pi^2 / (2 T^2), a jump from rest; ``quintic`` with s'' = 0).
 """
 
 from __future__ import annotations
@@ -38,6 +40,18 @@ def time_scaling(kind: str, t: float, T: float, side: int = 1) -> tuple[float, f
     if kind == "quintic":
         return 10 * u**3 - 15 * u**4 + 6 * u**5, (30 * u**2 - 60 * u**3 + 30 * u**4) / T
     return u, 1.0 / T
+
+
+def time_scaling_acceleration(kind: str, t: float, T: float, side: int = 1) -> float:
+    """s''(t) [1/s^2] of the named law on [0, T] (0 outside; ``side`` chooses the limit at the ends)."""
+    if t < 0.0 or (t == 0.0 and side < 0) or t > T or (t == T and side > 0):
+        return 0.0
+    if kind == "sin2":
+        return math.pi**2 / (2 * T * T) * math.cos(math.pi * t / T)
+    if kind == "quintic":
+        u = t / T
+        return (60 * u - 180 * u**2 + 120 * u**3) / (T * T)
+    return 0.0
 
 
 def inverse_time_scaling(kind: str, s: float, T: float) -> float:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from .base import AbsoluteTrajectory, Evaluator, check_choice, check_number
+from .base import AbsoluteTrajectory, Accelerator, Evaluator, check_choice, check_number
 from .polyline import Polyline
 from .timing import check_scaling
 
@@ -128,12 +128,26 @@ class WaypointTrajectory(AbsoluteTrajectory):
     def _absolute_evaluator(self) -> Evaluator:
         if self.mode != "smooth":
             return self._polyline()
+        spline = self._spline()
+        dspline = spline.derivative()
+        return lambda t, side: (spline(t), dspline(t))
+
+    def _spline(self) -> Any:
         from scipy.interpolate import CubicSpline
 
         knots = np.r_[0.0, np.cumsum(self._legs)]  # type: ignore[attr-defined]
-        spline = CubicSpline(knots, np.array(self.points), axis=0, bc_type="clamped")
-        dspline = spline.derivative()
-        return lambda t, side: (spline(t), dspline(t))
+        return CubicSpline(knots, np.array(self.points), axis=0, bc_type="clamped")
+
+    @property
+    def acceleration_breakpoints(self) -> tuple[float, ...]:
+        return () if self.mode == "smooth" else self._polyline().acceleration_breakpoints
+
+    def _absolute_accelerator(self) -> Accelerator:
+        """The spline's second derivative (``"smooth"``, C2: no jumps) or the legs' (analytic)."""
+        if self.mode != "smooth":
+            return self._polyline().acceleration
+        d2 = self._spline().derivative(2)
+        return lambda t, side: d2(t)
 
     def to_dict(self) -> dict[str, Any]:
         d = super().to_dict()
