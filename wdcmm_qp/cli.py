@@ -49,16 +49,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except SimulationError as exc:
-        print(f"wdcmm-qp: error: {exc}", file=sys.stderr)
+        print(f"wdcmm-qp: error: {_one_line(exc)}", file=sys.stderr)
         return 3
     except WdcmmError as exc:
-        print(f"wdcmm-qp: error: {exc}", file=sys.stderr)
+        print(f"wdcmm-qp: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`
         return 0

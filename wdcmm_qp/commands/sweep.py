@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"refuse a sweep of more than N cells (default {MAX_CELLS}; 0: no cap)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
+    p.add_argument("--compiled", action="store_true",
+                   help="run the cells with generated C (closed-form cells as batches; same table)")
     p.set_defaults(func=run)
 
 
@@ -67,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
-        log=lambda msg: print(msg, file=sys.stderr, flush=True), max_cells=args.max_cells or None,
-        max_steps=args.max_steps or None,
+        log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
+        max_cells=args.max_cells or None, max_steps=args.max_steps or None,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"
           + ("" if args.no_plots else ", heatmap_*.png"))

@@ -22,6 +22,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import ConfigError, OutputError
+from .lock import take_deferred
 from .manifest import check_target, record
 
 NonFinite = Literal["text", "null"]
@@ -69,11 +70,12 @@ def ensure_out_dir(out: str | Path) -> Path:
     p = Path(out)
     try:
         p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".wdcmm-qp-probe.", dir=p)
+        fd, probe = tempfile.mkstemp(prefix=".wdcmm_write_test.", dir=p)  # unique: processes may share p
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
         raise OutputError(f"output directory {str(p)!r} cannot be written: {exc}") from exc
+    take_deferred(p)
     return p
 
 
@@ -88,7 +90,7 @@ def check_out_dir(out: str | Path) -> Path:
     while not anc.exists() and not anc.is_symlink() and anc != anc.parent:
         anc = anc.parent
     if not anc.is_dir():
-        raise OutputError(f"output directory {str(p)!r} cannot be created: {str(anc)!r} is not a directory")
+        raise OutputError(f"output directory {str(p)!r} cannot be written: {str(anc)!r} is not a directory")
     if not os.access(anc, os.W_OK | os.X_OK):
         raise OutputError(f"output directory {str(p)!r} cannot be written: {str(anc)!r} is not writable")
     return p

@@ -7,7 +7,9 @@ the kernel releases it when the holder exits, however it exits; the file's text 
 that died is taken over: the kernel no longer holds its lock, whatever pid the file names.
 
 Re-entrant within one process: a function that locks a directory its caller already holds nests.
-POSIX only (``fcntl``).
+:func:`deferred_lock` takes the lock only when the directory is first created or opened through
+:func:`wdcmm_qp.infra.files.ensure_out_dir`, i.e. after the code inside has checked its inputs, so
+a command rejecting bad input creates nothing. POSIX only (``fcntl``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import json
 import os
 import socket
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -139,3 +143,31 @@ def _holder_nowait(fd: int) -> dict[str, Any]:
     except (OSError, ValueError):
         return {}
     return doc if isinstance(doc, dict) else {}
+
+
+_DEFERRED: dict[str, OutputLock] = {}  # resolved directory -> lock to take when it is created or opened
+
+
+@contextmanager
+def deferred_lock(directory: str | Path, *, command: str = "wdcmm-qp") -> Iterator[OutputLock]:
+    """Lock ``directory`` when code inside the block first calls ``ensure_out_dir`` on it; release at the end.
+
+    Raises (inside the block, from that call):
+        OutputError: another process holds the lock.
+    """
+    lock = OutputLock(directory, command=command)
+    key = str(Path(directory).resolve())
+    _DEFERRED[key] = lock
+    try:
+        yield lock
+    finally:
+        _DEFERRED.pop(key, None)
+        lock.release()
+
+
+def take_deferred(directory: str | Path) -> None:
+    """Take the :func:`deferred_lock` waiting for ``directory``, if any (called by ``ensure_out_dir``)."""
+    if _DEFERRED:
+        lock = _DEFERRED.get(str(Path(directory).resolve()))
+        if lock is not None and lock._key is None:
+            lock.acquire()

@@ -51,6 +51,7 @@ def run_sweep(
     log: Callable[[str], None] | None = None,
     max_cells: int | None = MAX_CELLS,
     max_steps: int | None = MAX_STEPS,
+    compiled: bool = False,
 ) -> SweepTable:
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
@@ -76,6 +77,9 @@ def run_sweep(
         log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
         max_cells: refuse a sweep of more cells than this; max_steps: a cell's run of more steps
             (``None``: no cap; :mod:`wdcmm_qp.budget`).
+        compiled: run the cells with generated C (``simulate(..., compiled=True)``); cells of a
+            closed-form formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same
+            table (timing columns aside).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
@@ -112,17 +116,17 @@ def run_sweep(
         check_reachable(scheduler, connect_timeout)
     if out is None:
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log)
+                    connect_timeout, log, compiled)
     check_out_dir(out)
     with OutputLock(out, command="wdcmm-qp sweep"):
         store = SweepStore(out, spec, overwrite=overwrite, log=log)
         return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log)
+                    connect_timeout, log, compiled)
 
 
 def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, workers: int | None,
          scheduler: str | None, dask: str | None, client: Any, retry_failed: bool, progress: bool, plots: bool,
-         connect_timeout: float, log: Callable[[str], None]) -> SweepTable:
+         connect_timeout: float, log: Callable[[str], None], compiled: bool) -> SweepTable:
     """The sweep of a validated ``spec`` (``out`` locked by the caller)."""
     records: dict[str, dict[str, Any]] = store.load(retry_failed=retry_failed) if store else {}
     cells = spec.cells
@@ -154,11 +158,11 @@ def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, work
         if not todo:
             pass
         elif use_dask:
-            run_dask(spec, todo, client, on_result)
+            run_dask(spec, todo, client, on_result, compiled=compiled)
         elif n_workers == 1 or len(todo) == 1:
-            run_serial(spec, todo, on_result)
+            run_serial(spec, todo, on_result, compiled=compiled)
         else:
-            run_pool(spec, todo, min(n_workers, len(todo)), on_result)
+            run_pool(spec, todo, min(n_workers, len(todo)), on_result, compiled=compiled)
     finally:
         bar.close()
         if close is not None:
