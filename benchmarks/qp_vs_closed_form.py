@@ -1,4 +1,4 @@
-"""Issue-3 target: the QP formulation with DAQP costs at most 2x the closed-form control step.
+"""Target: the QP formulation with DAQP costs at most 2x the closed-form control step.
 
 Runs the benchmark's closed-form baseline (numpy pinv, eq. (4) as the law computes it) and the QP
 with DAQP (defaults, cold start) on the same unconstrained sequences in one run and prints the

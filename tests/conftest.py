@@ -4,11 +4,11 @@ The references here deliberately avoid our CasADi code:
 
 * :class:`PinocchioReference` loads the arm URDF with Pinocchio, takes the end-effector frame's
   position f(theta) and its LOCAL_WORLD_ALIGNED linear Jacobian J_arm (base = C frame), and
-  composes them with the differential-drive platform of shared/MODEL.md by hand:
+  composes them with the differential-drive platform of docs/model.md by hand:
   ``g = [x_C, y_C, 0] + Rz(phi) f``, ``dg/dphi = Rz'(phi) f``,
   ``v = r/2 (phidot_l + phidot_r)``, ``omega = r/(2b) (phidot_r - phidot_l)``,
   C's velocity ``(v, d omega)`` in the platform frame.
-* :func:`platform_map` is T(phi) with ``p' = T(phi) qdot`` written out from MODEL.md.
+* :func:`platform_map` is T(phi) with ``p' = T(phi) qdot`` written out from docs/model.md.
 * :func:`derivative` is a 4th-order central finite-difference stencil.
 
 All error metrics are norm based: ``rel_err(a, ref) = ||a - ref||_F / ||ref||_F``.
@@ -66,7 +66,7 @@ def drz(phi: float) -> np.ndarray:
 
 
 def platform_map(robot: Robot, phi: float) -> np.ndarray:
-    """T(phi), (3+n) x (2+n), with p' = T(phi) qdot, written out from shared/MODEL.md."""
+    """T(phi), (3+n) x (2+n), with p' = T(phi) qdot, written out from docs/model.md."""
     pl = robot.platform
     r, b, d = pl.wheel_radius, pl.half_axle, pl.offset
     n = robot.n_arm
@@ -92,7 +92,7 @@ def wheel_factor(robot: Robot) -> float:
 
 
 class PinocchioReference:
-    """End-effector position and integrated Jacobian of a robot, from Pinocchio plus MODEL.md."""
+    """End-effector position and integrated Jacobian of a robot, from Pinocchio plus docs/model.md."""
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot

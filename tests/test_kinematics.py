@@ -1,5 +1,5 @@
 """Kinematics of the default robot (WMSDM): g, J, J_arm, w, w_arm, xi against Pinocchio, finite
-differences and numpy, plus the three sanity checks of shared/MODEL.md.
+differences and numpy, plus the three sanity checks of docs/model.md.
 
 Error metric everywhere: norm-based relative error ``||ours - ref||_F / ||ref||_F`` (see
 ``conftest.rel_err``), over 60 seeded random configurations with a non-singular arm
@@ -44,7 +44,7 @@ def test_pinocchio_reference_is_not_trivial(pin_ref, states, kin, tools):
     p = states[0]
     J = pin_ref.jacobian(p)
     assert J.shape == (3, 8)
-    # every column except theta_6 (MODEL.md: its column is zero) is non-zero
+    # every column except theta_6 (docs/model.md: its column is zero) is non-zero
     norms = np.linalg.norm(J, axis=0)
     assert np.all(norms[:7] > 1e-3), norms
     # and a perturbed configuration gives a different J
@@ -107,7 +107,7 @@ def test_platform_rates_match_model(kin, robot, states, tools):
         qdot = rng.normal(size=robot.n_q)
         np.testing.assert_allclose(kin.platform_rates(p[2], qdot), tools.platform_map(robot, p[2]) @ qdot,
                                    rtol=0, atol=1e-14)
-    # the axle midpoint has no lateral velocity, C has d * omega (MODEL.md: nonholonomic)
+    # the axle midpoint has no lateral velocity, C has d * omega (docs/model.md: nonholonomic)
     phi = 0.4
     qdot = np.r_[-1.0, 1.0, np.zeros(robot.n_arm)]  # turn on the spot
     rates = kin.platform_rates(phi, qdot)
@@ -167,7 +167,7 @@ def test_w_does_not_depend_on_heading_or_wheels(kin, states):
         assert kin.evaluate(q).w == pytest.approx(ks.w, rel=1e-12)
 
 
-# -- MODEL.md sanity checks ----------------------------------------------------------------------
+# -- docs/model.md sanity checks ---------------------------------------------------------------
 
 
 def test_all_zero_ee_at_1_738(kin):

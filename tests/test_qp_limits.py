@@ -1,4 +1,4 @@
-"""Constrained QP variants: bounds respected, events counted, bad input rejected (issue: QP, part 3)."""
+"""Constrained QP variants: bounds respected, events counted, bad input rejected."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Parameter sweeps (issue 5): grid parsing, outputs, local pool vs dask, resume after a kill,
+"""Parameter sweeps: grid parsing, outputs, local pool vs dask, resume after a kill,
 failed cells, refusing a foreign sweep, solver plumbing, an unreachable scheduler.
 
 Every sweep here is small (a few cells) on a short circle (``duration`` 1-2 s instead of 30 s), so

@@ -1,6 +1,6 @@
 """Symbolic kinematics of the wheeled mobile manipulator, built with CasADi from a :class:`Robot`.
 
-Coordinates (shared/MODEL.md):
+Coordinates (docs/model.md):
 
 * ``q = [phi_l, phi_r, theta_1 .. theta_n]`` (2 + n): wheel angles [rad] and arm joints [rad].
 * ``p = [x_C, y_C, phi, theta]`` (3 + n): platform mount point C [m], heading phi [rad], arm [rad].
@@ -212,7 +212,7 @@ class Kinematics:
         return np.asarray(self.f_points(self._check_p(p)))
 
     def platform_rates(self, phi: float, qdot: np.ndarray) -> np.ndarray:
-        """p' = T(phi) q': [x_C', y_C' [m/s], phi' [rad/s], theta' [rad/s]] from q' (MODEL.md)."""
+        """p' = T(phi) q': [x_C', y_C' [m/s], phi' [rad/s], theta' [rad/s]] from q' (docs/model.md)."""
         pl = self.robot.platform
         r, d, c = pl.wheel_radius, pl.offset, self._c
         v = r / 2 * (qdot[0] + qdot[1])

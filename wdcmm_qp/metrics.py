@@ -1,4 +1,4 @@
-"""Run metrics (issue: core). All computed from the recorded arrays of a simulation.
+"""Run metrics. All computed from the recorded arrays of a simulation.
 
 * position error ``e(t) = |r_d(t) - g(p(t))|`` [m]: max, RMS, time of max;
 * max |theta-dot| over all arm joints and max |phi-dot| over both wheels [rad/s], and their times;

@@ -2,7 +2,7 @@
 
 The arm is read from a URDF: the chain of joints from ``base_frame`` (the mounting point C on
 the platform, on the ground plane) to ``ee_frame``. The platform is three numbers (r, b, d) of
-shared/MODEL.md. Nothing here is specific to one arm: any chain of revolute / continuous / fixed
+docs/model.md. Nothing here is specific to one arm: any chain of revolute / continuous / fixed
 joints works, of any length.
 
 A robot is described by a small TOML file (see ``wdcmm_qp/robots/wmsdm.toml``) or built directly
@@ -27,7 +27,7 @@ ROBOTS_DIR = Path(str(resources.files("wdcmm_qp") / "robots"))
 
 @dataclass(frozen=True)
 class Platform:
-    """Differential-drive platform geometry (shared/MODEL.md).
+    """Differential-drive platform geometry (docs/model.md).
 
     Attributes:
         wheel_radius: r, driving-wheel radius [m].
@@ -220,7 +220,7 @@ def load_robot(
         urdf: override the URDF file named in the TOML.
         base_frame: URDF link at the mounting point C.
         ee_frame: URDF link of the end-effector.
-        platform: platform geometry (r, b, d) [m]; default: the TOML's, else MODEL.md's.
+        platform: platform geometry (r, b, d) [m]; default: the TOML's, else the WMSDM's (docs/model.md).
 
     Raises:
         ConfigError: unknown name. ModelError: unreadable or unsuitable description.

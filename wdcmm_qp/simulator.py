@@ -1,7 +1,7 @@
 """Integrate the wheeled mobile manipulator under a law.
 
 State: ``p = [x_C, y_C, phi, theta]`` (3 + n) and the wheel angles ``[phi_l, phi_r]``; its rate is
-``p' = T(phi) qdot`` (shared/MODEL.md) and ``[phi_l', phi_r'] = qdot[:2]``, with ``qdot`` from the law
+``p' = T(phi) qdot`` (docs/model.md) and ``[phi_l', phi_r'] = qdot[:2]``, with ``qdot`` from the law
 at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)).
 
 Integrators: fixed-step classical RK4 (default; the law's output at each recorded state is the

@@ -177,7 +177,7 @@ def _step_stats(pool: Pool) -> tuple[float | None, float | None]:
 
 
 def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[str, Any]]:
-    """The issue-3 target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
+    """The target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
     cf = pools_u.get(("closed_form_pinv", "default", False))
     dq = None
     for name in ("daqp", "qpsolvers:daqp"):
@@ -200,7 +200,7 @@ def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[s
     if r is not None:
         verdict = "met" if r <= 2.0 and (info["ratio_p95"] or 0) <= 2.0 else "NOT met"
         lines.append("")
-        lines.append(f"Issue-3 target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
+        lines.append(f"Target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
                      f"control step\": **{verdict}** on this machine (median ratio {_fmt(r)}, p95 ratio "
                      f"{_fmt(info['ratio_p95'])}).")
     return lines, info

@@ -147,7 +147,7 @@ def _report(exp: LimitsExperiment, solver: str, dt: float) -> str:
             ("RMS err [m]", "rms_position_error_m"), ("max |θ̇| [rad/s]", "max_abs_theta_dot_rad_s"),
             ("saltus [rad/s²]", "saltus_rad_s2"), ("min w_arm", "min_w_arm"), ("complete", "complete")]
     lines = ["# What the QP buys: speed limits and an acceleration bound on the circle", "",
-             f"Circle of the paper (MODEL.md), dt = {dt} s, RK4; QP solver `{solver}`. Limits: "
+             f"Circle of the paper (docs/model.md), dt = {dt} s, RK4; QP solver `{solver}`. Limits: "
              f"|θ̇ᵢ| ≤ {JOINT_VMAX} rad/s, |φ̇| ≤ {WHEEL_VMAX} rad/s; acceleration bound "
              f"|q̇ₖ − q̇ₖ₋₁| ≤ {ACC_MAX} rad/s² · dt (from rest). Violations are measured on the recorded "
              "velocities against these limits (the acceleration bound as the bound it sets on each q̇ₖ, "

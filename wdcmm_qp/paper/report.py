@@ -57,17 +57,17 @@ def write_report(path: str | Path, claims: list[Claim], *, params: dict[str, Any
           f"runs; claims {timings.get('claims_s', float('nan')):.2f} s). Generated {params.get('date', '?')} "
           f"on {params.get('cores', '?')} core(s), Python {params.get('python', '?')}.", ""]
     L += ["## Run parameters", ""]
-    L += [f"- robot: `{params.get('robot')}` (shared/MODEL.md); integrator `{params.get('integrator')}`, "
+    L += [f"- robot: `{params.get('robot')}` (docs/model.md); integrator `{params.get('integrator')}`, "
           f"dt = {params.get('dt_s')} s; package version {params.get('version')}",
           "- Scheme 1: formulation `scheme1` (eq. (4) with nu = 6, eta = 0, lambda_p = 20, "
           "Lambda = diag(0, 0, 1, ..., 1)); Scheme 2: formulation `wdcmm` (same, eta = 0.01) - Table I",
           "- circle: R = 1.2 m, plane tilted pi/24 about world x, D = 30 s, theta(0) = [pi/12, 5pi/12, pi/3, "
           "pi/2, pi/2, 0], phi(0) = 7pi/8, C(0) = (0, 0); starts at the initial end-effector position, centre "
-          "r0 - [R, 0, 0] (MODEL.md choice)",
+          "r0 - [R, 0, 0] (a choice, docs/model.md)",
           "- V: two 3.5 m segments in a horizontal plane, D = 20 s, rest-to-rest on each half (T = 10 s), "
           "opening 60 deg symmetric about phi(0) = pi/3, theta(0) = [pi/6, pi/2, pi/3, -pi/2, -pi/2, 0] "
-          "(MODEL.md choice)",
-          "- time scaling s(t) = sin^2(pi t / (2 T)) (MODEL.md)", ""]
+          "(a choice, docs/model.md)",
+          "- time scaling s(t) = sin^2(pi t / (2 T)) (a choice, docs/model.md)", ""]
     L += ["## Runs", "",
           "| run | scheme | steps | sim time [s] | max error [m] | max abs theta-dot [rad/s] | "
           "max abs phi-dot [rad/s] | min w_arm | w: start -> end | complete |",
@@ -103,7 +103,7 @@ def write_report(path: str | Path, claims: list[Claim], *, params: dict[str, Any
               f"(Scheme 2: {f(b['saltus_rad_s2'], 'rad/s^2')}).", ""]
     L += ["The thresholds of the criteria are fixed in `wdcmm_qp/paper/claims/` before looking at the runs and "
           "are never adjusted to make a claim hold. The paper's numbers are read from its text; its "
-          "figures' exact placement of the circle and the V are not printed, so MODEL.md fixes them "
+          "figures' exact placement of the circle and the V are not printed, so this project fixes them "
           "(marked as choices) - claims about *when* something happens are the most sensitive to that.", ""]
     if figures:
         L += ["## Figures", ""]

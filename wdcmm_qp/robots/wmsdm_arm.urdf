@@ -1,9 +1,9 @@
 <?xml version="1.0"?>
 <!-- Six-DOF anthropomorphic arm of the WMSDM (wheeled mobile six-DOF manipulator).
-     Joint table: shared/MODEL.md ("Six-DOF arm"); base_link is the mounting point C on the
+     Joint table: docs/model.md ("The six-DOF arm"); base_link is the mounting point C on the
      platform, on the ground plane (z = 0). Lengths in m, angles in rad.
      h = 0.698, l1 = 0.065, l2 = 0.555, l3 = 0.19, l4 = 0.13, l5 = 0.082, l6 = 0.018.
-     Joint position/velocity limits are not given by the paper or MODEL.md: the values below
+     Joint position/velocity limits are not given by the paper (docs/model.md): the values below
      are a documented choice (position +-pi, velocity 2 rad/s) used only by constrained
      formulations that ask for the URDF limits. -->
 <robot name="wmsdm_arm">

@@ -11,7 +11,7 @@ Evaluate = Callable[[Measurements], Evaluation]
 
 REASON_PLACEMENT = (
     "the instant and the strength of Scheme 1's passage through the singularity depend on where the "
-    "circle lies relative to the robot; the paper does not print it, and MODEL.md's choice (circle "
+    "circle lies relative to the robot; the paper does not print it, and this project's choice (docs/model.md: circle "
     "starting at r0, centre r0 - [R, 0, 0], plane tilted about the world x axis, sin^2 time scaling) "
     "need not be the paper's"
 )

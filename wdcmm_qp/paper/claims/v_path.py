@@ -8,7 +8,7 @@ from .common import AWAY_CRITERION, REASON_ERROR, SMOOTH_CRITERION, away_from_si
 
 CLAIMS = ClaimSet()
 
-REASON_GEOMETRY = ("MODEL.md's V geometry (60 deg opening, symmetric about the initial heading) is a choice; "
+REASON_GEOMETRY = ("The V geometry of docs/model.md (60 deg opening, symmetric about the initial heading) is a choice; "
                    "the paper does not print the V's directions")
 
 CLAIMS.claim(
@@ -21,7 +21,7 @@ CLAIMS.claim(
     "v.s2.smooth", section="IV-B, Fig. 5(b)", runs=(V_S2,),
     text="The resolved variables are all continuous and smooth throughout the end-effector task execution.",
     criterion=SMOOTH_CRITERION, paper="continuous and smooth",
-    reason="MODEL.md's V (rest-to-rest on each segment) is a choice; the paper's corner may differ",
+    reason="the V of docs/model.md (rest-to-rest on each segment) is a choice; the paper's corner may differ",
 )(smooth(V_S2))
 
 CLAIMS.claim(
@@ -36,9 +36,10 @@ CLAIMS.claim(
     text="The maximum positioning error occurs when the end-effector moves to the turning point of the V-shaped "
          "path at around t = 10 s.",
     criterion=f"time of max |r_d - g(p)| within {AROUND_S:g} s of 10 s", paper="t ~ 10 s",
-    reason="MODEL.md's V is rest-to-rest on each segment (sin^2 scaling, T = D/2): the end-effector stops for an "
-           "instant at the corner, so the commanded velocity is zero there and nothing excites the error at "
-           "t = 10 s; a paper path that turns the corner at speed (a velocity jump) would put the error peak there")
+    reason="the V of docs/model.md is rest-to-rest on each segment (sin^2 scaling, T = D/2): the end-effector "
+           "stops for an instant at the corner, so the commanded velocity is zero there and nothing excites the "
+           "error at t = 10 s; a paper path that turns the corner at speed (a velocity jump) would put the error "
+           "peak there")
 def error_at_turn(M: Measurements) -> Evaluation:
     te = M[V_S2]["time_of_max_position_error_s"]
     return abs(te - 10.0) <= AROUND_S, f"t = {te:.2f} s", {"time_of_max_position_error_s": te}
@@ -51,7 +52,7 @@ def error_at_turn(M: Measurements) -> Evaluation:
     criterion=f"w and w_arm end higher than they start and never drop more than {DRAWDOWN:.0%} of their rise "
               "below their running maximum",
     paper="increasing throughout",
-    reason="MODEL.md's V geometry is a choice; the paper does not print the V's directions")
+    reason="the V geometry of docs/model.md is a choice; the paper does not print the V's directions")
 def manipulability_increasing(M: Measurements) -> Evaluation:
     m = M[V_S2]
     ok = all(m[f"{n}_rise"] > 0 and m[f"{n}_drawdown"] <= DRAWDOWN * m[f"{n}_rise"] for n in ("w", "w_arm"))
