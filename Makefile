@@ -21,6 +21,9 @@ test: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
 	$(BIN)/pytest -q
 
+# Install with the test extras and check the code: ruff (style, imports, common bugs) and mypy
+# (types of every module, the public API included; settings in pyproject.toml).
 lint: $(BIN)/python
+	$(BIN)/python -m pip install --quiet ".[test]"
 	$(BIN)/ruff check wdcmm_qp tests benchmarks examples
 	$(BIN)/mypy

@@ -22,8 +22,8 @@ def test_readme_python_example_runs(tmp_path, monkeypatch) -> None:
 def test_readme_names_the_test_command() -> None:
     text = README.read_text()
     assert "make test" in text and "make reproduce" in text
-    ci = (README.parent / ".ci" / "run").read_text()
-    assert "make test" in ci
+    ci = (README.parent / ".ci" / "run").read_text().splitlines()
+    assert "make test" in ci and "make lint" in ci
 
 
 @pytest.mark.parametrize("name", ["mvn", "scheme1", "wdcmm", "wdcmm_qp", "scheme1_qp", "wdcmm_qp_joint_limits"])

@@ -249,7 +249,8 @@ def save_set(ps: ProblemSet, path: Path) -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, __meta__=np.array(json_text(ps.meta, indent=None)), **ps.arrays)
+        arrays: dict[str, Any] = {"__meta__": np.array(json_text(ps.meta, indent=None)), **ps.arrays}
+        np.savez(tmp, **arrays)
         tmp.replace(path)
     except OSError as exc:
         raise OutputError(f"cannot write problem set {str(path)!r}: {exc}") from exc

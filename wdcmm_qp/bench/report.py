@@ -238,6 +238,8 @@ def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
         cmap = plt.get_cmap("tab20")
         for k, p in pts:
             x = p.q("call_s", 50)
+            if x is None:
+                continue
             y = max(p.max("err") or 0.0, 1e-17)
             ax.scatter([x], [y], marker=markers.get((k[1], k[2]), "x"), color=cmap(names.index(k[0]) % 20),
                        label=f"{k[0]} / {k[1]} / {'warm' if k[2] else 'cold'}", s=45)

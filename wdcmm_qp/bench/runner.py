@@ -281,7 +281,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             else:
                 job = {**j, "set_path": str(set_path(out, j["set"], variant))}
                 outcome = run_isolated(job, timeout)
-            arrays = outcome.get("arrays") or {}
+            arrays: dict[str, Any] = outcome.get("arrays") or {}
             rec = {**head, **outcome["summary"], "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
             if arrays:
                 p = out / "records" / f"{_safe(key)}.npz"

@@ -124,6 +124,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 ok[i] = bool(np.all(np.isfinite(x)))
                 st = "solved"
             else:
+                assert backend is not None  # a solver record (not a baseline) always has one
                 lb, ub = box(i)
                 prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
                 t2 = time.perf_counter()

@@ -177,7 +177,7 @@ class QPLaw(BoxLaw):
         if box is not None:
             z = x4 + z
             if box[0] is not None:
-                z = np.minimum(np.maximum(z, box[0]), box[1])
+                z = np.minimum(np.maximum(z, box[0]), box[1])  # type: ignore[arg-type]
         tol = self.stationarity_tol if stationarity_tol is None else stationarity_tol
         cert = certify(problem, z - x4 if box is not None else z, x4=x4, stationarity_tol=tol, eq4=eq4,
                        row_tol=max(PRIMAL_TOL, backend.tolerance))

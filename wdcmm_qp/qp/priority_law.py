@@ -60,7 +60,7 @@ class TrackingFirstLaw(QPLaw):
             # without the secondary objective this step
             self.events["secondary_failures"] += 1
             return x1, c1, f"tracking stage only (WDCMM stage: {status2})", sol
-        return x, _worst(c1, c2), status2, sol2
+        return x, _worst(c1, c2), status2, sol2  # type: ignore[arg-type]  # c2 is set when x is
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
