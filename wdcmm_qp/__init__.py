@@ -5,7 +5,8 @@ symbolic kinematics with CasADi (checked against Pinocchio), interchangeable QP 
 paper's experiments reproduced.
 
 Layout. The library core is the top-level modules -- :mod:`.robot` (URDF arm + platform),
-:mod:`.kinematics` (g, J, w, xi with CasADi), :mod:`.formulation` (the TOML files), :mod:`.laws`
+:mod:`.kinematics` (g, J, w, xi with CasADi), :mod:`.formulation` (the TOML files), :mod:`.config`
+(the one validated run configuration), :mod:`.laws`
 and :mod:`.resolution` (eq. (2)/(4) in closed form), :mod:`.qp` (eq. (4) as a QP, its limits and
 solver backends), :mod:`.trajectories` (desired end-effector motions), :mod:`.simulator`,
 :mod:`.result`, :mod:`.metrics`, :mod:`.errors` -- with the shared infrastructure of :mod:`.infra`
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from .config import RunConfig, SolverOptions, make_run_config
 from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, Step, VelocityLimit
 from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
 from .formulation import Formulation, available_formulations, load_formulation
@@ -52,5 +54,5 @@ __all__ = [
     "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
     "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
     "Controller", "Parameters", "Step", "VelocityLimit", "JointPositionLimit", "AccelerationLimit",
-    "ManipulabilityDamper",
+    "ManipulabilityDamper", "RunConfig", "SolverOptions", "make_run_config",
 ]

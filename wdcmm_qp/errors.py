@@ -39,6 +39,9 @@ class OutputError(WdcmmError, OSError):
 class SolverError(WdcmmError):
     """A QP solve failed, or returned a non-finite or bound-violating solution.
 
+    The message ends with what built the problem, from its ``meta`` (formulation, nu, eta, stage),
+    so a failure in a sweep says which cell it was.
+
     Attributes:
         problem: the problem that failed (whatever the solver layer built; inspectable).
         solver: the solver name.
@@ -48,7 +51,9 @@ class SolverError(WdcmmError):
     def __init__(
         self, message: str, *, problem: Any = None, solver: str | None = None, status: str | None = None
     ) -> None:
-        super().__init__(message)
+        meta = getattr(problem, "meta", None) or {}
+        built = ", ".join(f"{k} = {meta[k]!r}" for k in ("formulation", "nu", "eta", "stage") if k in meta)
+        super().__init__(f"{message} [{built}]" if built else message)
         self.problem = problem
         self.solver = solver
         self.status = status

@@ -31,6 +31,8 @@ import numpy as np
 from .errors import ConfigError
 
 LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
+#: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
+PARAMETERS = ("nu", "eta", "lambda_p", "Lambda")
 #: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
 LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
@@ -173,11 +175,10 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not isinstance(params, dict):
         raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",
                           name="parameters", value=params)
-    known = {"nu", "eta", "lambda_p", "Lambda"}
-    unknown = set(params) - known
+    unknown = set(params) - set(PARAMETERS)
     if unknown:
         raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {sorted(known)}", name="parameters", value=sorted(unknown))
+                          f"known: {list(PARAMETERS)}", name="parameters", value=sorted(unknown))
     name, law, description = data.pop("name", path.stem), data.pop("law", "wdcmm"), data.pop("description", "")
     for key, v in (("name", name), ("law", law), ("description", description)):
         if not isinstance(v, str):

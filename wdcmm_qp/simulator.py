@@ -25,22 +25,23 @@ adaptive integrator is restarted at every breakpoint, each stretch with its own 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .config import INTEGRATORS, RunConfig, make_run_config
 from .errors import ConfigError, SimulationError, SolverError
-from .formulation import Formulation, load_formulation
+from .formulation import Formulation
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
-from .robot import Robot, load_robot
+from .robot import Robot
 from .trajectories import Reference, Trajectory
 
-INTEGRATORS = ("rk4", "RK45", "DOP853", "Radau", "LSODA")
+__all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
+
 #: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
 MAX_TIME_FACTOR = 3
 
@@ -88,7 +89,7 @@ class _Recorder:
 
 
 def simulate(
-    robot: Robot | str = "wmsdm",
+    robot: Robot | str | RunConfig = "wmsdm",
     formulation: Formulation | str = "wdcmm",
     task: Trajectory | None = None,
     *,
@@ -103,8 +104,13 @@ def simulate(
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
+    The arguments are validated as one :class:`~wdcmm_qp.config.RunConfig`
+    (:func:`~wdcmm_qp.config.make_run_config`); a ready one can be given instead of them.
+
     Args:
-        robot: a :class:`Robot` or a shipped robot name.
+        robot: a :class:`Robot`, a shipped robot name, or a whole :class:`~wdcmm_qp.config.RunConfig`
+            (then ``formulation``, ``task``, ``dt``, ``integrator``, ``rtol``, ``atol`` and
+            ``law_options`` come from it and must not be given).
         formulation: a :class:`Formulation`, shipped name or TOML path.
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
@@ -124,20 +130,19 @@ def simulate(
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
     from . import __version__
-    from .trajectories import CircleTrajectory
 
-    if isinstance(robot, str):
-        robot = load_robot(robot)
-    form = load_formulation(formulation)
-    task = task if task is not None else CircleTrajectory()
-    if not isinstance(task, Trajectory):
-        hint = " (wrap a function with wdcmm_qp.from_callable(f, duration=...))" if callable(task) else ""
-        raise ConfigError(f"task must be a Trajectory, got {task!r}{hint}", name="task", value=task)
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
-    if integrator not in INTEGRATORS:
-        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
-                          name="integrator", value=integrator)
+    if isinstance(robot, RunConfig):
+        given = [k for k, v, d in (("formulation", formulation, "wdcmm"), ("task", task, None), ("dt", dt, 0.01),
+                                   ("integrator", integrator, "rk4"), ("rtol", rtol, 1e-10), ("atol", atol, 1e-12),
+                                   ("law_options", law_options, None)) if v != d]
+        if given:
+            raise ConfigError(f"give either a RunConfig or {given}, not both", name=given[0], value=None)
+        cfg = robot
+    else:
+        cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
+                              integrator=integrator, rtol=rtol, atol=atol, law_options=law_options)
+    robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
+    rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm
     p0 = task.initial_p(n)
     kin = kinematics if kinematics is not None else Kinematics(robot)
@@ -150,16 +155,8 @@ def simulate(
 
         check_compilable(form, integrator, law)
     the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
-    if integrator != "rk4" and getattr(the_law, "stateful", False):
-        raise ConfigError(f"formulation {form.name!r} depends on the previous step (acceleration "
-                          "bound); use the fixed-step rk4 integrator", name="integrator", value=integrator)
+    cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
-    if scaled and integrator != "rk4":
-        raise ConfigError(f"formulation {form.name!r} is time-scaled; use the fixed-step rk4 integrator",
-                          name="integrator", value=integrator)
-    if scaled and not task.has_path:
-        raise ConfigError(f"formulation {form.name!r} is time-scaled but the trajectory {task.name!r} has no "
-                          "geometric path", name="task", value=task.name)
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):

@@ -1,12 +1,15 @@
-"""Argument parsing shared by the commands: KEY=VALUE overrides, task and formulation options."""
+"""Argument parsing shared by the commands: KEY=VALUE overrides, the run's options, its configuration."""
 
 from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ConfigError
+
+if TYPE_CHECKING:
+    from ..config import RunConfig
 
 
 def parse_value(text: str) -> Any:
@@ -48,25 +51,40 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
 
 
-def build_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
-    """(robot, formulation, task) from parsed arguments; validated, before any work."""
-    from ..formulation import load_formulation
-    from ..kinematics import Kinematics
-    from ..robot import load_robot
-    from ..trajectories import make_trajectory
+def add_solver_args(p: argparse.ArgumentParser) -> None:
+    """--solver, --solver-option, --warm-start, --fallback: the QP layer's options (QP formulations)."""
+    from ..qp.law import POLICIES
 
-    robot = load_robot(args.robot)
-    form = load_formulation(args.formulation)
-    over = parse_assignments(args.param, "--param")
-    if over:
-        if "Lambda" in over and isinstance(over["Lambda"], list):
-            over["Lambda"] = tuple(over["Lambda"])
-        unknown = set(over) - {"nu", "eta", "lambda_p", "Lambda"}
-        if unknown:
-            raise ConfigError(f"unknown formulation parameters {sorted(unknown)}", name="--param",
-                              value=sorted(unknown))
-        form = form.with_params(**over)
-    task = make_trajectory(args.task, **parse_assignments(args.task_param, "--task-param"))
-    task.reference(Kinematics(robot).evaluate(task.initial_p(robot.n_arm)).position)  # checks the start
-    form.Lambda_diag(robot.n_q)
-    return robot, form, task
+    p.add_argument("--solver", default=None, help="QP solver (formulations with law = 'qp')")
+    p.add_argument("--solver-option", action="append", metavar="KEY=VALUE",
+                   help="override a solver setting of the formulation (QP formulations)")
+    p.add_argument("--warm-start", choices=("on", "off"), default=None,
+                   help="override the formulation's [solver] warm_start (QP formulations)")
+    p.add_argument("--fallback", choices=POLICIES, default=None,
+                   help="override the formulation's [fallback] policy (QP formulations)")
+
+
+def law_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The QP options given on the command line (the ones :func:`add_solver_args` adds, where present)."""
+    opts: dict[str, Any] = {}
+    if getattr(args, "solver", None) is not None:
+        opts["solver"] = args.solver
+    settings = parse_assignments(getattr(args, "solver_option", None), "--solver-option")
+    if settings:
+        opts["settings"] = settings
+    if getattr(args, "warm_start", None) is not None:
+        opts["warm_start"] = args.warm_start == "on"
+    if getattr(args, "fallback", None) is not None:
+        opts["fallback"] = args.fallback
+    return opts
+
+
+def build_config(args: argparse.Namespace) -> tuple[RunConfig, Any]:
+    """The run configuration of parsed arguments (:func:`wdcmm_qp.config.make_run_config`), validated,
+    its trajectory anchored at the robot's start, before any work; and the robot's kinematics."""
+    from ..config import make_run_config
+
+    cfg = make_run_config(args.robot, args.formulation, args.task, params=parse_assignments(args.param, "--param"),
+                          task_params=parse_assignments(args.task_param, "--task-param"), dt=args.dt,
+                          integrator=args.integrator, law_options=law_options(args))
+    return cfg, cfg.check_start()

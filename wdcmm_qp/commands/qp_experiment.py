@@ -16,8 +16,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..config import make_run_config
     from ..experiments.limits_experiment import run_limits_experiment
 
+    # the step and the solver, checked as a run configuration of the experiment before any run starts
+    make_run_config("wmsdm", "wdcmm_qp_accel", "circle", dt=args.dt, law_options={"solver": args.solver}).make_law()
     exp = run_limits_experiment(args.out, solver=args.solver, dt=args.dt, workers=args.workers,
                                 figures=not args.no_figures)
     print((exp.out_dir / "report.md").read_text())

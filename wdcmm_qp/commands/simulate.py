@@ -5,19 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 
-from .common import add_model_args, build_inputs, parse_assignments
+from .common import add_model_args, add_solver_args, build_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate one task under one formulation")
     add_model_args(p)
-    p.add_argument("--solver", default=None, help="QP solver (formulations with law = 'qp')")
-    p.add_argument("--solver-option", action="append", metavar="KEY=VALUE",
-                   help="override a solver setting of the formulation (QP formulations)")
-    p.add_argument("--warm-start", choices=("on", "off"), default=None,
-                   help="override the formulation's [solver] warm_start (QP formulations)")
-    p.add_argument("--fallback", choices=("raise", "clip", "zero"), default=None,
-                   help="override the formulation's [fallback] policy (QP formulations)")
+    add_solver_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
@@ -28,26 +22,12 @@ def run(args: argparse.Namespace) -> int:
     from ..result import ensure_out_dir
     from ..simulator import simulate
 
-    robot, form, task = build_inputs(args)
+    cfg, kin = build_config(args)
+    cfg.make_law()  # solver names and settings checked before the output directory is made
     out = ensure_out_dir(args.out)
-    law_options = {}
-    if args.solver is not None:
-        law_options["solver"] = args.solver
-    so = parse_assignments(args.solver_option, "--solver-option")
-    if so:
-        law_options["settings"] = so
-    if args.warm_start is not None:
-        law_options["warm_start"] = args.warm_start == "on"
-    if args.fallback is not None:
-        law_options["fallback"] = args.fallback
-    if law_options and form.law != "qp":
-        from ..errors import ConfigError
-
-        raise ConfigError(f"--solver/--solver-option/--warm-start/--fallback apply to QP formulations; "
-                          f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
-    name = args.name or f"{task.name}_{form.name}"
+    name = args.name or f"{cfg.task.name}_{cfg.formulation.name}"
     try:
-        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options)
+        res = simulate(cfg, kinematics=kin)
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.save(out, name)

@@ -11,7 +11,9 @@ Why:
   once; each worker is forked from it, so it starts fast and safe;
 * the cost is the same as spawn's: what a worker runs and gets (functions, arguments) must be
   picklable and importable, so jobs are module-level functions and each worker builds its own
-  CasADi :class:`~wdcmm_qp.kinematics.Kinematics` (CasADi functions do not pickle).
+  CasADi :class:`~wdcmm_qp.kinematics.Kinematics` (CasADi functions do not pickle); and a script
+  that starts workers must do so under ``if __name__ == "__main__":``, because each worker
+  imports the script's module (:data:`MAIN_GUARD_HINT`).
 
 :func:`process_pool` gives a :class:`concurrent.futures.ProcessPoolExecutor` on this context, or,
 for one worker, an :class:`InlineExecutor` that runs each job at once in the calling process.
@@ -31,6 +33,10 @@ START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_met
 
 PRELOAD = ("numpy", "scipy.linalg", "casadi", "qpsolvers", "wdcmm_qp.simulator", "wdcmm_qp.qp.backends")
 """Modules the fork server imports once, before it forks the workers (a missing one is skipped)."""
+
+MAIN_GUARD_HINT = ('a script that starts worker processes must start them under `if __name__ == "__main__":` '
+                   "(each worker imports the script)")
+"""Appended to the message of a pool whose workers died: the most common cause."""
 
 _CTX: BaseContext | None = None
 

@@ -22,7 +22,6 @@ it draws are done. ``workers = 1`` does everything in this process with one shar
 
 from __future__ import annotations
 
-import math
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -32,14 +31,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from ..config import RunConfig, make_run_config
 from ..errors import ConfigError, SimulationError
-from ..formulation import load_formulation
 from ..infra.files import json_text
 from ..infra.parallel import available_cores, process_pool
 from ..kinematics import Kinematics
 from ..result import SimulationResult, ensure_out_dir
 from ..robot import Robot, load_robot
-from ..simulator import INTEGRATORS
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, Claim, evaluate_claims
 from .figures import FIGURES
 from .readings import DEFAULT_READING, READINGS, Reading, get_reading
@@ -148,6 +146,12 @@ def _model(robot: str) -> tuple[Robot, Kinematics]:
     return _KIN[robot]
 
 
+def _config(robot: Robot, spec: RunSpec, rd: Reading, dt: float, integrator: str | None) -> RunConfig:
+    """The run configuration of one run under a reading."""
+    return make_run_config(robot, spec.formulation, rd.trajectory(spec.task), dt=dt,
+                           **rd.simulate_options(integrator))
+
+
 def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
              out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
     """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
@@ -159,7 +163,7 @@ def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str
     error = None
     try:
         res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
-                       **rd.simulate_options(integrator))
+                       **rd.simulate_options(integrator))  # validated as _config() before the workers start
     except SimulationError as exc:
         if exc.result is None:
             raise
@@ -188,12 +192,7 @@ def default_workers() -> int:
     return max(1, min(available_cores(), len(RUNS)))
 
 
-def _check(dt: float, integrator: str | None, workers: int | None) -> None:
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
-    if integrator is not None and integrator not in INTEGRATORS:
-        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
-                          name="integrator", value=integrator)
+def _check(workers: int | None) -> None:
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}", name="workers", value=workers)
 
@@ -237,16 +236,15 @@ def reproduce(
 
     t_start = time.perf_counter()
     out = ensure_out_dir(out_dir)
-    _check(dt, integrator, workers)
+    _check(workers)
     names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
     outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
     rob, kin = _model(robot)  # validates the robot here; serves the claims (and inline jobs)
     jobs: dict[str, list[tuple[str, RunSpec]]] = {}  # run key -> the (reading, run) pairs it serves
     for n, oc in outcomes.items():
-        for s in RUNS:  # formulations and initial states valid for this robot, before any worker starts
-            load_formulation(s.formulation)
-            oc.reading.trajectory(s.task).initial_p(rob.n_arm)
+        for s in RUNS:  # every run's configuration valid for this robot, before any worker starts
+            _config(rob, s, oc.reading, dt, integrator)
             jobs.setdefault(_run_key(oc.reading, s, integrator), []).append((n, s))
     for oc in outcomes.values():
         if oc.out_dir != out:

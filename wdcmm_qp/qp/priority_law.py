@@ -143,7 +143,7 @@ class TimeScaledLaw(TrackingFirstLaw):
                     self.events["secondary_failures"] += 1
                     x, cert, status = xp, c0, f"progress stage only (WDCMM stage: {status2})"
                 else:
-                    cert, status, sol = _worst(c0, c2), status2, sol2
+                    cert, status, sol = _worst(c0, c2), status2, sol2  # type: ignore[arg-type]
         x4 = sigma * p + q0
         x = self._finish(x, cert, status, sol, x4, M, lb, ub, row, time.perf_counter() - t0, relaxed, ks)
         self.last_info.update(progress_rate=sigma, tracking_loss=float(np.linalg.norm(J @ (x - x4))))

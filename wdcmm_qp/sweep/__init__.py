@@ -1,8 +1,9 @@
 """Parameter sweeps over the null-space gain nu and the damping coefficient eta (paper eq. (4)).
 
-Every cell of the nu x eta grid is one full simulation,
-``simulate(robot, formulation.with_params(nu=nu, eta=eta), task, dt=dt, law_options=...)``, and
-its :attr:`~wdcmm_qp.result.SimulationResult.metrics` become one row of a :class:`SweepTable`.
+Every cell of the nu x eta grid is one full simulation of the sweep's run configuration
+(:class:`~wdcmm_qp.config.RunConfig`, built once by :func:`~wdcmm_qp.config.make_run_config`) at
+that cell's parameters, ``config.with_params(nu=nu, eta=eta)``, and its
+:attr:`~wdcmm_qp.result.SimulationResult.metrics` become one row of a :class:`SweepTable`.
 
 Grid syntax (:func:`parse_values`), comma-separated items, each a number or a range:
 

@@ -15,19 +15,14 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import ConfigError, SimulationError
-from ..infra.parallel import process_pool
+from ..infra.parallel import MAIN_GUARD_HINT, process_pool
 from .spec import Cell, SweepSpec
 from .worker import run_cell
 
 OnResult = Callable[[Cell, dict[str, Any]], None]
 
-def _common(spec: SweepSpec) -> dict[str, Any]:
-    return {"robot": spec.robot, "formulation": spec.formulation, "task": spec.task, "dt": spec.dt,
-            "integrator": spec.integrator, "law_options": spec.law_options}
-
-
 def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult) -> None:
-    common = _common(spec)
+    common = spec.config
     for c in todo:
         on_result(c, run_cell(common, c.nu, c.eta))
 
@@ -37,7 +32,7 @@ def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    common = _common(spec)
+    common = spec.config
     pool = process_pool(workers)
     try:
         futs = {pool.submit(run_cell, common, c.nu, c.eta): c for c in todo}
@@ -46,7 +41,7 @@ def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
                 rec = fut.result()
             except BrokenProcessPool as exc:
                 raise SimulationError(f"a worker process of the pool died ({exc}); the finished cells are "
-                                      "saved, run the same command again to resume") from exc
+                                      f"saved, run the same command again to resume; {MAIN_GUARD_HINT}") from exc
             on_result(futs[fut], rec)
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
@@ -112,7 +107,7 @@ def run_dask(spec: SweepSpec, todo: list[Cell], client: Any,
              on_result: OnResult) -> None:
     from dask.distributed import as_completed
 
-    common = _common(spec)
+    common = spec.config
     tag = uuid.uuid4().hex[:8]
     futs = {client.submit(run_cell, common, c.nu, c.eta, key=f"wdcmm-sweep-{tag}-{c.key}", pure=False): c
             for c in todo}

@@ -4,18 +4,18 @@
 from __future__ import annotations
 
 import hashlib
-import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..config import RunConfig, make_run_config
 from ..errors import ConfigError
-from ..formulation import Formulation, load_formulation
+from ..formulation import Formulation
 from ..infra.files import json_text, to_jsonable
-from ..robot import Robot, load_robot
-from ..tasks import Task, make_task
+from ..robot import Robot
+from ..trajectories import Trajectory
 from .grid import DEFAULT_ETA, DEFAULT_NU, parse_values
 
 
@@ -42,25 +42,50 @@ class Cell:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """Everything that defines a sweep (and so its results); the manifest records :meth:`identity`."""
+    """Everything that defines a sweep (and so its results); the manifest records :meth:`identity`.
 
-    robot: Robot
-    formulation: Formulation
-    task: Task
+    Attributes:
+        config: the run of every cell but for nu and eta (:class:`~wdcmm_qp.config.RunConfig`).
+        nu, eta: the grids (sorted).
+        notes: remarks on the sweep (a law that ignores nu or eta), repeated in the summary.
+    """
+
+    config: RunConfig
     nu: tuple[float, ...]
     eta: tuple[float, ...]
-    dt: float = 0.01
-    integrator: str = "rk4"
-    solver: str | None = None
     notes: tuple[str, ...] = field(default=(), compare=False)
 
     @property
-    def law_options(self) -> dict[str, Any] | None:
-        return {"solver": self.solver} if self.solver else None
+    def robot(self) -> Robot:
+        return self.config.robot
+
+    @property
+    def formulation(self) -> Formulation:
+        return self.config.formulation
+
+    @property
+    def task(self) -> Trajectory:
+        return self.config.task
+
+    @property
+    def dt(self) -> float:
+        return self.config.dt
+
+    @property
+    def integrator(self) -> str:
+        return self.config.integrator
+
+    @property
+    def solver(self) -> str | None:
+        return self.config.solver.solver
 
     @property
     def cells(self) -> list[Cell]:
         return [Cell(i, j, nu, eta) for i, nu in enumerate(self.nu) for j, eta in enumerate(self.eta)]
+
+    def cell_config(self, cell: Cell) -> RunConfig:
+        """The run of one cell."""
+        return self.config.with_params(nu=cell.nu, eta=cell.eta)
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready description that must match for a resume (paths and versions are left out)."""
@@ -84,7 +109,7 @@ class SweepSpec:
 
 
 def make_spec(
-    task: str | Task = "circle",
+    task: str | Trajectory = "circle",
     formulation: str | Path | Formulation = "wdcmm",
     nu: str | Sequence[float] = DEFAULT_NU,
     eta: str | Sequence[float] = DEFAULT_ETA,
@@ -96,52 +121,24 @@ def make_spec(
     integrator: str = "rk4",
     params: dict[str, Any] | None = None,
 ) -> SweepSpec:
-    """Validate the inputs of a sweep and check the first cell can be built (no simulation is run).
+    """Validate the inputs of a sweep and build the law of every cell (no simulation is run).
+
+    The run is one :func:`~wdcmm_qp.config.make_run_config`; ``params`` are its fixed formulation
+    parameters (not nu, eta: they are swept), ``solver`` its QP solver.
 
     Raises:
         ConfigError: a bad grid, task, formulation, option, or ``solver`` given for a closed-form
             formulation / unknown to the QP layer.
     """
-    from ..laws import make_law
-    from ..simulator import INTEGRATORS
-
     nus = parse_values(nu, "nu")
     etas = parse_values(eta, "eta")
-    rob = robot if isinstance(robot, Robot) else load_robot(robot)
-    form = load_formulation(formulation)
-    if params:
-        bad = set(params) & {"nu", "eta"}
-        if bad:
-            raise ConfigError(f"{sorted(bad)} are swept; give them as the nu/eta grids, not as fixed "
-                              "parameters", name="params", value=sorted(bad))
-        over = dict(params)
-        if isinstance(over.get("Lambda"), list):
-            over["Lambda"] = tuple(over["Lambda"])
-        unknown = set(over) - {"lambda_p", "Lambda"}
-        if unknown:
-            raise ConfigError(f"unknown formulation parameters {sorted(unknown)}", name="params",
-                              value=sorted(unknown))
-        form = form.with_params(**over)
-    if isinstance(task, Task):
-        if task_params:
-            raise ConfigError("task_params apply to a task given by name, not to a Task object",
-                              name="task_params", value=task_params)
-        tk = task
-    else:
-        tp = dict(task_params or {})
-        for key in ("theta0", "xy0"):
-            if isinstance(tp.get(key), list):
-                tp[key] = tuple(tp[key])
-        tk = make_task(str(task), **tp)
-    tk.initial_p(rob.n_arm)
-    form.Lambda_diag(rob.n_q)
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
-    if integrator not in INTEGRATORS:
-        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}",
-                          name="integrator", value=integrator)
-    if solver is not None and (not isinstance(solver, str) or not solver.strip()):
-        raise ConfigError(f"solver must be a solver name, got {solver!r}", name="solver", value=solver)
+    swept = sorted(set(params or {}) & {"nu", "eta"})
+    if swept:
+        raise ConfigError(f"{swept} are swept; give them as the nu/eta grids, not as fixed parameters",
+                          name="params", value=swept)
+    cfg = make_run_config(robot, formulation, task, params=params, task_params=task_params, dt=dt,
+                          integrator=integrator, law_options=None if solver is None else {"solver": solver})
+    form = cfg.formulation
     notes: list[str] = []
     if form.law == "mvn":
         notes.append(f"formulation {form.name!r} has law 'mvn' (J^+ r'), which uses neither nu nor eta: "
@@ -151,19 +148,9 @@ def make_spec(
                      "use eta: the eta columns repeat")
     for msg in notes:
         warnings.warn(msg, stacklevel=2)
-    spec = SweepSpec(rob, form, tk, nus, etas, float(dt), integrator, solver, tuple(notes))
-    # Pre-flight: build the law of every cell (cheap) so bad options fail before any work.
-    for c in spec.cells:
-        try:
-            law = make_law(form.with_params(nu=c.nu, eta=c.eta), rob.n_q, robot=rob, **(spec.law_options or {}))
-        except ConfigError:
-            raise
-        except ImportError as exc:
-            raise ConfigError(f"formulation {form.name!r} (law {form.law!r}) cannot be built here: {exc}",
-                              name="formulation", value=form.name) from exc
-        if integrator != "rk4" and getattr(law, "stateful", False):
-            raise ConfigError(f"formulation {form.name!r} depends on the previous step; use the rk4 integrator",
-                              name="integrator", value=integrator)
+    spec = SweepSpec(cfg, nus, etas, tuple(notes))
+    for c in spec.cells:  # pre-flight: every cell's law (cheap), so bad options fail before any work
+        spec.cell_config(c).make_law()
         if form.law in ("mvn", "gradient_projection", "wdcmm"):
             break  # closed-form laws do not depend on nu/eta beyond validation
     return spec

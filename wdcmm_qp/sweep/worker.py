@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import RunConfig
 from ..errors import SimulationError, WdcmmError
 
 
@@ -37,11 +38,9 @@ def _nonfinite(m: dict[str, Any]) -> list[str]:
     return [k for k, v in m.items() if isinstance(v, float) and not math.isfinite(v)]
 
 
-def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
-    """Simulate one cell and return its record (runs in a worker; never raises for a failed run).
-
-    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``.
-    """
+def run_cell(config: RunConfig, nu: float, eta: float) -> dict[str, Any]:
+    """Simulate ``config`` at (nu, eta) and return the cell's record (runs in a worker; never raises
+    for a failed run)."""
     from .. import __version__
     from ..simulator import simulate
 
@@ -51,9 +50,8 @@ def run_cell(common: dict[str, Any], nu: float, eta: float) -> dict[str, Any]:
                            "version": __version__}
     try:
         with np.errstate(all="ignore"):
-            form = common["formulation"].with_params(nu=float(nu), eta=float(eta))
-            res = simulate(common["robot"], form, common["task"], dt=common["dt"],
-                           integrator=common["integrator"], law_options=common["law_options"])
+            cell = config.with_params(nu=float(nu), eta=float(eta))
+            res = simulate(cell.robot, cell.formulation, cell.task, **cell.simulate_kwargs())
             metrics = _clean_metrics(res.metrics)
         bad = _nonfinite(metrics)
         if bad:

@@ -1,0 +1,277 @@
+"""One validated run configuration: :class:`RunConfig`, built by :func:`make_run_config` only.
+
+A run is a robot, a formulation with its parameter overrides, a trajectory with its
+parameters, an integrator with its step and tolerances, and the QP layer's solver options.
+Every entry point builds it the same way: the Python API (:func:`wdcmm_qp.simulate`), the
+commands ``simulate``, ``sweep``, ``reproduce`` and ``qp-experiment``, the sweep's cells and the
+paper's runs. So a value is checked once, by one rule, before any output is written::
+
+    cfg = make_run_config("wmsdm", "wdcmm_qp", "circle", params={"eta": 0.05},
+                          task_params={"duration": 10}, dt=0.01, law_options={"solver": "daqp"})
+    res = wdcmm_qp.simulate(cfg)             # the same as the separate arguments
+
+Each list of allowed names has one owner: the formulation parameters
+:data:`wdcmm_qp.formulation.PARAMETERS`, the integrators :data:`INTEGRATORS` (here; the simulator
+implements them), the solver options :data:`LAW_OPTIONS` (here; the QP law reads them), the
+trajectory names :func:`wdcmm_qp.trajectories.make_trajectory`.
+
+A bad value is a :class:`~wdcmm_qp.errors.ConfigError` naming the field and the value.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    InstanceOf,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from .errors import ConfigError
+from .formulation import PARAMETERS, Formulation, load_formulation
+from .robot import Robot, load_robot
+from .trajectories import Trajectory, make_trajectory
+
+INTEGRATORS = ("rk4", "RK45", "DOP853", "Radau", "LSODA")
+"""Fixed-step classical RK4, or a scipy ``solve_ivp`` method (see :mod:`wdcmm_qp.simulator`)."""
+
+LAW_OPTIONS = ("solver", "settings", "warm_start", "fallback")
+"""Options of the QP layer's law (:class:`wdcmm_qp.qp.law.QPLaw`), over the formulation's tables."""
+
+
+def _finite_positive(name: str, value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{name} must be a finite positive {what}, got {value!r}", name=name, value=value)
+    return float(value)
+
+
+class SolverOptions(BaseModel):
+    """The QP law's options that override the formulation's ``[solver]`` / ``[fallback]`` tables.
+
+    Attributes:
+        solver: a name of :func:`wdcmm_qp.qp.backends.available_solvers`.
+        settings: backend settings (checked by the backend when the law is built).
+        warm_start: keep the solver workspace warm between steps.
+        fallback: what a failed step does (``raise``, ``clip``, ``zero``; checked by the QP law).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+    solver: str | None = Field(default=None, min_length=1)
+    settings: dict[str, Any] = Field(default_factory=dict)
+    warm_start: bool | None = None
+    fallback: str | None = None
+
+    def law_options(self) -> dict[str, Any]:
+        """The options that were given, as keyword arguments of the law."""
+        return self.model_dump(exclude_defaults=True)
+
+
+class RunConfig(BaseModel):
+    """Everything that defines a run, validated (build it with :func:`make_run_config`).
+
+    Attributes:
+        robot: the robot model.
+        formulation: the formulation, overrides applied (paper eq. (2)/(4) and its tables).
+        task: the desired trajectory with the initial state.
+        dt: recording step and RK4 step [s].
+        integrator: one of :data:`INTEGRATORS`.
+        rtol, atol: tolerances of an adaptive integrator (unused by RK4).
+        solver: the QP layer's options (QP formulations only).
+        overrides: the formulation parameters given over the file's (kept for the record).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+
+    robot: InstanceOf[Robot]
+    formulation: InstanceOf[Formulation]
+    task: InstanceOf[Trajectory]
+    dt: float = 0.01
+    integrator: str = "rk4"
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    solver: SolverOptions = Field(default_factory=SolverOptions)
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("dt", "rtol", "atol", mode="before")
+    @classmethod
+    def _positive(cls, v: Any, info: ValidationInfo) -> float:
+        name = str(info.field_name)
+        return _finite_positive(name, v, "time step [s]" if name == "dt" else "tolerance")
+
+    @field_validator("integrator")
+    @classmethod
+    def _integrator(cls, v: str) -> str:
+        if v not in INTEGRATORS:
+            raise ConfigError(f"unknown integrator {v!r}; known: {list(INTEGRATORS)}", name="integrator", value=v)
+        return v
+
+    @model_validator(mode="after")
+    def _fits_the_robot(self) -> RunConfig:
+        given = self.solver.law_options()
+        if given and self.formulation.law != "qp":
+            raise ConfigError(f"solver options {sorted(given)} apply to QP formulations; {self.formulation.name!r} "
+                              f"has law {self.formulation.law!r}", name=sorted(given)[0], value=given)
+        self.formulation.Lambda_diag(self.robot.n_q)
+        self.task.initial_p(self.robot.n_arm)
+        return self
+
+    @property
+    def law_options(self) -> dict[str, Any]:
+        """Keyword arguments for :func:`wdcmm_qp.laws.make_law` (QP formulations)."""
+        return self.solver.law_options()
+
+    def with_params(self, **params: Any) -> RunConfig:
+        """A copy with formulation parameters replaced (``nu=``, ``eta=``, ...), validated again."""
+        return _validated(robot=self.robot, formulation=_with_params(self.formulation, params, "params"),
+                          task=self.task, dt=self.dt, integrator=self.integrator, rtol=self.rtol, atol=self.atol,
+                          solver=self.solver, overrides={**self.overrides, **params})
+
+    def make_law(self) -> Any:
+        """The law of this run, its options checked (solver names, settings, limits; :meth:`check_law`)."""
+        from .laws import make_law
+
+        try:
+            law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
+        except ImportError as exc:
+            raise ConfigError(f"formulation {self.formulation.name!r} (law {self.formulation.law!r}) cannot be "
+                              f"built here: {exc}", name="formulation", value=self.formulation.name) from exc
+        self.check_law(law)
+        return law
+
+    def check_law(self, law: Any) -> None:
+        """Refuse a law this run cannot integrate: one that depends on the previous step (an
+        acceleration bound) or is time-scaled needs the fixed-step rk4 integrator, and a time-scaled
+        one a trajectory with a geometric path."""
+        name = self.formulation.name
+        if self.integrator != "rk4" and getattr(law, "stateful", False):
+            raise ConfigError(f"formulation {name!r} depends on the previous step (acceleration bound); use the "
+                              "fixed-step rk4 integrator", name="integrator", value=self.integrator)
+        if getattr(law, "time_scaled", False):
+            if self.integrator != "rk4":
+                raise ConfigError(f"formulation {name!r} is time-scaled; use the fixed-step rk4 integrator",
+                                  name="integrator", value=self.integrator)
+            if not self.task.has_path:
+                raise ConfigError(f"formulation {name!r} is time-scaled but the trajectory {self.task.name!r} has "
+                                  "no geometric path", name="task", value=self.task.name)
+
+    def check_start(self) -> Any:
+        """Anchor the trajectory at the robot's initial end-effector position (a sampled path that does
+        not start there, for instance, is refused); returns the robot's
+        :class:`~wdcmm_qp.kinematics.Kinematics`, built for it, to reuse."""
+        from .kinematics import Kinematics
+
+        kin = Kinematics(self.robot)
+        self.task.reference(kin.evaluate(self.task.initial_p(self.robot.n_arm)).position)
+        return kin
+
+    def simulate_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`wdcmm_qp.simulate` besides robot, formulation and task."""
+        return {"dt": self.dt, "integrator": self.integrator, "rtol": self.rtol, "atol": self.atol,
+                "law_options": self.law_options}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: the names and values that define the run."""
+        return {"robot": self.robot.name, "formulation": self.formulation.to_dict(), "task": self.task.to_dict(),
+                "dt_s": self.dt, "integrator": self.integrator, "law_options": self.law_options,
+                "overrides": dict(self.overrides),
+                **({} if self.integrator == "rk4" else {"rtol": self.rtol, "atol": self.atol})}
+
+
+def _with_params(form: Formulation, params: Mapping[str, Any], what: str) -> Formulation:
+    """``form`` with parameters replaced; names checked against :data:`PARAMETERS`."""
+    unknown = sorted(set(params) - set(PARAMETERS))
+    if unknown:
+        raise ConfigError(f"unknown formulation parameters {unknown}; known: {list(PARAMETERS)}", name=what,
+                          value=unknown)
+    over = dict(params)
+    if isinstance(over.get("Lambda"), list):
+        over["Lambda"] = tuple(over["Lambda"])
+    return form.with_params(**over) if over else form
+
+
+def _config_error(exc: ValidationError, what: str) -> ConfigError:
+    """The ConfigError a validator raised, or one built from pydantic's first error."""
+    err = exc.errors()[0]
+    cause = (err.get("ctx") or {}).get("error")
+    if isinstance(cause, ConfigError):
+        return cause
+    name = ".".join(str(p) for p in err.get("loc", ())) or what
+    return ConfigError(f"{what} {name}: {err.get('msg')}, got {err.get('input')!r}", name=name,
+                       value=err.get("input"))
+
+
+def _validated(**fields: Any) -> RunConfig:
+    try:
+        return RunConfig(**fields)
+    except ValidationError as exc:
+        raise _config_error(exc, "run configuration") from None
+
+
+def make_run_config(
+    robot: str | Path | Robot = "wmsdm",
+    formulation: str | Path | Formulation = "wdcmm",
+    task: str | Trajectory = "circle",
+    *,
+    params: Mapping[str, Any] | None = None,
+    task_params: Mapping[str, Any] | None = None,
+    dt: float = 0.01,
+    integrator: str = "rk4",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    law_options: Mapping[str, Any] | SolverOptions | None = None,
+) -> RunConfig:
+    """Build and validate a run configuration (the one function that does).
+
+    Args:
+        robot: shipped robot name, robot TOML path, or a :class:`~wdcmm_qp.robot.Robot`.
+        formulation: shipped name, TOML path, or a :class:`~wdcmm_qp.formulation.Formulation`.
+        task: a trajectory specification for :func:`~wdcmm_qp.trajectories.make_trajectory`
+            (``"circle"``, ``"v"``, ``file.csv``, ``module:function``) or a Trajectory.
+        params: formulation parameters over the file's (names of :data:`~wdcmm_qp.formulation.PARAMETERS`).
+        task_params: trajectory parameters (for a task given as text).
+        dt: step [s]. integrator: one of :data:`INTEGRATORS`. rtol, atol: adaptive tolerances.
+        law_options: the QP layer's options (:class:`SolverOptions` fields: ``solver``, ``settings``,
+            ``warm_start``, ``fallback``).
+
+    Raises:
+        ConfigError: any bad name or value, before anything runs.
+    """
+    rob = robot if isinstance(robot, Robot) else load_robot(robot)
+    form = _with_params(load_formulation(formulation), params or {}, "params")
+    if isinstance(task, Trajectory):
+        if task_params:
+            raise ConfigError("task_params apply to a task given by name, not to a Trajectory object",
+                              name="task_params", value=dict(task_params))
+        traj = task
+    elif isinstance(task, str):
+        traj = make_trajectory(task, **dict(task_params or {}))
+    else:
+        hint = " (wrap a function with wdcmm_qp.from_callable(f, duration=...))" if callable(task) else ""
+        raise ConfigError(f"task must be a Trajectory or a trajectory name, got {task!r}{hint}", name="task",
+                          value=task)
+    if isinstance(law_options, SolverOptions):
+        opts = law_options
+    else:
+        unknown = sorted(set(law_options or {}) - set(LAW_OPTIONS))
+        if unknown:
+            raise ConfigError(f"unknown law options {unknown}; known: {list(LAW_OPTIONS)}", name="law_options",
+                              value=unknown)
+        try:
+            opts = SolverOptions(**dict(law_options or {}))
+        except ValidationError as exc:
+            raise _config_error(exc, "law option") from None
+    return _validated(robot=rob, formulation=form, task=traj, dt=dt, integrator=integrator, rtol=rtol, atol=atol,
+                      solver=opts, overrides=dict(params or {}))
+
+
+__all__ = ["INTEGRATORS", "LAW_OPTIONS", "RunConfig", "SolverOptions", "make_run_config"]
