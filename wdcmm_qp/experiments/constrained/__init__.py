@@ -10,6 +10,8 @@ limits first, then eq. (4)'s objective, with the manipulability damper) and the 
   violation, manipulability ratio; :mod:`.report`: the table and the acceptance criteria;
   :mod:`.figures`; :mod:`.experiment`: :func:`run_constrained_experiment`;
   :mod:`.damper_sweep`: :func:`run_damper_sweep`, the damper's floor x gain trade-off.
+
+An application: may import the library core and wdcmm_qp.infra; nothing imports it but the CLI.
 """
 
 from .damper_sweep import DamperSweep, run_damper_sweep
