@@ -13,6 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_model_args(p)
     add_solver_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
 
@@ -27,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     out = ensure_out_dir(args.out)
     name = args.name or f"{cfg.task.name}_{cfg.formulation.name}"
     try:
-        res = simulate(cfg, kinematics=kin)
+        res = simulate(cfg, kinematics=kin, compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.save(out, name)
