@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "sweep_grid", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": __version__,
         "commit": commit, "python": sys.version.split()[0], "machine": platform.platform(),
         "cpu_count": os.cpu_count(), "task": a.task, "formulation": a.formulation, "dt_s": a.dt,
-        "task_duration_s": spec.task.duration, "grid": [len(spec.nu), len(spec.eta)], "cells": len(table),
+        "task_duration_s": spec.config.task.duration, "grid": [len(spec.nu), len(spec.eta)], "cells": len(table),
         "failed": len(table.failed), "workers": a.workers,
         "wall_time_s": wall,
         "per_cell_wall_s": wall / len(table),  # wall clock per cell with `workers` processes

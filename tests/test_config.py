@@ -151,3 +151,16 @@ def test_a_solver_error_says_which_eta_failed(monkeypatch) -> None:
     cause = ei.value.__cause__
     assert isinstance(cause, SolverError)
     assert "eta = 0.023" in str(cause) and "formulation = 'wdcmm_qp'" in str(cause)
+
+
+def test_a_sweep_takes_its_spec_and_refuses_it_with_separate_arguments(tmp_path) -> None:
+    from wdcmm_qp.sweep import make_spec, run_sweep
+
+    quiet = {"workers": 1, "progress": False, "plots": False, "log": lambda m: None}
+    spec = make_spec("circle", "wdcmm", "6", "0,0.01", task_params={"duration": 0.05})
+    a = run_sweep(spec, **quiet)
+    b = run_sweep("circle", "wdcmm", "6", "0,0.01", task_params={"duration": 0.05}, **quiet)
+    assert a.equals(b) and len(a) == 2
+    with pytest.raises(ConfigError, match="either a SweepSpec") as ei:
+        run_sweep(spec, dt=0.02, **quiet)
+    assert ei.value.name == "dt"

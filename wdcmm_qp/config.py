@@ -187,6 +187,18 @@ class RunConfig(BaseModel):
                 **({} if self.integrator == "rk4" else {"rtol": self.rtol, "atol": self.atol})}
 
 
+def refuse_with(what: str, **args: tuple[Any, Any]) -> None:
+    """When a whole ``what`` (a RunConfig, a sweep spec) is given, the separate arguments it replaces
+    must keep their defaults: ``args`` maps each name to ``(value, default)``.
+
+    Raises:
+        ConfigError: one was given.
+    """
+    given = [k for k, (v, d) in args.items() if v is not d and v != d]
+    if given:
+        raise ConfigError(f"give either a {what} or {given}, not both", name=given[0], value=args[given[0]][0])
+
+
 def _with_params(form: Formulation, params: Mapping[str, Any], what: str) -> Formulation:
     """``form`` with parameters replaced; names checked against :data:`PARAMETERS`."""
     unknown = sorted(set(params) - set(PARAMETERS))
@@ -274,4 +286,4 @@ def make_run_config(
                       solver=opts, overrides=dict(params or {}))
 
 
-__all__ = ["INTEGRATORS", "LAW_OPTIONS", "RunConfig", "SolverOptions", "make_run_config"]
+__all__ = ["INTEGRATORS", "LAW_OPTIONS", "RunConfig", "SolverOptions", "make_run_config", "refuse_with"]

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import INTEGRATORS, RunConfig, make_run_config
+from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
 from .kinematics import Kinematics
@@ -133,11 +133,9 @@ def simulate(
     from . import __version__
 
     if isinstance(robot, RunConfig):
-        given = [k for k, v, d in (("formulation", formulation, "wdcmm"), ("task", task, None), ("dt", dt, 0.01),
-                                   ("integrator", integrator, "rk4"), ("rtol", rtol, 1e-10), ("atol", atol, 1e-12),
-                                   ("law_options", law_options, None)) if v != d]
-        if given:
-            raise ConfigError(f"give either a RunConfig or {given}, not both", name=given[0], value=None)
+        refuse_with("RunConfig", formulation=(formulation, "wdcmm"), task=(task, None), dt=(dt, 0.01),
+                    integrator=(integrator, "rk4"), rtol=(rtol, 1e-10), atol=(atol, 1e-12),
+                    law_options=(law_options, None))
         cfg = robot
     else:
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,

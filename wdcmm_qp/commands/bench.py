@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from .common import add_flags
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="compare QP solvers on the QP sequences of the paper's tasks",
@@ -15,13 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "closed_form_pinv, closed_form_lstsq, closed_form_cholesky)")
     p.add_argument("--sets", nargs="+", metavar="SET", help="problem sets (default: all; --quick: a subset)")
     p.add_argument("--settings", nargs="+", metavar="NAME", help="default and/or high_accuracy (default: both)")
-    p.add_argument("--no-warm", action="store_true", help="skip the warm-start records")
     p.add_argument("--timeout", type=float, default=None, help="per record [s] (default 60 quick, 600 full)")
     p.add_argument("--stride", type=int, default=None, help="use every k-th step of the tasks")
-    p.add_argument("--no-kinematics", action="store_true", help="skip the kinematics timing section")
-    p.add_argument("--no-peers", action="store_true", help="skip the peer column (pink solve_ik vs our step)")
-    p.add_argument("--export-qpbenchmark", action="store_true",
-                   help="also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set of these sets")
+    add_flags(p, {"--no-warm": "skip the warm-start records",
+                  "--no-kinematics": "skip the kinematics timing section",
+                  "--no-peers": "skip the peer column (pink solve_ik vs our step)",
+                  "--export-qpbenchmark": "also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set "
+                                          "of these sets"})
     p.set_defaults(func=run)
 
 

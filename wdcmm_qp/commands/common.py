@@ -35,6 +35,12 @@ def parse_assignments(items: list[str] | None, what: str) -> dict[str, Any]:
     return out
 
 
+def add_flags(p: argparse.ArgumentParser, flags: dict[str, str]) -> None:
+    """On/off options (``store_true``), ``{"--flag": "help text"}``."""
+    for flag, text in flags.items():
+        p.add_argument(flag, action="store_true", help=text)
+
+
 def add_model_args(p: argparse.ArgumentParser) -> None:
     """--robot, --task, --task-param, --formulation, --param, --dt, --integrator."""
     p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_model_args, parse_assignments
+from .common import add_flags, add_model_args, parse_assignments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,13 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--dask", default=None, choices=["local"], help="run on a dask LocalCluster on this machine")
     p.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the dask scheduler (default 5)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace a different sweep found in --out (otherwise refused)")
-    p.add_argument("--retry-failed", action="store_true", help="recompute the failed cells of a resumed sweep")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
-    p.add_argument("--compiled", action="store_true",
-                   help="run the cells with generated C (closed-form cells as batches; same table)")
+    add_flags(p, {"--overwrite": "replace a different sweep found in --out (otherwise refused)",
+                  "--retry-failed": "recompute the failed cells of a resumed sweep",
+                  "--no-progress": "no progress bar", "--no-plots": "skip the heatmaps",
+                  "--compiled": "run the cells with generated C (closed-form cells as batches; same table)"})
     p.set_defaults(func=run)
 
 

@@ -17,10 +17,11 @@ def limit_check(spec: SweepSpec, etas: Sequence[float]) -> list[str]:
     from ..laws import wdcmm_velocity
 
     try:
-        kin = Kinematics(spec.robot)
-        ks = kin.evaluate(spec.task.initial_p(spec.robot.n_arm))
+        cfg = spec.config
+        kin = Kinematics(cfg.robot)
+        ks = kin.evaluate(cfg.task.initial_p(cfg.robot.n_arm))
         J = ks.J
-        Lam = spec.formulation.Lambda_diag(spec.robot.n_q)
+        Lam = cfg.formulation.Lambda_diag(cfg.robot.n_q)
         rp = np.ones(3) / math.sqrt(3.0)  # a unit commanded velocity [m/s], with a vertical part
         Jp = np.linalg.pinv(J)
         q_mn = Jp @ rp

@@ -10,22 +10,23 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..config import refuse_with
 from ..errors import ConfigError
 from ..formulation import Formulation
 from ..infra.files import atomic_write_text
 from ..robot import Robot
-from ..tasks import Task
+from ..trajectories import Trajectory
 from .executors import Progress, check_reachable, connect_dask, run_dask, run_pool, run_serial
 from .grid import DEFAULT_ETA, DEFAULT_NU
 from .heatmaps import plot_heatmaps
-from .spec import Cell, make_spec
+from .spec import Cell, SweepSpec, make_spec
 from .store import SweepStore
 from .summary import summarize
 from .table import SweepTable
 
 
 def run_sweep(
-    task: str | Task = "circle",
+    task: str | Trajectory | SweepSpec = "circle",
     formulation: str | Path | Formulation = "wdcmm",
     nu: str | Sequence[float] = DEFAULT_NU,
     eta: str | Sequence[float] = DEFAULT_ETA,
@@ -52,7 +53,10 @@ def run_sweep(
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
     Args:
-        task: ``"circle"``, ``"v"`` or a :class:`~wdcmm_qp.tasks.Task`.
+        task: a trajectory name (``"circle"``, ``"v"``, ...), a Trajectory, or a whole
+            :class:`~wdcmm_qp.sweep.spec.SweepSpec` from :func:`make_spec` (then ``formulation``,
+            ``nu``, ``eta``, ``solver``, ``dt``, ``task_params``, ``robot``, ``integrator`` and
+            ``params`` keep their defaults).
         formulation: shipped name, TOML path or :class:`~wdcmm_qp.formulation.Formulation`.
         nu, eta: grids (:func:`parse_values` text or a sequence of numbers).
         solver: QP solver, passed as ``law_options={"solver": solver}`` (QP formulations only).
@@ -100,8 +104,14 @@ def run_sweep(
             or not math.isfinite(connect_timeout) or connect_timeout <= 0:
         raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
                           name="connect_timeout", value=connect_timeout)
-    spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
-                     integrator=integrator, params=params)
+    if isinstance(task, SweepSpec):
+        refuse_with("SweepSpec", formulation=(formulation, "wdcmm"), nu=(nu, DEFAULT_NU), eta=(eta, DEFAULT_ETA),
+                    solver=(solver, None), dt=(dt, 0.01), task_params=(task_params, None), robot=(robot, "wmsdm"),
+                    integrator=(integrator, "rk4"), params=(params, None))
+        spec = task
+    else:
+        spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
+                         integrator=integrator, params=params)
     if scheduler is not None:  # fail fast, before anything is written
         if not isinstance(scheduler, str) or not scheduler.strip():
             raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
@@ -122,7 +132,7 @@ def run_sweep(
              "a dask client" if use_dask else "this process" if n_workers == 1 or len(todo) == 1 else
              f"a local pool of {min(n_workers, len(todo))} processes")
     resumed = f", {len(records)} already done in {out}" if records else ""
-    log(f"sweep: {len(cells)} cells ({len(spec.nu)} nu x {len(spec.eta)} eta) on the {spec.task.name} task"
+    log(f"sweep: {len(cells)} cells ({len(spec.nu)} nu x {len(spec.eta)} eta) on the {spec.config.task.name} task"
         f"{resumed}; " + (f"computing {len(todo)} on {where}" if todo else "nothing left to compute"))
 
     bar = Progress(len(cells), len(records), n_failed0, progress)

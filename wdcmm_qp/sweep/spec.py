@@ -56,27 +56,8 @@ class SweepSpec:
     notes: tuple[str, ...] = field(default=(), compare=False)
 
     @property
-    def robot(self) -> Robot:
-        return self.config.robot
-
-    @property
-    def formulation(self) -> Formulation:
-        return self.config.formulation
-
-    @property
-    def task(self) -> Trajectory:
-        return self.config.task
-
-    @property
-    def dt(self) -> float:
-        return self.config.dt
-
-    @property
-    def integrator(self) -> str:
-        return self.config.integrator
-
-    @property
     def solver(self) -> str | None:
+        """The QP solver of every cell (None: the formulation's, or a closed form)."""
         return self.config.solver.solver
 
     @property
@@ -89,8 +70,8 @@ class SweepSpec:
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready description that must match for a resume (paths and versions are left out)."""
-        r = self.robot
-        f = self.formulation
+        cfg = self.config
+        r, f = cfg.robot, cfg.formulation
         return to_jsonable({
             "robot": {"name": r.name, "urdf_sha256": _file_sha256(r.urdf_path), "base_frame": r.base_frame,
                       "ee_frame": r.ee_frame, "n_arm": r.n_arm,
@@ -99,9 +80,9 @@ class SweepSpec:
             "formulation": {"name": f.name, "law": f.law, "lambda_p": f.lambda_p,
                             "Lambda": f.Lambda if isinstance(f.Lambda, str) else list(f.Lambda),
                             "tables": f.tables},
-            "task": self.task.to_dict(),
+            "task": cfg.task.to_dict(),
             "nu": list(self.nu), "eta": list(self.eta),
-            "dt_s": self.dt, "integrator": self.integrator, "solver": self.solver,
+            "dt_s": cfg.dt, "integrator": cfg.integrator, "solver": self.solver,
         })
 
     def digest(self) -> str:

@@ -60,7 +60,7 @@ class SweepTable:
     @classmethod
     def from_records(cls, spec: SweepSpec, records: dict[str, dict[str, Any]]) -> SweepTable:
         """Build from cell records keyed by :attr:`Cell.key` (missing cells are left out)."""
-        f = spec.formulation
+        f = spec.config.formulation
         rows = []
         metric_cols: list[str] = []
         seen: set[str] = set()
@@ -69,9 +69,9 @@ class SweepTable:
             if rec is None:
                 continue
             row: dict[str, Any] = {
-                "i_nu": c.i_nu, "i_eta": c.i_eta, "nu": c.nu, "eta": c.eta, "task": spec.task.name,
-                "formulation": f.name, "law": f.law, "lambda_p": f.lambda_p, "dt_s": spec.dt,
-                "integrator": spec.integrator, "solver": spec.solver, "status": rec.get("status"),
+                "i_nu": c.i_nu, "i_eta": c.i_eta, "nu": c.nu, "eta": c.eta, "task": spec.config.task.name,
+                "formulation": f.name, "law": f.law, "lambda_p": f.lambda_p, "dt_s": spec.config.dt,
+                "integrator": spec.config.integrator, "solver": spec.solver, "status": rec.get("status"),
                 "error_type": rec.get("error_type"), "error": rec.get("error"),
                 "failed_at_s": rec.get("failed_at_s"),
             }

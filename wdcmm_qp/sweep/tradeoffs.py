@@ -47,7 +47,7 @@ def tradeoffs(spec: SweepSpec, E: dict[str, np.ndarray], nus: list[float], etas:
                 if above.sum() >= 2:
                     slope = np.polyfit(np.log10(ep[above]), np.log10(e_row[above]), 1)[0]
                     s += f", about as eta^{slope:.2g} for eta >= {fmt(ep[above][0])}"
-            bound = {"circle": 2.5e-6, "v": 2.5e-5}.get(spec.task.name)
+            bound = {"circle": 2.5e-6, "v": 2.5e-5}.get(spec.config.task.name)
             if bound is not None:
                 ok_all = [float(e) for jj, e in zip(pos_idx, ep, strict=True)
                           if np.all(np.isfinite(err[:, jj])) and np.all(err[:, jj] < bound)]

@@ -16,6 +16,11 @@ from .common import (
 
 CLAIMS = ClaimSet()
 
+
+def _both(M: Measurements, key: str) -> tuple[float, float]:
+    """The measurement ``key`` of the circle under Scheme 1 and under Scheme 2."""
+    return M[CIRCLE_S1][key], M[CIRCLE_S2][key]
+
 CLAIMS.claim(
     "circle.s2.configuration_improved", section="IV-A, Fig. 2(c),(d)", runs=(CIRCLE_S2,),
     text="The configuration of the WMSDM is well improved during the end-effector task execution (Scheme 2).",
@@ -59,7 +64,7 @@ def max_theta_dot(M: Measurements) -> Evaluation:
     criterion=f"max |theta-dot| of Scheme 2 <= {MUCH:g} x Scheme 1's", paper="much smaller (< 0.2 vs > 1.5)",
     reason=REASON_PLACEMENT)
 def much_smaller_than_s1(M: Measurements) -> Evaluation:
-    a, b = M[CIRCLE_S1]["max_abs_theta_dot_rad_s"], M[CIRCLE_S2]["max_abs_theta_dot_rad_s"]
+    a, b = _both(M, "max_abs_theta_dot_rad_s")
     return (b <= MUCH * a, f"{fmt_number(b, 'rad/s')} vs {fmt_number(a, 'rad/s')} (ratio {b / a:.2g})",
             {"max_abs_theta_dot_s2": b, "max_abs_theta_dot_s1": a, "ratio": b / a})
 
@@ -69,13 +74,11 @@ def much_smaller_than_s1(M: Measurements) -> Evaluation:
     text="The resultant theta profiles are smoother than those synthesized by Scheme 1.",
     criterion="peak |theta-ddot| of Scheme 2 below Scheme 1's", paper="smoother", reason=REASON_PLACEMENT)
 def theta_smoother(M: Measurements) -> Evaluation:
-    a, b = M[CIRCLE_S1], M[CIRCLE_S2]
-    pa, pb = a["peak_theta_ddot_rad_s2"], b["peak_theta_ddot_rad_s2"]
+    pa, pb = _both(M, "peak_theta_ddot_rad_s2")
+    ta, tb = _both(M, "tv_theta_dot_rad_s")
     return (pb < pa, f"peak |theta-ddot| {fmt_number(pb)} vs {fmt_number(pa)} rad/s^2; total variation of "
-                     f"theta-dot {fmt_number(b['tv_theta_dot_rad_s'])} vs {fmt_number(a['tv_theta_dot_rad_s'])} "
-                     "rad/s",
-            {"peak_theta_ddot_s2": pb, "peak_theta_ddot_s1": pa, "tv_theta_dot_s2": b["tv_theta_dot_rad_s"],
-             "tv_theta_dot_s1": a["tv_theta_dot_rad_s"]})
+                     f"theta-dot {fmt_number(tb)} vs {fmt_number(ta)} rad/s",
+            {"peak_theta_ddot_s2": pb, "peak_theta_ddot_s1": pa, "tv_theta_dot_s2": tb, "tv_theta_dot_s1": ta})
 
 
 @CLAIMS.claim(
@@ -88,9 +91,8 @@ def theta_smoother(M: Measurements) -> Evaluation:
     reason="the platform does most of the circle's large motion under both schemes, so the wheel profiles are "
            "dominated by the path, not by the arm's singularity; " + REASON_PLACEMENT)
 def wheels_smoother(M: Measurements) -> Evaluation:
-    a, b = M[CIRCLE_S1], M[CIRCLE_S2]
-    pa, pb = a["peak_phi_ddot_rad_s2"], b["peak_phi_ddot_rad_s2"]
-    ta, tb = a["tv_phi_dot_rad_s"], b["tv_phi_dot_rad_s"]
+    pa, pb = _both(M, "peak_phi_ddot_rad_s2")
+    ta, tb = _both(M, "tv_phi_dot_rad_s")
     return (pb <= MUCH * pa,
             f"peak wheel |phi-ddot| {fmt_number(pb)} vs {fmt_number(pa)} rad/s^2 (ratio {pb / pa:.2g}); total "
             f"variation of phi-dot {fmt_number(tb)} vs {fmt_number(ta)} rad/s (ratio {tb / ta:.2g})",
