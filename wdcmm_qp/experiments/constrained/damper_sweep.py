@@ -152,7 +152,7 @@ def _scatter(rows: list[dict[str, Any]], path: Path) -> Path:
                 ax.annotate(f"{fl:g}", (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
         for r, m in zip([r for r in sub if r.get("floor") is None], "s^vD", strict=False):
             ax.plot([r["min_w_arm_ratio"]], [r["max_position_error_m"]], m, color="k", label=r["variant"])
-        ax.set_xscale("symlog", linthresh=1e-3)
+        ax.set_xscale("log")
         ax.set_xlabel("min w_arm / w_arm(0) [-] (labels: floor)")
         ax.set_ylabel("max position error [m]")
         ax.set_title(f"{task}, {scheme}", fontsize=9)
