@@ -109,9 +109,8 @@ def test_time_scaled_progress_rate_is_the_largest_feasible(states, eta: float) -
     ({"objective": "lexicographic"}, "objective"), ({"objective": "weighted", "x": 1}, r"\[qp\]"), (5, r"\[qp\]"),
 ])
 def test_bad_qp_table(table: object, fragment: str) -> None:
-    form = w.Formulation("t", law="qp", tables={"qp": table, "solver": {"name": "daqp"}})
     with pytest.raises(ConfigError, match=fragment):
-        make_qp_law(form, 8)
+        make_qp_law(w.Formulation("t", law="qp", tables={"qp": table, "solver": {"name": "daqp"}}), 8)
 
 
 @pytest.mark.parametrize("damper, fragment", [
@@ -119,9 +118,8 @@ def test_bad_qp_table(table: object, fragment: str) -> None:
     ("on", "table"),
 ])
 def test_bad_damper(damper: object, fragment: str) -> None:
-    form = w.Formulation("t", law="qp", tables={"damper": damper, "solver": {"name": "daqp"}})
     with pytest.raises(ConfigError, match=fragment):
-        make_qp_law(form, 8)
+        make_qp_law(w.Formulation("t", law="qp", tables={"damper": damper, "solver": {"name": "daqp"}}), 8)
 
 
 def test_time_scaling_needs_a_path_and_rk4(kin: w.Kinematics) -> None:
@@ -135,3 +133,36 @@ def test_time_scaling_needs_a_path_and_rk4(kin: w.Kinematics) -> None:
     with pytest.raises(ConfigError, match="rk4"):
         w.simulate("wmsdm", "wdcmm_qp_timescaled_limits", w.CircleTask(duration=1.0), kinematics=kin,
                    integrator="RK45")
+
+
+@pytest.mark.parametrize("objective", ["weighted", "tracking_first", "time_scaled"])
+def test_non_finite_input_is_refused_before_any_solver(states, objective: str) -> None:
+    law = _law(objective, 0.01)
+    ks, rp = states[0]
+    bad = np.array([np.nan, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="not finite"):
+        if objective == "time_scaled":
+            law.step(ks, bad, rp, q=np.zeros(8))
+        else:
+            law(ks, bad, q=np.zeros(8))
+    with pytest.raises(ConfigError, match="q"):
+        law(ks, rp, q=np.full(8, np.inf)) if objective != "time_scaled" else law.step(ks, rp, rp, q=np.full(8, np.inf))
+
+
+@pytest.mark.parametrize("name", ["wdcmm_qp_priority_limits", "scheme1_qp_priority_limits",
+                                  "wdcmm_qp_timescaled_limits"])
+def test_no_active_bound_means_the_closed_form_run(kin: w.Kinematics, name: str) -> None:
+    """With limits that never bind (and no damper), tracking-first and time-scaled runs are the
+    closed-form run to 1e-8 rad (and a time-scaled run never lags)."""
+    f = w.load_formulation(name)
+    tables = {**f.tables, "limits": {"wheel_velocity": 100.0, "joint_velocity": 50.0}}
+    tables.pop("damper")
+    f = f.with_params(tables=tables)
+    closed = "wdcmm" if f.eta > 0 else "scheme1"
+    task = w.CircleTask(duration=10.0)
+    a = w.simulate("wmsdm", closed, task, kinematics=kin)
+    b = w.simulate("wmsdm", f, task, kinematics=kin)
+    assert a.q.shape == b.q.shape
+    assert np.max(np.abs(a.q - b.q)) <= 1e-8 and np.max(np.abs(a.pose - b.pose)) <= 1e-8
+    if "timescaled" in name:
+        assert abs(b.events["lag_at_nominal_end_s"]) <= 1e-9 and np.all(b.extra["progress_rate"] == 1.0)
