@@ -2,8 +2,12 @@
 
 For every problem i of the set, in sequence order (what a controller does each control step):
 
-1. ``kinematics``: ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
-2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) (``build_wdcmm_qp``) [timed];
+1. ``kinematics``: for a QP solver, one call of the compiled QP-data kernel
+   (:class:`~wdcmm_qp.kernels.qp_law.CompiledKinematics`: g, J, xi, eq. (4) as ``G r' + n`` and
+   the metric M); for a closed-form baseline ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
+2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) in the textbook form of
+   :func:`~wdcmm_qp.qp.eq4.build_wdcmm_qp` (``H = M``, ``f = -M x4``) from the kernel's data, or
+   by ``build_wdcmm_qp`` itself where the kernel flags a state it leaves to numpy [timed];
 3. ``solve``: ``backend.solve(prob)`` [timed: wall time of the call; the backend's own
    ``setup_time`` / ``solve_time`` are recorded too].
 
@@ -27,6 +31,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..qp.eq4 import build_wdcmm_qp
+from ..qp.problem import QPProblem
 from .baselines import make_baseline
 from .problem_sets import load_set
 from .settings import BASELINES, TOL_ACCURATE, TOL_EXACT
@@ -67,6 +72,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     robot = load_robot(m["robot"])
     kin = Kinematics(robot)
     form = load_formulation(m["formulation"])
+    ck = None
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
     solver = job["solver"]
@@ -83,6 +89,9 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         except ConfigError as exc:
             return {"summary": {**base, "status": "config_error", "message": str(exc)}, "arrays": {}}
         desc = backend.describe()
+        from ..kernels.qp_law import CompiledKinematics
+
+        ck = CompiledKinematics(robot, form.with_params(nu=nu, eta=eta, Lambda=tuple(Lam)), kin=kin)
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not limits.any:
@@ -113,7 +122,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 backend.reset()
             p, rp = a["p"][i], a["r_prime"][i]
             t0 = time.perf_counter()
-            ks = kin.evaluate(p)
+            ks = kin.evaluate(p) if ck is None else ck.evaluate(p)
             t1 = time.perf_counter()
             if baseline:
                 x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
@@ -125,7 +134,11 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 st = "solved"
             else:
                 lb, ub = box(i)
-                prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                if ks.degenerate:  # type: ignore[attr-defined]
+                    prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                else:
+                    x4 = ks.G @ rp + ks.n  # type: ignore[attr-defined]
+                    prob = QPProblem(ks.M, -(ks.M @ x4), lb, ub)  # type: ignore[attr-defined]
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()
