@@ -45,7 +45,7 @@ def main() -> None:
         print("one-time compile (cold cache): " + ", ".join(f"{k} {v:.1f} s" for k, v in ct.items()))
     n = 600 if args.quick else 3001
     steps = step_profile.control_steps(robot, n=n)
-    whole = step_profile.runs(robot, repeats=1 if args.quick else 5)
+    whole = step_profile.runs(robot, repeats=1 if args.quick else 3)
     print("\n".join(step_profile.report_lines(steps, whole)))
     print()
     print("\n".join(peers.report_lines(peers.peer_comparison(robot, steps=n))))

@@ -28,3 +28,16 @@ def test_without_pink_the_column_is_skipped_with_a_message(monkeypatch):
     assert "not installed" in res["pink"]["skipped"] and "ratio" not in res
     assert res["ours"]["closed_form"]["n"] == 20
     assert any("skipped" in line for line in peers.report_lines(res))
+
+
+def test_step_profile_breakdown_adds_up():
+    from wdcmm_qp.bench import step_profile
+
+    res = step_profile.control_steps(n=40, duration=1.0)
+    cf, qp = res["closed_form"], res["qp_daqp_limits"]
+    assert cf["compiled"] and qp["compiled"]
+    for part in ("step", "kernel", "python", "uncompiled"):
+        assert cf[part]["median"] > 0
+    assert qp["kernel"]["median"] > 0 and qp["solver_own"]["median"] > 0 and qp["law_rest"]["median"] > 0
+    lines = step_profile.report_lines(res)
+    assert any("target <= 5 us" in s for s in lines) and any("target <= 12 us" in s for s in lines)

@@ -10,6 +10,8 @@ One concept per module:
 * :mod:`.runner`: the job list, subprocess isolation with a timeout, resumable results.json;
 * :mod:`.environment`: machine, library and BLAS facts recorded with the results;
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
+* :mod:`.peers`: pink's ``solve_ik`` beside our compiled control step (the peer column);
+* :mod:`.step_profile`: where a compiled control step and a whole run spend their time;
 * :mod:`.report`: report.md and the PNG plots;
 * :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark).
 

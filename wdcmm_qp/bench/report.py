@@ -352,6 +352,11 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
 
         peer_lines = report_lines(data["peers"])
         L += ["", "## Peer: pink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
+    if data.get("step_profile"):
+        from .step_profile import report_lines as step_lines
+
+        L += ["", "## Per-step breakdown with the compiled kernels (along the paper's circle)", "",
+              *step_lines(data["step_profile"])]
     all_pools = {k: Pool(out, v) for k, v in _group(list(data["records"].values()), variant).items()}
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]

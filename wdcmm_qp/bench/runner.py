@@ -314,6 +314,10 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
 
         log("bench: peer column (our compiled step vs pink solve_ik) ...")
         results.data["peers"] = peer_comparison(steps=1000 if cfg.quick else 3001)
+        from .step_profile import control_steps
+
+        log("bench: per-step profile of the compiled control steps ...")
+        results.data["step_profile"] = control_steps(n=600 if cfg.quick else 3001)
         results.save()
     results.data["elapsed_s_last_run"] = time.perf_counter() - t0
     results.save()

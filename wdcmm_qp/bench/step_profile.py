@@ -27,8 +27,9 @@ def _q(a: list[float] | np.ndarray, scale: float = 1e6) -> dict[str, float]:
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
 
 
-def control_steps(robot: Any = None, *, n: int = 3001) -> dict[str, Any]:
-    """Per-step times [us] (see module docstring)."""
+def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -> dict[str, Any]:
+    """Per-step times [us] at the first ``n`` steps of the circle of ``duration`` [s] (see module
+    docstring)."""
     from ..formulation import load_formulation
     from ..kernels import CompiledClosedForm
     from ..kernels.qp_law import CompiledKinematics, CompiledQPLaw
@@ -40,7 +41,7 @@ def control_steps(robot: Any = None, *, n: int = 3001) -> dict[str, Any]:
 
     robot = robot if robot is not None else load_robot("wmsdm")
     kin = Kinematics(robot)
-    task = CircleTrajectory()
+    task = CircleTrajectory(duration=duration)
     out: dict[str, Any] = {}
     gc_was = gc.isenabled()
     # closed form, along its own run
@@ -144,8 +145,8 @@ def runs(robot: Any = None, *, repeats: int = 3) -> dict[str, Any]:
     return res
 
 
-def report_lines(steps: dict[str, Any], whole: dict[str, Any]) -> list[str]:
-    """Markdown tables of :func:`control_steps` and :func:`runs` with the targets."""
+def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> list[str]:
+    """Markdown tables of :func:`control_steps` and (if given) :func:`runs`, with the targets."""
     cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
 
     def mp(d: dict[str, float]) -> str:
@@ -161,8 +162,10 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any]) -> list[str]:
          f"| QP: box + QP build | {mp(qp['build'])} |",
          f"| QP: DAQP's own setup + solve | {mp(qp['solver_own'])} |",
          f"| QP: rest of the law (backend wrapper, certificate, bookkeeping) | {mp(qp['law_rest'])} |",
-         f"| QP + DAQP, uncompiled step | {mp(qp['uncompiled'])} |", "",
-         "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
+         f"| QP + DAQP, uncompiled step | {mp(qp['uncompiled'])} |"]
+    if not whole:
+        return L
+    L += ["", "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
     targets = {"closed_form_compiled": " (target <= 0.05 s)", "qp_limits_compiled": " (target <= 0.4 s)"}
     for label, v in whole.items():
         L.append(f"| {label}{targets.get(label, '')} | {v['wall_s']:.3f} | {v['compute_time_sum_s']:.3f} |")
