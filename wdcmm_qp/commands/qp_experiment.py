@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 
 from ..errors import ConfigError
 from ..experiments.constrained.damper_sweep import FLOORS, GAINS
@@ -48,15 +47,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..budget import check_step_count
+    from ..config import make_run_config
     from ..experiments.constrained import run_constrained_experiment, run_damper_sweep
     from ..infra.lock import deferred_lock
-    from ..trajectories import make_trajectory
 
-    if isinstance(args.dt, float) and math.isfinite(args.dt) and args.dt > 0:
-        for task in args.tasks or list(TASKS):  # the step cap, before anything runs
-            if task in TASKS:
-                check_step_count(make_trajectory(task).duration, args.dt, args.max_steps or None)
+    # the step, its cap and the solver, checked as one run configuration before anything is created
+    for task in args.tasks or list(TASKS):
+        make_run_config(formulation="wdcmm_qp", task=task if task in TASKS else "circle", dt=args.dt,
+                        law_options={"solver": args.solver}, max_steps=args.max_steps or None).make_law()
+
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
               "workers": args.workers, "figures": not args.no_figures}
     with deferred_lock(args.out, command="wdcmm-qp qp-experiment"):  # taken once the inputs are checked
