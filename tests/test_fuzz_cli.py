@@ -48,12 +48,12 @@ TASK_PARAMS = (["radius=0.5"], ["name=x", "radius=-1", "theta0=[0.1]", "duration
 @st.composite
 def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]:
     """(argv, why it is known bad or None, command, --out) for one random command line."""
-    cmd = draw(st.sampled_from(["simulate"] * 6 + ["sweep"] * 3 + ["bench", "reproduce", "qp-experiment"]))
+    cmd = draw(st.sampled_from(["simulate"] * 8 + ["sweep"] * 4 + ["bench", "reproduce", "qp-experiment"]))
     out = f"{tmp}/out"
     argv: list[str] = [cmd]
     bad: list[str] = []
 
-    def opt(name: str, valid: list[str], invalid: list[str], p_invalid: int = 6) -> None:
+    def opt(name: str, valid: list[str], invalid: list[str], p_invalid: int = 12) -> None:
         """Add ``name`` with a valid value, an invalid one (1 in p_invalid) or not at all."""
         choice = draw(st.integers(0, 2 * p_invalid))
         if choice == 0:
@@ -65,7 +65,7 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
             argv.extend([name, v])
 
     if cmd in ("simulate", "sweep"):
-        form = draw(st.sampled_from([*CLOSED, *QP, *CLIPPED, "nope"]))
+        form = draw(st.sampled_from([*CLOSED, *QP, *CLIPPED, *CLOSED, *QP, "nope"]))
         argv += ["--formulation", form]
         if form == "nope":
             bad.append("unknown formulation")
@@ -73,15 +73,15 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
         for name, (valid, invalid) in MODEL_OPTIONS.items():
             opt(name, valid, invalid)
         for _ in range(draw(st.integers(0, 2))):
-            opt("--task-param", *TASK_PARAMS, p_invalid=2)
+            opt("--task-param", *TASK_PARAMS, p_invalid=3)
         for _ in range(draw(st.integers(0, 2))):
             if cmd == "simulate":
-                opt("--param", *PARAMS, p_invalid=2)
+                opt("--param", *PARAMS, p_invalid=3)
             else:
-                opt("--param", ["lambda_p=10", "Lambda=arm"], ["Lambda=5", "nu=1", "lambda_p=-1", "mu=1"], p_invalid=2)
+                opt("--param", ["lambda_p=10", "Lambda=arm"], ["Lambda=5", "nu=1", "lambda_p=-1", "mu=1"], p_invalid=3)
         if cmd == "simulate":
-            if draw(st.booleans()):
-                solver = draw(st.sampled_from(["daqp", "osqp", "nope"]))
+            if draw(st.integers(0, 3)) == 0:
+                solver = draw(st.sampled_from(["daqp", "daqp", "osqp", "nope"]))
                 argv += ["--solver", solver]
                 if solver == "nope" or form not in QP:
                     bad.append(f"--solver {solver} with {form}")
@@ -114,7 +114,7 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
         for _ in range(draw(st.integers(1, 2))):
             argv += draw(st.sampled_from(invalid))
         bad.append("an invalid option")
-    if draw(st.integers(0, 15)) == 0:
+    if draw(st.integers(0, 25)) == 0:
         out = f"{tmp}/a_file/out"  # under a file: cannot be created
         bad.append("--out under a file")
     argv += ["--out", out]

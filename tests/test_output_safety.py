@@ -63,6 +63,28 @@ def test_second_writer_is_refused_with_the_holders_pid(tmp_path: Path) -> None:
     assert not (tmp_path / "out" / LOCK_NAME).exists()  # released: removed
 
 
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--task-param", "duration=0.05", "--nu", "0", "--eta", "0", "--workers", "1", "--no-progress"],
+    ["bench", "--quick", "--solvers", "daqp", "--settings", "default", "--no-warm", "--no-kinematics"],
+    ["reproduce", "--jobs", "1", "--compare", "none", "--no-figures"],
+    ["qp-experiment", "--tasks", "circle", "--schemes", "wdcmm", "--variants", "closed", "--workers", "1"],
+], ids=lambda a: a[0])
+def test_every_long_command_refuses_a_directory_another_process_writes(argv: list[str], tmp_path: Path,
+                                                                         capsys) -> None:
+    from wdcmm_qp.cli import main
+
+    out = tmp_path / "out"
+    p = _holder(out, 120)
+    try:
+        rc = main([*argv, "--out", str(out)])
+    finally:
+        p.kill()
+        p.wait()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and f"in use by test holder (pid {p.pid})" in err[0], err
+    assert sorted(q.name for q in out.iterdir()) == [LOCK_NAME]  # nothing written beside the holder's lock
+
+
 def test_a_stale_lock_file_naming_a_dead_pid_is_taken_over(tmp_path: Path) -> None:
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -222,11 +244,13 @@ def test_plain_names_pass() -> None:
     assert plain_name("circle_wdcmm-2.v1", "--name") == "circle_wdcmm-2.v1"
 
 
-def test_atomic_path_keeps_the_suffix_and_leaves_no_temporary_on_failure(tmp_path: Path) -> None:
+def test_atomic_path_hides_the_temporary_and_leaves_none_on_failure(tmp_path: Path) -> None:
     target = tmp_path / "r.npz"
     with atomic_path(target) as tmp:
-        assert tmp.parent == tmp_path and tmp.name.endswith(TMP_MARK + ".npz")
-        np.savez_compressed(tmp, x=np.arange(3))
+        assert tmp.parent == tmp_path and tmp.name.startswith(".r.npz.") and tmp.name.endswith(TMP_MARK)
+        assert not list(tmp_path.glob("*.npz"))  # a reader's glob never sees the temporary
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, x=np.arange(3))
     assert np.load(target)["x"].tolist() == [0, 1, 2]
     with pytest.raises(RuntimeError):
         with atomic_path(target) as tmp:
@@ -237,7 +261,29 @@ def test_atomic_path_keeps_the_suffix_and_leaves_no_temporary_on_failure(tmp_pat
 
 
 def test_remove_temporaries_removes_only_marked_names(tmp_path: Path) -> None:
-    (tmp_path / f".a.json.x1{TMP_MARK}.json").write_text("")
+    (tmp_path / f".a.json.x1{TMP_MARK}").write_text("")
     (tmp_path / ".notes.tmp").write_text("mine")
     remove_temporaries(tmp_path)
     assert sorted(os.listdir(tmp_path)) == [".notes.tmp"]
+
+
+@pytest.mark.slow
+def test_two_real_sweeps_racing_for_one_out_one_is_refused_in_each_of_20_trials(tmp_path: Path) -> None:
+    """Two `wdcmm-qp sweep` processes with different grids started together on one --out: one
+    writes its sweep, the other exits 2 (the directory in use, or holding the other sweep), and
+    the table is the winner's."""
+    base = [sys.executable, "-m", "wdcmm_qp.cli", "sweep", "--task-param", "duration=0.5", "--eta", "0",
+            "--workers", "1", "--no-progress", "--no-plots"]
+    for trial in range(20):
+        out = tmp_path / f"t{trial}"
+        grids = ["0,3", "0,6"]
+        procs = [subprocess.Popen([*base, "--nu", g, "--out", str(out)], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, cwd=ROOT) for g in grids]
+        res = [(p.wait(timeout=300), p.stderr.read()) for p in procs]  # type: ignore[union-attr]
+        codes = sorted(rc for rc, _ in res)
+        assert codes == [0, 2], f"trial {trial}: {res}"
+        win = 0 if res[0][0] == 0 else 1
+        err = res[1 - win][1].strip().splitlines()[-1]
+        assert f"(pid {procs[win].pid})" in err or "different arguments" in err, err
+        table = json.loads((out / "table.json").read_text())
+        assert sorted({row["nu"] for row in table["rows"]}) == [0.0, float(grids[win].split(",")[1])]

@@ -106,8 +106,8 @@ class SimulationResult:
         doc = {"name": name, "version": __version__, "params": self.params, "metrics": self.metrics,
                "events": self.events}
         try:
-            with atomic_path(npz) as tmp:
-                np.savez_compressed(tmp, **self.arrays())  # type: ignore[arg-type]
+            with atomic_path(npz) as tmp, open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **self.arrays())  # type: ignore[arg-type]
             atomic_write_text(js, json_text(doc, indent=2))
         except OSError as exc:
             if isinstance(exc, OutputError):

@@ -41,19 +41,21 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bench.runner import BenchConfig, run_benchmark
+    from ..infra.lock import deferred_lock
 
     _check_args(args)
 
     cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
                       warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
                       kinematics=not args.no_kinematics, peers=not args.no_peers)
-    data = run_benchmark(cfg, log=print)
-    if args.export_qpbenchmark:
-        from ..bench.qpbenchmark_export import write_test_set_file
+    with deferred_lock(args.out, command="wdcmm-qp bench"):  # taken once the runner has checked its inputs
+        data = run_benchmark(cfg, log=print)
+        if args.export_qpbenchmark:
+            from ..bench.qpbenchmark_export import write_test_set_file
 
-        path = write_test_set_file(args.out)
-        print(f"qpbenchmark test set: {path}  (run: qpbenchmark {path} --results-path "
-              f"{path.parent / 'results.csv'} run --author NAME)")
+            path = write_test_set_file(args.out)
+            print(f"qpbenchmark test set: {path}  (run: qpbenchmark {path} --results-path "
+                  f"{path.parent / 'results.csv'} run --author NAME)")
     fails = [r for r in data["records"].values() if r.get("status") not in ("ok", "not_applicable")]
     if fails:
         print(f"{len(fails)} record(s) failed (crash / timeout / rejected settings): see report.md")

@@ -111,7 +111,7 @@ def plain_name(name: Any, what: str = "name") -> str:
 
 
 TMP_MARK = ".wdcmm-tmp"
-"""In the name of every temporary output file (``.<name>.<random>.wdcmm-tmp<suffix>``)."""
+"""The end of every temporary output file's name (``.<name>.<random>.wdcmm-tmp``)."""
 
 
 @contextmanager
@@ -120,8 +120,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     The target must be a new file or one wdcmm-qp wrote (:func:`.manifest.check_target`; the one rule
     for replacing outputs); it is listed in the directory's manifest before the rename. The temporary
-    keeps the target's suffix (for writers that pick a format by it) and is removed on failure, so a
-    reader sees the old file or the whole new one.
+    ends in :data:`TMP_MARK`, not in the target's suffix (a glob for ``*.json`` never sees it; writers
+    that pick a format by the suffix must be told it), and is removed on failure, so a reader sees
+    the old file or the whole new one.
 
     Raises:
         OutputError: the target is refused, or cannot be written.
@@ -133,7 +134,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
     check_target(path)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_MARK + path.suffix, dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_MARK, dir=path.parent)
         os.close(fd)
     except OSError as exc:
         raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc

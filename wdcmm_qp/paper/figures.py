@@ -46,7 +46,7 @@ def _figure(w: float, h: float) -> Any:
 def _save(fig: Any, path: Path) -> Path:
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=100)
+            fig.savefig(tmp, format="png", dpi=100)
     except OutputError:
         raise
     except OSError as exc:

@@ -149,7 +149,7 @@ def plot_heatmaps(table: SweepTable, out: str | Path,
         p = out / f"heatmap_{metric}.png"
         try:
             with atomic_path(p) as tmp:
-                fig.savefig(tmp, dpi=110, bbox_inches="tight")
+                fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
         finally:
             plt.close(fig)
         paths.append(p)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ...infra.files import atomic_path
 from ...result import SimulationResult
 from .metrics import task_path, w_arm_ratio
 from .runs import JOINT_VMAX, SCHEMES, TASKS, load_run
@@ -98,6 +99,9 @@ def make_figures(rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
 def _save(plt: Any, fig: Any, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:  # the output rule of wdcmm_qp.infra.manifest
+            fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=90)
+    finally:
+        plt.close(fig)
     return path
