@@ -6,7 +6,7 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 
     name = "wdcmm"
     description = "Scheme 2 of the paper (Table I)"
-    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp
     [parameters]
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
@@ -14,7 +14,9 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
     Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
 
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
-:attr:`Formulation.tables` for the layers that use them (the QP layer).
+:attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
+laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
+their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ import numpy as np
 
 from .errors import ConfigError
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
+#: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
+ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
 
 
 def formulations_dir() -> Path:
@@ -59,7 +63,8 @@ class Formulation:
     Attributes:
         name: label.
         law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
-            ``qp`` (eq. (4) as a QP, with optional limits) or ``clipped`` (eq. (4) clipped to the limits).
+            ``qp`` (eq. (4) as a QP, with optional limits), ``clipped`` (eq. (4) clipped to the limits),
+            or the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
@@ -91,6 +96,10 @@ class Formulation:
         else:
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
+        if self.law in ACCELERATION_LAWS:
+            from .acceleration.spec import check_formulation
+
+            check_formulation(self)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.
@@ -143,13 +152,14 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
         raise ConfigError(f"formulation file {str(path)!r} is not valid TOML: {exc}",
                           name="formulation", value=s) from exc
     params = dict(data.pop("parameters", {}))
-    known = {"nu", "eta", "lambda_p", "Lambda"}
-    unknown = set(params) - known
-    if unknown:
-        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {sorted(known)}", name="parameters", value=sorted(unknown))
     name = str(data.pop("name", path.stem))
     law = str(data.pop("law", "wdcmm"))
+    known = {"nu", "eta", "Lambda"} if law in ACCELERATION_LAWS else {"nu", "eta", "lambda_p", "Lambda"}
+    unknown = set(params) - known
+    if unknown:
+        hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
+                          f"known: {sorted(known)}{hint}", name="parameters", value=sorted(unknown))
     description = str(data.pop("description", ""))
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,

@@ -1,0 +1,220 @@
+"""Second-order simulation: the state (p, wheel angles, q') integrated under an acceleration law.
+
+State ``y = [p, phi_l, phi_r, q']`` (3 + n + 2 + 2 + n) with ``p' = T(phi) q'``, ``[phi_l, phi_r]' = q'[:2]``
+and ``q'' `` from the law at the commanded acceleration ``a_d`` (acc_derivation.md eq. (A2)):
+the law resolves ``a_d - J' q'``. Runs start from rest unless ``qdot0`` is given.
+
+Two ways the law acts on the plant:
+
+* ``"continuous"`` (laws without limits): q'' is a function of the state, re-evaluated at every
+  RK4 stage (or by a scipy ``solve_ivp`` method); the recorded q'' is the law at the recorded
+  state. As in :mod:`wdcmm_qp.simulator`, no step straddles a time where the desired velocity or
+  acceleration jumps (sub-steps end there, with one-sided reference values).
+* ``"sampled"`` (laws with limits, RK4 only): q''_k is computed once at t_k and held over the
+  step (zero-order hold); the plant is integrated with RK4 under the exactly linear velocity
+  ``q'(t) = q'_k + (t - t_k) q''_k``, and ``q'_{k+1} = q'_k + dt q''_k``. So every integrated
+  acceleration is a recorded q''_k, and every velocity between two samples lies on the segment
+  between two recorded ones: bounds met at the samples are met throughout (eq. (A8)). The
+  reference is read at the samples only.
+
+The result is a :class:`~wdcmm_qp.result.SimulationResult` with every array a velocity-level run
+records (``qdot`` is the state's velocity) plus ``extra["qddot"]`` (N, 2+n) [rad/s^2].
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, SimulationError, SolverError
+from ..formulation import Formulation, load_formulation
+from ..kinematics import Kinematics
+from ..result import SimulationResult
+from ..robot import Robot, load_robot
+from ..simulator import INTEGRATORS, _grid, _NonFinite, _Recorder, _rk4_step
+from ..trajectories import Reference, Trajectory
+from .kinematics_term import AccelerationKinematics
+from .law import AccelerationLaw, commanded_acceleration, make_acceleration_law
+from .start import check_start_velocity
+
+CONTROLS = ("continuous", "sampled")
+
+
+def simulate_acceleration(
+    robot: Robot | str = "wmsdm",
+    formulation: Formulation | str = "acc_wdcmm",
+    task: Trajectory | None = None,
+    *,
+    dt: float = 0.01,
+    integrator: str = "rk4",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    qdot0: Any = None,
+    control: str | None = None,
+    kinematics: Kinematics | None = None,
+    law: AccelerationLaw | None = None,
+    law_options: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Simulate ``task`` under an acceleration-level formulation (module docstring).
+
+    Args:
+        robot: a :class:`Robot` or shipped robot name.
+        formulation: an ``acc_wdcmm`` / ``acc_qp`` formulation, shipped name or TOML path.
+        task: the trajectory with the initial state (default: the paper's circle).
+        dt: recording step and RK4 step [s].
+        integrator: ``"rk4"`` or a scipy ``solve_ivp`` method (continuous control only).
+        rtol, atol: tolerances of an adaptive integrator.
+        qdot0: initial velocity (2+n,) [rad/s]; None: at rest.
+        control: ``"continuous"`` or ``"sampled"``; default: sampled when the law has limits.
+        kinematics: reuse a built :class:`Kinematics` of ``robot``.
+        law: use this law object (``accelerate(...)``) instead of building one.
+        law_options: passed to the QP law (``solver=``, ``settings=``, ``form=`` ...).
+
+    Raises:
+        ConfigError: bad input (before any step): a velocity-level formulation, a non-finite or
+            mismatched ``qdot0``, a start velocity outside the velocity limits, a bad dt or
+            integrator, continuous control of a limited law.
+        SimulationError: the run stopped early; ``err.result`` holds what was recorded.
+    """
+    from .. import __version__
+    from ..trajectories import CircleTrajectory
+
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    form = load_formulation(formulation)
+    task = task if task is not None else CircleTrajectory()
+    if not isinstance(task, Trajectory):
+        raise ConfigError(f"task must be a Trajectory, got {task!r}", name="task", value=task)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
+    if integrator not in INTEGRATORS:
+        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}", name="integrator",
+                          value=integrator)
+    n, nq = robot.n_arm, robot.n_q
+    p0 = task.initial_p(n)
+    kin = kinematics if kinematics is not None else Kinematics(robot)
+    if kin.robot is not robot and kin.robot != robot:
+        raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}", name="kinematics",
+                          value=kin.robot.name)
+    the_law = law if law is not None else make_acceleration_law(form, nq, robot=robot, **(law_options or {}))
+    mode = control if control is not None else ("sampled" if the_law.has_limits else "continuous")
+    if mode not in CONTROLS:
+        raise ConfigError(f"unknown control {mode!r}; known: {list(CONTROLS)}", name="control", value=mode)
+    if the_law.has_limits and mode != "sampled":
+        raise ConfigError(f"formulation {form.name!r} has limits: they hold only for sampled control (q'' held "
+                          "over each step)", name="control", value=mode)
+    if mode == "sampled" and integrator != "rk4":
+        raise ConfigError("sampled control integrates with the fixed-step rk4 integrator", name="integrator",
+                          value=integrator)
+    v0 = check_start_velocity(qdot0, nq, limits=getattr(the_law, "limits", None))
+    akin = AccelerationKinematics(kin)
+    ref = _anchored(task, kin.evaluate(p0).position)
+    n_steps = max(1, int(round(task.duration / dt)))
+    h = task.duration / n_steps
+    times, inner = _grid(task.duration, n_steps, ref.acceleration_breakpoints)
+    gains = the_law.gains
+    n_p = 3 + n
+    rec = _Recorder(nq)
+    qddots: list[np.ndarray] = []
+    params = {
+        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "n_arm": n},
+        "formulation": {k: v for k, v in form.to_dict().items() if k != "lambda_p"}, "task": task.to_dict(),
+        "level": "acceleration", "gains": gains.to_dict(), "control": mode, "qdot0": v0.tolist(),
+        "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
+        "law_options": law_options or {},
+    }
+    if integrator != "rk4":
+        params.update(rtol=rtol, atol=atol)
+
+    def law_at(t: float, y: np.ndarray, side: int) -> tuple[np.ndarray, Any, np.ndarray]:
+        p, qdot = y[:n_p], y[n_p + 2:]
+        ks, drift = akin.evaluate(p, qdot)
+        r_d, v_d = ref(t, side)
+        a_d = commanded_acceleration(ref.acceleration(t, side), v_d, r_d, ks.position, ks.J @ qdot,
+                                     kp=gains.kp, kv=gains.kv)
+        qddot = the_law.accelerate(ks, a_d - drift, qdot=qdot, dt=h)
+        if not np.all(np.isfinite(qddot)):
+            raise _NonFinite(t, qddot)
+        return qddot, ks, r_d
+
+    def plant(y: np.ndarray, qddot: np.ndarray) -> np.ndarray:
+        qdot = y[n_p + 2:]
+        return np.r_[kin.platform_rates(y[2], qdot), qdot[:2], qddot]
+
+    def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, None, None]:
+        return plant(y, law_at(t, y, side)[0]), None, None
+
+    def record(t: float, y: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        qddot, ks, r_d = law_at(t, y, 1)
+        ct = time.perf_counter() - t0
+        rec.add(t, y[:n_p + 2], y[n_p + 2:].copy(), ks.position, r_d, ks.w, ks.w_arm, ct,
+                dict(getattr(the_law, "last_info", {}) or {}))
+        qddots.append(qddot)
+        return qddot
+
+    def finish(events: dict[str, Any]) -> SimulationResult:
+        res = rec.result(params, events)
+        res.extra["qddot"] = np.array(qddots, dtype=float).reshape(len(qddots), nq)
+        return res
+
+    y = np.r_[p0, 0.0, 0.0, v0]
+    t, k = 0.0, 0
+    try:
+        if integrator == "rk4":
+            for k in range(n_steps + 1):
+                t = times[k]
+                u = record(t, y)
+                if k == n_steps:
+                    break
+                if mode == "sampled":  # q'' held over the step: the plant alone is integrated
+                    held = lambda tt, yy, side=1, u=u: (plant(yy, u), None, None)  # noqa: E731
+                    y_next = _rk4_step(held, [t, times[k + 1]], y, plant(y, u))
+                    y_next[n_p + 2:] = y[n_p + 2:] + (times[k + 1] - t) * u
+                    y = y_next
+                else:
+                    y = _rk4_step(rates, [t, *inner.get(k, ()), times[k + 1]], y, plant(y, u))
+                if not np.all(np.isfinite(y)):
+                    raise _NonFinite(times[k + 1], y)
+        else:
+            _adaptive(rates, record, y, ref, times, task.duration, integrator, rtol, atol, rec, finish)
+    except _NonFinite as exc:
+        msg = f"non-finite acceleration or state at t = {exc.t:.6g} s (step {k}): {exc.value}"
+        raise SimulationError(msg, result=finish({"error": msg}), step=k, time=exc.t) from None
+    except SolverError as exc:
+        msg = f"QP solve failed at t = {t:.6g} s (step {k}): {exc}"
+        raise SimulationError(msg, result=finish({"error": msg}), step=k, time=t) from exc
+    if hasattr(the_law, "describe"):
+        params["law"] = the_law.describe()
+    return finish(dict(getattr(the_law, "events", {}) or {}))
+
+
+def _adaptive(rates: Any, record: Any, y: np.ndarray, ref: Reference, times: list[float], duration: float,
+              integrator: str, rtol: float, atol: float, rec: _Recorder, finish: Any) -> None:
+    """A scipy ``solve_ivp`` run, restarted at every velocity or acceleration jump, recorded on the grid."""
+    from scipy.integrate import solve_ivp
+
+    ends = [0.0, *ref.acceleration_breakpoints, duration]
+    for a, b in zip(ends[:-1], ends[1:], strict=True):
+        grid = [tk for tk in times if a <= tk < b] + ([b] if b == duration else [])
+        sol = solve_ivp(lambda tt, yy, b=b: rates(tt, yy, -1 if tt >= b else 1)[0], (a, b), y, method=integrator,
+                        t_eval=sorted({*grid, b}), rtol=rtol, atol=atol)
+        for tk, yk in zip(sol.t, sol.y.T, strict=True):
+            if tk in grid:
+                record(float(tk), yk)
+        if sol.status != 0:
+            raise SimulationError(f"integrator {integrator} stopped at t = {sol.t[-1]:.6g} s: {sol.message}",
+                                  result=finish({"error": sol.message}), step=len(rec.rows["t"]),
+                                  time=float(sol.t[-1]))
+        y = sol.y[:, -1]
+
+
+def _anchored(task: Trajectory, r0: np.ndarray) -> Reference:
+    """``task.reference(r0)`` as a :class:`Reference` (a plain closure wrapped; its acceleration is then
+    the finite difference of its velocity)."""
+    ref = task.reference(r0)
+    if isinstance(ref, Reference):
+        return ref
+    return Reference(lambda t, side: ref(t), task.duration, breakpoints=tuple(task.breakpoints), has_path=False)
