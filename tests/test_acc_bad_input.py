@@ -37,9 +37,9 @@ def test_gain_table_keys():
 
 
 def test_tables_and_limits_the_law_does_not_take():
-    with pytest.raises(w.ConfigError, match="does not take the tables \\['limits'\\]"):
+    with pytest.raises(w.ConfigError, match="'limits' is not used: law 'acc_wdcmm' reads"):
         acc_form(limits={"acceleration": 1.0})  # the closed form has no limits
-    with pytest.raises(w.ConfigError, match="does not take the tables \\['damper'\\]"):
+    with pytest.raises(w.ConfigError, match="'damper' is not used: law 'acc_qp' reads"):
         acc_form("acc_qp", damper={"floor": 0.5})
     with pytest.raises(w.ConfigError, match="not available at the acceleration level"):
         acc_form("acc_qp", limits={"joint_position": {"gain": 5.0}})

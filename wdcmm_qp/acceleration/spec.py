@@ -14,9 +14,10 @@ Layout (``formulations/acc_*.toml``)::
 
 ``acc_qp`` formulations may add ``[solver]``, ``[fallback]``, ``[certificate]`` (as for the
 velocity-level QP) and ``[limits]`` with ``acceleration`` (the box ``|q''| <= a_max`` [rad/s^2]),
-``wheel_velocity`` and ``joint_velocity`` (imposed on ``q' + q'' dt`` [rad/s]). Any other table or
-key, a missing gain, and a gain that is not a finite number > 0 are errors. ``lambda_p`` is not a
-parameter here: the task feedback is ``kp``, ``kv``.
+``wheel_velocity`` and ``joint_velocity`` (imposed on ``q' + q'' dt`` [rad/s]). Any other table
+(checked by :class:`~wdcmm_qp.formulation.Formulation`) or key, a missing gain, and a gain that
+is not a finite number > 0 are errors. ``lambda_p`` is not a parameter here: the task feedback is
+``kp``, ``kv``.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ if TYPE_CHECKING:
 ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
 GAIN_KEYS = ("kp", "kv", "kn")
 LIMIT_KEYS = ("acceleration", "wheel_velocity", "joint_velocity")
-_TABLES = {"acc_wdcmm": {"acceleration"}, "acc_qp": {"acceleration", "solver", "fallback", "certificate", "limits"}}
 
 
 @dataclass(frozen=True)
@@ -98,16 +98,12 @@ def check_limits(table: Any) -> None:
 
 
 def check_formulation(form: Formulation) -> Gains:
-    """Validate an acceleration-level formulation's tables; return its gains.
+    """Validate an acceleration-level formulation's ``[acceleration]`` and ``[limits]``; return its gains
+    (which tables a law reads is checked by :class:`~wdcmm_qp.formulation.Formulation` itself).
 
     Raises:
-        ConfigError: a table the law does not take, an unknown key, a missing or bad gain.
+        ConfigError: an unknown key, a missing or bad gain, a limit this level does not take.
     """
-    allowed = _TABLES[form.law]
-    extra = sorted(set(form.tables) - allowed)
-    if extra:
-        raise ConfigError(f"formulation {form.name!r} (law {form.law!r}) does not take the tables {extra}; "
-                          f"allowed: {sorted(allowed)}", name="tables", value=extra)
     if "limits" in form.tables:
         check_limits(form.tables["limits"])
     return parse_gains(form.tables.get("acceleration"))
