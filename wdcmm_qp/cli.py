@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from . import __version__
 from .errors import SimulationError, WdcmmError
 
-COMMANDS = ("simulate", "reproduce", "qp_experiment", "bench", "sweep")
+COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -29,7 +29,8 @@ class SimulationResult:
         r_d: (N, 3) desired position [m].
         w: (N,) det(J J^T). w_arm: (N,) det(J_arm J_arm^T).
         compute_time: (N,) wall time of the law (kinematics + resolution) at the recorded state [s].
-        extra: further per-step arrays (solver status, timings, ...), same first dimension.
+        extra: further per-step arrays (solver status, timings, ...; ``qddot`` (N, 2+n) [rad/s^2] for
+            acceleration-level runs), same first dimension.
         params: everything that produced the run (JSON-ready).
         events: counters (fallbacks used, ...) and the error that stopped the run, if any.
     """
@@ -72,6 +73,10 @@ class SimulationResult:
                 m[f"{key}_p95_us"] = float(np.nanpercentile(v, 95))
         if "bound_violation" in self.extra and len(self.extra["bound_violation"]):
             m["max_bound_violation"] = float(np.nanmax(self.extra["bound_violation"]))
+        if "qddot" in self.extra and len(self.extra["qddot"]):  # acceleration-level runs [rad/s^2]
+            qdd = np.abs(self.extra["qddot"])
+            m["max_abs_theta_ddot_rad_s2"] = float(qdd[:, 2:].max())
+            m["max_abs_phi_ddot_rad_s2"] = float(qdd[:, :2].max())
         if "solver_success" in self.extra and len(self.extra["solver_success"]):
             m["solver_success_rate"] = float(np.nanmean(self.extra["solver_success"]))
         m["complete"] = self.complete

@@ -5,7 +5,8 @@
 * :mod:`.law`: the commanded acceleration and the law in closed form (eq. (4) at a shifted task velocity).
 * :mod:`.qp_law`: the law as an exact QP with a box on q-ddot and velocity limits on q-dot + q-ddot dt.
 * :mod:`.simulation`: the second-order run (continuous or sampled control).
-* :mod:`.experiment`: velocity level vs acceleration level on the paper's paths.
+
+The experiment comparing it with the velocity level is :mod:`wdcmm_qp.experiments.acceleration`.
 
 Derivation: ``formulations/acc_derivation.md``. May import the core and the QP layer; never the applications.
 """

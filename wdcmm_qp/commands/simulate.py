@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 from .common import add_model_args, build_inputs, parse_assignments
 
@@ -41,15 +42,18 @@ def run(args: argparse.Namespace) -> int:
         law_options["warm_start"] = args.warm_start == "on"
     if args.fallback is not None:
         law_options["fallback"] = args.fallback
-    if law_options and form.law != "qp":
+    if law_options and form.law not in ("qp", "acc_qp"):
         from ..errors import ConfigError
 
         raise ConfigError(f"--solver/--solver-option/--warm-start/--fallback apply to QP formulations; "
                           f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
     name = args.name or f"{task.name}_{form.name}"
     try:
-        res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options,
-                       compiled=args.compiled)
+        if form.law.startswith("acc_"):  # acceleration level (wdcmm_qp.acceleration)
+            res = _simulate_acceleration(args, robot, form, task, law_options)
+        else:
+            res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options,
+                           compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.save(out, name)
@@ -59,7 +63,19 @@ def run(args: argparse.Namespace) -> int:
     m = res.metrics
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
             "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",
-            "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps")
+            "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps",
+            "max_abs_theta_ddot_rad_s2", "max_abs_phi_ddot_rad_s2")
     print(json.dumps({k: m[k] for k in keys if k in m}, indent=1))
     print(f"wrote {npz} and {js}")
     return 0
+
+
+def _simulate_acceleration(args: argparse.Namespace, robot: Any, form: Any, task: Any,
+                           law_options: dict[str, Any]) -> Any:
+    from ..acceleration import simulate_acceleration
+    from ..errors import ConfigError
+
+    if args.compiled:
+        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
+    return simulate_acceleration(robot, form, task, dt=args.dt, integrator=args.integrator,
+                                 law_options=law_options or None)
