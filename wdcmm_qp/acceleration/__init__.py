@@ -8,7 +8,10 @@
 
 The experiment comparing it with the velocity level is :mod:`wdcmm_qp.experiments.acceleration`.
 
-Derivation: ``formulations/acc_derivation.md``. May import the core and the QP layer; never the applications.
+Derivation: ``formulations/acc_derivation.md``.
+
+Part of the library core: may import the core (errors, formulation, kinematics, resolution, qp,
+trajectories, simulator); never the applications.
 """
 
 from .kinematics_term import AccelerationKinematics
