@@ -56,6 +56,7 @@ class SetSpec:
 #: (eta = 0); constrained: the same schemes with the velocity / joint-angle / acceleration limits
 #: of the shipped ``*_qp_limits`` and ``*_qp_accel`` formulations. (``wdcmm_qp_joint_limits`` is left
 #: out: along the circle its joint-angle bounds never bind, so its QPs equal ``circle_s2_limits``.)
+#: Acceleration level (``*_acc_*``, :mod:`.acc_sets`): the QP (A7) of ``acc_wdcmm`` and ``acc_wdcmm_qp_limits``.
 SETS: dict[str, SetSpec] = {s.name: s for s in (
     SetSpec("circle_s2", "circle", "wdcmm", "circle, Scheme 2, unconstrained"),
     SetSpec("circle_s1", "circle", "scheme1", "circle, Scheme 1 (eta = 0), unconstrained"),
@@ -66,6 +67,11 @@ SETS: dict[str, SetSpec] = {s.name: s for s in (
     SetSpec("v_s2_limits", "v", "wdcmm_qp_limits", "V path, Scheme 2, velocity limits"),
     SetSpec("circle_s2_accel", "circle", "wdcmm_qp_accel", "circle, Scheme 2, velocity + acceleration limits"),
     SetSpec("v_s2_accel", "v", "wdcmm_qp_accel", "V path, Scheme 2, velocity + acceleration limits"),
+    SetSpec("circle_acc_s2", "circle", "acc_wdcmm", "circle, acceleration-level Scheme 2 (acc_derivation.md (A7))"),
+    SetSpec("circle_acc_s2_limits", "circle", "acc_wdcmm_qp_limits",
+            "circle, acceleration-level Scheme 2, |qddot| <= 1 rad/s^2 + velocity limits"),
+    SetSpec("v_acc_s2_limits", "v", "acc_wdcmm_qp_limits",
+            "V path, acceleration-level Scheme 2, |qddot| <= 1 rad/s^2 + velocity limits"),
 )}
 
 #: The sets of ``--quick`` (subsampled with QUICK_STRIDE).
@@ -172,6 +178,10 @@ def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, var
 
     robot = robot if robot is not None else load_robot("wmsdm")
     form = load_formulation(spec.formulation)
+    if form.law.startswith("acc_"):  # the acceleration level: its own capture and QP (A7)
+        from .acc_sets import generate_acceleration
+
+        return generate_acceleration(spec, stride=stride, robot=robot, variant=variant)
     task = make_task(spec.task)
     kin = Kinematics(robot)
     opts: dict[str, Any] = {"solver": sim_solver()} if form.law == "qp" else {}

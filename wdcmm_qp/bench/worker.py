@@ -11,7 +11,9 @@ For every problem i of the set, in sequence order (what a controller does each c
 problem (outside the timed interval); warm start keeps one workspace for the whole sequence.
 The garbage collector is off during the loop; one untimed solve on a separate backend instance
 warms caches and lazy imports first. The returned x is then compared with the set's reference
-(``settings.TOL_ACCURATE`` / ``TOL_EXACT``).
+(``settings.TOL_ACCURATE`` / ``TOL_EXACT``). An acceleration-level set (``meta["level"]``) is
+rebuilt as its own QP (:class:`.acc_sets.AccelerationSteps`: box (A8), QP (A7)); a baseline gives
+eq. (A5) as ``k_n (x4(r'_eff) - qdot)`` with its own eq. (4).
 """
 
 from __future__ import annotations
@@ -69,6 +71,11 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     form = load_formulation(m["formulation"])
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
+    acc_steps = None
+    if m.get("level") == "acceleration":
+        from .acc_sets import AccelerationSteps
+
+        acc_steps = AccelerationSteps(m, form)
     solver = job["solver"]
     base = {"n_problems": N}
     baseline = solver in BASELINES
@@ -85,6 +92,8 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         desc = backend.describe()
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if acc_steps is not None:
+            return acc_steps.box(a["qdot_prev"][i])
         if not limits.any:
             return None, None
         prev = ps.qdot_prev(i)
@@ -93,13 +102,24 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
         return lb, ub
 
+    def build(i: int, J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None,
+              ub: np.ndarray | None) -> Any:
+        if acc_steps is not None:
+            return acc_steps.textbook(J, xi, rp, a["qdot_prev"][i], lb, ub)
+        return build_wdcmm_qp(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+
+    def closed_form(i: int, J: np.ndarray, xi: np.ndarray, rp: np.ndarray) -> tuple[np.ndarray, float, float]:
+        if acc_steps is not None:  # eq. (A5): the eq. (4) baseline at r'_eff, then k_n (x - qdot)
+            qd, kn = a["qdot_prev"][i], acc_steps.kn
+            x, b_t, s_t = step_fn(J, xi, J @ qd + rp / kn)
+            return kn * (x - qd), b_t, s_t
+        return step_fn(J, xi, rp)
+
     # untimed warm-up on problem 0
     if baseline:
-        step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
+        closed_form(0, a["J"][0], a["xi"][0], a["r_prime"][0])
     else:
-        lb0, ub0 = box(0)
-        warm_up.solve(build_wdcmm_qp(a["J"][0], a["xi"][0], a["r_prime"][0], nu=nu, eta=eta, Lambda=Lam,
-                                     lb=lb0, ub=ub0))
+        warm_up.solve(build(0, a["J"][0], a["xi"][0], a["r_prime"][0], *box(0)))
     cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters")}
     X = np.full((N, nq), np.nan)
     ok = np.zeros(N, bool)
@@ -116,7 +136,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             ks = kin.evaluate(p)
             t1 = time.perf_counter()
             if baseline:
-                x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
+                x, b_t, s_t = closed_form(i, ks.J, ks.xi, rp)
                 t3 = time.perf_counter()
                 t2 = t3 - s_t
                 cols["setup"][i], cols["solve"][i] = 0.0, s_t
@@ -125,7 +145,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 st = "solved"
             else:
                 lb, ub = box(i)
-                prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                prob = build(i, ks.J, ks.xi, rp, lb, ub)
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()
