@@ -158,7 +158,7 @@ def part_runs() -> None:
     print("## Circle (30 s, dt = 0.01 s): QP runs vs the closed-form run")
     for form in ("deviation", "textbook"):
         t0 = time.perf_counter()
-        qp = simulate_acceleration("wmsdm", "acc_wdcmm_qp", law_options={"form": form})
+        qp = simulate_acceleration("wmsdm", "acc_wdcmm_qp", qp_form=form)
         print(f"  {form:10s} max abs(q - q_cf) = {np.abs(qp.q - cf.q).max():.2e} rad  "
               f"(run {time.perf_counter() - t0:.1f} s, closed form {t_cf:.1f} s)")
 

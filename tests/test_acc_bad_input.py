@@ -97,7 +97,7 @@ def test_control_and_integrator(kin):
 
 
 def test_options_for_the_closed_form_and_unknown_qp_form(kin):
-    with pytest.raises(w.ConfigError, match="only to acceleration-level QP"):
+    with pytest.raises(w.ConfigError, match="apply to QP formulations"):
         simulate_acceleration("wmsdm", "acc_wdcmm", kinematics=kin, law_options={"solver": "daqp"})
     with pytest.raises(w.ConfigError, match="unknown QP form"):
-        simulate_acceleration("wmsdm", "acc_wdcmm_qp", kinematics=kin, law_options={"form": "normal"})
+        simulate_acceleration("wmsdm", "acc_wdcmm_qp", kinematics=kin, qp_form="normal")

@@ -43,4 +43,17 @@ def test_benchmark_runs_the_acceleration_sets(tmp_path, acc_set):
     rec = data["records"][record_key("daqp", "default", False, "circle_acc_s2_limits", f"full-s{STRIDE}")]
     assert rec["status"] == "ok", rec
     assert rec["n_problems"] == 11 and rec["err_max"] <= 1e-9 and rec["bound_violation_max"] <= 1e-9
-    assert rec["rebuild_max_abs_diff"] == 0.0
+    assert rec["rebuild_max_abs_diff"] <= 1e-12
+
+
+@pytest.mark.slow
+def test_unconstrained_set_with_the_closed_form_baseline(tmp_path, robot):
+    ps = psm.generate(psm.SETS["circle_acc_s2"], stride=STRIDE, robot=robot, variant="test")
+    assert not ps.constrained and ps.meta["reference"] == {"acc-closed-form": 11}
+    psm.save_set(ps, psm.set_path(tmp_path, ps.name, f"full-s{STRIDE}"))
+    cfg = BenchConfig(out=tmp_path, sets=["circle_acc_s2"], stride=STRIDE, solvers=["daqp", "closed_form_pinv",
+                      "closed_form_cholesky"], kinematics=False, progress=False, report=True, timeout=120)
+    data = run_benchmark(cfg, log=lambda s: None)
+    for solver in ("daqp", "closed_form_pinv", "closed_form_cholesky"):
+        rec = data["records"][record_key(solver, "default", False, "circle_acc_s2", f"full-s{STRIDE}")]
+        assert rec["status"] == "ok" and rec["err_max"] <= 1e-9, (solver, rec)

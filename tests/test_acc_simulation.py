@@ -56,7 +56,7 @@ def test_recorded_acceleration_is_the_law_at_the_recorded_state(kin, short_circl
 
 @pytest.mark.parametrize("form", ["deviation", "textbook"])
 def test_qp_run_equals_the_closed_form_run(kin, short_circle, closed_form_run, form):
-    res = simulate_acceleration("wmsdm", "acc_wdcmm_qp", short_circle, kinematics=kin, law_options={"form": form})
+    res = simulate_acceleration("wmsdm", "acc_wdcmm_qp", short_circle, kinematics=kin, qp_form=form)
     assert np.abs(res.q - closed_form_run.q).max() <= 1e-8
     assert np.all(res.extra["cert_ok"] == 1.0)
     assert np.nanmax(res.extra["cert_eq4_distance"]) <= 1e-9
@@ -119,7 +119,7 @@ def test_acceptance_on_the_paper_circle(kin):
     qp = simulate_acceleration("wmsdm", "acc_wdcmm_qp", CircleTrajectory(), kinematics=kin)
     assert np.abs(qp.q - cf.q).max() <= 1e-8
     tb = simulate_acceleration("wmsdm", "acc_wdcmm_qp", CircleTrajectory(), kinematics=kin,
-                               law_options={"form": "textbook"})
+                               qp_form="textbook")
     assert np.abs(tb.q - cf.q).max() <= 1e-8
     lim = simulate_acceleration("wmsdm", "acc_wdcmm_qp_limits", CircleTrajectory(), kinematics=kin)
     assert np.max(np.abs(lim.extra["qddot"]) - AMAX) <= 1e-9 and np.max(np.abs(lim.qdot) - VMAX) <= 1e-9

@@ -35,6 +35,10 @@ from .errors import ConfigError
 LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
 #: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
 ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
+#: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
+PARAMETERS = ("nu", "eta", "lambda_p", "Lambda")
+#: Those of an acceleration-level law (its task feedback gains are ``[acceleration]`` kp, kv).
+ACCELERATION_PARAMETERS = ("nu", "eta", "Lambda")
 #: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
 LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
@@ -187,12 +191,12 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     for key, v in (("name", name), ("law", law), ("description", description)):
         if not isinstance(v, str):
             raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
-    known = {"nu", "eta", "Lambda"} if law in ACCELERATION_LAWS else {"nu", "eta", "lambda_p", "Lambda"}
-    unknown = set(params) - known
+    known = ACCELERATION_PARAMETERS if law in ACCELERATION_LAWS else PARAMETERS
+    unknown = set(params) - set(known)
     if unknown:
         hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
         raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {sorted(known)}{hint}", name="parameters", value=sorted(unknown))
+                          f"known: {list(known)}{hint}", name="parameters", value=sorted(unknown))
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

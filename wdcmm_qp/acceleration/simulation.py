@@ -23,18 +23,18 @@ records (``qdot`` is the state's velocity) plus ``extra["qddot"]`` (N, 2+n) [rad
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
 import numpy as np
 
+from ..config import RunConfig, make_run_config, refuse_with
 from ..errors import ConfigError, SimulationError, SolverError
-from ..formulation import Formulation, load_formulation
+from ..formulation import ACCELERATION_LAWS, Formulation
 from ..kinematics import Kinematics
 from ..result import SimulationResult
-from ..robot import Robot, load_robot
-from ..simulator import INTEGRATORS, _grid, _NonFinite, _Recorder, _rk4_step
+from ..robot import Robot
+from ..simulator import _grid, _NonFinite, _Recorder, _rk4_step
 from ..trajectories import Reference, Trajectory
 from .kinematics_term import AccelerationKinematics
 from .law import AccelerationLaw, commanded_acceleration, make_acceleration_law
@@ -44,7 +44,7 @@ CONTROLS = ("continuous", "sampled")
 
 
 def simulate_acceleration(
-    robot: Robot | str = "wmsdm",
+    robot: Robot | str | RunConfig = "wmsdm",
     formulation: Formulation | str = "acc_wdcmm",
     task: Trajectory | None = None,
     *,
@@ -57,11 +57,17 @@ def simulate_acceleration(
     kinematics: Kinematics | None = None,
     law: AccelerationLaw | None = None,
     law_options: dict[str, Any] | None = None,
+    qp_form: str = "deviation",
 ) -> SimulationResult:
     """Simulate ``task`` under an acceleration-level formulation (module docstring).
 
+    The arguments are validated as one :class:`~wdcmm_qp.config.RunConfig`, as for
+    :func:`wdcmm_qp.simulate`; a ready one can be given instead of them.
+
     Args:
-        robot: a :class:`Robot` or shipped robot name.
+        robot: a :class:`Robot`, shipped robot name, or a whole :class:`~wdcmm_qp.config.RunConfig`
+            (then ``formulation``, ``task``, ``dt``, ``integrator``, ``rtol``, ``atol`` and
+            ``law_options`` come from it and must not be given).
         formulation: an ``acc_wdcmm`` / ``acc_qp`` formulation, shipped name or TOML path.
         task: the trajectory with the initial state (default: the paper's circle).
         dt: recording step and RK4 step [s].
@@ -71,7 +77,8 @@ def simulate_acceleration(
         control: ``"continuous"`` or ``"sampled"``; default: sampled when the law has limits.
         kinematics: reuse a built :class:`Kinematics` of ``robot``.
         law: use this law object (``accelerate(...)``) instead of building one.
-        law_options: passed to the QP law (``solver=``, ``settings=``, ``form=`` ...).
+        law_options: the QP law's options (``solver``, ``settings``, ``warm_start``, ``fallback``).
+        qp_form: what the QP law hands the solver: ``"deviation"`` (exact) or ``"textbook"``.
 
     Raises:
         ConfigError: bad input (before any step): a velocity-level formulation, a non-finite or
@@ -80,25 +87,30 @@ def simulate_acceleration(
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
     from .. import __version__
-    from ..trajectories import CircleTrajectory
 
-    robot = load_robot(robot) if isinstance(robot, str) else robot
-    form = load_formulation(formulation)
-    task = task if task is not None else CircleTrajectory()
-    if not isinstance(task, Trajectory):
-        raise ConfigError(f"task must be a Trajectory, got {task!r}", name="task", value=task)
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ConfigError(f"dt must be a finite positive time step [s], got {dt!r}", name="dt", value=dt)
-    if integrator not in INTEGRATORS:
-        raise ConfigError(f"unknown integrator {integrator!r}; known: {list(INTEGRATORS)}", name="integrator",
-                          value=integrator)
-    n, nq = robot.n_arm, robot.n_q
+    if isinstance(robot, RunConfig):
+        refuse_with("RunConfig", formulation=(formulation, "acc_wdcmm"), task=(task, None), dt=(dt, 0.01),
+                    integrator=(integrator, "rk4"), rtol=(rtol, 1e-10), atol=(atol, 1e-12),
+                    law_options=(law_options, None))
+        cfg = robot
+    else:
+        cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
+                              integrator=integrator, rtol=rtol, atol=atol, law_options=law_options)
+    rob: Robot = cfg.robot
+    form, task, dt, integrator = cfg.formulation, cfg.task, cfg.dt, cfg.integrator
+    rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
+    if form.law not in ACCELERATION_LAWS:
+        raise ConfigError(f"formulation {form.name!r} has the velocity-level law {form.law!r}; run it with "
+                          f"wdcmm_qp.simulate (acceleration-level laws: {list(ACCELERATION_LAWS)})",
+                          name="formulation", value=form.name)
+    n, nq = rob.n_arm, rob.n_q
     p0 = task.initial_p(n)
-    kin = kinematics if kinematics is not None else Kinematics(robot)
-    if kin.robot is not robot and kin.robot != robot:
+    kin = kinematics if kinematics is not None else Kinematics(rob)
+    if kin.robot is not rob and kin.robot != rob:
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}", name="kinematics",
                           value=kin.robot.name)
-    the_law = law if law is not None else make_acceleration_law(form, nq, robot=robot, **(law_options or {}))
+    extra = {"form": qp_form} if form.law == "acc_qp" or qp_form != "deviation" else {}
+    the_law = law if law is not None else make_acceleration_law(form, nq, robot=rob, **law_options, **extra)
     mode = control if control is not None else ("sampled" if the_law.has_limits else "continuous")
     if mode not in CONTROLS:
         raise ConfigError(f"unknown control {mode!r}; known: {list(CONTROLS)}", name="control", value=mode)
@@ -119,11 +131,11 @@ def simulate_acceleration(
     rec = _Recorder(nq)
     qddots: list[np.ndarray] = []
     params = {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "n_arm": n},
+        "robot": {"name": rob.name, "urdf": str(rob.urdf_path), "n_arm": n},
         "formulation": {k: v for k, v in form.to_dict().items() if k != "lambda_p"}, "task": task.to_dict(),
         "level": "acceleration", "gains": gains.to_dict(), "control": mode, "qdot0": v0.tolist(),
         "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
-        "law_options": law_options or {},
+        "law_options": law_options, "qp_form": qp_form if form.law == "acc_qp" else None,
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)

@@ -42,6 +42,10 @@ class AccelerationSteps:
         self.acc_max = ls.acc_max
         self.vel_max = None if ls.wheel_vmax is None and ls.joint_vmax is None else ls.velocity_box()[1]
 
+    def eq4_formulation(self) -> Formulation:
+        """The velocity-level formulation whose eq. (4) the law evaluates at r'_eff (same nu, eta, Lambda)."""
+        return Formulation("eq4_of_acc", law="wdcmm", nu=self.nu, eta=self.eta, Lambda=tuple(self.Lambda.tolist()))
+
     def box(self, qdot: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not self.any:
             return None, None

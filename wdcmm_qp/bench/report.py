@@ -177,7 +177,7 @@ def _step_stats(pool: Pool) -> tuple[float | None, float | None]:
 
 
 def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[str, Any]]:
-    """The issue-3 target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
+    """The target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
     cf = pools_u.get(("closed_form_pinv", "default", False))
     dq = None
     for name in ("daqp", "qpsolvers:daqp"):
@@ -200,7 +200,7 @@ def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[s
     if r is not None:
         verdict = "met" if r <= 2.0 and (info["ratio_p95"] or 0) <= 2.0 else "NOT met"
         lines.append("")
-        lines.append(f"Issue-3 target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
+        lines.append(f"Target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
                      f"control step\": **{verdict}** on this machine (median ratio {_fmt(r)}, p95 ratio "
                      f"{_fmt(info['ratio_p95'])}).")
     return lines, info
@@ -238,6 +238,8 @@ def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
         cmap = plt.get_cmap("tab20")
         for k, p in pts:
             x = p.q("call_s", 50)
+            if x is None:
+                continue
             y = max(p.max("err") or 0.0, 1e-17)
             ax.scatter([x], [y], marker=markers.get((k[1], k[2]), "x"), color=cmap(names.index(k[0]) % 20),
                        label=f"{k[0]} / {k[1]} / {'warm' if k[2] else 'cold'}", s=45)
@@ -352,6 +354,11 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
 
         peer_lines = report_lines(data["peers"])
         L += ["", "## Peer: pink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
+    if data.get("step_profile"):
+        from .step_profile import report_lines as step_lines
+
+        L += ["", "## Per-step breakdown with the compiled kernels (along the paper's circle)", "",
+              *step_lines(data["step_profile"])]
     all_pools = {k: Pool(out, v) for k, v in _group(list(data["records"].values()), variant).items()}
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]

@@ -6,19 +6,13 @@ import argparse
 import json
 from typing import Any
 
-from .common import add_model_args, build_inputs, parse_assignments
+from .common import add_model_args, add_solver_args, build_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate one task under one formulation")
     add_model_args(p)
-    p.add_argument("--solver", default=None, help="QP solver (formulations with law = 'qp')")
-    p.add_argument("--solver-option", action="append", metavar="KEY=VALUE",
-                   help="override a solver setting of the formulation (QP formulations)")
-    p.add_argument("--warm-start", choices=("on", "off"), default=None,
-                   help="override the formulation's [solver] warm_start (QP formulations)")
-    p.add_argument("--fallback", choices=("raise", "clip", "zero"), default=None,
-                   help="override the formulation's [fallback] policy (QP formulations)")
+    add_solver_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
@@ -26,34 +20,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import SimulationError
+    from ..errors import ConfigError, SimulationError
+    from ..formulation import ACCELERATION_LAWS
     from ..result import ensure_out_dir
     from ..simulator import simulate
 
-    robot, form, task = build_inputs(args)
+    cfg, kin = build_config(args)
+    cfg.make_law()  # solver names and settings checked before the output directory is made
+    if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
+        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
     out = ensure_out_dir(args.out)
-    law_options = {}
-    if args.solver is not None:
-        law_options["solver"] = args.solver
-    so = parse_assignments(args.solver_option, "--solver-option")
-    if so:
-        law_options["settings"] = so
-    if args.warm_start is not None:
-        law_options["warm_start"] = args.warm_start == "on"
-    if args.fallback is not None:
-        law_options["fallback"] = args.fallback
-    if law_options and form.law not in ("qp", "acc_qp"):
-        from ..errors import ConfigError
-
-        raise ConfigError(f"--solver/--solver-option/--warm-start/--fallback apply to QP formulations; "
-                          f"{form.name!r} has law {form.law!r}", name="--solver", value=args.solver)
-    name = args.name or f"{task.name}_{form.name}"
+    name = args.name or f"{cfg.task.name}_{cfg.formulation.name}"
     try:
-        if form.law.startswith("acc_"):  # acceleration level (wdcmm_qp.acceleration)
-            res = _simulate_acceleration(args, robot, form, task, law_options)
+        if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
+            res = _simulate_acceleration(cfg, kin)
         else:
-            res = simulate(robot, form, task, dt=args.dt, integrator=args.integrator, law_options=law_options,
-                           compiled=args.compiled)
+            res = simulate(cfg, kinematics=kin, compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
             exc.result.save(out, name)
@@ -70,12 +52,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_acceleration(args: argparse.Namespace, robot: Any, form: Any, task: Any,
-                           law_options: dict[str, Any]) -> Any:
+def _simulate_acceleration(cfg: Any, kin: Any) -> Any:
     from ..acceleration import simulate_acceleration
-    from ..errors import ConfigError
 
-    if args.compiled:
-        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
-    return simulate_acceleration(robot, form, task, dt=args.dt, integrator=args.integrator,
-                                 law_options=law_options or None)
+    return simulate_acceleration(cfg, kinematics=kin)

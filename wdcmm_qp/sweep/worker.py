@@ -41,8 +41,8 @@ def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = Non
              wall_s: float | None = None) -> dict[str, Any]:
     """Simulate one cell and return its record (runs in a worker; never raises for a failed run).
 
-    ``common`` holds ``robot``, ``formulation``, ``task``, ``dt``, ``integrator``, ``law_options``
-    and optionally ``compiled`` (simulate's option). ``result``: the cell's run (a
+    ``common`` holds ``config``, the sweep's :class:`~wdcmm_qp.config.RunConfig` (the cell is its
+    ``with_params(nu=nu, eta=eta)``), and optionally ``compiled`` (simulate's option). ``result``: the cell's run (a
     SimulationResult or the SimulationError that stopped it) when it was computed in a batch
     (:func:`run_batch`), which took ``wall_s`` per cell.
     """
@@ -55,10 +55,9 @@ def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = Non
                            "version": __version__}
     try:
         with np.errstate(all="ignore"):
-            form = common["formulation"].with_params(nu=float(nu), eta=float(eta))
+            cell = common["config"].with_params(nu=float(nu), eta=float(eta))
             if result is None:
-                res = simulate(common["robot"], form, common["task"], dt=common["dt"],
-                               integrator=common["integrator"], law_options=common["law_options"],
+                res = simulate(cell.robot, cell.formulation, cell.task, **cell.simulate_kwargs(),
                                compiled=bool(common.get("compiled", False)))
             elif isinstance(result, SimulationError):
                 raise result
@@ -93,8 +92,9 @@ def batchable(common: dict[str, Any]) -> bool:
     """Whether the cells can run as one batch (compiled, closed-form law, RK4, no law options)."""
     from ..kernels.run import CLOSED_FORM_LAWS
 
-    return bool(common.get("compiled")) and common["formulation"].law in CLOSED_FORM_LAWS \
-        and common["integrator"] == "rk4" and not common["law_options"]
+    cfg = common["config"]
+    return bool(common.get("compiled")) and cfg.formulation.law in CLOSED_FORM_LAWS \
+        and cfg.integrator == "rk4" and not cfg.law_options
 
 
 def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[dict[str, Any]]:
@@ -105,7 +105,8 @@ def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[
     t0 = time.perf_counter()
     try:
         with np.errstate(all="ignore"):
-            results = simulate_batch(common["robot"], common["formulation"], common["task"], cells, dt=common["dt"])
+            cfg = common["config"]
+            results = simulate_batch(cfg.robot, cfg.formulation, cfg.task, cells, dt=cfg.dt)
     except WdcmmError:  # bad input for every cell: each record says why
         return [run_cell(common, nu, eta) for nu, eta in cells]
     per_cell = (time.perf_counter() - t0) / max(1, len(cells))
