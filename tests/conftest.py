@@ -320,3 +320,19 @@ def circle_scheme2(robot, kin):
     """The paper's circle (D = 30 s, dt = 0.01 s) under Scheme 2 (formulation "wdcmm"), ~2 s, run once."""
     task = CircleTask()
     return task, simulate(robot, "wdcmm", task, kinematics=kin)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):  # noqa: ARG001 - pytest's hook signature
+    """The fuzz suite's outcome tally (tests/fuzz_support.py), when fuzz tests ran."""
+    import sys
+
+    fs = sys.modules.get("fuzz_support")
+    if fs is None or not fs.TALLY:
+        return
+    doc = fs.report()
+    terminalreporter.section("fuzz outcomes")
+    totals = ", ".join(f"{k}: {v}" for k, v in doc["total"].items())
+    terminalreporter.write_line(f"inputs tried: {doc['inputs']}; {totals}")
+    for target, counts in doc["targets"].items():
+        terminalreporter.write_line(f"  {target}: " + ", ".join(f"{k} {v}" for k, v in counts.items() if v))
+    fs.write_report()

@@ -36,6 +36,7 @@ from pydantic import (
     model_validator,
 )
 
+from .budget import MAX_STEPS, check_cap, check_step_count
 from .errors import ConfigError
 from .formulation import ACCELERATION_LAWS, ACCELERATION_PARAMETERS, PARAMETERS, Formulation, load_formulation
 from .robot import Robot, load_robot
@@ -88,6 +89,7 @@ class RunConfig(BaseModel):
         rtol, atol: tolerances of an adaptive integrator (unused by RK4).
         solver: the QP layer's options (QP formulations only).
         overrides: the formulation parameters given over the file's (kept for the record).
+        max_steps: the cap on the run's steps, duration / dt (``None``: none; :mod:`wdcmm_qp.budget`).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
@@ -101,6 +103,7 @@ class RunConfig(BaseModel):
     atol: float = 1e-12
     solver: SolverOptions = Field(default_factory=SolverOptions)
     overrides: dict[str, Any] = Field(default_factory=dict)
+    max_steps: int | None = MAX_STEPS
 
     @field_validator("dt", "rtol", "atol", mode="before")
     @classmethod
@@ -123,6 +126,7 @@ class RunConfig(BaseModel):
                               f"has law {self.formulation.law!r}", name=sorted(given)[0], value=given)
         self.formulation.Lambda_diag(self.robot.n_q)
         self.task.initial_p(self.robot.n_arm)
+        check_step_count(self.task.duration, self.dt, self.max_steps)
         return self
 
     @property
@@ -134,7 +138,7 @@ class RunConfig(BaseModel):
         """A copy with formulation parameters replaced (``nu=``, ``eta=``, ...), validated again."""
         return _validated(robot=self.robot, formulation=_with_params(self.formulation, params, "params"),
                           task=self.task, dt=self.dt, integrator=self.integrator, rtol=self.rtol, atol=self.atol,
-                          solver=self.solver, overrides={**self.overrides, **params})
+                          solver=self.solver, overrides={**self.overrides, **params}, max_steps=self.max_steps)
 
     def make_law(self) -> Any:
         """The law of this run, its options checked (solver names, settings, limits; :meth:`check_law`)."""
@@ -179,7 +183,7 @@ class RunConfig(BaseModel):
     def simulate_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of :func:`wdcmm_qp.simulate` besides robot, formulation and task."""
         return {"dt": self.dt, "integrator": self.integrator, "rtol": self.rtol, "atol": self.atol,
-                "law_options": self.law_options}
+                "law_options": self.law_options, "max_steps": self.max_steps}
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary: the names and values that define the run."""
@@ -245,6 +249,7 @@ def make_run_config(
     rtol: float = 1e-10,
     atol: float = 1e-12,
     law_options: Mapping[str, Any] | SolverOptions | None = None,
+    max_steps: int | None = MAX_STEPS,
 ) -> RunConfig:
     """Build and validate a run configuration (the one function that does).
 
@@ -258,6 +263,7 @@ def make_run_config(
         dt: step [s]. integrator: one of :data:`INTEGRATORS`. rtol, atol: adaptive tolerances.
         law_options: the QP layer's options (:class:`SolverOptions` fields: ``solver``, ``settings``,
             ``warm_start``, ``fallback``).
+        max_steps: refuse a run of more steps (duration / dt) than this; ``None`` (CLI 0) lifts the cap.
 
     Raises:
         ConfigError: any bad name or value, before anything runs.
@@ -287,7 +293,7 @@ def make_run_config(
         except ValidationError as exc:
             raise _config_error(exc, "law option") from None
     return _validated(robot=rob, formulation=form, task=traj, dt=dt, integrator=integrator, rtol=rtol, atol=atol,
-                      solver=opts, overrides=dict(params or {}))
+                      solver=opts, overrides=dict(params or {}), max_steps=check_cap(max_steps, "max_steps"))
 
 
 __all__ = ["INTEGRATORS", "LAW_OPTIONS", "RunConfig", "SolverOptions", "make_run_config", "refuse_with"]

@@ -8,6 +8,7 @@ import argparse
 from ..errors import ConfigError
 from ..experiments.constrained.damper_sweep import FLOORS, GAINS
 from ..experiments.constrained.runs import SCHEMES, TASKS, VARIANTS
+from .common import add_max_steps_arg
 
 
 def _names(text: str) -> list[str]:
@@ -41,25 +42,30 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="damper floors for --damper-sweep, fractions of w_arm(0) (default %(default)s)")
     p.add_argument("--gains", type=_numbers, default=list(GAINS),
                    help="damper gains for --damper-sweep [1/s] (default %(default)s)")
+    add_max_steps_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..config import make_run_config
     from ..experiments.constrained import run_constrained_experiment, run_damper_sweep
+    from ..infra.lock import deferred_lock
 
-    # the step and the solver, checked as one run configuration before any run starts
-    make_run_config(formulation="wdcmm_qp", dt=args.dt, law_options={"solver": args.solver}).make_law()
+    # the step, its cap and the solver, checked as one run configuration before anything is created
+    for task in args.tasks or list(TASKS):
+        make_run_config(formulation="wdcmm_qp", task=task if task in TASKS else "circle", dt=args.dt,
+                        law_options={"solver": args.solver}, max_steps=args.max_steps or None).make_law()
 
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
               "workers": args.workers, "figures": not args.no_figures}
-    if args.damper_sweep:
-        if args.variants is not None:
-            raise ConfigError("--variants does not apply to --damper-sweep (it runs the tracking-first QP "
-                              "and its references)", name="variants", value=args.variants)
-        sweep = run_damper_sweep(args.out, floors=tuple(args.floors), gains=tuple(args.gains), **common)
-        print((sweep.out_dir / "damper_sweep.md").read_text())
-        return 0
-    exp = run_constrained_experiment(args.out, variants=args.variants, **common)
+    with deferred_lock(args.out, command="wdcmm-qp qp-experiment"):  # taken once the inputs are checked
+        if args.damper_sweep:
+            if args.variants is not None:
+                raise ConfigError("--variants does not apply to --damper-sweep (it runs the tracking-first QP "
+                                  "and its references)", name="variants", value=args.variants)
+            sweep = run_damper_sweep(args.out, floors=tuple(args.floors), gains=tuple(args.gains), **common)
+            print((sweep.out_dir / "damper_sweep.md").read_text())
+            return 0
+        exp = run_constrained_experiment(args.out, variants=args.variants, **common)
     print((exp.out_dir / "report.md").read_text())
     return 0

@@ -33,7 +33,8 @@ from typing import Any
 
 from ..config import RunConfig, make_run_config
 from ..errors import ConfigError, SimulationError
-from ..infra.files import json_text
+from ..infra.files import check_out_dir, json_text
+from ..infra.lock import OutputLock
 from ..infra.parallel import available_cores, process_pool
 from ..kinematics import Kinematics
 from ..result import SimulationResult, ensure_out_dir
@@ -229,14 +230,13 @@ def reproduce(
         in ``errors``; the claims about them do not hold.
 
     Raises:
-        OutputError: ``out_dir`` cannot be written.
-        ConfigError: a bad reading, dt, integrator, robot or worker count (before any simulation).
+        OutputError: ``out_dir`` cannot be written, or is in use by another process (locked).
+        ConfigError: a bad reading, dt, integrator, robot or worker count (before anything is written).
     """
-    from .. import __version__
 
     t_start = time.perf_counter()
-    out = ensure_out_dir(out_dir)
     _check(workers)
+    out = check_out_dir(out_dir)  # nothing is created before every input is checked
     names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
     outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
@@ -246,6 +246,19 @@ def reproduce(
         for s in RUNS:  # every run's configuration valid for this robot, before any worker starts
             _config(rob, s, oc.reading, dt, integrator)
             jobs.setdefault(_run_key(oc.reading, s, integrator), []).append((n, s))
+    with OutputLock(out, command="wdcmm-qp reproduce"):
+        return _reproduce(out, outcomes, jobs, reading, dt, integrator, robot, figures, n_workers, progress,
+                          rob, kin, t_start)
+
+
+def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, list[tuple[str, RunSpec]]],
+               reading: str, dt: float, integrator: str | None, robot: str, figures: bool, n_workers: int,
+               progress: Callable[[str], None] | None, rob: Robot, kin: Kinematics,
+               t_start: float) -> ReproduceReport:
+    """The runs, figures and reports of :func:`reproduce` (inputs checked, ``out`` locked)."""
+    from .. import __version__
+
+    ensure_out_dir(out)
     for oc in outcomes.values():
         if oc.out_dir != out:
             ensure_out_dir(oc.out_dir)

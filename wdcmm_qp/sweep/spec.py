@@ -4,12 +4,14 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..budget import MAX_CELLS, MAX_STEPS, check_cap, check_cell_count
 from ..config import RunConfig, make_run_config
 from ..errors import ConfigError
 from ..formulation import Formulation
@@ -89,6 +91,11 @@ class SweepSpec:
         return hashlib.sha256(json_text(self.identity(), indent=None, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _probe_values(vals: tuple[float, ...]) -> list[float]:
+    """The values a law is checked at before a sweep: the extremes and the smallest positive one."""
+    return sorted({vals[0], vals[-1], *[v for v in vals if v > 0][:1]})
+
+
 def make_spec(
     task: str | Trajectory = "circle",
     formulation: str | Path | Formulation = "wdcmm",
@@ -101,24 +108,33 @@ def make_spec(
     robot: str | Path | Robot = "wmsdm",
     integrator: str = "rk4",
     params: dict[str, Any] | None = None,
+    max_cells: int | None = MAX_CELLS,
+    max_steps: int | None = MAX_STEPS,
 ) -> SweepSpec:
-    """Validate the inputs of a sweep and build the law of every cell (no simulation is run).
+    """Validate the inputs of a sweep and build the law of its cells (no simulation is run).
 
     The run is one :func:`~wdcmm_qp.config.make_run_config`; ``params`` are its fixed formulation
     parameters (not nu, eta: they are swept), ``solver`` its QP solver.
 
+    Args:
+        max_cells: refuse more cells than this (``None``: no cap). max_steps: the same for the steps
+            of each cell's run.
+
     Raises:
         ConfigError: a bad grid, task, formulation, option, or ``solver`` given for a closed-form
-            formulation / unknown to the QP layer.
+            formulation / unknown to the QP layer; too many cells or steps.
     """
-    nus = parse_values(nu, "nu")
-    etas = parse_values(eta, "eta")
+    cap = check_cap(max_cells, "max_cells")
+    nus = parse_values(nu, "nu", max_count=cap)
+    etas = parse_values(eta, "eta", max_count=cap)
+    check_cell_count(len(nus), len(etas), cap)
     swept = sorted(set(params or {}) & {"nu", "eta"})
     if swept:
         raise ConfigError(f"{swept} are swept; give them as the nu/eta grids, not as fixed parameters",
                           name="params", value=swept)
     cfg = make_run_config(robot, formulation, task, params=params, task_params=task_params, dt=dt,
-                          integrator=integrator, law_options=None if solver is None else {"solver": solver})
+                          integrator=integrator, law_options=None if solver is None else {"solver": solver},
+                          max_steps=max_steps)
     form = cfg.formulation
     notes: list[str] = []
     if form.law == "mvn":
@@ -130,8 +146,10 @@ def make_spec(
     for msg in notes:
         warnings.warn(msg, stacklevel=2)
     spec = SweepSpec(cfg, nus, etas, tuple(notes))
-    for c in spec.cells:  # pre-flight: every cell's law (cheap), so bad options fail before any work
-        spec.cell_config(c).make_law()
+    # pre-flight: the law at the grids' extremes (and smallest positive values), so bad options fail
+    # before any work, in a time independent of the grid size
+    for c_nu, c_eta in itertools.product(_probe_values(nus), _probe_values(etas)):
+        cfg.with_params(nu=c_nu, eta=c_eta).make_law()
         if form.law in ("mvn", "gradient_projection", "wdcmm"):
             break  # closed-form laws do not depend on nu/eta beyond validation
     return spec
