@@ -10,7 +10,6 @@ uses the numpy step. Supported: the ``weighted`` objective without ``[damper]``.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,6 @@ from ..kinematics import Kinematics, KinematicState
 from ..qp.eq4 import ETA_FLOOR, WdcmmQP
 from ..qp.law import QPLaw
 from ..qp.problem import QPProblem
-from ..qp.step_certificate import certify
 from ..robot import Robot
 from .buffer import Buffered
 from .closed_form import structure
@@ -108,15 +106,4 @@ class CompiledQPLaw(QPLaw):
                              reference=zeros, meta=info)
             return WdcmmQP(prob, x4, M, lb, ub, meta=info)  # type: ignore[arg-type]
 
-        lb, ub, relaxed = self._limits_box(q, qdot_prev, lambda a, b: build(a, b).problem)
-        step = build(lb, ub)
-        build_time = time.perf_counter() - t0
-        x, cert, status, sol = self._solve(self.backend, step.problem, step.x4, box=(lb, ub))
-        ok = x is not None
-        if x is None:
-            self._fail(status, step.problem)
-            x = self._fallback_x(step.x4, lb, ub)
-        if not ok or cert is None:
-            cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=math.inf)
-        self.last_info = self._info(sol, status, cert, ok, build_time, relaxed)
-        return x
+        return self._solve_step(build, q, qdot_prev, t0)

@@ -220,6 +220,10 @@ class QPLaw(BoxLaw):
                 step.problem.uc = np.array([np.inf])
             return step
 
+        return self._solve_step(build, q, qdot_prev, t0)
+
+    def _solve_step(self, build: Any, q: np.ndarray | None, qdot_prev: np.ndarray | None, t0: float) -> np.ndarray:
+        """The weighted step from ``build(lb, ub) -> WdcmmQP``: box, solve, certify, fallback, record."""
         lb, ub, relaxed = self._limits_box(q, qdot_prev, lambda a, b: build(a, b).problem)
         step = build(lb, ub)
         build_time = time.perf_counter() - t0
