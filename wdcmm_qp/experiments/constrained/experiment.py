@@ -11,7 +11,7 @@ from typing import Any
 from ...errors import ConfigError
 from ...infra.files import atomic_write_text, ensure_out_dir, write_json
 from ...infra.parallel import available_cores
-from .metrics import NEIGHBOURS, PATH_SAMPLES, SampledPath
+from .metrics import NEIGHBOURS, PATH_SAMPLES
 from .report import acceptance, report
 from .runs import JOINT_VMAX, SCHEMES, TASKS, VARIANTS, WHEEL_VMAX, experiment_specs, run_specs, select
 
@@ -85,4 +85,4 @@ def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *,
     return exp
 
 
-__all__ = ["ConstrainedExperiment", "run_constrained_experiment", "SampledPath"]
+__all__ = ["ConstrainedExperiment", "check_common", "run_constrained_experiment"]
