@@ -6,7 +6,7 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 
     name = "wdcmm"
     description = "Scheme 2 of the paper (Table I)"
-    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp
     [parameters]
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
@@ -14,7 +14,9 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
     Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
 
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
-:attr:`Formulation.tables` for the layers that use them (the QP layer).
+:attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
+laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
+their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`).
 """
 
 from __future__ import annotations
@@ -30,11 +32,18 @@ import numpy as np
 
 from .errors import ConfigError
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
+#: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
+ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
+#: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
+PARAMETERS = ("nu", "eta", "lambda_p", "Lambda")
+#: Those of an acceleration-level law (its task feedback gains are ``[acceleration]`` kp, kv).
+ACCELERATION_PARAMETERS = ("nu", "eta", "Lambda")
 #: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
 LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
     "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
+    "acc_wdcmm": ("acceleration",), "acc_qp": ("acceleration", "solver", "limits", "fallback", "certificate"),
 }
 
 
@@ -84,7 +93,8 @@ class Formulation:
     Attributes:
         name: label.
         law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
-            ``qp`` (eq. (4) as a QP, with optional limits) or ``clipped`` (eq. (4) clipped to the limits).
+            ``qp`` (eq. (4) as a QP, with optional limits), ``clipped`` (eq. (4) clipped to the limits),
+            or the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
@@ -117,6 +127,10 @@ class Formulation:
         else:
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
+        if self.law in ACCELERATION_LAWS:
+            from .acceleration.spec import check_formulation
+
+            check_formulation(self)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.
@@ -173,15 +187,16 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not isinstance(params, dict):
         raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",
                           name="parameters", value=params)
-    known = {"nu", "eta", "lambda_p", "Lambda"}
-    unknown = set(params) - known
-    if unknown:
-        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {sorted(known)}", name="parameters", value=sorted(unknown))
     name, law, description = data.pop("name", path.stem), data.pop("law", "wdcmm"), data.pop("description", "")
     for key, v in (("name", name), ("law", law), ("description", description)):
         if not isinstance(v, str):
             raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
+    known = ACCELERATION_PARAMETERS if law in ACCELERATION_LAWS else PARAMETERS
+    unknown = set(params) - set(known)
+    if unknown:
+        hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
+                          f"known: {list(known)}{hint}", name="parameters", value=sorted(unknown))
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

@@ -2,8 +2,12 @@
 
 For every problem i of the set, in sequence order (what a controller does each control step):
 
-1. ``kinematics``: ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
-2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) (``build_wdcmm_qp``) [timed];
+1. ``kinematics``: for a QP solver, one call of the compiled QP-data kernel
+   (:class:`~wdcmm_qp.kernels.qp_law.CompiledKinematics`: g, J, xi, eq. (4) as ``G r' + n`` and
+   the metric M); for a closed-form baseline ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
+2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) in the textbook form of
+   :func:`~wdcmm_qp.qp.eq4.build_wdcmm_qp` (``H = M``, ``f = -M x4``) from the kernel's data, or
+   by ``build_wdcmm_qp`` itself where the kernel flags a state it leaves to numpy [timed];
 3. ``solve``: ``backend.solve(prob)`` [timed: wall time of the call; the backend's own
    ``setup_time`` / ``solve_time`` are recorded too].
 
@@ -11,7 +15,9 @@ For every problem i of the set, in sequence order (what a controller does each c
 problem (outside the timed interval); warm start keeps one workspace for the whole sequence.
 The garbage collector is off during the loop; one untimed solve on a separate backend instance
 warms caches and lazy imports first. The returned x is then compared with the set's reference
-(``settings.TOL_ACCURATE`` / ``TOL_EXACT``).
+(``settings.TOL_ACCURATE`` / ``TOL_EXACT``). An acceleration-level set (``meta["level"]``) is
+rebuilt as its own QP (:class:`.acc_sets.AccelerationSteps`: box (A8), QP (A7)); a baseline gives
+eq. (A5) as ``k_n (x4(r'_eff) - qdot)`` with its own eq. (4).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..qp.eq4 import build_wdcmm_qp
+from ..qp.problem import QPProblem
 from .baselines import make_baseline
 from .problem_sets import load_set
 from .settings import BASELINES, TOL_ACCURATE, TOL_EXACT
@@ -67,8 +74,14 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     robot = load_robot(m["robot"])
     kin = Kinematics(robot)
     form = load_formulation(m["formulation"])
+    ck = None
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
+    acc_steps = None
+    if m.get("level") == "acceleration":
+        from .acc_sets import AccelerationSteps
+
+        acc_steps = AccelerationSteps(m, form)
     solver = job["solver"]
     base = {"n_problems": N}
     baseline = solver in BASELINES
@@ -83,8 +96,14 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         except ConfigError as exc:
             return {"summary": {**base, "status": "config_error", "message": str(exc)}, "arrays": {}}
         desc = backend.describe()
+        from ..kernels.qp_law import CompiledKinematics
+
+        eq4 = form if acc_steps is None else acc_steps.eq4_formulation()  # (A5) is eq. (4) at r'_eff
+        ck = CompiledKinematics(robot, eq4.with_params(nu=nu, eta=eta, Lambda=tuple(Lam)), kin=kin)
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if acc_steps is not None:
+            return acc_steps.box(a["qdot_prev"][i])
         if not limits.any:
             return None, None
         prev = ps.qdot_prev(i)
@@ -93,13 +112,24 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
         return lb, ub
 
+    def build(i: int, J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None,
+              ub: np.ndarray | None) -> Any:
+        if acc_steps is not None:
+            return acc_steps.textbook(J, xi, rp, a["qdot_prev"][i], lb, ub)
+        return build_wdcmm_qp(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+
+    def closed_form(i: int, J: np.ndarray, xi: np.ndarray, rp: np.ndarray) -> tuple[np.ndarray, float, float]:
+        if acc_steps is not None:  # eq. (A5): the eq. (4) baseline at r'_eff, then k_n (x - qdot)
+            qd, kn = a["qdot_prev"][i], acc_steps.kn
+            x, b_t, s_t = step_fn(J, xi, J @ qd + rp / kn)
+            return kn * (x - qd), b_t, s_t
+        return step_fn(J, xi, rp)
+
     # untimed warm-up on problem 0
     if baseline:
-        step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
+        closed_form(0, a["J"][0], a["xi"][0], a["r_prime"][0])
     else:
-        lb0, ub0 = box(0)
-        warm_up.solve(build_wdcmm_qp(a["J"][0], a["xi"][0], a["r_prime"][0], nu=nu, eta=eta, Lambda=Lam,
-                                     lb=lb0, ub=ub0))
+        warm_up.solve(build(0, a["J"][0], a["xi"][0], a["r_prime"][0], *box(0)))
     cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters")}
     X = np.full((N, nq), np.nan)
     ok = np.zeros(N, bool)
@@ -113,10 +143,10 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 backend.reset()
             p, rp = a["p"][i], a["r_prime"][i]
             t0 = time.perf_counter()
-            ks = kin.evaluate(p)
+            ks = kin.evaluate(p) if ck is None else ck.evaluate(p)
             t1 = time.perf_counter()
             if baseline:
-                x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
+                x, b_t, s_t = closed_form(i, ks.J, ks.xi, rp)
                 t3 = time.perf_counter()
                 t2 = t3 - s_t
                 cols["setup"][i], cols["solve"][i] = 0.0, s_t
@@ -124,8 +154,17 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 ok[i] = bool(np.all(np.isfinite(x)))
                 st = "solved"
             else:
+                assert backend is not None  # a solver record (not a baseline) always has one
                 lb, ub = box(i)
-                prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                if ks.degenerate:  # type: ignore[attr-defined]
+                    prob = build(i, ks.J, ks.xi, rp, lb, ub)
+                else:
+                    if acc_steps is not None:  # eq. (A5) from the kernel's eq. (4) at r'_eff = J qdot + rp / k_n
+                        qd, kn = a["qdot_prev"][i], acc_steps.kn
+                        x4 = kn * (ks.G @ (ks.J @ qd + rp / kn) + ks.n - qd)  # type: ignore[attr-defined]
+                    else:
+                        x4 = ks.G @ rp + ks.n  # type: ignore[attr-defined]
+                    prob = QPProblem(ks.M, -(ks.M @ x4), lb, ub)  # type: ignore[attr-defined]
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()

@@ -45,7 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..config import make_run_config
     from ..experiments.constrained import run_constrained_experiment, run_damper_sweep
+
+    # the step and the solver, checked as one run configuration before any run starts
+    make_run_config(formulation="wdcmm_qp", dt=args.dt, law_options={"solver": args.solver}).make_law()
 
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
               "workers": args.workers, "figures": not args.no_figures}

@@ -178,7 +178,7 @@ class QPLaw(BoxLaw):
         if box is not None:
             z = x4 + z
             if box[0] is not None:
-                z = np.minimum(np.maximum(z, box[0]), box[1])
+                z = np.minimum(np.maximum(z, box[0]), box[1])  # type: ignore[arg-type]
         elif problem.lb is not None and problem.ub is not None:
             z = np.minimum(np.maximum(z, problem.lb), problem.ub)
         tol = self.stationarity_tol if stationarity_tol is None else stationarity_tol

@@ -60,7 +60,7 @@ class TrackingFirstLaw(QPLaw):
             # without the secondary objective this step
             self.events["secondary_failures"] += 1
             return x1, c1, f"tracking stage only (WDCMM stage: {status2})", sol
-        return x, _worst(c1, c2), status2, sol2
+        return x, _worst(c1, c2), status2, sol2  # type: ignore[arg-type]  # c2 is set when x is
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
@@ -143,7 +143,7 @@ class TimeScaledLaw(TrackingFirstLaw):
                     self.events["secondary_failures"] += 1
                     x, cert, status = xp, c0, f"progress stage only (WDCMM stage: {status2})"
                 else:
-                    cert, status, sol = _worst(c0, c2), status2, sol2
+                    cert, status, sol = _worst(c0, c2), status2, sol2  # type: ignore[arg-type]
         x4 = sigma * p + q0
         x = self._finish(x, cert, status, sol, x4, M, lb, ub, row, time.perf_counter() - t0, relaxed, ks)
         self.last_info.update(progress_rate=sigma, tracking_loss=float(np.linalg.norm(J @ (x - x4))))

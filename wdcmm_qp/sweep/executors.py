@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import ConfigError, SimulationError
-from ..infra.parallel import process_pool
+from ..infra.parallel import MAIN_GUARD_HINT, process_pool
 from .spec import Cell, SweepSpec
 from .worker import batchable, run_batch, run_cell
 
@@ -25,8 +25,8 @@ BATCHES_PER_WORKER = 4
 
 
 def _common(spec: SweepSpec, compiled: bool = False) -> dict[str, Any]:
-    return {"robot": spec.robot, "formulation": spec.formulation, "task": spec.task, "dt": spec.dt,
-            "integrator": spec.integrator, "law_options": spec.law_options, "compiled": compiled}
+    """What every cell's worker gets: the sweep's run configuration and simulate's ``compiled``."""
+    return {"config": spec.config, "compiled": compiled}
 
 
 def _batches(todo: list[Cell], n: int) -> list[list[Cell]]:
@@ -39,8 +39,8 @@ def _warm_kernel(common: dict[str, Any]) -> None:
     from ..kernels.closed_form import structure
     from ..kernels.functions import rk4_kernel
 
-    robot = common["robot"]
-    rk4_kernel(robot, structure(common["formulation"], robot.n_q)[0])
+    cfg = common["config"]
+    rk4_kernel(cfg.robot, structure(cfg.formulation, cfg.robot.n_q)[0])
 
 
 def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult, *, compiled: bool = False) -> None:
@@ -56,7 +56,7 @@ def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult, *, compil
 
 def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
              on_result: OnResult, *, compiled: bool = False) -> None:
-    from concurrent.futures import as_completed
+    from concurrent.futures import Future, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     common = _common(spec, compiled)
@@ -64,6 +64,7 @@ def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
     if batch:
         _warm_kernel(common)
     pool = process_pool(workers)
+    futs: dict[Future[Any], list[Cell]]
     try:
         if batch:
             futs = {pool.submit(run_batch, common, [(c.nu, c.eta) for c in cells]): cells
@@ -75,7 +76,7 @@ def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
                 recs = fut.result()
             except BrokenProcessPool as exc:
                 raise SimulationError(f"a worker process of the pool died ({exc}); the finished cells are "
-                                      "saved, run the same command again to resume") from exc
+                                      f"saved, run the same command again to resume; {MAIN_GUARD_HINT}") from exc
             for c, rec in zip(futs[fut], recs if batch else [recs], strict=True):
                 on_result(c, rec)
     except BaseException:
