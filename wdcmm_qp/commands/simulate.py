@@ -22,15 +22,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError, SimulationError
     from ..formulation import ACCELERATION_LAWS
-    from ..result import ensure_out_dir
+    from ..infra.files import check_out_dir, plain_name
+    from ..infra.lock import OutputLock
     from ..simulator import simulate
 
     cfg, kin = build_config(args)
-    cfg.make_law()  # solver names and settings checked before the output directory is made
+    cfg.make_law()  # solver names and settings checked before anything is created
     if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
         raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
-    out = ensure_out_dir(args.out)
-    name = args.name or f"{cfg.task.name}_{cfg.formulation.name}"
+    name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
+    out = check_out_dir(args.out)  # created only when the run is written
     try:
         if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
             res = _simulate_acceleration(cfg, kin)
@@ -38,10 +39,12 @@ def run(args: argparse.Namespace) -> int:
             res = simulate(cfg, kinematics=kin, compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
-            exc.result.save(out, name)
+            with OutputLock(out, command="wdcmm-qp simulate"):
+                exc.result.save(out, name)
             print(f"partial run ({len(exc.result.t)} steps) written to {out / name}.npz/.json")
         raise
-    npz, js = res.save(out, name)
+    with OutputLock(out, command="wdcmm-qp simulate"):
+        npz, js = res.save(out, name)
     m = res.metrics
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
             "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",

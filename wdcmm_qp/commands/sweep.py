@@ -13,6 +13,7 @@ from .common import add_flags, add_model_args, parse_assignments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..budget import MAX_CELLS
     from ..sweep import DEFAULT_ETA, DEFAULT_NU
 
     p = sub.add_parser(
@@ -44,6 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                   "--retry-failed": "recompute the failed cells of a resumed sweep",
                   "--no-progress": "no progress bar", "--no-plots": "skip the heatmaps",
                   "--compiled": "run the cells with generated C (closed-form cells as batches; same table)"})
+    p.add_argument("--max-cells", type=int, default=MAX_CELLS, metavar="N",
+                   help=f"refuse a sweep of more than N cells (default {MAX_CELLS}; 0: no cap)")
     p.set_defaults(func=run)
 
 
@@ -64,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
         log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
+        max_cells=args.max_cells or None, max_steps=args.max_steps or None,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"
           + ("" if args.no_plots else ", heatmap_*.png"))
