@@ -318,6 +318,11 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "wdcmm_qp.cli", "sweep", *args]
 
 
+def _cell_files(cells):
+    """The finished cell files (a write in progress is a hidden temporary beside them, not a cell)."""
+    return [p for p in cells.glob("*.json") if not p.name.startswith(".")]
+
+
 def test_resume_after_kill(tmp_path):
     """Kill a real `wdcmm-qp sweep` process (and its pool) once some cells exist, run the same command
     again: only the missing cells are computed and the table equals an uninterrupted run's."""
@@ -330,7 +335,7 @@ def test_resume_after_kill(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            if cells.is_dir() and len(list(cells.glob("*.json"))) >= 3:
+            if cells.is_dir() and len(_cell_files(cells)) >= 3:
                 break
             time.sleep(0.01)
         assert proc.poll() is None, "the sweep finished (or died) before it could be killed"
@@ -339,14 +344,14 @@ def test_resume_after_kill(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    before = {p.name: p.read_bytes() for p in cells.glob("*.json")}
+    before = {p.name: p.read_bytes() for p in _cell_files(cells)}
     assert 3 <= len(before) < 16, len(before)
     assert not (out / "table.csv").exists()
 
     res = subprocess.run(_cli(*args, "--out", str(out)), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert f"{len(before)} already done" in res.stderr
-    after = {p.name: p.read_bytes() for p in cells.glob("*.json")}
+    after = {p.name: p.read_bytes() for p in _cell_files(cells)}
     assert len(after) == 16
     assert all(after[k] == v for k, v in before.items()), "a finished cell was recomputed"
 
