@@ -51,3 +51,51 @@ class ExactBackend(Backend):
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         return QPSolution(np.linalg.solve(problem.H, -problem.f), True, "solved", 1)
+
+
+def _box_optimum(problem: QPProblem) -> np.ndarray:
+    from wdcmm_qp.bench.reference import exact_box_qp
+
+    return exact_box_qp(problem)[0]
+
+
+class BoxExactBackend(Backend):
+    """The exact box-QP minimizer (the benchmark's own reference solve): always certifiable."""
+
+    name = "fault_box_exact"
+    exact = True
+
+    def _solve(self, problem: QPProblem) -> QPSolution:
+        return QPSolution(_box_optimum(problem), True, "solved", 1)
+
+
+class OutsideBoxBackend(Backend):
+    """The exact minimizer with every coordinate at a bound pushed 1e-3 beyond it (outside the box;
+    projecting it back gives the minimizer again)."""
+
+    name = "fault_outside"
+
+    def _solve(self, problem: QPProblem) -> QPSolution:
+        x = _box_optimum(problem)
+        n = problem.n
+        lb = np.full(n, -np.inf) if problem.lb is None else problem.lb
+        ub = np.full(n, np.inf) if problem.ub is None else problem.ub
+        tol = 1e-9 * (1 + np.abs(x))
+        x = np.where(x <= lb + tol, lb - 1e-3, x)
+        x = np.where(x >= ub - tol, ub + 1e-3, x)
+        return QPSolution(x, True, "solved", 1)
+
+
+class InteriorBackend(Backend):
+    """A feasible, non-optimal answer: the exact minimizer moved 1e-4 into the box's interior on
+    every coordinate (off a bound it sits on, else towards the farther bound)."""
+
+    name = "fault_interior"
+
+    def _solve(self, problem: QPProblem) -> QPSolution:
+        x = _box_optimum(problem)
+        n = problem.n
+        lb = np.full(n, -np.inf) if problem.lb is None else problem.lb
+        ub = np.full(n, np.inf) if problem.ub is None else problem.ub
+        step = np.where(ub - x >= x - lb, 1e-4, -1e-4)
+        return QPSolution(x + step, True, "solved", 1)

@@ -1,5 +1,6 @@
 """The solver-comparison benchmark (wdcmm_qp.bench) on tiny sets: records, resume, crash isolation,
-corrupted sets, bad input, references, the qpbenchmark export."""
+corrupted sets, bad input, references, the law's acceptance of each answer, the older results
+format, the qpbenchmark export."""
 
 from __future__ import annotations
 
@@ -36,10 +37,11 @@ def test_one_record_per_solver_setting_start_and_set(bench_run):
     out, data = bench_run
     keys = set(data["records"])
     variant = "full-s600"
-    want = {record_key("closed_form_pinv", "default", False, s, variant) for s in SETS}
+    want = {record_key("closed_form_pinv", "default", False, s, variant, "closed_form") for s in SETS}
     for setting in ("default", "high_accuracy"):
         for warm in (False, True):
-            want |= {record_key("daqp", setting, warm, s, variant) for s in SETS}
+            for form in ("textbook", "deviation"):
+                want |= {record_key("daqp", setting, warm, s, variant, form) for s in SETS}
     assert keys == want
     recs = data["records"]
     for k in want:
@@ -48,7 +50,7 @@ def test_one_record_per_solver_setting_start_and_set(bench_run):
         else:
             assert recs[k]["status"] == "ok", recs[k]
             assert recs[k]["n_problems"] == 6
-    r = recs[record_key("daqp", "default", False, "circle_s2", variant)]
+    r = recs[record_key("daqp", "default", False, "circle_s2", variant, "textbook")]
     assert r["success_rate_exact"] == 1.0 and r["err_max"] < 1e-9
     assert r["step_us"]["median"] >= r["solve_us"]["median"] > 0
     assert (out / "report.md").is_file() and (out / "results.json").is_file()
@@ -59,6 +61,12 @@ def test_one_record_per_solver_setting_start_and_set(bench_run):
     assert env["cpu"] and env["cores"] and env["versions"]["numpy"]
     report = (out / "report.md").read_text()
     assert "Which solvers are exact enough for eq. (4)" in report and "ratio QP+DAQP / closed form" in report
+    # the law's acceptance next to the exact / accurate rates, both QP forms side by side
+    assert "certified (law's check)" in report and "certified: textbook / deviation" in report
+    for k in want:
+        if recs[k]["status"] == "ok":
+            assert recs[k]["success_rate_certified"] == 1.0, recs[k]
+            assert recs[k]["accepted_bound_violation_max"] <= 1e-9
 
 
 def test_resume_computes_nothing_new(bench_run, monkeypatch):
@@ -76,7 +84,7 @@ def test_resume_computes_nothing_new(bench_run, monkeypatch):
 
 def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["abort", "exit", "good"], settings=["default"], report=False,
-               factories={"abort": "fault_backends:AbortBackend",
+               forms=["textbook"], factories={"abort": "fault_backends:AbortBackend",
                           "exit": "fault_backends:ExitBackend",
                           "good": "fault_backends:ExactBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
@@ -88,7 +96,7 @@ def test_a_crashing_backend_is_a_failed_record_not_the_end(tmp_path):
 
 def test_a_hanging_backend_times_out(tmp_path):
     cfg = _cfg(tmp_path, sets=["circle_s2"], solvers=["hang"], settings=["default"], report=False, timeout=3,
-               factories={"hang": "fault_backends:HangBackend"})
+               forms=["textbook"], factories={"hang": "fault_backends:HangBackend"})
     data = run_benchmark(cfg, log=lambda s: None)
     (rec,) = data["records"].values()
     assert rec["status"] == "timeout"
@@ -208,3 +216,101 @@ def test_qpbenchmark_export_loads_and_iterates(bench_run, tmp_path):
     assert loaded.count_problems() == 12
     with pytest.raises(ConfigError):
         WdcmmQpSets(tmp_path)
+
+
+def _record(out: Path, set_name: str, solver: str, form: str, *, variant: str = "full-s600") -> dict:
+    """One record run in this process (the runner runs the same function in a subprocess)."""
+    from wdcmm_qp.bench.worker import run_record
+
+    factory = f"fault_backends:{solver}" if solver[0].isupper() else None
+    job = {"solver": solver, "setting": "default", "warm_start": False, "settings": {}, "factory": factory,
+           "form": form, "set_path": str(psm.set_path(out, set_name, variant))}
+    rec = run_record(job)
+    assert rec["summary"]["status"] == "ok", rec["summary"]
+    return rec
+
+
+@pytest.mark.parametrize("form", ["textbook", "deviation"])
+def test_an_answer_outside_the_box_is_certified_only_if_its_projection_is_optimal(bench_run, form):
+    out, _ = bench_run
+    ps = psm.load_set(psm.set_path(out, "circle_s2_limits", "full-s600"))
+    active = ps.arrays["n_active"] > 0  # bounds active at the exact reference (an independent solve)
+    assert np.any(active) and not np.all(active)
+    # a solver that ignores the bounds answers eq. (4): outside the box wherever a bound binds, and
+    # its projection into the box is not the minimizer of the M-metric there
+    r = _record(out, "circle_s2_limits", "ExactBackend", form)
+    a, s = r["arrays"], r["summary"]
+    assert np.array_equal(a["certified"], ~active)
+    assert np.all(a["viol"][active] > 1e-6) and s["solver_success_rate"] == 1.0
+    assert s["cert_fail_reasons"].get("KKT stationarity") == int(active.sum())
+    assert np.all(a["acc_viol"] <= 1e-9) and s["accepted_bound_violation_max"] <= 1e-9
+    # the minimizer pushed 1e-3 outside the box: its projection is the minimizer, so it is certified
+    # and the accepted answer lies in the box
+    r = _record(out, "circle_s2_limits", "OutsideBoxBackend", form)
+    s = r["summary"]
+    assert s["success_rate_certified"] == 1.0 and s["success_rate_accurate"] < 1.0
+    assert s["raw_bound_violation_max_certified"] == pytest.approx(1e-3, rel=1e-6)
+    assert s["accepted_bound_violation_max"] <= 1e-9
+
+
+@pytest.mark.parametrize("form", ["textbook", "deviation"])
+def test_a_feasible_non_optimal_answer_is_not_certified(bench_run, form):
+    out, _ = bench_run
+    for name in SETS:
+        s = _record(out, name, "InteriorBackend", form)["summary"]
+        assert s["solver_success_rate"] == 1.0 and s["bound_violation_max"] == 0.0
+        assert s["success_rate_certified"] == 0.0, s["cert_fail_reasons"]
+        s = _record(out, name, "BoxExactBackend", form)["summary"]
+        assert s["success_rate_certified"] == 1.0, s["cert_fail_reasons"]
+
+
+def test_exact_solvers_are_certified(bench_run):
+    out, _ = bench_run
+    for solver in ("daqp", "quadprog"):
+        for form in ("textbook", "deviation"):
+            for name in SETS:
+                s = _record(out, name, solver, form)["summary"]
+                assert s["success_rate_certified"] == 1.0, (solver, form, name, s["cert_fail_reasons"])
+                assert s["accepted_bound_violation_max"] <= 1e-9
+
+
+@pytest.mark.slow
+def test_exact_solvers_are_certified_on_the_quick_sets(tmp_path):
+    psm.ensure_sets(tmp_path, list(psm.QUICK_SETS), variant="quick", stride=psm.QUICK_STRIDE)
+    for solver in ("daqp", "quadprog"):
+        for form in ("textbook", "deviation"):
+            for name in psm.QUICK_SETS:
+                s = _record(tmp_path, name, solver, form, variant="quick")["summary"]
+                assert s["success_rate_certified"] == 1.0, (solver, form, name, s["cert_fail_reasons"])
+                assert s["accepted_bound_violation_max"] is None or s["accepted_bound_violation_max"] <= 1e-9
+
+
+def test_the_certificate_tolerance_is_the_laws():
+    from wdcmm_qp.bench.acceptance import stationarity_tolerance
+    from wdcmm_qp.formulation import load_formulation
+    from wdcmm_qp.qp.law import QPLaw
+
+    for name in ("wdcmm_qp_limits", "scheme1_qp_accel"):
+        form = load_formulation(name)
+        for f in (form, form.with_params(tables={**form.tables, "certificate": {"stationarity": 3e-7}})):
+            assert stationarity_tolerance(f.tables) == QPLaw(f, 8, solver="daqp").stationarity_tol
+
+
+def test_an_older_results_format_is_recomputed_with_a_warning(bench_run, tmp_path):
+    import shutil
+
+    out, _ = bench_run
+    shutil.copytree(out / "sets", tmp_path / "sets")
+    old_key = "closed_form_pinv|default|cold|circle_s2|full-s600"
+    (tmp_path / "results.json").write_text(json.dumps(
+        {"format": 1, "runs": [], "sets": {}, "records": {old_key: {"key": old_key, "status": "ok"}}}))
+    logged: list[str] = []
+    data = run_benchmark(_cfg(tmp_path, sets=["circle_s2"], solvers=["closed_form_pinv"], report=False),
+                         log=logged.append)
+    assert any("older results format 1" in m and "recomputed" in m for m in logged)
+    (rec,) = data["records"].values()
+    assert rec["key"] == old_key + "|closed_form" and rec["success_rate_certified"] == 1.0
+    assert json.loads((tmp_path / "results.json").read_text())["format"] == 2
+    (tmp_path / "results.json").write_text(json.dumps({"format": 99, "records": {}}))
+    with pytest.raises(ConfigError, match="format 99"):
+        run_benchmark(_cfg(tmp_path, sets=["circle_s2"], solvers=["closed_form_pinv"]), log=lambda s: None)

@@ -2,7 +2,8 @@
 
 Numbers pooled over several sets are pooled over their problems (each problem counts once);
 latencies are reported as median, p95 and max, success rates separately (no shifted geometric
-mean, no single score).
+mean, no single score). Rows are solver / setting / start / QP form; the law's acceptance
+(certified rate, bound violation of the accepted answers) is in :mod:`.report_certificate`.
 """
 
 from __future__ import annotations
@@ -13,104 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from .settings import BASELINES, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
+from .pools import Key, Pool, fmt, form_of, group, label, pct, record_label
+from .report_certificate import certificate_section
+from .settings import BASELINE_FORM, BASELINES, FORMS, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
 
-
-def _load(out: Path, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
-    p = rec.get("arrays")
-    if not p or not (out / p).exists():
-        return None
-    with np.load(out / p) as z:
-        return {k: z[k] for k in z.files}
-
-
-def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, str):
-        return v
-    if isinstance(v, float):
-        if not np.isfinite(v):
-            return str(v)
-        if v == 0:
-            return "0"
-        if abs(v) >= 1000 or abs(v) < 1e-2:
-            return f"{v:.{digits - 1}e}"
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def _pct(v: float | None) -> str:
-    return "-" if v is None else f"{100 * v:.1f}%"
-
-
-def _label(rec: dict[str, Any]) -> str:
-    return f"{rec['solver']} / {rec['setting']} / {'warm' if rec['warm_start'] else 'cold'}"
-
-
-class Pool:
-    """Per-problem arrays of several records (same solver x setting x start) concatenated."""
-
-    def __init__(self, out: Path, recs: list[dict[str, Any]]) -> None:
-        self.recs = recs
-        self.arrays: dict[str, np.ndarray] = {}
-        parts: dict[str, list[np.ndarray]] = {}
-        self.n_fail_records = 0
-        self.n_problems_failed_records = 0
-        for r in recs:
-            a = _load(out, r) if r.get("status") == "ok" else None
-            if a is None:
-                self.n_fail_records += 1
-                self.n_problems_failed_records += int(r.get("n_problems") or 0)
-                continue
-            for k in ("call_s", "step_s", "err", "viol", "ok", "iters_s", "setup_s", "build_s", "kin_s"):
-                parts.setdefault(k, []).append(a[k])
-        self.arrays = {k: np.concatenate(v) for k, v in parts.items()}
-
-    @property
-    def n(self) -> int:
-        return int(len(self.arrays.get("err", []))) + self.n_problems_failed_records
-
-    def rate(self, tol: float) -> float | None:
-        if self.n == 0:
-            return None
-        if not self.arrays:
-            return 0.0
-        a = self.arrays
-        good = a["ok"].astype(bool) & (a["err"] <= tol) & (a["viol"] <= tol)
-        return float(np.count_nonzero(good)) / self.n
-
-    def q(self, key: str, p: float, scale: float = 1e6) -> float | None:
-        v = self.arrays.get(key)
-        if v is None:
-            return None
-        v = v[np.isfinite(v)]
-        if not len(v):
-            return None
-        return float(np.percentile(v, p) * scale) if p < 100 else float(np.max(v) * scale)
-
-    def max(self, key: str) -> float | None:
-        v = self.arrays.get(key)
-        return None if v is None or not len(v) else float(np.max(v))
-
-    def median(self, key: str) -> float | None:
-        v = self.arrays.get(key)
-        return None if v is None or not len(v) else float(np.median(v))
-
-
-def _group(records: list[dict[str, Any]], variant: str) -> dict[tuple[str, str, bool], list[dict[str, Any]]]:
-    g: dict[tuple[str, str, bool], list[dict[str, Any]]] = {}
-    for r in records:
-        if r.get("variant") != variant or r.get("status") == "not_applicable":
-            continue
-        g.setdefault((r["solver"], r["setting"], bool(r["warm_start"])), []).append(r)
-    return g
-
-
-HEAD = ("| solver / setting / start | problems | solver ok | accurate (<=1e-6) | eq.(4)-exact (<=1e-9) | "
-        "solve median / p95 / max [us] | control step median / p95 [us] | max err | median err | "
-        "max bound viol. [rad/s] | iters median |")
-SEP = "|" + "---|" * 11
+HEAD = ("| solver / setting / start / form | problems | solver ok | accurate (<=1e-6) | eq.(4)-exact (<=1e-9) | "
+        "certified (law's check) | solve median / p95 / max [us] | control step median / p95 [us] | max err | "
+        "median err | max bound viol. raw [rad/s] | max bound viol. accepted [rad/s] | iters median |")
+SEP = "|" + "---|" * 13
 
 
 def _row(label: str, pool: Pool) -> str:
@@ -123,13 +34,14 @@ def _row(label: str, pool: Pool) -> str:
         v = a["iters_s"][np.isfinite(a["iters_s"])]
         it = float(np.median(v))
     fails = f" ({pool.n_fail_records} record(s) failed)" if pool.n_fail_records else ""
-    return (f"| {label}{fails} | {pool.n} | {_pct(ok_rate)} | {_pct(pool.rate(TOL_ACCURATE))} | "
-            f"{_pct(pool.rate(TOL_EXACT))} | {_fmt(pool.q('call_s', 50))} / {_fmt(pool.q('call_s', 95))} / "
-            f"{_fmt(pool.q('call_s', 100))} | {_fmt(pool.q('step_s', 50))} / {_fmt(pool.q('step_s', 95))} | "
-            f"{_fmt(pool.max('err'))} | {_fmt(pool.median('err'))} | {_fmt(pool.max('viol'))} | {_fmt(it)} |")
+    return (f"| {label}{fails} | {pool.n} | {pct(ok_rate)} | {pct(pool.rate(TOL_ACCURATE))} | "
+            f"{pct(pool.rate(TOL_EXACT))} | {pct(pool.certified_rate())} | {fmt(pool.q('call_s', 50))} / "
+            f"{fmt(pool.q('call_s', 95))} / {fmt(pool.q('call_s', 100))} | {fmt(pool.q('step_s', 50))} / "
+            f"{fmt(pool.q('step_s', 95))} | {fmt(pool.max('err'))} | {fmt(pool.median('err'))} | "
+            f"{fmt(pool.max('viol'))} | {fmt(pool.accepted_violation())} | {fmt(it)} |")
 
 
-def _sort_key(item: tuple[tuple[str, str, bool], Pool]) -> tuple[float, float]:
+def _sort_key(item: tuple[Key, Pool]) -> tuple[float, float]:
     _, pool = item
     r = pool.rate(TOL_EXACT) or 0.0
     ra = pool.rate(TOL_ACCURATE) or 0.0
@@ -140,44 +52,50 @@ def _sort_key(item: tuple[tuple[str, str, bool], Pool]) -> tuple[float, float]:
 def headline(out: Path, data: dict[str, Any], variant: str, *, constrained: bool) -> tuple[list[str], dict]:
     """Table rows pooled over the unconstrained (or the constrained) sets, and the pools."""
     recs = [r for r in data["records"].values() if bool(r.get("constrained")) == constrained]
-    pools = {k: Pool(out, v) for k, v in _group(recs, variant).items()}
+    pools = {k: Pool(out, v) for k, v in group(recs, variant).items()}
     rows = [HEAD, SEP]
-    for (s, st, w), pool in sorted(pools.items(), key=_sort_key):
-        rows.append(_row(f"{s} / {st} / {'warm' if w else 'cold'}", pool))
+    for key, pool in sorted(pools.items(), key=_sort_key):
+        rows.append(_row(label(key), pool))
     return rows, pools
 
 
-def exactness_verdict(pools_u: dict, pools_c: dict, cond_max: float, cond_med: float) -> list[str]:
-    lines = []
+def _exactness_lists(pools_u: dict, pools_c: dict, form: str) -> list[str]:
     exact, accurate, inexact = [], [], []
-    for (s, st, w), pool in sorted(pools_u.items()):
-        if st != "default" or w or s in BASELINES:
+    for (s, st, w, f), pool in sorted(pools_u.items()):
+        if st != "default" or w or s in BASELINES or f != form:
             continue
-        pc = pools_c.get((s, st, w))
+        pc = pools_c.get((s, st, w, f))
         re = min(pool.rate(TOL_EXACT) or 0.0, (pc.rate(TOL_EXACT) if pc else 1.0) or 0.0)
         ra = min(pool.rate(TOL_ACCURATE) or 0.0, (pc.rate(TOL_ACCURATE) if pc else 1.0) or 0.0)
         emax = max(pool.max("err") or 0.0, (pc.max("err") or 0.0) if pc else 0.0)
         if re >= 1.0:
-            exact.append(f"{s} (max err {_fmt(emax)})")
+            exact.append(f"{s} (max err {fmt(emax)})")
         elif ra >= 1.0:
-            accurate.append(f"{s} (max err {_fmt(emax)}, exact on {_pct(re)})")
+            accurate.append(f"{s} (max err {fmt(emax)}, exact on {pct(re)})")
         else:
-            inexact.append(f"{s} (max err {_fmt(emax)}, accurate on {_pct(ra)}, exact on {_pct(re)})")
-    lines.append(f"* **Exact enough for eq. (4) at their defaults** (every problem of every set within "
-                 f"{TOL_EXACT:g}, cold start): {', '.join(exact) or 'none'}.")
-    lines.append(f"* **Accurate (<= {TOL_ACCURATE:g}) but not eq.(4)-exact at defaults**: "
-                 f"{', '.join(accurate) or 'none'}.")
-    lines.append(f"* **Not accurate at defaults** (some problem off by more than {TOL_ACCURATE:g}): "
-                 f"{', '.join(inexact) or 'none'}.")
-    lines.append("")
-    lines.append(f"Why: the Hessian H = J^T J + eta^2 Lambda^2 (+ N_A) of Scheme 2 has cond(H) ~ {_fmt(cond_med)} "
-                 f"(max {_fmt(cond_max)}) along the sets: with eta = 0.01 the arm directions are damped by only "
+            inexact.append(f"{s} (max err {fmt(emax)}, accurate on {pct(ra)}, exact on {pct(re)})")
+    return [f"* **Exact enough for eq. (4) at their defaults** (every problem of every set within "
+            f"{TOL_EXACT:g}, cold start): {', '.join(exact) or 'none'}.",
+            f"* **Accurate (<= {TOL_ACCURATE:g}) but not eq.(4)-exact at defaults**: {', '.join(accurate) or 'none'}.",
+            f"* **Not accurate at defaults** (some problem off by more than {TOL_ACCURATE:g}): "
+            f"{', '.join(inexact) or 'none'}."]
+
+
+def exactness_verdict(pools_u: dict, pools_c: dict, cond_max: float, cond_med: float) -> list[str]:
+    lines = []
+    for form in FORMS:
+        if any(k[3] == form for k in pools_u):
+            lines += [f"{form.capitalize()} form ({FORMS[form]}):", "", *_exactness_lists(pools_u, pools_c, form), ""]
+    lines.append(f"Why: the Hessian H = J^T J + eta^2 Lambda^2 (+ N_A) of Scheme 2 has cond(H) ~ {fmt(cond_med)} "
+                 f"(max {fmt(cond_max)}) along the sets: with eta = 0.01 the arm directions are damped by only "
                  "eta^2 = 1e-4 against the O(1) task directions. A solver that stops when its KKT residuals are "
                  "below eps leaves an error in x of up to about cond(H) * eps / ||H|| in the weakly damped "
                  "directions, so interior-point and first-order solvers at their default tolerances "
                  "(1e-3 .. 1e-8) miss eq. (4) by far more than rounding. Active-set and direct solvers "
                  "(DAQP, quadprog, the closed forms) factor the reduced system exactly and land at rounding "
-                 "(~cond(H) * 1e-16). Scheme 1 (eta = 0) has cond(H) ~ 1e2-1e3 and is easier for every solver.")
+                 "(~cond(H) * 1e-16). Scheme 1 (eta = 0) has cond(H) ~ 1e2-1e3 and is easier for every solver. "
+                 "This is the textbook form; in the deviation form the unconstrained answer is d = 0, which a "
+                 "solver meets whatever cond(H), so the error there is the constrained steps' only.")
     names = {k[0].removeprefix("qpsolvers:") for k in list(pools_u) + list(pools_c)}
     notes = [f"* {n}: {t}." for n, t in ROUTING_NOTES.items() if n in names]
     if notes:
@@ -191,10 +109,11 @@ def _step_stats(pool: Pool) -> tuple[float | None, float | None]:
 
 def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[str, Any]]:
     """The issue-3 target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
-    cf = pools_u.get(("closed_form_pinv", "default", False))
-    dq = None
+    cf = pools_u.get(("closed_form_pinv", "default", False, BASELINE_FORM))
+    dq = dd = None
     for name in ("daqp", "qpsolvers:daqp"):
-        dq = dq or pools_u.get((name, "default", False))
+        dq = dq or pools_u.get((name, "default", False, "textbook"))
+        dd = dd or pools_u.get((name, "default", False, "deviation"))
     lines: list[str] = []
     info: dict[str, Any] = {}
     if cf is None or dq is None:
@@ -206,20 +125,28 @@ def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[s
             "daqp_name": dq.recs[0]["solver"]}
     lines += ["| control step (kinematics + build + solve), unconstrained sets | median [us] | p95 [us] |",
               "|---|---|---|",
-              f"| closed form eq. (4) (numpy pinv, laws.wdcmm_velocity) | {_fmt(cm)} | {_fmt(cp)} |",
-              f"| QP + DAQP ({info['daqp_name']}, default, cold) | {_fmt(dm)} | {_fmt(dp)} |",
-              f"| ratio QP+DAQP / closed form | {_fmt(info['ratio_median'])} | {_fmt(info['ratio_p95'])} |"]
+              f"| closed form eq. (4) (numpy pinv, laws.wdcmm_velocity) | {fmt(cm)} | {fmt(cp)} |",
+              f"| QP + DAQP ({info['daqp_name']}, default, cold, textbook form) | {fmt(dm)} | {fmt(dp)} |",
+              f"| ratio QP+DAQP / closed form | {fmt(info['ratio_median'])} | {fmt(info['ratio_p95'])} |"]
+    if dd is not None:
+        vm, vp = _step_stats(dd)
+        info.update(daqp_deviation_median_us=vm, daqp_deviation_p95_us=vp,
+                    ratio_deviation_median=vm / cm if cm and vm else None,
+                    ratio_deviation_p95=vp / cp if cp and vp else None)
+        lines[-1:-1] = [f"| QP + DAQP (default, cold, deviation form, as the law solves it) | {fmt(vm)} | {fmt(vp)} |"]
+        lines.append(f"| ratio QP+DAQP (deviation form) / closed form | {fmt(info['ratio_deviation_median'])} | "
+                     f"{fmt(info['ratio_deviation_p95'])} |")
     r = info["ratio_median"]
     if r is not None:
         verdict = "met" if r <= 2.0 and (info["ratio_p95"] or 0) <= 2.0 else "NOT met"
         lines.append("")
         lines.append(f"Issue-3 target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
-                     f"control step\": **{verdict}** on this machine (median ratio {_fmt(r)}, p95 ratio "
-                     f"{_fmt(info['ratio_p95'])}).")
+                     f"control step\": **{verdict}** on this machine (median ratio {fmt(r)}, p95 ratio "
+                     f"{fmt(info['ratio_p95'])}).")
     return lines, info
 
 
-def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
+def plots(out: Path, pools: dict[Key, Pool]) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -234,7 +161,8 @@ def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
         ax.boxplot(data, orientation="horizontal", whis=(5, 95), showfliers=False)
         for i, d in enumerate(data, start=1):
             ax.plot([np.max(d)], [i], "k|", ms=8)
-        ax.set_yticks(range(1, len(items) + 1), [k[0] for k, _ in items])
+        ax.set_yticks(range(1, len(items) + 1),
+                      [k[0] if k[3] == BASELINE_FORM else f"{k[0]} ({k[3]})" for k, _ in items])
         ax.set_xscale("log")
         ax.set_xlabel("solve time per QP [us] (box: quartiles, whiskers: p5-p95, |: max)")
         ax.set_title("Latency per solver, default settings, cold start, all sets")
@@ -252,15 +180,16 @@ def plots(out: Path, pools: dict[tuple[str, str, bool], Pool]) -> list[str]:
         for k, p in pts:
             x = p.q("call_s", 50)
             y = max(p.max("err") or 0.0, 1e-17)
-            ax.scatter([x], [y], marker=markers.get((k[1], k[2]), "x"), color=cmap(names.index(k[0]) % 20),
-                       label=f"{k[0]} / {k[1]} / {'warm' if k[2] else 'cold'}", s=45)
+            c = cmap(names.index(k[0]) % 20)
+            ax.scatter([x], [y], marker=markers.get((k[1], k[2]), "x"), s=45, label=label(k), edgecolors=c,
+                       facecolors="none" if k[3] == "deviation" else c)
         ax.axhline(TOL_ACCURATE, ls="--", c="gray", lw=0.8)
         ax.axhline(TOL_EXACT, ls=":", c="gray", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("median solve time [us]")
         ax.set_ylabel("max error vs reference, ||x - x*||_inf / max(1, ||x*||_inf)")
-        ax.set_title("Accuracy vs time (all sets); dashed 1e-6, dotted 1e-9")
+        ax.set_title("Accuracy vs time (all sets; hollow: deviation form); dashed 1e-6, dotted 1e-9")
         ax.legend(fontsize=6, ncol=2, loc="best")
         fig.tight_layout()
         fig.savefig(out / "accuracy_vs_time.png", dpi=110)
@@ -297,8 +226,19 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
           f"{TOL_EXACT:g}.",
           "* Times: solve = wall time of `backend.solve` (incl. the wrapper: for `qpsolvers:` backends the "
           "qpsolvers conversion); control step = kinematics (CasADi `Kinematics.evaluate`) + box + "
-          "`build_wdcmm_qp` + solve, measured as one interval on the same sequence. GC off, one untimed warm-up "
-          "solve. Cold start: backend reset before each problem; warm start: workspace kept across the sequence.",
+          "build of the record's QP form + solve, measured as one interval on the same sequence. GC off, one "
+          "untimed warm-up solve. Cold start: backend reset before each problem; warm start: workspace kept "
+          "across the sequence.",
+          "* QP forms (same metric M, same minimizer): " + "; ".join(f"`{k}`: {v}" for k, v in FORMS.items())
+          + ". The error is measured on x (x = x4 + d in the deviation form), before any projection.",
+          "* Certified: the QP law's own acceptance applied to each answer (the law's functions, not a copy): "
+          "x projected into the box (`WdcmmQP.qdot`), then the step certificate (`step_certificate.certify`: "
+          "bound violation <= 1e-9 rad/s, relative KKT stationarity <= the formulation's `[certificate] "
+          "stationarity`, default 1e-8, and with no bound active the distance to eq. (4) <= 1e-9). A solver "
+          "failure or a failed certificate is a failed step (the law's fallback policy handles it); a certified "
+          "answer is the accepted one, projected, and what the law would integrate. Untimed (not in the "
+          "control step); the QP law itself asks DAQP for `primal_tol = 1e-9`, which only `high_accuracy` "
+          "does here.",
           "* Settings: " + "; ".join(f"`{k}`: {v}" for k, v in SETTINGS.items()) + ". High-accuracy option names: "
           + "; ".join(f"{s}: {', '.join(o) or '(none, exact)'}" for s, o in HIGH_ACCURACY.items()) + ".",
           "* Baselines (unconstrained sets only): closed_form_pinv (eq. (4) as the law computes it), "
@@ -307,10 +247,10 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
           "| set | description | problems | cond(H) median / max | steps with an active bound | reference | "
           "ref. max KKT residual | ref. max bound viol. | median ||x*||_inf [rad/s] |", "|" + "---|" * 9]
     for s in sets.values():
-        L.append(f"| {s['name']} | {s['description']} | {s['n_problems']} | {_fmt(s['cond_H']['median'])} / "
-                 f"{_fmt(s['cond_H']['max'])} | {_pct(s['active_fraction'])} | "
-                 f"{', '.join(f'{m} x{c}' for m, c in s['reference'].items())} | {_fmt(s['ref_kkt_max'])} | "
-                 f"{_fmt(s['ref_viol_max'])} | {_fmt(s['x_ref_inf']['median'])} |")
+        L.append(f"| {s['name']} | {s['description']} | {s['n_problems']} | {fmt(s['cond_H']['median'])} / "
+                 f"{fmt(s['cond_H']['max'])} | {pct(s['active_fraction'])} | "
+                 f"{', '.join(f'{m} x{c}' for m, c in s['reference'].items())} | {fmt(s['ref_kkt_max'])} | "
+                 f"{fmt(s['ref_viol_max'])} | {fmt(s['x_ref_inf']['median'])} |")
     rows_u, pools_u = headline(out, data, variant, constrained=False)
     rows_c, pools_c = headline(out, data, variant, constrained=True)
     L += ["", "## Headline: unconstrained sets (eq. (4) itself)", "", *rows_u,
@@ -318,6 +258,7 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
     s2 = [s for s in sets.values() if s["eta"] > 0]
     cmax = max((s["cond_H"]["max"] for s in s2), default=float("nan"))
     cmed = float(np.median([s["cond_H"]["median"] for s in s2])) if s2 else float("nan")
+    L += ["", *certificate_section(pools_u, pools_c)]
     L += ["", "## Which solvers are exact enough for eq. (4)", "", *exactness_verdict(pools_u, pools_c, cmax, cmed)]
     cf_lines, cf_info = closed_form_vs_daqp(pools_u, pools_c)
     L += ["", "## Control step: closed form vs QP + DAQP (same run, same sequence)", "", *cf_lines]
@@ -327,21 +268,23 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
     for s in sets.values():
         recs = [r for r in data["records"].values() if r.get("variant") == variant and r["set"] == s["name"]]
         L += [f"### {s['name']} ({s['n_problems']} problems)", "",
-              "| solver / setting / start | status | accurate | exact | solve med / p95 / max [us] | "
-              "setup med [us] | build med [us] | kinematics med [us] | step med / p95 / max [us] | max err | "
-              "max viol. | iters med / max |",
-              "|" + "---|" * 12]
-        for r in sorted(recs, key=lambda r: (r["solver"], r["setting"], r["warm_start"])):
+              "| solver / setting / start / form | status | accurate | exact | certified | "
+              "solve med / p95 / max [us] | setup med [us] | build med [us] | kinematics med [us] | "
+              "step med / p95 / max [us] | max err | max viol. raw / accepted | iters med / max |",
+              "|" + "---|" * 13]
+        for r in sorted(recs, key=lambda r: (r["solver"], r["setting"], r["warm_start"], form_of(r))):
             if r.get("status") != "ok":
-                L.append(f"| {_label(r)} | {r.get('status')}: {r.get('message', '')[:120]} |" + " |" * 10)
+                L.append(f"| {record_label(r)} | {r.get('status')}: {r.get('message', '')[:120]} |" + " |" * 11)
                 continue
             sv, st, it = r["solve_us"], r["step_us"], r["iterations"]
-            L.append(f"| {_label(r)} | ok | {_pct(r['success_rate_accurate'])} | {_pct(r['success_rate_exact'])} | "
-                     f"{_fmt(sv['median'])} / {_fmt(sv['p95'])} / {_fmt(sv['max'])} | "
-                     f"{_fmt(r['setup_us']['median'])} | {_fmt(r['build_us']['median'])} | "
-                     f"{_fmt(r['kinematics_us']['median'])} | {_fmt(st['median'])} / {_fmt(st['p95'])} / "
-                     f"{_fmt(st['max'])} | {_fmt(r['err_max'])} | {_fmt(r['bound_violation_max'])} | "
-                     f"{_fmt(it['median'])} / {_fmt(it['max'])} |")
+            L.append(f"| {record_label(r)} | ok | {pct(r['success_rate_accurate'])} | {pct(r['success_rate_exact'])} | "
+                     f"{pct(r.get('success_rate_certified'))} | "
+                     f"{fmt(sv['median'])} / {fmt(sv['p95'])} / {fmt(sv['max'])} | "
+                     f"{fmt(r['setup_us']['median'])} | {fmt(r['build_us']['median'])} | "
+                     f"{fmt(r['kinematics_us']['median'])} | {fmt(st['median'])} / {fmt(st['p95'])} / "
+                     f"{fmt(st['max'])} | {fmt(r['err_max'])} | {fmt(r['bound_violation_max'])} / "
+                     f"{fmt(r.get('accepted_bound_violation_max'))} | "
+                     f"{fmt(it['median'])} / {fmt(it['max'])} |")
         L.append("")
     fails = [r for r in data["records"].values() if r.get("variant") == variant
              and r.get("status") not in ("ok", "not_applicable")]
@@ -351,15 +294,15 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
     if kt:
         L += ["", "## Kinematics evaluation (CasADi graph vs generated C vs Pinocchio)", "",
               f"{kt['repeats']} evaluations cycling through {kt['n_states']} states of the first set. "
-              f"Code generation + compile: {_fmt(kt.get('codegen_build_s'))} s. Max |J - J_graph|: "
+              f"Code generation + compile: {fmt(kt.get('codegen_build_s'))} s. Max |J - J_graph|: "
               f"{kt['max_abs_J_difference_vs_graph']}.", "",
               "| variant | computes | median [us] | p95 [us] | max [us] |", "|---|---|---|---|---|"]
         for name, v in kt["variants"].items():
-            L.append(f"| {name} | {v['computes']} | {_fmt(v['median_us'])} | {_fmt(v['p95_us'])} | "
-                     f"{_fmt(v['max_us'])} |")
+            L.append(f"| {name} | {v['computes']} | {fmt(v['median_us'])} | {fmt(v['p95_us'])} | "
+                     f"{fmt(v['max_us'])} |")
         if "codegen_error" in kt:
             L.append(f"\nCode generation failed: {kt['codegen_error']}")
-    all_pools = {k: Pool(out, v) for k, v in _group(list(data["records"].values()), variant).items()}
+    all_pools = {k: Pool(out, v) for k, v in group(list(data["records"].values()), variant).items()}
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
     path = out / "report.md"

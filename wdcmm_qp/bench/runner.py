@@ -1,4 +1,4 @@
-"""Run the benchmark: one record per solver x setting x start (cold/warm) x problem set.
+"""Run the benchmark: one record per solver x setting x start (cold/warm) x QP form x problem set.
 
 Each record runs in its own subprocess (:func:`wdcmm_qp.infra.parallel.mp_context`: forked from a
 clean single-threaded server that has imported the numeric stack once), with a timeout. A record
@@ -8,7 +8,9 @@ the benchmark goes on. Records run one after another (never two timed at once on
 
 Results are written as they complete: ``<out>/results.json`` (atomically rewritten after every
 record) and the per-problem arrays in ``<out>/records/<key>.npz``. Re-running with the same
-``--out`` skips every record already there for the same set checksum (resume).
+``--out`` skips every record already there for the same set checksum (resume). A results.json of
+an older format (``RESULTS_FORMAT``) is not an error: a warning is logged and its records are
+recomputed (the file is rewritten in the current format).
 """
 
 from __future__ import annotations
@@ -29,9 +31,10 @@ from ..infra.files import ensure_out_dir, write_json
 from ..infra.parallel import mp_context
 from .environment import environment
 from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets, set_path
-from .settings import BASELINES, SETTINGS, solver_settings
+from .settings import BASELINE_FORM, BASELINES, FORMS, SETTINGS, solver_settings
 
-RESULTS_FORMAT = 1
+#: Format of results.json. 2: records carry a QP form (key suffix) and the law's acceptance.
+RESULTS_FORMAT = 2
 DEFAULT_SETS = tuple(SETS)
 
 
@@ -45,6 +48,7 @@ class BenchConfig:
         solvers: solver / baseline names (None: every installed solver + the closed-form baselines).
         sets: set names (None: QUICK_SETS with quick, else all).
         settings: setting names (None: all of SETTINGS).
+        forms: QP forms (None: all of FORMS, textbook and deviation).
         warm: also run warm-start records for backends that support it.
         timeout: per record [s] (None: 60 quick, 600 full).
         factories: extra backends ``name -> "module:Class"``, imported in the record's process (on this
@@ -59,6 +63,7 @@ class BenchConfig:
     solvers: Sequence[str] | None = None
     sets: Sequence[str] | None = None
     settings: Sequence[str] | None = None
+    forms: Sequence[str] | None = None
     warm: bool = True
     timeout: float | None = None
     factories: dict[str, str] = field(default_factory=dict)
@@ -113,8 +118,8 @@ def supports_warm(name: str, factories: dict[str, str]) -> bool:
     return True
 
 
-def record_key(solver: str, setting: str, warm: bool, set_name: str, variant: str) -> str:
-    return f"{solver}|{setting}|{'warm' if warm else 'cold'}|{set_name}|{variant}"
+def record_key(solver: str, setting: str, warm: bool, set_name: str, variant: str, form: str) -> str:
+    return f"{solver}|{setting}|{'warm' if warm else 'cold'}|{set_name}|{variant}|{form}"
 
 
 def _safe(key: str) -> str:
@@ -122,24 +127,25 @@ def _safe(key: str) -> str:
 
 
 def plan(solvers: Sequence[str], settings: Sequence[str], sets: Sequence[str], *, warm: bool,
-         factories: dict[str, str]) -> list[dict[str, Any]]:
-    """The records to compute, in run order (solver by solver)."""
+         factories: dict[str, str], forms: Sequence[str] = tuple(FORMS)) -> list[dict[str, Any]]:
+    """The records to compute, in run order (solver by solver; a baseline has no QP form)."""
     jobs = []
     for s in solvers:
         starts = [False] + ([True] if warm and supports_warm(s, factories) else [])
         for setting in (("default",) if s in BASELINES or s in factories else settings):
-            for w in starts:
-                for name in sets:
-                    jobs.append({"solver": s, "setting": setting, "warm_start": w, "set": name,
-                                 "settings": solver_settings(s, setting) if s not in factories else {},
-                                 "factory": factories.get(s)})
+            for form in ((BASELINE_FORM,) if s in BASELINES else forms):
+                for w in starts:
+                    for name in sets:
+                        jobs.append({"solver": s, "setting": setting, "warm_start": w, "set": name, "form": form,
+                                     "settings": solver_settings(s, setting) if s not in factories else {},
+                                     "factory": factories.get(s)})
     return jobs
 
 
 class Results:
     """``results.json``: environment of each run, set metadata, and the records (by key)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, log: Callable[[str], None] | None = None) -> None:
         self.path = path
         self.data: dict[str, Any] = {"format": RESULTS_FORMAT, "runs": [], "sets": {}, "records": {}}
         if path.exists():
@@ -148,10 +154,19 @@ class Results:
             except (OSError, json.JSONDecodeError) as exc:
                 raise ConfigError(f"existing {str(path)!r} is not readable JSON ({exc}); delete it or use another "
                                   "--out", name="out", value=str(path)) from exc
-            if data.get("format") != RESULTS_FORMAT:
-                raise ConfigError(f"existing {str(path)!r} has results format {data.get('format')!r}, expected "
+            fmt = data.get("format")
+            old = isinstance(fmt, int) and not isinstance(fmt, bool) and 1 <= fmt < RESULTS_FORMAT
+            if fmt != RESULTS_FORMAT and not old:
+                raise ConfigError(f"existing {str(path)!r} has results format {fmt!r}, expected "
                                   f"{RESULTS_FORMAT}; use another --out", name="out", value=str(path))
-            self.data = data
+            if old:
+                n_old = len(data.get("records", {}))
+                (log or (lambda s: print(s, file=sys.stderr)))(
+                    f"bench: warning: {str(path)!r} has the older results format {fmt} (no QP form, no law "
+                    f"acceptance); its {n_old} record(s) are recomputed in format {RESULTS_FORMAT}")
+                self.data["runs"] = list(data.get("runs", []))
+            else:
+                self.data = data
 
     def done(self, key: str, checksum: str) -> bool:
         r = self.data["records"].get(key)
@@ -225,6 +240,10 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     bad = [s for s in settings if s not in SETTINGS]
     if bad:
         raise ConfigError(f"unknown setting(s) {bad}; valid: {sorted(SETTINGS)}", name="settings", value=bad)
+    forms = list(cfg.forms) if cfg.forms else list(FORMS)
+    bad = [f for f in forms if f not in FORMS]
+    if bad:
+        raise ConfigError(f"unknown QP form(s) {bad}; valid: {sorted(FORMS)}", name="forms", value=bad)
     solvers = check_solvers(cfg.solvers, factories) if cfg.solvers else installed_solvers() + list(BASELINES)
     variant = "quick" if cfg.quick else "full"
     stride = cfg.stride if cfg.stride is not None else (QUICK_STRIDE if cfg.quick else FULL_STRIDE)
@@ -233,7 +252,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     timeout = cfg.timeout if cfg.timeout is not None else (60.0 if cfg.quick else 600.0)
     out = ensure_out_dir(cfg.out)
     ensure_out_dir(out / "records")
-    results = Results(out / "results.json")
+    results = Results(out / "results.json", log=log)
     t0 = time.perf_counter()
     log(f"bench: problem sets {sets} ({variant}, stride {stride}) ...")
     psets = ensure_sets(out, sets, variant=variant, stride=stride)
@@ -249,14 +268,14 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             "path": str(set_path(out, name, variant)),
         }
     results.data["runs"].append({"environment": environment(), "config": {
-        "quick": cfg.quick, "solvers": solvers, "sets": sets, "settings": settings, "warm": cfg.warm,
+        "quick": cfg.quick, "solvers": solvers, "sets": sets, "settings": settings, "forms": forms, "warm": cfg.warm,
         "timeout_s": timeout, "stride": stride, "variant": variant}})
     results.save()
-    jobs = plan(solvers, settings, sets, warm=cfg.warm, factories=factories)
+    jobs = plan(solvers, settings, sets, warm=cfg.warm, factories=factories, forms=forms)
     todo = []
     for j in jobs:
         ps = psets[j["set"]]
-        key = record_key(j["solver"], j["setting"], j["warm_start"], j["set"], variant)
+        key = record_key(j["solver"], j["setting"], j["warm_start"], j["set"], variant, j["form"])
         if not results.done(key, ps.checksum):
             todo.append((key, j))
     log(f"bench: {len(jobs)} records, {len(jobs) - len(todo)} already done, {len(todo)} to run "
@@ -270,9 +289,10 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
         for key, j in todo:
             ps = psets[j["set"]]
             if bar is not None:
-                bar.set_description(f"{j['solver']} {j['setting']} {'warm' if j['warm_start'] else 'cold'} {j['set']}")
+                bar.set_description(f"{j['solver']} {j['setting']} {'warm' if j['warm_start'] else 'cold'} "
+                                    f"{j['form']} {j['set']}")
             head = {"key": key, "solver": j["solver"], "setting": j["setting"], "warm_start": j["warm_start"],
-                    "set": j["set"], "variant": variant, "set_checksum": ps.checksum,
+                    "set": j["set"], "variant": variant, "form": j["form"], "set_checksum": ps.checksum,
                     "constrained": ps.constrained, "settings_passed": j["settings"],
                     "exact_declared": _declared_exact(j["solver"], factories)}
             if j["solver"] in BASELINES and ps.constrained:

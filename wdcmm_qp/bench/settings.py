@@ -15,9 +15,15 @@ Cold start: a fresh workspace for every problem (the backend is reset before eac
 start: one backend for the whole sequence, its workspace updated in place and started from the
 previous solution; only for backends that declare ``supports_warm_start``.
 
+Two forms of the same QP (``FORMS``), both with eq. (4) as unconstrained minimizer and the same
+metric M (:mod:`wdcmm_qp.qp.eq4`): ``textbook``, in x = qdot with ``f = -M x4`` (a solver meets
+eq. (4) only to about cond(M) eps: it stresses solvers), and ``deviation``, in d = x - x4 with
+f = 0 (what the QP law solves; exact at d = 0 with no active bound).
+
 Success (per problem): the solver reports success, and the error against the reference
 ``err = ||x - x*||_inf / max(1 rad/s, ||x*||_inf)`` and the bound violation [rad/s] are both
-``<= TOL_ACCURATE`` ("accurate") or ``<= TOL_EXACT`` ("eq.(4)-exact").
+``<= TOL_ACCURATE`` ("accurate") or ``<= TOL_EXACT`` ("eq.(4)-exact"). "Certified": the law would
+integrate the answer (:mod:`.acceptance`: projected into the box, then the step certificate).
 """
 
 from __future__ import annotations
@@ -53,8 +59,15 @@ SETTINGS: dict[str, str] = {
     "high_accuracy": f"every tolerance = {HIGH_EPS:g} (abs and rel; names per solver in settings.HIGH_ACCURACY)",
 }
 
-#: closed-form baselines (unconstrained sets only), see baselines.py
+#: form name -> description (report); the first is the default of a record without one.
+FORMS: dict[str, str] = {
+    "textbook": "min 1/2 x^T M x - (M x4)^T x over the box (build_wdcmm_qp): stresses solvers",
+    "deviation": "min 1/2 d^T M d over the shifted box, x = x4 + d (build_wdcmm_step): what the QP law solves",
+}
+
+#: closed-form baselines (unconstrained sets only), see baselines.py; their records' form
 BASELINES = ("closed_form_pinv", "closed_form_lstsq", "closed_form_cholesky")
+BASELINE_FORM = "closed_form"
 
 
 def solver_settings(solver: str, setting: str) -> dict[str, Any]:

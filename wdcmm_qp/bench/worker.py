@@ -1,17 +1,21 @@
-"""One benchmark record, run in its own subprocess: a solver at a setting over one problem set.
+"""One benchmark record, run in its own subprocess: a solver at a setting, given one form of the QP,
+over one problem set.
 
 For every problem i of the set, in sequence order (what a controller does each control step):
 
 1. ``kinematics``: ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
-2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) (``build_wdcmm_qp``) [timed];
+2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) in the record's form
+   (``settings.FORMS``: ``build_wdcmm_qp``, textbook, or ``build_wdcmm_step``, deviation) [timed];
 3. ``solve``: ``backend.solve(prob)`` [timed: wall time of the call; the backend's own
    ``setup_time`` / ``solve_time`` are recorded too].
 
 ``step`` = 1 + 2 + 3, measured as one interval. Cold start resets the backend before each
 problem (outside the timed interval); warm start keeps one workspace for the whole sequence.
 The garbage collector is off during the loop; one untimed solve on a separate backend instance
-warms caches and lazy imports first. The returned x is then compared with the set's reference
-(``settings.TOL_ACCURATE`` / ``TOL_EXACT``).
+warms caches and lazy imports first. The returned x (x = x4 + d in the deviation form, before any
+projection) is then compared with the set's reference (``settings.TOL_ACCURATE`` / ``TOL_EXACT``),
+and put through the law's acceptance (:mod:`.acceptance`: projection into the box, then the step
+certificate; timed separately as ``certify``, not part of ``step``).
 """
 
 from __future__ import annotations
@@ -26,10 +30,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..qp.eq4 import build_wdcmm_qp
+from ..qp.eq4 import build_wdcmm_qp, build_wdcmm_step
+from ..qp.step_certificate import PRIMAL_TOL
+from .acceptance import accept, reason_kinds, stationarity_tolerance
 from .baselines import make_baseline
 from .problem_sets import load_set
-from .settings import BASELINES, TOL_ACCURATE, TOL_EXACT
+from .settings import BASELINES, FORMS, TOL_ACCURATE, TOL_EXACT
 
 
 def _make(job: dict[str, Any], n: int) -> Any:
@@ -69,13 +75,19 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     form = load_formulation(m["formulation"])
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
+    stat_tol = stationarity_tolerance(form.tables)
     solver = job["solver"]
-    base = {"n_problems": N}
+    qp_form = job.get("form", next(iter(FORMS)))
+    base = {"n_problems": N, "form": qp_form}
     baseline = solver in BASELINES
+    if not baseline and qp_form not in FORMS:
+        return {"summary": {**base, "status": "config_error", "message": f"unknown QP form {qp_form!r}; "
+                            f"valid: {list(FORMS)}"}, "arrays": {}}
     if baseline:
         step_fn = make_baseline(solver, nu=nu, eta=eta, Lambda=Lam)
-        backend = None
+        backend: Any = None
         desc: dict[str, Any] = {"name": solver, "exact": True, "warm_start": False, "settings": {}}
+        row_tol = PRIMAL_TOL
     else:
         try:
             backend = _make(job, nq)
@@ -83,6 +95,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         except ConfigError as exc:
             return {"summary": {**base, "status": "config_error", "message": str(exc)}, "arrays": {}}
         desc = backend.describe()
+        row_tol = max(PRIMAL_TOL, float(backend.tolerance))
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not limits.any:
@@ -93,16 +106,26 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
         return lb, ub
 
+    def step_qp(J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> Any:
+        return build_wdcmm_step(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+
+    def build(J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None
+              ) -> tuple[Any, Any]:
+        """(problem handed to the solver, deviation-form step or None)."""
+        if qp_form == "deviation":
+            st = step_qp(J, xi, rp, lb, ub)
+            return st.problem, st
+        return build_wdcmm_qp(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub), None
+
     # untimed warm-up on problem 0
     if baseline:
         step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
     else:
-        lb0, ub0 = box(0)
-        warm_up.solve(build_wdcmm_qp(a["J"][0], a["xi"][0], a["r_prime"][0], nu=nu, eta=eta, Lambda=Lam,
-                                     lb=lb0, ub=ub0))
-    cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters")}
+        warm_up.solve(build(a["J"][0], a["xi"][0], a["r_prime"][0], *box(0))[0])
+    cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters", "cert")}
     X = np.full((N, nq), np.nan)
     ok = np.zeros(N, bool)
+    seen: list[tuple[Any, Any, tuple[Any, Any]]] = []  # (kinematic state, step, box) per problem, for acceptance
     statuses: dict[str, int] = {}
     rebuild = 0.0
     gc_was = gc.isenabled()
@@ -123,9 +146,10 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 X[i] = x
                 ok[i] = bool(np.all(np.isfinite(x)))
                 st = "solved"
+                seen.append((ks, None, (None, None)))
             else:
                 lb, ub = box(i)
-                prob = build_wdcmm_qp(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+                prob, step = build(ks.J, ks.xi, rp, lb, ub)
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()
@@ -133,10 +157,11 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 if sol.iterations is not None:
                     cols["iters"][i] = sol.iterations
                 if sol.x is not None:
-                    X[i] = sol.x
+                    X[i] = sol.x if step is None else step.x4 + np.asarray(sol.x, dtype=float)
                 ok[i] = bool(sol.success and sol.x is not None)
                 st = sol.status
                 rebuild = max(rebuild, float(np.max(np.abs(prob.H - a["P"][i]))))
+                seen.append((ks, step, (lb, ub)))
             statuses[st] = statuses.get(st, 0) + 1
             cols["kin"][i], cols["build"][i] = t1 - t0, t2 - t1
             cols["call"][i], cols["step"][i] = t3 - t2, t3 - t0
@@ -146,24 +171,54 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     err = np.full(N, np.inf)
     viol = np.full(N, np.inf)
     kkt = np.full(N, np.inf)
+    certified = np.zeros(N, bool)
+    acc_viol = np.full(N, np.nan)
+    cert_stat = np.full(N, np.nan)
+    cert_eq4 = np.full(N, np.nan)
+    reasons: dict[str, int] = {}
     for i in range(N):
-        if not np.all(np.isfinite(X[i])):
+        ks, step, (lb, ub) = seen[i]
+        t0 = time.perf_counter()
+        if step is None:
+            step = step_qp(ks.J, ks.xi, a["r_prime"][i], lb, ub)
+        fin_i = bool(np.all(np.isfinite(X[i])))
+        acc = accept(step, X[i] if fin_i else None, success=bool(ok[i]), stationarity_tol=stat_tol, row_tol=row_tol)
+        cols["cert"][i] = time.perf_counter() - t0
+        certified[i], acc_viol[i] = acc.certified, acc.accepted_violation
+        cert_stat[i], cert_eq4[i] = acc.stationarity, acc.eq4_distance
+        for kind in reason_kinds(acc.reason):
+            reasons[kind] = reasons.get(kind, 0) + 1
+        if not fin_i:
             continue
         prob = ps.problem(i)
         ref = a["x_ref"][i]
         err[i] = float(np.max(np.abs(X[i] - ref)) / max(1.0, float(np.max(np.abs(ref)))))
         viol[i] = prob.bound_violation(X[i])
         kkt[i] = prob.kkt_residual(X[i])
-    acc = ok & (err <= TOL_ACCURATE) & (viol <= TOL_ACCURATE)
+    acc_ok = ok & (err <= TOL_ACCURATE) & (viol <= TOL_ACCURATE)
     exact = ok & (err <= TOL_EXACT) & (viol <= TOL_EXACT)
     fin = np.isfinite(err)
+
+    def cmax(v: np.ndarray) -> float | None:
+        v = v[certified & np.isfinite(v)]
+        return float(np.max(v)) if len(v) else None
+
+    def fmax(v: np.ndarray) -> float | None:
+        v = v[np.isfinite(v)]
+        return float(np.max(v)) if len(v) else None
+
     summary = {
         **base, "status": "ok", "message": "", "backend": desc,
         "solver_success_rate": float(np.mean(ok)),
-        "success_rate_accurate": float(np.mean(acc)), "success_rate_exact": float(np.mean(exact)),
+        "success_rate_accurate": float(np.mean(acc_ok)), "success_rate_exact": float(np.mean(exact)),
+        "success_rate_certified": float(np.mean(certified)), "stationarity_tol": stat_tol,
+        "accepted_bound_violation_max": cmax(acc_viol), "raw_bound_violation_max_certified": cmax(viol),
+        "cert_stationarity_max": fmax(cert_stat), "cert_eq4_distance_max": fmax(cert_eq4),
+        "cert_fail_reasons": reasons,
         "solve_us": _stats(cols["call"], scale=1e6), "backend_solve_us": _stats(cols["solve"], scale=1e6),
         "setup_us": _stats(cols["setup"], scale=1e6), "build_us": _stats(cols["build"], scale=1e6),
         "kinematics_us": _stats(cols["kin"], scale=1e6), "step_us": _stats(cols["step"], scale=1e6),
+        "certify_us": _stats(cols["cert"], scale=1e6),
         "err_max": float(np.max(err)) if N else None, "err_median": float(np.median(err)) if N else None,
         "bound_violation_max": float(np.max(viol)) if N else None,
         "kkt_max": float(np.max(kkt)) if N else None,
@@ -174,7 +229,9 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     for k, v in list(summary.items()):
         if isinstance(v, float) and not math.isfinite(v):
             summary[k] = str(v)
-    arrays = {"x": X, "ok": ok, "err": err, "viol": viol, "kkt": kkt, **{f"{k}_s": v for k, v in cols.items()}}
+    arrays = {"x": X, "ok": ok, "err": err, "viol": viol, "kkt": kkt, "certified": certified,
+              "acc_viol": acc_viol, "cert_stat": cert_stat, "cert_eq4": cert_eq4,
+              **{f"{k}_s": v for k, v in cols.items()}}
     return {"summary": summary, "arrays": arrays}
 
 

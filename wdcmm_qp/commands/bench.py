@@ -15,6 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "closed_form_pinv, closed_form_lstsq, closed_form_cholesky)")
     p.add_argument("--sets", nargs="+", metavar="SET", help="problem sets (default: all; --quick: a subset)")
     p.add_argument("--settings", nargs="+", metavar="NAME", help="default and/or high_accuracy (default: both)")
+    p.add_argument("--forms", nargs="+", metavar="FORM", help="QP forms: textbook (in x, stresses solvers) and/or "
+                   "deviation (in d = x - x4, what the QP law solves) (default: both)")
     p.add_argument("--no-warm", action="store_true", help="skip the warm-start records")
     p.add_argument("--timeout", type=float, default=None, help="per record [s] (default 60 quick, 600 full)")
     p.add_argument("--stride", type=int, default=None, help="use every k-th step of the tasks")
@@ -28,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from ..bench.runner import BenchConfig, run_benchmark
 
     cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
-                      warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
+                      forms=args.forms, warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
                       kinematics=not args.no_kinematics)
     data = run_benchmark(cfg, log=print)
     if args.export_qpbenchmark:
