@@ -6,11 +6,14 @@ One concept per module:
 * :mod:`.reference`: the exact reference solutions (eq. (4) closed form; exact box-QP active set);
 * :mod:`.settings`: the solver settings compared (defaults, a stated high accuracy);
 * :mod:`.baselines`: closed-form baselines (pinv, lstsq, Cholesky) behind the backend signature;
-* :mod:`.worker`: what runs in the isolated subprocess: one record = solver x setting x set;
+* :mod:`.worker`: what runs in the isolated subprocess: one record = solver x setting x QP form x set;
+* :mod:`.acceptance`: the QP law's acceptance applied to each answer (projection, step certificate);
 * :mod:`.runner`: the job list, subprocess isolation with a timeout, resumable results.json;
 * :mod:`.environment`: machine, library and BLAS facts recorded with the results;
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
+* :mod:`.pools`: records pooled per solver / setting / start / form for the report;
 * :mod:`.report`: report.md and the PNG plots;
+* :mod:`.report_certificate`: the report's section on certified steps and the two QP forms;
 * :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark);
 """
 

@@ -108,6 +108,14 @@ class Pool:
         v = v[np.isfinite(v)]
         return float(np.max(v)) if len(v) else None
 
+    def certified_error(self) -> float | None:
+        """Largest error against the reference of a certified answer (what the certificate lets through)."""
+        if not self.arrays:
+            return None
+        v = self.arrays["err"][self.arrays["certified"].astype(bool)]
+        v = v[np.isfinite(v)]
+        return float(np.max(v)) if len(v) else None
+
     def q(self, key: str, p: float, scale: float = 1e6) -> float | None:
         v = self.arrays.get(key)
         if v is None:

@@ -38,8 +38,8 @@ def _side_by_side(pools: dict, title: str) -> list[str]:
         return []
     L = [f"{title}:", "",
          "| solver / setting / start | certified: textbook / deviation | eq.(4)-exact: textbook / deviation | "
-         "max err: textbook / deviation | solve median [us]: textbook / deviation | not certified because "
-         "(textbook; deviation) |", "|" + "---|" * 6]
+         "max err: textbook / deviation | max err of a certified answer: textbook / deviation | "
+         "solve median [us]: textbook / deviation | not certified because (textbook; deviation) |", "|" + "---|" * 7]
     for s, st, w in rows:
         p = [pools.get((s, st, w, f)) for f in _FORMS]
 
@@ -48,6 +48,7 @@ def _side_by_side(pools: dict, title: str) -> list[str]:
 
         L.append(f"| {s} / {st} / {'warm' if w else 'cold'} | {both(lambda q: pct(q.certified_rate()))} | "
                  f"{both(lambda q: pct(q.rate(TOL_EXACT)))} | {both(lambda q: fmt(q.max('err')))} | "
+                 f"{both(lambda q: fmt(q.certified_error()))} | "
                  f"{both(lambda q: fmt(q.q('call_s', 50)))} | {_why(p[0])}; {_why(p[1])} |")
     return L + [""]
 
@@ -65,7 +66,13 @@ def certificate_section(pools_u: dict, pools_c: dict) -> list[str]:
          f"accepted answer is {fmt(worst)} rad/s: **{'met' if met else 'NOT met'}** (no integrated step outside "
          f"its box by more than {PRIMAL_TOL:g} rad/s).", "",
          "Textbook form: stresses the solvers (eq. (4) met only to ~cond(M) eps); deviation form: what the law "
-         "solves (the unconstrained answer is d = 0).", ""]
+         "solves (the unconstrained answer is d = 0).", "",
+         "Certified is not the same as eq.(4)-exact. The stationarity test is relative to ||M|| and bounds the "
+         "error in x only by about cond(M_FF) times its tolerance (M_FF: the metric on the coordinates off their "
+         "bounds; cond ~ 1e5 for Scheme 2), so a tolerance-based solver's answer can be certified and still be "
+         "off by more than 1e-9 (the max-err-of-a-certified-answer column). Conversely an answer within 1e-9 of "
+         "the reference can fail: a coordinate a few 1e-9 off the bound it belongs on is not taken as active, "
+         "and the bound's multiplier then shows up as a stationarity residual.", ""]
     L += _side_by_side(pools_u, "Unconstrained sets")
     L += _side_by_side(pools_c, "Box-constrained sets")
     return L
