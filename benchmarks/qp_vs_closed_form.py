@@ -2,7 +2,8 @@
 
 Runs the benchmark's closed-form baseline (numpy pinv, eq. (4) as the law computes it) and the QP
 with DAQP (defaults, cold start) on the same unconstrained sequences in one run and prints the
-control-step (kinematics + build + solve) median and p95 of both and their ratio::
+control-step (kinematics + build + solve) median and p95 of both and their ratio (the QP in its
+textbook form, and in the deviation form the law solves)::
 
     python benchmarks/qp_vs_closed_form.py [--out DIR] [--quick]
 """
@@ -35,6 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  closed form (pinv):   median {cm:.1f} us, p95 {cp:.1f} us")
     print(f"  QP + DAQP ({info['daqp_name']}): median {dm:.1f} us, p95 {dp:.1f} us")
     print(f"  ratio: median {info['ratio_median']:.2f}, p95 {info['ratio_p95']:.2f} (target <= 2)")
+    if info.get("ratio_deviation_median") is not None:
+        print(f"  QP + DAQP, deviation form (as the law solves it): median {info['daqp_deviation_median_us']:.1f} us, "
+              f"p95 {info['daqp_deviation_p95_us']:.1f} us; ratio median {info['ratio_deviation_median']:.2f}, "
+              f"p95 {info['ratio_deviation_p95']:.2f}")
     return 0
 
 
