@@ -250,7 +250,7 @@ def test_an_answer_outside_the_box_is_certified_only_if_its_projection_is_optima
     s = r["summary"]
     assert s["success_rate_certified"] == 1.0 and s["success_rate_accurate"] < 1.0
     assert s["raw_bound_violation_max_certified"] == pytest.approx(1e-3, rel=1e-6)
-    assert s["accepted_bound_violation_max"] <= 1e-9
+    assert s["accepted_bound_violation_max"] <= 1e-9 and s["accepted_err_max"] < 1e-9
 
 
 @pytest.mark.parametrize("form", ["textbook", "deviation"])

@@ -11,10 +11,15 @@ One concept per module:
 * :mod:`.runner`: the job list, subprocess isolation with a timeout, resumable results.json;
 * :mod:`.environment`: machine, library and BLAS facts recorded with the results;
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
+* :mod:`.peers`: pink's ``solve_ik`` beside our compiled control step (the peer column);
+* :mod:`.step_profile`: where a compiled control step and a whole run spend their time;
 * :mod:`.pools`: records pooled per solver / setting / start / form for the report;
 * :mod:`.report`: report.md and the PNG plots;
 * :mod:`.report_certificate`: the report's section on certified steps and the two QP forms;
-* :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark);
+* :mod:`.qpbenchmark_export`: the same instances as a qpbenchmark test set (imports qpbenchmark).
+
+May import the library core and :mod:`wdcmm_qp.infra`; nothing in the core imports this package.
+The fault-injection backends that test the isolation live with the tests (``tests/fault_backends.py``).
 """
 
 from __future__ import annotations

@@ -5,11 +5,13 @@ formatting the report's tables share.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..infra.numbers import fmt_number, fmt_percent
 from .settings import BASELINE_FORM, BASELINES, FORMS
 
 Key = tuple[str, str, bool, str]  # solver, setting, warm start, QP form
@@ -23,24 +25,8 @@ def load_arrays(out: Path, rec: dict[str, Any]) -> dict[str, np.ndarray] | None:
         return {k: z[k] for k in z.files}
 
 
-def fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, str):
-        return v
-    if isinstance(v, float):
-        if not np.isfinite(v):
-            return str(v)
-        if v == 0:
-            return "0"
-        if abs(v) >= 1000 or abs(v) < 1e-2:
-            return f"{v:.{digits - 1}e}"
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def pct(v: float | None) -> str:
-    return "-" if v is None else f"{100 * v:.1f}%"
+fmt = partial(fmt_number, missing="-")
+pct = partial(fmt_percent, digits=1, missing="-")
 
 
 def label(key: Key) -> str:
@@ -75,7 +61,7 @@ class Pool:
                 continue
             n = len(a["err"])
             for k in ("call_s", "step_s", "err", "viol", "ok", "iters_s", "setup_s", "build_s", "kin_s",
-                      "certified", "acc_viol"):
+                      "certified", "acc_viol", "acc_err"):
                 # a record without the acceptance arrays counts as not certified
                 v = a.get(k, np.zeros(n, bool) if k == "certified" else np.full(n, np.nan))
                 parts.setdefault(k, []).append(v)
@@ -109,10 +95,11 @@ class Pool:
         return float(np.max(v)) if len(v) else None
 
     def certified_error(self) -> float | None:
-        """Largest error against the reference of a certified answer (what the certificate lets through)."""
+        """Largest error against the reference of a certified answer, after its projection into the box (what
+        the certificate lets through)."""
         if not self.arrays:
             return None
-        v = self.arrays["err"][self.arrays["certified"].astype(bool)]
+        v = self.arrays["acc_err"][self.arrays["certified"].astype(bool)]
         v = v[np.isfinite(v)]
         return float(np.max(v)) if len(v) else None
 

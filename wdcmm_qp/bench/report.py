@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..infra.files import atomic_write_text
 from .pools import Key, Pool, fmt, form_of, group, label, pct, record_label
 from .report_certificate import certificate_section
 from .settings import BASELINE_FORM, BASELINES, FORMS, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
@@ -108,7 +109,7 @@ def _step_stats(pool: Pool) -> tuple[float | None, float | None]:
 
 
 def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[str, Any]]:
-    """The issue-3 target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
+    """The target: QP + DAQP control step <= 2x the closed-form step (same sets, same run)."""
     cf = pools_u.get(("closed_form_pinv", "default", False, BASELINE_FORM))
     dq = dd = None
     for name in ("daqp", "qpsolvers:daqp"):
@@ -140,7 +141,7 @@ def closed_form_vs_daqp(pools_u: dict, pools_c: dict) -> tuple[list[str], dict[s
     if r is not None:
         verdict = "met" if r <= 2.0 and (info["ratio_p95"] or 0) <= 2.0 else "NOT met"
         lines.append("")
-        lines.append(f"Issue-3 target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
+        lines.append(f"Target \"the QP formulation with DAQP costs at most 2x the closed-form step per "
                      f"control step\": **{verdict}** on this machine (median ratio {fmt(r)}, p95 ratio "
                      f"{fmt(info['ratio_p95'])}).")
     return lines, info
@@ -179,6 +180,8 @@ def plots(out: Path, pools: dict[Key, Pool]) -> list[str]:
         cmap = plt.get_cmap("tab20")
         for k, p in pts:
             x = p.q("call_s", 50)
+            if x is None:
+                continue
             y = max(p.max("err") or 0.0, 1e-17)
             c = cmap(names.index(k[0]) % 20)
             ax.scatter([x], [y], marker=markers.get((k[1], k[2]), "x"), s=45, label=label(k), edgecolors=c,
@@ -302,12 +305,23 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
                      f"{fmt(v['max_us'])} |")
         if "codegen_error" in kt:
             L.append(f"\nCode generation failed: {kt['codegen_error']}")
+    peer_lines: list[str] = []
+    if data.get("peers"):
+        from .peers import report_lines
+
+        peer_lines = report_lines(data["peers"])
+        L += ["", "## Peer: pink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
+    if data.get("step_profile"):
+        from .step_profile import report_lines as step_lines
+
+        L += ["", "## Per-step breakdown with the compiled kernels (along the paper's circle)", "",
+              *step_lines(data["step_profile"])]
     all_pools = {k: Pool(out, v) for k, v in group(list(data["records"].values()), variant).items()}
     files = plots(out, all_pools)
     L += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
     path = out / "report.md"
-    path.write_text("\n".join(L) + "\n")
+    atomic_write_text(path, "\n".join(L) + "\n")
     if log is not None:
         log("\n".join(["", "Unconstrained sets:", *rows_u, "", "Constrained sets:", *rows_c, "", *cf_lines, "",
-                       f"report: {path}"]))
+                       *peer_lines, "", f"report: {path}"]))
     return path

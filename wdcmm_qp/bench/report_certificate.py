@@ -38,7 +38,7 @@ def _side_by_side(pools: dict, title: str) -> list[str]:
         return []
     L = [f"{title}:", "",
          "| solver / setting / start | certified: textbook / deviation | eq.(4)-exact: textbook / deviation | "
-         "max err: textbook / deviation | max err of a certified answer: textbook / deviation | "
+         "max err: textbook / deviation | max err of a certified answer (projected): textbook / deviation | "
          "solve median [us]: textbook / deviation | not certified because (textbook; deviation) |", "|" + "---|" * 7]
     for s, st, w in rows:
         p = [pools.get((s, st, w, f)) for f in _FORMS]
@@ -70,7 +70,7 @@ def certificate_section(pools_u: dict, pools_c: dict) -> list[str]:
          "Certified is not the same as eq.(4)-exact. The stationarity test is relative to ||M|| and bounds the "
          "error in x only by about cond(M_FF) times its tolerance (M_FF: the metric on the coordinates off their "
          "bounds; cond ~ 1e5 for Scheme 2), so a tolerance-based solver's answer can be certified and still be "
-         "off by more than 1e-9 (the max-err-of-a-certified-answer column). Conversely an answer within 1e-9 of "
+         "off by more than 1e-9 (the column of the certified answers' max err). Conversely an answer within 1e-9 of "
          "the reference can fail: a coordinate a few 1e-9 off the bound it belongs on is not taken as active, "
          "and the bound's multiplier then shows up as a stationarity residual.", ""]
     L += _side_by_side(pools_u, "Unconstrained sets")

@@ -55,6 +55,7 @@ class BenchConfig:
             process's ``sys.path``); the tests inject crashing and hanging backends this way.
         stride: override the subsampling stride.
         kinematics: also time CasADi vs generated C vs Pinocchio kinematics.
+        peers: also time our compiled control step against pink's ``solve_ik`` (:mod:`.peers`; the CLI does).
         progress: tqdm bar on stderr.
     """
 
@@ -69,6 +70,7 @@ class BenchConfig:
     factories: dict[str, str] = field(default_factory=dict)
     stride: int | None = None
     kinematics: bool = True
+    peers: bool = False
     progress: bool = True
     report: bool = True
 
@@ -301,7 +303,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             else:
                 job = {**j, "set_path": str(set_path(out, j["set"], variant))}
                 outcome = run_isolated(job, timeout)
-            arrays = outcome.get("arrays") or {}
+            arrays: dict[str, Any] = outcome.get("arrays") or {}
             rec = {**head, **outcome["summary"], "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
             if arrays:
                 p = out / "records" / f"{_safe(key)}.npz"
@@ -326,6 +328,16 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             res = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
             write_json(kt, res)
         results.data["kinematics_timing"] = json.loads(kt.read_text())
+        results.save()
+    if cfg.peers:
+        from .peers import peer_comparison
+
+        log("bench: peer column (our compiled step vs pink solve_ik) ...")
+        results.data["peers"] = peer_comparison(steps=1000 if cfg.quick else 3001)
+        from .step_profile import control_steps
+
+        log("bench: per-step profile of the compiled control steps ...")
+        results.data["step_profile"] = control_steps(n=600 if cfg.quick else 3001)
         results.save()
     results.data["elapsed_s_last_run"] = time.perf_counter() - t0
     results.save()

@@ -3,9 +3,14 @@ over one problem set.
 
 For every problem i of the set, in sequence order (what a controller does each control step):
 
-1. ``kinematics``: ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
+1. ``kinematics``: for a QP solver, one call of the compiled QP-data kernel
+   (:class:`~wdcmm_qp.kernels.qp_law.CompiledKinematics`: g, J, xi, eq. (4) as ``G r' + n`` and
+   the metric M); for a closed-form baseline ``Kinematics.evaluate(p_i)`` (J, xi, w) [timed];
 2. ``build``: the limits' box at (q_i, qdot_{i-1}) and the QP of eq. (4) in the record's form
-   (``settings.FORMS``: ``build_wdcmm_qp``, textbook, or ``build_wdcmm_step``, deviation) [timed];
+   (``settings.FORMS``) from the kernel's x4 and M: textbook, ``H = M``, ``f = -M x4`` (as
+   :func:`~wdcmm_qp.qp.eq4.build_wdcmm_qp`), or deviation, ``H = M``, ``f = 0`` over the shifted box
+   (as :func:`~wdcmm_qp.qp.eq4.build_wdcmm_step`, and the compiled QP law); by those functions
+   themselves where the kernel flags a state it leaves to numpy [timed];
 3. ``solve``: ``backend.solve(prob)`` [timed: wall time of the call; the backend's own
    ``setup_time`` / ``solve_time`` are recorded too].
 
@@ -30,7 +35,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..qp.eq4 import build_wdcmm_qp, build_wdcmm_step
+from ..qp.eq4 import WdcmmQP, build_wdcmm_step
+from ..qp.problem import QPProblem
 from ..qp.step_certificate import PRIMAL_TOL
 from .acceptance import accept, reason_kinds, stationarity_tolerance
 from .baselines import make_baseline
@@ -73,6 +79,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     robot = load_robot(m["robot"])
     kin = Kinematics(robot)
     form = load_formulation(m["formulation"])
+    ck = None
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
     stat_tol = stationarity_tolerance(form.tables)
@@ -96,6 +103,9 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             return {"summary": {**base, "status": "config_error", "message": str(exc)}, "arrays": {}}
         desc = backend.describe()
         row_tol = max(PRIMAL_TOL, float(backend.tolerance))
+        from ..kernels.qp_law import CompiledKinematics
+
+        ck = CompiledKinematics(robot, form.with_params(nu=nu, eta=eta, Lambda=tuple(Lam)), kin=kin)
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not limits.any:
@@ -106,22 +116,32 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
         return lb, ub
 
-    def step_qp(J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> Any:
-        return build_wdcmm_step(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+    def x4_and_metric(ks: Any, rp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """eq. (4) and the metric M, from the kernel's data unless it leaves the state to numpy."""
+        if ks.degenerate:
+            st = build_wdcmm_step(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam)
+            return st.x4, st.M
+        return ks.G @ rp + ks.n, ks.M
 
-    def build(J: np.ndarray, xi: np.ndarray, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None
-              ) -> tuple[Any, Any]:
-        """(problem handed to the solver, deviation-form step or None)."""
+    def step_of(x4: np.ndarray, M: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> WdcmmQP:
+        """The step's deviation-form QP (the one the law certifies), as build_wdcmm_step makes it."""
+        prob = QPProblem(M, np.zeros(nq), None if lb is None else lb - x4, None if ub is None else ub - x4,
+                         reference=np.zeros(nq))
+        return WdcmmQP(prob, x4, M, lb, ub)
+
+    def build(ks: Any, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> tuple[QPProblem, Any]:
+        """(problem handed to the solver, its deviation-form step or what makes it: (x4, M))."""
+        x4, M = x4_and_metric(ks, rp)
         if qp_form == "deviation":
-            st = step_qp(J, xi, rp, lb, ub)
-            return st.problem, st
-        return build_wdcmm_qp(J, xi, rp, nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub), None
+            step = step_of(x4, M, lb, ub)
+            return step.problem, step
+        return QPProblem(M, -(M @ x4), lb, ub), (x4, M)
 
     # untimed warm-up on problem 0
     if baseline:
         step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
     else:
-        warm_up.solve(build(a["J"][0], a["xi"][0], a["r_prime"][0], *box(0))[0])
+        warm_up.solve(build(ck.evaluate(a["p"][0]), a["r_prime"][0], *box(0))[0])  # type: ignore[union-attr]
     cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters", "cert")}
     X = np.full((N, nq), np.nan)
     ok = np.zeros(N, bool)
@@ -136,7 +156,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 backend.reset()
             p, rp = a["p"][i], a["r_prime"][i]
             t0 = time.perf_counter()
-            ks = kin.evaluate(p)
+            ks = kin.evaluate(p) if ck is None else ck.evaluate(p)
             t1 = time.perf_counter()
             if baseline:
                 x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
@@ -148,8 +168,9 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 st = "solved"
                 seen.append((ks, None, (None, None)))
             else:
+                assert backend is not None  # a solver record (not a baseline) always has one
                 lb, ub = box(i)
-                prob, step = build(ks.J, ks.xi, rp, lb, ub)
+                prob, step = build(ks, rp, lb, ub)
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()
@@ -157,7 +178,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                 if sol.iterations is not None:
                     cols["iters"][i] = sol.iterations
                 if sol.x is not None:
-                    X[i] = sol.x if step is None else step.x4 + np.asarray(sol.x, dtype=float)
+                    X[i] = step.x4 + np.asarray(sol.x, dtype=float) if qp_form == "deviation" else sol.x
                 ok[i] = bool(sol.success and sol.x is not None)
                 st = sol.status
                 rebuild = max(rebuild, float(np.max(np.abs(prob.H - a["P"][i]))))
@@ -175,12 +196,15 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     acc_viol = np.full(N, np.nan)
     cert_stat = np.full(N, np.nan)
     cert_eq4 = np.full(N, np.nan)
+    acc_err = np.full(N, np.nan)  # error of the accepted (projected) answer
     reasons: dict[str, int] = {}
     for i in range(N):
         ks, step, (lb, ub) = seen[i]
         t0 = time.perf_counter()
-        if step is None:
-            step = step_qp(ks.J, ks.xi, a["r_prime"][i], lb, ub)
+        if step is None:  # a closed-form baseline: the step's QP as the law builds it
+            step = build_wdcmm_step(ks.J, ks.xi, a["r_prime"][i], nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
+        elif not isinstance(step, WdcmmQP):
+            step = step_of(step[0], step[1], lb, ub)
         fin_i = bool(np.all(np.isfinite(X[i])))
         acc = accept(step, X[i] if fin_i else None, success=bool(ok[i]), stationarity_tol=stat_tol, row_tol=row_tol)
         cols["cert"][i] = time.perf_counter() - t0
@@ -192,7 +216,10 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             continue
         prob = ps.problem(i)
         ref = a["x_ref"][i]
-        err[i] = float(np.max(np.abs(X[i] - ref)) / max(1.0, float(np.max(np.abs(ref)))))
+        scale = max(1.0, float(np.max(np.abs(ref))))
+        err[i] = float(np.max(np.abs(X[i] - ref))) / scale
+        if acc.x is not None:
+            acc_err[i] = float(np.max(np.abs(acc.x - ref))) / scale
         viol[i] = prob.bound_violation(X[i])
         kkt[i] = prob.kkt_residual(X[i])
     acc_ok = ok & (err <= TOL_ACCURATE) & (viol <= TOL_ACCURATE)
@@ -213,6 +240,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         "success_rate_accurate": float(np.mean(acc_ok)), "success_rate_exact": float(np.mean(exact)),
         "success_rate_certified": float(np.mean(certified)), "stationarity_tol": stat_tol,
         "accepted_bound_violation_max": cmax(acc_viol), "raw_bound_violation_max_certified": cmax(viol),
+        "accepted_err_max": cmax(acc_err),
         "cert_stationarity_max": fmax(cert_stat), "cert_eq4_distance_max": fmax(cert_eq4),
         "cert_fail_reasons": reasons,
         "solve_us": _stats(cols["call"], scale=1e6), "backend_solve_us": _stats(cols["solve"], scale=1e6),
@@ -230,7 +258,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, float) and not math.isfinite(v):
             summary[k] = str(v)
     arrays = {"x": X, "ok": ok, "err": err, "viol": viol, "kkt": kkt, "certified": certified,
-              "acc_viol": acc_viol, "cert_stat": cert_stat, "cert_eq4": cert_eq4,
+              "acc_viol": acc_viol, "acc_err": acc_err, "cert_stat": cert_stat, "cert_eq4": cert_eq4,
               **{f"{k}_s": v for k, v in cols.items()}}
     return {"summary": summary, "arrays": arrays}
 

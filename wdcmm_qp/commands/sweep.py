@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_model_args, parse_assignments
+from .common import add_flags, add_model_args, parse_assignments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,11 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--dask", default=None, choices=["local"], help="run on a dask LocalCluster on this machine")
     p.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for the dask scheduler (default 5)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace a different sweep found in --out (otherwise refused)")
-    p.add_argument("--retry-failed", action="store_true", help="recompute the failed cells of a resumed sweep")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
+    add_flags(p, {"--overwrite": "replace a different sweep found in --out (otherwise refused)",
+                  "--retry-failed": "recompute the failed cells of a resumed sweep",
+                  "--no-progress": "no progress bar", "--no-plots": "skip the heatmaps",
+                  "--compiled": "run the cells with generated C (closed-form cells as batches; same table)"})
     p.set_defaults(func=run)
 
 
@@ -64,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
-        log=lambda msg: print(msg, file=sys.stderr, flush=True),
+        log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"
           + ("" if args.no_plots else ", heatmap_*.png"))

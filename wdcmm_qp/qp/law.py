@@ -178,7 +178,7 @@ class QPLaw(BoxLaw):
         if box is not None:
             z = x4 + z
             if box[0] is not None:
-                z = np.minimum(np.maximum(z, box[0]), box[1])
+                z = np.minimum(np.maximum(z, box[0]), box[1])  # type: ignore[arg-type]
         elif problem.lb is not None and problem.ub is not None:
             z = np.minimum(np.maximum(z, problem.lb), problem.ub)
         tol = self.stationarity_tol if stationarity_tol is None else stationarity_tol
@@ -208,6 +208,7 @@ class QPLaw(BoxLaw):
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         row = self._damper_row(ks)
 
         def build(lb: np.ndarray | None, ub: np.ndarray | None) -> WdcmmQP:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..kinematics import KinematicState
-from ..resolution import damped_term, null_space_term
+from ..resolution import damped_term, null_space_term, wdcmm_velocity
 from .eq4 import metric
 from .law import QPLaw
 from .priority import STAGE1_STATIONARITY, feasible, progress_stage, tracking_stage, wdcmm_stage
@@ -60,13 +60,12 @@ class TrackingFirstLaw(QPLaw):
             # without the secondary objective this step
             self.events["secondary_failures"] += 1
             return x1, c1, f"tracking stage only (WDCMM stage: {status2})", sol
-        return x, _worst(c1, c2), status2, sol2
+        return x, _worst(c1, c2), status2, sol2  # type: ignore[arg-type]  # c2 is set when x is
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         t0 = time.perf_counter()
-        from ..resolution import wdcmm_velocity
-
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         x4 = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
         M = metric(ks.J, eta=self.eta, Lambda=self.Lambda)
         row = self._damper_row(ks)
@@ -114,6 +113,7 @@ class TimeScaledLaw(TrackingFirstLaw):
             feedback: ``lambda_p (r_d(tau) - g(p))`` [m/s].
         """
         t0 = time.perf_counter()
+        self.check_inputs(ks, tangent=tangent, feedback=feedback, q=q, qdot_prev=qdot_prev)
         J = ks.J
         p = damped_term(J, tangent, eta=self.eta, Lambda=self.Lambda)
         q0 = damped_term(J, feedback, eta=self.eta, Lambda=self.Lambda) + self.nu * null_space_term(J, ks.xi)
@@ -143,7 +143,7 @@ class TimeScaledLaw(TrackingFirstLaw):
                     self.events["secondary_failures"] += 1
                     x, cert, status = xp, c0, f"progress stage only (WDCMM stage: {status2})"
                 else:
-                    cert, status, sol = _worst(c0, c2), status2, sol2
+                    cert, status, sol = _worst(c0, c2), status2, sol2  # type: ignore[arg-type]
         x4 = sigma * p + q0
         x = self._finish(x, cert, status, sol, x4, M, lb, ub, row, time.perf_counter() - t0, relaxed, ks)
         self.last_info.update(progress_rate=sigma, tracking_loss=float(np.linalg.norm(J @ (x - x4))))
