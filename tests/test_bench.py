@@ -297,13 +297,15 @@ def test_the_certificate_tolerance_is_the_laws():
 
 
 def test_an_older_results_format_is_recomputed_with_a_warning(bench_run, tmp_path):
-    import shutil
+    from wdcmm_qp.infra.files import ensure_out_dir, write_json
 
     out, _ = bench_run
-    shutil.copytree(out / "sets", tmp_path / "sets")
-    old_key = "closed_form_pinv|default|cold|circle_s2|full-s600"
-    (tmp_path / "results.json").write_text(json.dumps(
-        {"format": 1, "runs": [], "sets": {}, "records": {old_key: {"key": old_key, "status": "ok"}}}))
+    sets = ensure_out_dir(tmp_path / "sets")
+    src = psm.set_path(out, "circle_s2", "full-s600")
+    psm.save_set(psm.load_set(src), sets / src.name)
+    old_key = "closed_form_pinv|default|cold|circle_s2|full-s600"  # as an older wdcmm-qp wrote it
+    write_json(tmp_path / "results.json",
+               {"format": 1, "runs": [], "sets": {}, "records": {old_key: {"key": old_key, "status": "ok"}}})
     logged: list[str] = []
     data = run_benchmark(_cfg(tmp_path, sets=["circle_s2"], solvers=["closed_form_pinv"], report=False),
                          log=logged.append)
@@ -311,6 +313,6 @@ def test_an_older_results_format_is_recomputed_with_a_warning(bench_run, tmp_pat
     (rec,) = data["records"].values()
     assert rec["key"] == old_key + "|closed_form" and rec["success_rate_certified"] == 1.0
     assert json.loads((tmp_path / "results.json").read_text())["format"] == 2
-    (tmp_path / "results.json").write_text(json.dumps({"format": 99, "records": {}}))
+    write_json(tmp_path / "results.json", {"format": 99, "records": {}})
     with pytest.raises(ConfigError, match="format 99"):
         run_benchmark(_cfg(tmp_path, sets=["circle_s2"], solvers=["closed_form_pinv"]), log=lambda s: None)

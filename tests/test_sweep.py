@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from wdcmm_qp import ConfigError, SimulationError
+from wdcmm_qp import ConfigError, OutputError, SimulationError
 from wdcmm_qp.sweep import (
     DEFAULT_ETA,
     DEFAULT_NU,
@@ -295,17 +295,32 @@ def test_foreign_sweep_refused_unless_overwrite(tmp_path):
     assert json.loads((out / "sweep.json").read_text())["spec"]["eta"] == [0.0, 1e-2]
 
 
-def test_cells_without_manifest_refused(tmp_path):
+def test_cells_without_manifest_refused(tmp_path, monkeypatch):
     out = tmp_path / "r"
     (out / "cells").mkdir(parents=True)
     (out / "cells" / "nu000_eta000.json").write_text("{}")
     with pytest.raises(ConfigError, match="no sweep.json"):
         small(out)
+    # --overwrite deletes only files wdcmm-qp wrote: this one is the user's, so it is kept and the
+    # sweep stops before any cell runs
+    import wdcmm_qp.simulator as simulator
+
+    monkeypatch.setattr(simulator, "simulate", lambda *a, **k: pytest.fail("a cell ran"))
+    with pytest.raises(OutputError, match="nu000_eta000.json.*not written by wdcmm-qp"):
+        small(out, overwrite=True)
+    assert (out / "cells" / "nu000_eta000.json").read_text() == "{}"
+    monkeypatch.undo()
+    (out / "cells" / "nu000_eta000.json").unlink()
     assert len(small(out, overwrite=True)) == 6
 
 
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "wdcmm_qp.cli", "sweep", *args]
+
+
+def _cell_files(cells):
+    """The finished cell files (a write in progress is a hidden temporary beside them, not a cell)."""
+    return [p for p in cells.glob("*.json") if not p.name.startswith(".")]
 
 
 def test_resume_after_kill(tmp_path):
@@ -320,7 +335,7 @@ def test_resume_after_kill(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
-            if cells.is_dir() and len(list(cells.glob("*.json"))) >= 3:
+            if cells.is_dir() and len(_cell_files(cells)) >= 3:
                 break
             time.sleep(0.01)
         assert proc.poll() is None, "the sweep finished (or died) before it could be killed"
@@ -329,14 +344,14 @@ def test_resume_after_kill(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    before = {p.name: p.read_bytes() for p in cells.glob("*.json")}
+    before = {p.name: p.read_bytes() for p in _cell_files(cells)}
     assert 3 <= len(before) < 16, len(before)
     assert not (out / "table.csv").exists()
 
     res = subprocess.run(_cli(*args, "--out", str(out)), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert f"{len(before)} already done" in res.stderr
-    after = {p.name: p.read_bytes() for p in cells.glob("*.json")}
+    after = {p.name: p.read_bytes() for p in _cell_files(cells)}
     assert len(after) == 16
     assert all(after[k] == v for k, v in before.items()), "a finished cell was recomputed"
 

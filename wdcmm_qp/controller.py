@@ -103,6 +103,14 @@ class AccelerationLimit(_Limit):
         return {"acceleration": self.a_max, "initial_velocity": self.initial_velocity}
 
 
+def _task_vector(v: Any, name: str) -> np.ndarray:
+    """``v`` as 3 finite numbers [m/s] (a task-space velocity), else a ConfigError naming it."""
+    a = np.asarray(v, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be 3 finite numbers [m/s], got {a.tolist()!r}", name=name, value=a)
+    return a
+
+
 @dataclass
 class Step:
     """One control step's outcome: ``qdot`` [rad/s], whether the project certified it, the facts."""
@@ -176,11 +184,7 @@ class Controller:
         """Build and solve one step at platform/arm state p, joint state q, for the commanded task
         velocity ``r' = rdot_d + lambda_p (r_d - g(p))`` [m/s]; remembers qdot for the next step."""
         ks, q = self._state(p, q)
-        r_prime = np.asarray(r_prime, dtype=float)
-        if r_prime.shape != (3,) or not np.all(np.isfinite(r_prime)):
-            raise ConfigError(f"r_prime must be 3 finite numbers [m/s], got {r_prime!r}", name="r_prime",
-                              value=r_prime)
-        qdot = self.law(ks, r_prime, q=q, qdot_prev=self.qdot_prev)
+        qdot = self.law(ks, _task_vector(r_prime, "r_prime"), q=q, qdot_prev=self.qdot_prev)
         return self._done(qdot)
 
     def step_scaled(self, p: np.ndarray, q: np.ndarray, tangent: np.ndarray, feedback: np.ndarray
@@ -190,7 +194,7 @@ class Controller:
         if not hasattr(self.law, "step"):
             raise ConfigError("step_scaled needs objective='time_scaled'", name="objective", value="weighted")
         ks, q = self._state(p, q)
-        qdot, sigma = self.law.step(ks, np.asarray(tangent, float), np.asarray(feedback, float), q=q,
+        qdot, sigma = self.law.step(ks, _task_vector(tangent, "tangent"), _task_vector(feedback, "feedback"), q=q,
                                     qdot_prev=self.qdot_prev)
         return self._done(qdot), sigma
 

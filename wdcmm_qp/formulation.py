@@ -6,7 +6,7 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 
     name = "wdcmm"
     description = "Scheme 2 of the paper (Table I)"
-    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp
     [parameters]
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
@@ -14,7 +14,9 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
     Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
 
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
-:attr:`Formulation.tables` for the layers that use them (the QP layer).
+:attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
+laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
+their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`).
 """
 
 from __future__ import annotations
@@ -30,14 +32,22 @@ import numpy as np
 
 from .errors import ConfigError
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
+#: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
+ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
 #: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
 PARAMETERS = ("nu", "eta", "lambda_p", "Lambda")
+#: Those of an acceleration-level law (its task feedback gains are ``[acceleration]`` kp, kv).
+ACCELERATION_PARAMETERS = ("nu", "eta", "Lambda")
 #: The tables each law reads; any other table is an error (a misspelt ``[limitz]`` never runs silently).
 LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
     "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
+    "acc_wdcmm": ("acceleration",), "acc_qp": ("acceleration", "solver", "limits", "fallback", "certificate"),
 }
+
+#: Keys of a table that must be tables themselves.
+SUBTABLES = {"solver": ("settings",)}
 
 
 def _check_tables(law: str, tables: Any) -> None:
@@ -58,6 +68,10 @@ def _check_tables(law: str, tables: Any) -> None:
                               value=value)
         if not isinstance(value, dict):
             raise ConfigError(f"[{key}] must be a table, got {value!r}", name=str(key), value=value)
+        for sub in SUBTABLES.get(key, ()):
+            if sub in value and not isinstance(value[sub], dict):
+                raise ConfigError(f"[{key}] {sub} must be a table, got {value[sub]!r}", name=f"{key}.{sub}",
+                                  value=value[sub])
 
 
 def formulations_dir() -> Path:
@@ -86,7 +100,8 @@ class Formulation:
     Attributes:
         name: label.
         law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
-            ``qp`` (eq. (4) as a QP, with optional limits) or ``clipped`` (eq. (4) clipped to the limits).
+            ``qp`` (eq. (4) as a QP, with optional limits), ``clipped`` (eq. (4) clipped to the limits),
+            or the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
@@ -112,13 +127,24 @@ class Formulation:
         _check_tables(self.law, self.tables)
         for k in ("nu", "eta", "lambda_p"):
             object.__setattr__(self, k, _nonneg(k, getattr(self, k)))
+        if not isinstance(self.name, str) or not isinstance(self.description, str):
+            bad = self.name if not isinstance(self.name, str) else self.description
+            raise ConfigError(f"formulation name and description must be strings, got {bad!r}", name="name",
+                              value=bad)
         if isinstance(self.Lambda, str):
             if self.Lambda != "arm":
                 raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}",
                                   name="Lambda", value=self.Lambda)
-        else:
+        elif isinstance(self.Lambda, (list, tuple, np.ndarray)):
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
+        else:
+            raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}", name="Lambda",
+                              value=self.Lambda)
+        if self.law in ACCELERATION_LAWS:
+            from .acceleration.spec import check_formulation
+
+            check_formulation(self)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.
@@ -134,7 +160,20 @@ class Formulation:
         return np.array(self.Lambda, dtype=float)
 
     def with_params(self, **kw: Any) -> Formulation:
-        """A copy with some fields replaced (validated again)."""
+        """A copy with some of ``nu``, ``eta``, ``lambda_p``, ``Lambda`` (and other fields) replaced, validated again.
+
+        Raises:
+            ConfigError: an unknown field (the closest known name suggested) or a bad value.
+        """
+        import difflib
+
+        fields = set(self.__dataclass_fields__)
+        for key in kw:
+            if key not in fields:
+                close = difflib.get_close_matches(str(key), sorted(fields), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ConfigError(f"unknown formulation parameter {key!r}{hint}; known: {list(PARAMETERS)}",
+                                  name=str(key), value=kw[key])
         return replace(self, **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -175,14 +214,16 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not isinstance(params, dict):
         raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",
                           name="parameters", value=params)
-    unknown = set(params) - set(PARAMETERS)
-    if unknown:
-        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {list(PARAMETERS)}", name="parameters", value=sorted(unknown))
     name, law, description = data.pop("name", path.stem), data.pop("law", "wdcmm"), data.pop("description", "")
     for key, v in (("name", name), ("law", law), ("description", description)):
         if not isinstance(v, str):
             raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
+    known = ACCELERATION_PARAMETERS if law in ACCELERATION_LAWS else PARAMETERS
+    unknown = set(params) - set(known)
+    if unknown:
+        hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
+                          f"known: {list(known)}{hint}", name="parameters", value=sorted(unknown))
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

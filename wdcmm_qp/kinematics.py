@@ -184,7 +184,14 @@ class Kinematics:
         return p
 
     def evaluate(self, p: np.ndarray) -> KinematicState:
-        """g, J, w, w_arm and xi at state p = [x_C, y_C, phi, theta] in one call."""
+        """g, J, w, w_arm and xi at state p = [x_C, y_C, phi, theta] in one call.
+
+        Raises:
+            ConfigError: p of the wrong shape, or not finite.
+        """
+        p = self._check_p(p)
+        if not np.isfinite(p).all():
+            raise ConfigError(f"state p must be finite, got {p.tolist()}", name="p", value=p.tolist())
         v = self._all(p)
         n2 = 2 + self.n
         J = v[3:3 + 3 * n2].reshape((3, n2), order="F")

@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from .errors import OutputError
-from .infra.files import atomic_write_text, ensure_out_dir, json_text
+from .infra.files import atomic_path, atomic_write_text, ensure_out_dir, json_text, plain_name
+from .infra.manifest import check_target
 from .metrics import compute_metrics
 
 __all__ = ["SimulationResult", "ensure_out_dir"]
@@ -29,7 +30,8 @@ class SimulationResult:
         r_d: (N, 3) desired position [m].
         w: (N,) det(J J^T). w_arm: (N,) det(J_arm J_arm^T).
         compute_time: (N,) wall time of the law (kinematics + resolution) at the recorded state [s].
-        extra: further per-step arrays (solver status, timings, ...), same first dimension.
+        extra: further per-step arrays (solver status, timings, ...; ``qddot`` (N, 2+n) [rad/s^2] for
+            acceleration-level runs), same first dimension.
         params: everything that produced the run (JSON-ready).
         events: counters (fallbacks used, ...) and the error that stopped the run, if any.
     """
@@ -72,6 +74,10 @@ class SimulationResult:
                 m[f"{key}_p95_us"] = float(np.nanpercentile(v, 95))
         if "bound_violation" in self.extra and len(self.extra["bound_violation"]):
             m["max_bound_violation"] = float(np.nanmax(self.extra["bound_violation"]))
+        if "qddot" in self.extra and len(self.extra["qddot"]):  # acceleration-level runs [rad/s^2]
+            qdd = np.abs(self.extra["qddot"])
+            m["max_abs_theta_ddot_rad_s2"] = float(qdd[:, 2:].max())
+            m["max_abs_phi_ddot_rad_s2"] = float(qdd[:, :2].max())
         if "solver_success" in self.extra and len(self.extra["solver_success"]):
             m["solver_success_rate"] = float(np.nanmean(self.extra["solver_success"]))
         m["complete"] = self.complete
@@ -88,19 +94,29 @@ class SimulationResult:
     def save(self, out_dir: str | Path, name: str) -> tuple[Path, Path]:
         """Write ``<name>.npz`` (arrays) and ``<name>.json`` (params, version, metrics).
 
+        ``name`` is a plain file name; existing files are replaced only if wdcmm-qp wrote them
+        (:mod:`wdcmm_qp.infra.manifest`).
+
         Raises:
-            OutputError: the directory or files cannot be written.
+            ConfigError: ``name`` is not a plain file name.
+            OutputError: the directory or files cannot be written, or a target is refused.
         """
         from . import __version__
 
+        plain_name(name, "run name")
         d = ensure_out_dir(out_dir)
         npz, js = d / f"{name}.npz", d / f"{name}.json"
+        check_target(npz)
+        check_target(js)  # both refused before either is written
         doc = {"name": name, "version": __version__, "params": self.params, "metrics": self.metrics,
                "events": self.events}
         try:
-            np.savez_compressed(npz, **self.arrays())  # type: ignore[arg-type]
+            with atomic_path(npz) as tmp:
+                np.savez_compressed(tmp, **self.arrays())  # type: ignore[arg-type]
             atomic_write_text(js, json_text(doc, indent=2))
         except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
             raise OutputError(f"cannot write run {name!r} to {str(d)!r}: {exc}") from exc
         return npz, js
 

@@ -17,6 +17,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,10 +43,11 @@ class Platform:
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "half_axle"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"platform {name} must be a finite positive length [m], got {v!r}",
                                   name=name, value=v)
-        if not (isinstance(self.offset, (int, float)) and math.isfinite(self.offset)):
+        if isinstance(self.offset, bool) or not (isinstance(self.offset, (int, float))
+                                                 and math.isfinite(self.offset)):
             raise ConfigError(f"platform offset must be a finite length [m], got {self.offset!r}",
                               name="offset", value=self.offset)
 
@@ -204,6 +206,34 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
     return tuple(chain)
 
 
+#: The keys of a robot TOML file, and of its ``[platform]`` table.
+ROBOT_KEYS = ("name", "description", "urdf", "base_frame", "ee_frame", "platform")
+PLATFORM_KEYS = ("wheel_radius", "half_axle", "offset")
+
+
+def _check_spec(spec: dict[str, Any], path: Path) -> None:
+    """Every key known (the closest one suggested), strings where strings belong, ``[platform]`` a table.
+
+    Raises:
+        ModelError: naming the file and the bad key or value.
+    """
+    import difflib
+
+    for keys, table, where in ((ROBOT_KEYS, spec, ""), (PLATFORM_KEYS, spec.get("platform"), "[platform] ")):
+        if not isinstance(table, dict):
+            if table is not None:
+                raise ModelError(f"robot file {str(path)!r}: [platform] must be a table, got {table!r}")
+            continue
+        for key in table:
+            if key not in keys:
+                close = difflib.get_close_matches(str(key), keys, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ModelError(f"robot file {str(path)!r}: unknown {where}key {key!r}{hint}; known: {list(keys)}")
+    for key in ("name", "description", "urdf", "base_frame", "ee_frame"):
+        if key in spec and not isinstance(spec[key], str):
+            raise ModelError(f"robot file {str(path)!r}: {key} must be a string, got {spec[key]!r}")
+
+
 def load_robot(
     name_or_path: str | Path = "wmsdm",
     *,
@@ -242,6 +272,7 @@ def load_robot(
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
             raise ModelError(f"cannot parse robot file {str(toml_path)!r}: {type(exc).__name__}: {exc}") from None
         spec_dir = toml_path.parent
+        _check_spec(spec, toml_path)
         label = str(spec.get("name", toml_path.stem))
         if "urdf" not in spec:
             raise ModelError(f"robot file {str(toml_path)!r} names no urdf")

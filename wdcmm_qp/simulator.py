@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
@@ -101,6 +102,7 @@ def simulate(
     law: Law | None = None,
     law_options: dict[str, Any] | None = None,
     compiled: bool = False,
+    max_steps: int | None = MAX_STEPS,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -122,6 +124,8 @@ def simulate(
         compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
             law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
             step), a QP law's step data (kinematics, eq. (4), metric) in one compiled call.
+        max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
+            take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -135,11 +139,12 @@ def simulate(
     if isinstance(robot, RunConfig):
         refuse_with("RunConfig", formulation=(formulation, "wdcmm"), task=(task, None), dt=(dt, 0.01),
                     integrator=(integrator, "rk4"), rtol=(rtol, 1e-10), atol=(atol, 1e-12),
-                    law_options=(law_options, None))
+                    law_options=(law_options, None), max_steps=(max_steps, MAX_STEPS))
         cfg = robot
     else:
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
-                              integrator=integrator, rtol=rtol, atol=atol, law_options=law_options)
+                              integrator=integrator, rtol=rtol, atol=atol, law_options=law_options,
+                              max_steps=max_steps)
     robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
     rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm

@@ -20,7 +20,9 @@ The garbage collector is off during the loop; one untimed solve on a separate ba
 warms caches and lazy imports first. The returned x (x = x4 + d in the deviation form, before any
 projection) is then compared with the set's reference (``settings.TOL_ACCURATE`` / ``TOL_EXACT``),
 and put through the law's acceptance (:mod:`.acceptance`: projection into the box, then the step
-certificate; timed separately as ``certify``, not part of ``step``).
+certificate; timed separately as ``certify``, not part of ``step``). An acceleration-level set
+(``meta["level"]``) is rebuilt as its own QP (:class:`.acc_sets.AccelerationSteps`: box (A8), QP (A7),
+x4 its eq. (A5)); a baseline gives eq. (A5) as ``k_n (x4(r'_eff) - qdot)`` with its own eq. (4).
 """
 
 from __future__ import annotations
@@ -83,6 +85,11 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
     nu, eta, Lam, dt = float(m["nu"]), float(m["eta"]), np.array(m["Lambda"]), float(m["dt_s"])
     stat_tol = stationarity_tolerance(form.tables)
+    acc_steps = None
+    if m.get("level") == "acceleration":
+        from .acc_sets import AccelerationSteps
+
+        acc_steps = AccelerationSteps(m, form)
     solver = job["solver"]
     qp_form = job.get("form", next(iter(FORMS)))
     base = {"n_problems": N, "form": qp_form}
@@ -105,9 +112,12 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         row_tol = max(PRIMAL_TOL, float(backend.tolerance))
         from ..kernels.qp_law import CompiledKinematics
 
-        ck = CompiledKinematics(robot, form.with_params(nu=nu, eta=eta, Lambda=tuple(Lam)), kin=kin)
+        eq4 = form if acc_steps is None else acc_steps.eq4_formulation()  # (A5) is eq. (4) at r'_eff
+        ck = CompiledKinematics(robot, eq4.with_params(nu=nu, eta=eta, Lambda=tuple(Lam)), kin=kin)
 
     def box(i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if acc_steps is not None:
+            return acc_steps.box(a["qdot_prev"][i])
         if not limits.any:
             return None, None
         prev = ps.qdot_prev(i)
@@ -116,8 +126,17 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             lb, ub = limits.box(a["qj"][i], None, dt, with_acceleration=False)
         return lb, ub
 
-    def x4_and_metric(ks: Any, rp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """eq. (4) and the metric M, from the kernel's data unless it leaves the state to numpy."""
+    def x4_and_metric(i: int, ks: Any, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """x4 (eq. (4); eq. (A5) for an acceleration-level set) and the metric M, from the kernel's data
+        unless it leaves the state to numpy."""
+        if acc_steps is not None:
+            qd, kn = a["qdot_prev"][i], acc_steps.kn
+            if ks.degenerate:
+                st = acc_steps.step(ks.J, ks.xi, rp, qd, lb, ub)
+                return st.x4, st.M
+            # eq. (A5) from the kernel's eq. (4) at r'_eff = J qdot + rp / k_n
+            return kn * (ks.G @ (ks.J @ qd + rp / kn) + ks.n - qd), ks.M
         if ks.degenerate:
             st = build_wdcmm_step(ks.J, ks.xi, rp, nu=nu, eta=eta, Lambda=Lam)
             return st.x4, st.M
@@ -129,19 +148,27 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
                          reference=np.zeros(nq))
         return WdcmmQP(prob, x4, M, lb, ub)
 
-    def build(ks: Any, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> tuple[QPProblem, Any]:
+    def build(i: int, ks: Any, rp: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None
+              ) -> tuple[QPProblem, Any]:
         """(problem handed to the solver, its deviation-form step or what makes it: (x4, M))."""
-        x4, M = x4_and_metric(ks, rp)
+        x4, M = x4_and_metric(i, ks, rp, lb, ub)
         if qp_form == "deviation":
             step = step_of(x4, M, lb, ub)
             return step.problem, step
         return QPProblem(M, -(M @ x4), lb, ub), (x4, M)
 
+    def closed_form(i: int, J: np.ndarray, xi: np.ndarray, rp: np.ndarray) -> tuple[np.ndarray, float, float]:
+        if acc_steps is not None:  # eq. (A5): the eq. (4) baseline at r'_eff, then k_n (x - qdot)
+            qd, kn = a["qdot_prev"][i], acc_steps.kn
+            x, b_t, s_t = step_fn(J, xi, J @ qd + rp / kn)
+            return kn * (x - qd), b_t, s_t
+        return step_fn(J, xi, rp)
+
     # untimed warm-up on problem 0
     if baseline:
-        step_fn(a["J"][0], a["xi"][0], a["r_prime"][0])
+        closed_form(0, a["J"][0], a["xi"][0], a["r_prime"][0])
     else:
-        warm_up.solve(build(ck.evaluate(a["p"][0]), a["r_prime"][0], *box(0))[0])  # type: ignore[union-attr]
+        warm_up.solve(build(0, ck.evaluate(a["p"][0]), a["r_prime"][0], *box(0))[0])  # type: ignore[union-attr]
     cols = {k: np.full(N, np.nan) for k in ("kin", "build", "call", "step", "setup", "solve", "iters", "cert")}
     X = np.full((N, nq), np.nan)
     ok = np.zeros(N, bool)
@@ -159,7 +186,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             ks = kin.evaluate(p) if ck is None else ck.evaluate(p)
             t1 = time.perf_counter()
             if baseline:
-                x, b_t, s_t = step_fn(ks.J, ks.xi, rp)
+                x, b_t, s_t = closed_form(i, ks.J, ks.xi, rp)
                 t3 = time.perf_counter()
                 t2 = t3 - s_t
                 cols["setup"][i], cols["solve"][i] = 0.0, s_t
@@ -170,7 +197,7 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
             else:
                 assert backend is not None  # a solver record (not a baseline) always has one
                 lb, ub = box(i)
-                prob, step = build(ks, rp, lb, ub)
+                prob, step = build(i, ks, rp, lb, ub)
                 t2 = time.perf_counter()
                 sol = backend.solve(prob)
                 t3 = time.perf_counter()
@@ -201,7 +228,9 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
     for i in range(N):
         ks, step, (lb, ub) = seen[i]
         t0 = time.perf_counter()
-        if step is None:  # a closed-form baseline: the step's QP as the law builds it
+        if step is None and acc_steps is not None:  # a closed-form baseline: the step's QP as the law builds it
+            step = acc_steps.step(ks.J, ks.xi, a["r_prime"][i], a["qdot_prev"][i], lb, ub)
+        elif step is None:
             step = build_wdcmm_step(ks.J, ks.xi, a["r_prime"][i], nu=nu, eta=eta, Lambda=Lam, lb=lb, ub=ub)
         elif not isinstance(step, WdcmmQP):
             step = step_of(step[0], step[1], lb, ub)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 from .common import add_model_args, add_solver_args, build_config
 
@@ -19,26 +20,42 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import SimulationError
-    from ..result import ensure_out_dir
+    from ..errors import ConfigError, SimulationError
+    from ..formulation import ACCELERATION_LAWS
+    from ..infra.files import check_out_dir, plain_name
+    from ..infra.lock import OutputLock
     from ..simulator import simulate
 
     cfg, kin = build_config(args)
-    cfg.make_law()  # solver names and settings checked before the output directory is made
-    out = ensure_out_dir(args.out)
-    name = args.name or f"{cfg.task.name}_{cfg.formulation.name}"
+    cfg.make_law()  # solver names and settings checked before anything is created
+    if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
+        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
+    name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
+    out = check_out_dir(args.out)  # created only when the run is written
     try:
-        res = simulate(cfg, kinematics=kin, compiled=args.compiled)
+        if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
+            res = _simulate_acceleration(cfg, kin)
+        else:
+            res = simulate(cfg, kinematics=kin, compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
-            exc.result.save(out, name)
+            with OutputLock(out, command="wdcmm-qp simulate"):
+                exc.result.save(out, name)
             print(f"partial run ({len(exc.result.t)} steps) written to {out / name}.npz/.json")
         raise
-    npz, js = res.save(out, name)
+    with OutputLock(out, command="wdcmm-qp simulate"):
+        npz, js = res.save(out, name)
     m = res.metrics
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
             "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",
-            "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps")
+            "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps",
+            "max_abs_theta_ddot_rad_s2", "max_abs_phi_ddot_rad_s2")
     print(json.dumps({k: m[k] for k in keys if k in m}, indent=1))
     print(f"wrote {npz} and {js}")
     return 0
+
+
+def _simulate_acceleration(cfg: Any, kin: Any) -> Any:
+    from ..acceleration import simulate_acceleration
+
+    return simulate_acceleration(cfg, kinematics=kin)
