@@ -40,10 +40,12 @@ def test_benchmark_runs_the_acceleration_sets(tmp_path, acc_set):
     cfg = BenchConfig(out=tmp_path, sets=["circle_acc_s2_limits"], stride=STRIDE, solvers=["daqp"], kinematics=False,
                       progress=False, report=True, timeout=120)
     data = run_benchmark(cfg, log=lambda s: None)
-    rec = data["records"][record_key("daqp", "default", False, "circle_acc_s2_limits", f"full-s{STRIDE}")]
-    assert rec["status"] == "ok", rec
-    assert rec["n_problems"] == 11 and rec["err_max"] <= 1e-9 and rec["bound_violation_max"] <= 1e-9
-    assert rec["rebuild_max_abs_diff"] <= 1e-12
+    for form in ("textbook", "deviation"):
+        rec = data["records"][record_key("daqp", "default", False, "circle_acc_s2_limits", f"full-s{STRIDE}", form)]
+        assert rec["status"] == "ok", rec
+        assert rec["n_problems"] == 11 and rec["err_max"] <= 1e-9 and rec["bound_violation_max"] <= 1e-9
+        assert rec["rebuild_max_abs_diff"] <= 1e-12
+        assert rec["success_rate_certified"] == 1.0 and rec["accepted_bound_violation_max"] <= 1e-9
 
 
 @pytest.mark.slow
@@ -55,5 +57,6 @@ def test_unconstrained_set_with_the_closed_form_baseline(tmp_path, robot):
                       "closed_form_cholesky"], kinematics=False, progress=False, report=True, timeout=120)
     data = run_benchmark(cfg, log=lambda s: None)
     for solver in ("daqp", "closed_form_pinv", "closed_form_cholesky"):
-        rec = data["records"][record_key(solver, "default", False, "circle_acc_s2", f"full-s{STRIDE}")]
+        form = "textbook" if solver == "daqp" else "closed_form"
+        rec = data["records"][record_key(solver, "default", False, "circle_acc_s2", f"full-s{STRIDE}", form)]
         assert rec["status"] == "ok" and rec["err_max"] <= 1e-9, (solver, rec)
