@@ -38,7 +38,7 @@ from pydantic import (
 
 from .budget import MAX_STEPS, check_cap, check_step_count
 from .errors import ConfigError
-from .formulation import PARAMETERS, Formulation, load_formulation
+from .formulation import ACCELERATION_LAWS, ACCELERATION_PARAMETERS, PARAMETERS, Formulation, load_formulation
 from .robot import Robot, load_robot
 from .trajectories import Trajectory, make_trajectory
 
@@ -121,7 +121,7 @@ class RunConfig(BaseModel):
     @model_validator(mode="after")
     def _fits_the_robot(self) -> RunConfig:
         given = self.solver.law_options()
-        if given and self.formulation.law != "qp":
+        if given and self.formulation.law not in ("qp", "acc_qp"):
             raise ConfigError(f"solver options {sorted(given)} apply to QP formulations; {self.formulation.name!r} "
                               f"has law {self.formulation.law!r}", name=sorted(given)[0], value=given)
         self.formulation.Lambda_diag(self.robot.n_q)
@@ -144,6 +144,8 @@ class RunConfig(BaseModel):
         """The law of this run, its options checked (solver names, settings, limits; :meth:`check_law`)."""
         from .laws import make_law
 
+        if self.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
+            from .acceleration import make_acceleration_law as make_law  # type: ignore[assignment]
         try:
             law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
         except ImportError as exc:
@@ -204,10 +206,12 @@ def refuse_with(what: str, **args: tuple[Any, Any]) -> None:
 
 
 def _with_params(form: Formulation, params: Mapping[str, Any], what: str) -> Formulation:
-    """``form`` with parameters replaced; names checked against :data:`PARAMETERS`."""
-    unknown = sorted(set(params) - set(PARAMETERS))
+    """``form`` with parameters replaced; names checked against :data:`PARAMETERS` (an acceleration-level
+    formulation: ``ACCELERATION_PARAMETERS``)."""
+    known = ACCELERATION_PARAMETERS if form.law in ACCELERATION_LAWS else PARAMETERS
+    unknown = sorted(set(params) - set(known))
     if unknown:
-        raise ConfigError(f"unknown formulation parameters {unknown}; known: {list(PARAMETERS)}", name=what,
+        raise ConfigError(f"unknown formulation parameters {unknown}; known: {list(known)}", name=what,
                           value=unknown)
     over = dict(params)
     if isinstance(over.get("Lambda"), list):
