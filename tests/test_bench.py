@@ -128,12 +128,13 @@ def test_saved_set_roundtrip_and_corruption(bench_run, tmp_path):
         psm.load_set(garbage)
 
 
-def test_corrupted_set_in_out_dir_is_a_clear_error(tmp_path):
+def test_a_file_at_a_set_path_that_wdcmm_qp_did_not_write_is_kept_and_refused(tmp_path):
     sets = tmp_path / "sets"
     sets.mkdir()
     (sets / "circle_s2-full-s600.npz").write_text("garbage")
-    with pytest.raises(ConfigError, match="corrupted"):
+    with pytest.raises(OutputError, match="not written by wdcmm-qp"):
         run_benchmark(_cfg(tmp_path, sets=["circle_s2"]), log=lambda s: None)
+    assert (sets / "circle_s2-full-s600.npz").read_text() == "garbage"
 
 
 def test_bad_names_list_the_valid_ones(tmp_path):
@@ -316,3 +317,176 @@ def test_an_older_results_format_is_recomputed_with_a_warning(bench_run, tmp_pat
     write_json(tmp_path / "results.json", {"format": 99, "records": {}})
     with pytest.raises(ConfigError, match="format 99"):
         run_benchmark(_cfg(tmp_path, sets=["circle_s2"], solvers=["closed_form_pinv"]), log=lambda s: None)
+
+
+# ---------------------------------------------------------------------------------------------
+# recovery: whatever a results.json, a record, its arrays or a problem set hold, a resume recomputes
+# the damaged part with one warning and never fails with a traceback
+
+def _resume_dir(bench_run, tmp_path: Path) -> Path:
+    """A copy of bench_run's circle_s2 set (through the writer, so the manifest lists it) in a fresh --out."""
+    from wdcmm_qp.infra.files import ensure_out_dir
+
+    out, _ = bench_run
+    src = psm.set_path(out, "circle_s2", "full-s600")
+    psm.save_set(psm.load_set(src), ensure_out_dir(tmp_path / "sets") / src.name)
+    return tmp_path
+
+
+def _small(out: Path, **kw) -> BenchConfig:
+    return _cfg(out, sets=["circle_s2"], solvers=["daqp"], settings=["default"], forms=["deviation"], warm=False,
+                report=False, **kw)
+
+
+def _count_runs(monkeypatch) -> list[str]:
+    import wdcmm_qp.bench.runner as runner
+
+    ran: list[str] = []
+    real = runner.run_isolated
+
+    def counting(job, timeout):
+        ran.append(job["solver"])
+        return real(job, timeout)
+
+    monkeypatch.setattr(runner, "run_isolated", counting)
+    return ran
+
+
+@pytest.mark.parametrize("raw, fragment", [
+    (b"[]", "not a benchmark results file (a list)"),
+    (b"null", "not a benchmark results file (a NoneType)"),
+    (b'"x"', "not a benchmark results file (a str)"),
+    (b'{"format": 1}', "older results format 1"),
+    (b'{"format": true}', "with format True"),
+    (b'{"format": 2}', "no records object"),
+    (b'{"format": 2, "records": []}', "no records object (records: a list)"),
+    (b'{"format": 2, "runs": 5, "sets": [], "records": {"a": 5}}', "1 damaged record(s)"),
+    (b'{"format": 2, "records": {"k": {"key": "k", "status": "ok"}}}', "1 damaged record(s)"),
+    (b'{"format": 2, "records', "not readable JSON"),
+    (b"\xff\xfe", "not readable JSON"),
+], ids=["list", "null", "string", "format1", "format_bool", "no_records", "records_list", "record_int",
+        "record_fields", "truncated", "not_utf8"])
+def test_a_results_file_of_any_shape_is_recomputed_with_a_warning(bench_run, tmp_path, raw, fragment, monkeypatch):
+    from wdcmm_qp.infra.files import atomic_write_bytes
+
+    out = _resume_dir(bench_run, tmp_path)
+    atomic_write_bytes(out / "results.json", raw)
+    ran = _count_runs(monkeypatch)
+    logged: list[str] = []
+    data = run_benchmark(_small(out), log=logged.append)
+    warnings = [m for m in logged if "warning" in m]
+    assert len(warnings) == 1 and fragment in warnings[0], logged
+    assert ran == ["daqp"]
+    (rec,) = data["records"].values()
+    assert rec["status"] == "ok" and rec["success_rate_exact"] == 1.0
+    assert json.loads((out / "results.json").read_text())["format"] == 2
+
+
+def _truncate(p: Path) -> None:
+    from wdcmm_qp.infra.files import atomic_write_bytes
+
+    atomic_write_bytes(p, p.read_bytes()[:100])
+
+
+def _edit(field: str, value):
+    def damage(out: Path) -> None:
+        from wdcmm_qp.infra.files import write_json
+
+        doc = json.loads((out / "results.json").read_text())
+        (rec,) = doc["records"].values()
+        rec[field] = value
+        write_json(out / "results.json", doc)
+    return damage
+
+
+@pytest.mark.parametrize("damage, fragment", [
+    (lambda out: _truncate(next((out / "records").glob("*.npz"))), "does not match its checksum"),
+    (lambda out: next((out / "records").glob("*.npz")).unlink(), "is missing"),
+    (_edit("err_max", 0.0), "does not match its checksum"),
+    (_edit("arrays", "../../elsewhere.npz"), "does not match its checksum"),
+    (_edit("checksum", "0" * 64), "does not match its checksum"),
+], ids=["truncated_npz", "deleted_npz", "edited_number", "arrays_path", "checksum"])
+def test_a_damaged_record_is_recomputed_with_a_warning(bench_run, tmp_path, damage, fragment, monkeypatch):
+    out = _resume_dir(bench_run, tmp_path)
+    run_benchmark(_small(out), log=lambda s: None)
+    damage(out)
+    ran = _count_runs(monkeypatch)
+    logged: list[str] = []
+    data = run_benchmark(_small(out), log=logged.append)
+    assert ran == ["daqp"], logged
+    assert any("1 damaged record(s)" in m and fragment in m for m in logged), logged
+    (rec,) = data["records"].values()
+    assert rec["status"] == "ok" and np.load(out / rec["arrays"])["err"].shape == (6,)
+    ran.clear()
+    run_benchmark(_small(out), log=lambda s: None)  # whole again: nothing to run
+    assert ran == []
+
+
+def test_an_unsealed_record_of_an_older_writer_is_kept_if_whole(bench_run, tmp_path, monkeypatch):
+    """A record without the seals (as this format's first writer left it) is kept when its fields and
+    arrays are whole; with a truncated arrays file it is recomputed."""
+    from wdcmm_qp.infra.files import write_json
+
+    out = _resume_dir(bench_run, tmp_path)
+    run_benchmark(_small(out), log=lambda s: None)
+    doc = json.loads((out / "results.json").read_text())
+    (rec,) = doc["records"].values()
+    del rec["checksum"], rec["arrays_sha256"]
+    write_json(out / "results.json", doc)
+    ran = _count_runs(monkeypatch)
+    run_benchmark(_small(out), log=lambda s: None)
+    assert ran == []
+    write_json(out / "results.json", doc)
+    _truncate(out / rec["arrays"])
+    logged: list[str] = []
+    run_benchmark(_small(out), log=logged.append)
+    assert ran == ["daqp"] and any("cannot be read" in m for m in logged), logged
+
+
+def _nan_set(p: Path) -> None:
+    """A NaN put into a saved set, its checksum recomputed (so only the content check can catch it)."""
+    from wdcmm_qp.infra.files import atomic_path
+
+    ps = psm.load_set(p)
+    arrays = {k: v.copy() for k, v in ps.arrays.items()}
+    arrays["J"][2, 1, 3] = np.nan
+    meta = {**ps.meta, "checksum": psm.checksum(arrays)}
+    with atomic_path(p) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
+
+
+def _garbage_set(p: Path) -> None:
+    from wdcmm_qp.infra.files import atomic_write_bytes
+
+    atomic_write_bytes(p, b"garbage")
+
+
+@pytest.mark.parametrize("damage, fragment", [
+    (_nan_set, "array 'J' holds a non-finite value at problem 2"),
+    (_garbage_set, "corrupted"),
+    (_truncate, "corrupted"),
+], ids=["nan_with_checksum", "garbage", "truncated"])
+def test_a_damaged_problem_set_is_generated_again_with_a_warning(bench_run, tmp_path, damage, fragment):
+    out = _resume_dir(bench_run, tmp_path)
+    p = psm.set_path(out, "circle_s2", "full-s600")
+    good = psm.load_set(p).checksum
+    damage(p)
+    logged: list[str] = []
+    data = run_benchmark(_small(out), log=logged.append)
+    assert any("warning" in m and fragment in m for m in logged), logged
+    assert psm.load_set(p).checksum == good  # the same instances again
+    (rec,) = data["records"].values()
+    assert rec["status"] == "ok" and rec["set_checksum"] == good
+
+
+def test_failed_records_are_kept_on_resume_and_recomputed_with_retry_failed(tmp_path, monkeypatch):
+    cfg = dict(sets=["circle_s2"], solvers=["exit", "good"], settings=["default"], report=False, forms=["textbook"],
+               factories={"exit": "fault_backends:ExitBackend", "good": "fault_backends:ExactBackend"})
+    data = run_benchmark(_cfg(tmp_path, **cfg), log=lambda s: None)
+    assert sorted(r["status"] for r in data["records"].values()) == ["crashed", "ok"]
+    ran = _count_runs(monkeypatch)
+    run_benchmark(_cfg(tmp_path, **cfg), log=lambda s: None)
+    assert ran == []
+    cfg["factories"] = {"exit": "fault_backends:ExactBackend", "good": "fault_backends:ExactBackend"}  # fixed
+    data = run_benchmark(_cfg(tmp_path, retry_failed=True, **cfg), log=lambda s: None)
+    assert ran == ["exit"] and [r["status"] for r in data["records"].values()] == ["ok", "ok"]

@@ -23,11 +23,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from ..infra.files import json_text
+from ..infra.files import atomic_path, json_text
+from ..infra.manifest import check_target
 from ..qp.eq4 import build_wdcmm_qp
 from ..qp.problem import QPProblem
 
-#: Format of the saved sets; a file of another version is refused (regenerate it).
+#: Format of the saved sets; a file of another version is not loaded (:func:`ensure_sets` generates it again).
 FORMAT_VERSION = 1
 
 
@@ -254,17 +255,55 @@ def set_path(out_dir: Path, name: str, variant: str) -> Path:
 
 
 def save_set(ps: ProblemSet, path: Path) -> Path:
-    """Write the set as ``.npz`` (arrays + ``__meta__`` JSON); atomic (temp file, then rename)."""
+    """Write the set as ``.npz`` (arrays + ``__meta__`` JSON) through :func:`~wdcmm_qp.infra.files.atomic_path`.
+
+    Raises:
+        OutputError: the file is refused (not one wdcmm-qp wrote) or cannot be written.
+    """
     path = Path(path)
+    arrays: dict[str, Any] = {"__meta__": np.array(json_text(ps.meta, indent=None)), **ps.arrays}
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        arrays: dict[str, Any] = {"__meta__": np.array(json_text(ps.meta, indent=None)), **ps.arrays}
-        np.savez(tmp, **arrays)
-        tmp.replace(path)
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    except OutputError:
+        raise
     except OSError as exc:
         raise OutputError(f"cannot write problem set {str(path)!r}: {exc}") from exc
     return path
+
+
+#: The arrays of every set; NaN only in whole rows of ``qdot_prev`` (no previous step), +-inf only in the box.
+ARRAYS = ("t", "p", "qj", "J", "xi", "r_prime", "qdot_prev", "P", "q", "lb", "ub", "x_ref", "ref_kkt", "ref_viol",
+          "cond_H", "n_active")
+
+
+def check_arrays(data: dict[str, np.ndarray]) -> str | None:
+    """Why ``data`` is not the arrays of a problem set (a missing array, lengths that differ, a NaN or
+    an infinity where none belongs, lb > ub), or None."""
+    missing = [k for k in ARRAYS if k not in data]
+    if missing:
+        return f"arrays {missing} are missing"
+    n = {k: data[k].shape[0] if data[k].ndim else -1 for k in ARRAYS}
+    if len(set(n.values())) != 1 or n["q"] < 1:
+        return f"the arrays' lengths differ or are 0 ({n})"
+    for k in ARRAYS:
+        a = data[k]
+        if a.dtype.kind not in "fi":
+            return f"array {k!r} is of type {a.dtype}, not numbers"
+        if a.dtype.kind == "i":
+            continue
+        if k == "qdot_prev":
+            rows = np.isnan(a).reshape(len(a), -1)
+            bad = ~(rows.all(1) | ~rows.any(1)) | np.isinf(a).reshape(len(a), -1).any(1)
+        elif k in ("lb", "ub"):
+            bad = np.isnan(a).reshape(len(a), -1).any(1)
+        else:
+            bad = ~np.isfinite(a).reshape(len(a), -1).all(1)
+        if bad.any():
+            return f"array {k!r} holds a non-finite value at problem {int(np.argmax(bad))}"
+    if np.any(data["lb"] > data["ub"]):
+        return "a lower bound exceeds its upper bound"
+    return None
 
 
 def load_set(path: str | Path) -> ProblemSet:
@@ -274,14 +313,16 @@ def load_set(path: str | Path) -> ProblemSet:
         ConfigError: missing, unreadable or corrupted file, checksum mismatch, other format version.
     """
     path = Path(path)
-    hint = "delete it (or use another --out) to regenerate it"
+    hint = "wdcmm-qp bench generates it again"
     if not path.is_file():
         raise ConfigError(f"problem set file {str(path)!r} does not exist", name="set", value=str(path))
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
         meta = json.loads(str(data.pop("__meta__")))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        if not isinstance(meta, dict):
+            raise ValueError(f"its metadata is a {type(meta).__name__}, not an object")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError, RecursionError) as exc:
         raise ConfigError(f"problem set {str(path)!r} is corrupted or not a problem set ({type(exc).__name__}: "
                           f"{exc}); {hint}", name="set", value=str(path)) from exc
     if meta.get("format_version") != FORMAT_VERSION:
@@ -291,6 +332,10 @@ def load_set(path: str | Path) -> ProblemSet:
     if got != meta.get("checksum"):
         raise ConfigError(f"problem set {str(path)!r} fails its checksum (stored {str(meta.get('checksum'))[:12]}, "
                           f"computed {got[:12]}): the file is corrupted; {hint}", name="set", value=str(path))
+    why = check_arrays(data) if isinstance(meta.get("name"), str) else "its metadata names no set"
+    if why is not None:
+        raise ConfigError(f"problem set {str(path)!r} is not a valid problem set: {why}; {hint}", name="set",
+                          value=str(path))
     return ProblemSet(str(meta["name"]), data, meta)
 
 
@@ -303,24 +348,34 @@ def check_set_names(names: list[str] | tuple[str, ...]) -> list[str]:
 
 
 def ensure_sets(out_dir: Path, names: list[str], *, variant: str, stride: int, jobs: int = 2,
-                progress: Any = None) -> dict[str, ProblemSet]:
+                progress: Any = None, log: Any = None) -> dict[str, ProblemSet]:
     """Load the named sets from ``out_dir/sets`` or generate (and save) the missing ones.
 
-    Generation runs the simulations in parallel (``jobs`` processes); it is not timed.
+    A saved set that does not load (:func:`load_set`: corrupted, fails its checksum, holds a NaN, of
+    another format) or is not the one asked for (name, stride) is generated again, with a warning to
+    ``log``. Generation runs the simulations in parallel (``jobs`` processes); it is not timed.
+
+    Raises:
+        OutputError: a file at a set's path that wdcmm-qp did not write (it is kept), or a write failure.
     """
     check_set_names(names)
     out: dict[str, ProblemSet] = {}
     missing = []
     for n in names:
         p = set_path(out_dir, n, variant)
-        if p.exists():
-            ps = load_set(p)
-            if ps.meta.get("stride") != stride:
-                raise ConfigError(f"problem set {str(p)!r} was made with stride {ps.meta.get('stride')}, not "
-                                  f"{stride}; delete it or use another --out", name="set", value=str(p))
-            out[n] = ps
-        else:
-            missing.append(n)
+        if p.exists() or p.is_symlink():
+            check_target(p)
+            try:
+                ps = load_set(p)
+                if ps.meta.get("stride") != stride or ps.name != n:
+                    raise ConfigError(f"problem set {str(p)!r} is {ps.name!r} with stride {ps.meta.get('stride')}, "
+                                      f"not {n!r} with stride {stride}; wdcmm-qp bench generates it again")
+                out[n] = ps
+                continue
+            except ConfigError as exc:
+                if log is not None:
+                    log(f"bench: warning: {exc}")
+        missing.append(n)
     if missing:
         from ..infra.parallel import process_pool
 

@@ -8,9 +8,10 @@ the benchmark goes on. Records run one after another (never two timed at once on
 
 Results are written as they complete: ``<out>/results.json`` (atomically rewritten after every
 record) and the per-problem arrays in ``<out>/records/<key>.npz``. Re-running with the same
-``--out`` skips every record already there for the same set checksum (resume). A results.json of
-an older format (``RESULTS_FORMAT``) is not an error: a warning is logged and its records are
-recomputed (the file is rewritten in the current format).
+``--out`` skips every record already there for the same set checksum (resume); ``retry_failed``
+(``--retry-failed``) also recomputes the crashed, timed-out and failed ones. What is read back is
+checked, not trusted (:mod:`.results`): a damaged results.json, record or arrays file, or problem set
+(:mod:`.problem_sets`), is recomputed with a warning.
 """
 
 from __future__ import annotations
@@ -26,15 +27,15 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, OutputError
+from ..errors import ConfigError
 from ..infra.files import ensure_out_dir, write_json
+from ..infra.manifest import check_target
 from ..infra.parallel import mp_context
 from .environment import environment
 from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets, set_path
+from .results import Results, write_arrays
 from .settings import BASELINE_FORM, BASELINES, FORMS, SETTINGS, solver_settings
 
-#: Format of results.json. 2: records carry a QP form (key suffix) and the law's acceptance.
-RESULTS_FORMAT = 2
 DEFAULT_SETS = tuple(SETS)
 
 
@@ -57,6 +58,7 @@ class BenchConfig:
         kinematics: also time CasADi vs generated C vs Pinocchio kinematics.
         peers: also time our compiled control step against pink's ``solve_ik`` (:mod:`.peers`; the CLI does).
         progress: tqdm bar on stderr.
+        retry_failed: recompute the records that crashed, timed out or failed (kept otherwise).
     """
 
     out: str | Path = "out/bench"
@@ -73,6 +75,7 @@ class BenchConfig:
     peers: bool = False
     progress: bool = True
     report: bool = True
+    retry_failed: bool = False
 
 
 def installed_solvers() -> list[str]:
@@ -124,10 +127,6 @@ def record_key(solver: str, setting: str, warm: bool, set_name: str, variant: st
     return f"{solver}|{setting}|{'warm' if warm else 'cold'}|{set_name}|{variant}|{form}"
 
 
-def _safe(key: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
-
-
 def plan(solvers: Sequence[str], settings: Sequence[str], sets: Sequence[str], *, warm: bool,
          factories: dict[str, str], forms: Sequence[str] = tuple(FORMS)) -> list[dict[str, Any]]:
     """The records to compute, in run order (solver by solver; a baseline has no QP form)."""
@@ -142,48 +141,6 @@ def plan(solvers: Sequence[str], settings: Sequence[str], sets: Sequence[str], *
                                      "settings": solver_settings(s, setting) if s not in factories else {},
                                      "factory": factories.get(s)})
     return jobs
-
-
-class Results:
-    """``results.json``: environment of each run, set metadata, and the records (by key)."""
-
-    def __init__(self, path: Path, *, log: Callable[[str], None] | None = None) -> None:
-        self.path = path
-        self.data: dict[str, Any] = {"format": RESULTS_FORMAT, "runs": [], "sets": {}, "records": {}}
-        if path.exists():
-            try:
-                data = json.loads(path.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ConfigError(f"existing {str(path)!r} is not readable JSON ({exc}); delete it or use another "
-                                  "--out", name="out", value=str(path)) from exc
-            fmt = data.get("format")
-            old = isinstance(fmt, int) and not isinstance(fmt, bool) and 1 <= fmt < RESULTS_FORMAT
-            if fmt != RESULTS_FORMAT and not old:
-                raise ConfigError(f"existing {str(path)!r} has results format {fmt!r}, expected "
-                                  f"{RESULTS_FORMAT}; use another --out", name="out", value=str(path))
-            if old:
-                n_old = len(data.get("records", {}))
-                (log or (lambda s: print(s, file=sys.stderr)))(
-                    f"bench: warning: {str(path)!r} has the older results format {fmt} (no QP form, no law "
-                    f"acceptance); its {n_old} record(s) are recomputed in format {RESULTS_FORMAT}")
-                self.data["runs"] = list(data.get("runs", []))
-            else:
-                self.data = data
-
-    def done(self, key: str, checksum: str) -> bool:
-        r = self.data["records"].get(key)
-        return r is not None and r.get("set_checksum") == checksum
-
-    def add(self, key: str, rec: dict[str, Any]) -> None:
-        self.data["records"][key] = rec
-        self.save()
-
-    def save(self) -> None:
-        write_json(self.path, self.data)
-
-    @property
-    def records(self) -> list[dict[str, Any]]:
-        return list(self.data["records"].values())
 
 
 def run_isolated(job: dict[str, Any], timeout: float) -> dict[str, Any]:
@@ -229,8 +186,10 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     """Run (or resume) the benchmark described by ``cfg``; returns the results.json content.
 
     Raises:
-        ConfigError: unknown solver, set or setting name (listing the valid ones); corrupted saved set.
-        OutputError: the output directory cannot be written.
+        ConfigError: unknown solver, set or setting name (listing the valid ones); a results.json of a
+            newer format.
+        OutputError: the output directory cannot be written, or holds a results.json, record or set
+            file that wdcmm-qp did not write.
     """
     log = log or (lambda s: print(s, file=sys.stderr))
     factories = dict(cfg.factories)
@@ -257,7 +216,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     results = Results(out / "results.json", log=log)
     t0 = time.perf_counter()
     log(f"bench: problem sets {sets} ({variant}, stride {stride}) ...")
-    psets = ensure_sets(out, sets, variant=variant, stride=stride)
+    psets = ensure_sets(out, sets, variant=variant, stride=stride, log=log)
     for name, ps in psets.items():
         a = ps.arrays
         results.data["sets"][f"{name}-{variant}"] = {
@@ -278,7 +237,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     for j in jobs:
         ps = psets[j["set"]]
         key = record_key(j["solver"], j["setting"], j["warm_start"], j["set"], variant, j["form"])
-        if not results.done(key, ps.checksum):
+        if not results.done(key, ps.checksum, retry_failed=cfg.retry_failed):
             todo.append((key, j))
     log(f"bench: {len(jobs)} records, {len(jobs) - len(todo)} already done, {len(todo)} to run "
         f"({time.perf_counter() - t0:.1f} s so far)")
@@ -306,12 +265,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             arrays: dict[str, Any] = outcome.get("arrays") or {}
             rec = {**head, **outcome["summary"], "date": time.strftime("%Y-%m-%dT%H:%M:%S")}
             if arrays:
-                p = out / "records" / f"{_safe(key)}.npz"
-                try:
-                    np.savez_compressed(p, **arrays)
-                except OSError as exc:
-                    raise OutputError(f"cannot write {str(p)!r}: {exc}") from exc
-                rec["arrays"] = str(p.relative_to(out))
+                rec["arrays"], rec["arrays_sha256"] = write_arrays(out, key, arrays)
             results.add(key, rec)
             if bar is not None:
                 bar.update(1)
@@ -320,14 +274,16 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
             bar.close()
     if cfg.kinematics:
         kt = out / "kinematics_timing.json"
-        if not kt.exists():
+        timing = _saved_timing(kt, log)
+        if timing is None:
             log("bench: kinematics timing (CasADi graph / generated C / Pinocchio) ...")
             from .kinematics_timing import time_kinematics
 
             first = psets[sets[0]]
-            res = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
-            write_json(kt, res)
-        results.data["kinematics_timing"] = json.loads(kt.read_text())
+            timing = time_kinematics(first.arrays["p"], repeats=200 if cfg.quick else 2000)
+            write_json(kt, timing)
+            timing = json.loads(kt.read_text())
+        results.data["kinematics_timing"] = timing
         results.save()
     if cfg.peers:
         from .peers import peer_comparison
@@ -346,6 +302,25 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
 
         write_report(out, results.data, variant=variant, log=log)
     return results.data
+
+
+def _saved_timing(path: Path, log: Callable[[str], None]) -> dict[str, Any] | None:
+    """The kinematics timing saved by an earlier run, or None (none, or damaged: recomputed with a warning)."""
+    if not path.exists() and not path.is_symlink():
+        return None
+    check_target(path)
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+        if isinstance(doc, dict) and all(k in doc for k in ("repeats", "n_states", "max_abs_J_difference_vs_graph")) \
+                and isinstance(doc.get("variants"), dict) and all(
+                    isinstance(v, dict) and all(k in v for k in ("computes", "median_us", "p95_us", "max_us"))
+                    for v in doc["variants"].values()):
+            return doc
+        why = "not a kinematics timing"
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        why = f"{type(exc).__name__}: {str(exc)[:80]}"
+    log(f"bench: warning: {str(path)!r} is damaged ({why}); recomputed")
+    return None
 
 
 def _declared_exact(name: str, factories: dict[str, str]) -> bool | None:

@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(p, {"--no-warm": "skip the warm-start records",
                   "--no-kinematics": "skip the kinematics timing section",
                   "--no-peers": "skip the peer column (pink solve_ik vs our step)",
+                  "--retry-failed": "recompute the records that crashed, timed out or failed (kept on resume otherwise)",
                   "--export-qpbenchmark": "also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set "
                                           "of these sets"})
     p.set_defaults(func=run)
@@ -49,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = BenchConfig(out=args.out, quick=args.quick, solvers=args.solvers, sets=args.sets, settings=args.settings,
                       forms=args.forms, warm=not args.no_warm, timeout=args.timeout, stride=args.stride,
-                      kinematics=not args.no_kinematics, peers=not args.no_peers)
+                      kinematics=not args.no_kinematics, peers=not args.no_peers,
+                      retry_failed=args.retry_failed)
     with deferred_lock(args.out, command="wdcmm-qp bench"):  # taken once the runner has checked its inputs
         data = run_benchmark(cfg, log=print)
         if args.export_qpbenchmark:
