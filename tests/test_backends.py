@@ -479,9 +479,13 @@ def _installed_defaults(name: str) -> dict:
 def test_default_settings_are_the_solvers_own(name: str) -> None:
     cls = type(make_backend(name, N))
     solver = _installed_defaults(name)
+    caps = getattr(cls, "project_caps", {})
     for key, value in cls.default_settings.items():
         if name == "osqp" and key == "verbose":
             assert value is False and solver[key] == 1  # the one deliberate change (printing only)
+            continue
+        if key in caps:  # the project's caps on one call (wdcmm_qp.budget): tighter than the solver's own
+            assert 0 < value == caps[key] < float(solver[key]), (key, value, solver[key])
             continue
         assert key in solver, key
         assert math.isclose(float(solver[key]), float(value), rel_tol=1e-12), (key, solver[key], value)

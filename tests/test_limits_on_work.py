@@ -8,9 +8,10 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from wdcmm_qp import ConfigError, simulate
+from wdcmm_qp import ConfigError, Kinematics, load_robot, simulate
 from wdcmm_qp.budget import MAX_CELLS, MAX_STEPS, check_cap, check_cell_count, check_step_count
 from wdcmm_qp.cli import main
 from wdcmm_qp.sweep import parse_values, run_sweep
@@ -154,3 +155,77 @@ def test_a_damaged_cell_is_recomputed_with_a_warning(tmp_path: Path, damage, why
     assert again.equals(clean)
     doc = json.loads(cell.read_text())  # whole again
     assert doc["status"] == "ok" and doc["metrics"]["max_position_error_m"] > 0
+
+
+# -- one solver call is bounded: the project's caps (wdcmm_qp.budget) ---------------------------------
+
+def _pathological(n: int = 8) -> object:
+    """A box QP with a linear term near 1e150: finite, so no check refuses it; ProxQP at its own
+    defaults runs to its 1.5e7 iterations on such data (140 s measured at 1e300)."""
+    from wdcmm_qp.qp.problem import QPProblem
+
+    f = 1e150 * np.random.default_rng(0).standard_normal(n)
+    return QPProblem(np.eye(n), f, -np.ones(n), np.ones(n))
+
+
+def _capped_solvers() -> list[str]:
+    from wdcmm_qp.qp.backends import available_solvers
+
+    have = set(available_solvers())
+    return [s for s in ("proxqp", "qpsolvers:proxqp", "osqp", "qpsolvers:osqp", "clarabel", "piqp") if s in have]
+
+
+@pytest.mark.parametrize("solver", _capped_solvers())
+def test_a_pathological_problem_is_a_failed_solve_within_the_caps(solver: str) -> None:
+    from fuzz_support import time_limit
+
+    from wdcmm_qp.budget import PROXQP_MAX_ITER, PROXQP_MAX_ITER_IN
+    from wdcmm_qp.qp.backends import make_backend
+
+    with time_limit(60):  # a guard against a hang, not a speed target
+        sol = make_backend(solver, 8).solve(_pathological())
+    assert not sol.success, sol.status
+    if "proxqp" in solver:
+        assert sol.iterations is not None and sol.iterations <= PROXQP_MAX_ITER * (PROXQP_MAX_ITER_IN + 1)
+
+
+def test_the_osqp_time_limit_stops_a_call_that_would_iterate_on() -> None:
+    """Settings that let OSQP iterate 1e9 times: the project's time limit ends the call as a failed solve."""
+    from fuzz_support import time_limit
+
+    from wdcmm_qp.budget import SOLVER_TIME_LIMIT_S
+    from wdcmm_qp.qp.backends import make_backend
+    from wdcmm_qp.qp.problem import QPProblem
+
+    rng = np.random.default_rng(0)
+    Q, _ = np.linalg.qr(rng.standard_normal((8, 8)))
+    H = Q @ np.diag(np.logspace(6, -6, 8)) @ Q.T
+    problem = QPProblem((H + H.T) / 2, 1e3 * rng.standard_normal(8), -np.ones(8), np.ones(8))
+    backend = make_backend("osqp", 8, settings={"max_iter": 10**9, "eps_abs": 1e-16, "eps_rel": 0.0,
+                                                "check_termination": 1})
+    assert backend.settings["time_limit"] == SOLVER_TIME_LIMIT_S
+    with time_limit(60):
+        sol = backend.solve(problem)
+    assert not sol.success and sol.status == "run time limit reached", sol.status
+
+
+@pytest.mark.parametrize("solver", [s for s in _capped_solvers() if s in ("proxqp", "osqp")])
+def test_a_pathological_step_of_the_qp_law_is_a_solver_error(solver: str) -> None:
+    """The QP law (fallback policy "raise") turns the capped failure into a SolverError carrying the status."""
+    from fuzz_support import time_limit
+
+    from wdcmm_qp.errors import SolverError
+    from wdcmm_qp.formulation import load_formulation
+    from wdcmm_qp.qp.law import QPLaw
+
+    law = QPLaw(load_formulation("wdcmm_qp_limits"), 8, solver=solver)
+
+    def pathological_solve(problem):
+        return type(law.backend).solve(law.backend, _pathological())
+
+    law.backend.solve = pathological_solve  # type: ignore[method-assign]  # the real solver, on the bad QP
+    robot = load_robot("wmsdm")
+    ks = Kinematics(robot).evaluate(np.r_[0.0, 0.0, 0.0, np.full(robot.n_arm, 0.3)])
+    with time_limit(60), pytest.raises(SolverError, match=f"solver '{solver}' failed") as ei:
+        law(ks, np.array([0.1, 0.0, 0.0]), q=np.r_[0.0, 0.0, np.full(robot.n_arm, 0.3)], qdot_prev=np.zeros(8))
+    assert ei.value.status in ("PROXQP_MAX_ITER_REACHED", "problem non convex"), ei.value.status

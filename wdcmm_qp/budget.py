@@ -1,4 +1,4 @@
-"""Limits on the work one command may start: steps of a run and cells of a sweep.
+"""Limits on the work one command may start: steps of a run, cells of a sweep, one solver call.
 
 A typo such as ``--dt 1e-9`` or ``--nu lin:0:1:1000000`` would otherwise start days of work. Both
 counts are computed before anything runs and refused above a cap, with the count in the message;
@@ -18,6 +18,19 @@ MAX_STEPS = 1_000_000
 
 MAX_CELLS = 10_000
 """Default cap on the cells (simulations) of one sweep."""
+
+SOLVER_TIME_LIMIT_S = 1.0
+"""Wall-clock cap on one QP solver call [s], set for the solvers that take one (OSQP, Clarabel):
+over 20 times the slowest call the benchmark measured on the paper's QPs (45 ms, OSQP, on a loaded
+2-core machine)."""
+
+PROXQP_MAX_ITER = 1000
+"""Cap on ProxQP's outer (proximal) iterations of one call; ProxQP has no time limit. Its own
+default, 10,000 outer x 1,500 inner iterations, let a call with data near 1e300 run 140 s; the
+paper's QPs take at most 17 iterations in all (benchmark, both QP forms)."""
+
+PROXQP_MAX_ITER_IN = 100
+"""Cap on ProxQP's inner iterations per outer one: at most 1000 x 100 = 1e5 iterations, ~1 s at n = 8."""
 
 
 def check_cap(cap: Any, name: str) -> int | None:

@@ -46,6 +46,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from ...budget import SOLVER_TIME_LIMIT_S
 from ...errors import ConfigError
 from ..problem import QPProblem
 from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
@@ -106,8 +107,10 @@ class OsqpBackend(Backend):
     """OSQP with a kept workspace (see the module docstring).
 
     ``default_settings`` are OSQP 1.1's own defaults (``osqp_set_default_settings``), unchanged
-    except ``verbose``: ``eps_abs=1e-3``, ``eps_rel=1e-3``, ``eps_prim_inf=eps_dual_inf=1e-4``,
-    ``max_iter=4000``, ``time_limit=1e10`` s, ``polishing=False``, ``polish_refine_iter=3``,
+    except ``verbose`` and the project's cap on one call (``project_caps``, :mod:`wdcmm_qp.budget`):
+    ``time_limit=1`` s (OSQP's own is 1e10 s; the status is then ``run time limit reached``, a failed
+    solve), and ``eps_abs=1e-3``, ``eps_rel=1e-3``, ``eps_prim_inf=eps_dual_inf=1e-4``,
+    ``max_iter=4000``, ``polishing=False``, ``polish_refine_iter=3``,
     ``delta=1e-6``, ``rho=0.1``, ``rho_is_vec=True``, ``sigma=1e-6``, ``alpha=1.6``, ``scaling=10``,
     ``adaptive_rho=1`` (iteration-based), ``adaptive_rho_interval=50``, ``adaptive_rho_tolerance=5``,
     ``check_termination=25``, ``check_dualgap=True``, ``scaled_termination=False``.
@@ -129,9 +132,10 @@ class OsqpBackend(Backend):
     supports_warm_start = True
     supports_constraints = True
     supports_semidefinite = True
+    project_caps: dict[str, Any] = {"time_limit": SOLVER_TIME_LIMIT_S}
     default_settings: dict[str, Any] = {
         "verbose": False, "eps_abs": 1e-3, "eps_rel": 1e-3, "eps_prim_inf": 1e-4, "eps_dual_inf": 1e-4,
-        "max_iter": 4000, "time_limit": 1e10, "polishing": False, "polish_refine_iter": 3, "delta": 1e-6,
+        "max_iter": 4000, **project_caps, "polishing": False, "polish_refine_iter": 3, "delta": 1e-6,
         "rho": 0.1, "rho_is_vec": True, "sigma": 1e-6, "alpha": 1.6, "scaling": 10, "adaptive_rho": 1,
         "adaptive_rho_interval": 50, "adaptive_rho_tolerance": 5.0, "check_termination": 25,
         "check_dualgap": True, "scaled_termination": False,

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from proxsuite import proxqp
 
+from ...budget import PROXQP_MAX_ITER, PROXQP_MAX_ITER_IN
 from ...errors import ConfigError
 from ..problem import QPProblem
 from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
@@ -65,9 +66,12 @@ _PRIMAL_INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
 class ProxqpBackend(Backend):
     """ProxQP dense with a kept workspace (see the module docstring).
 
-    ``default_settings`` are proxsuite 0.8.0's own defaults, unchanged: ``eps_abs=1e-5``,
-    ``eps_rel=0`` (stop when the primal and dual residuals, inf-norm, are <= eps_abs), ``max_iter=10000``,
-    ``max_iter_in=1500``, ``verbose=False``, ``compute_timings=False``, ``check_duality_gap=False``,
+    ``default_settings`` are proxsuite 0.8.0's own defaults except the project's caps on one call
+    (``project_caps``, :mod:`wdcmm_qp.budget`): ``max_iter=1000`` outer and ``max_iter_in=100`` inner
+    iterations per outer one (ProxQP's own, 10000 and 1500, let one call run 140 s; the status is then
+    ``PROXQP_MAX_ITER_REACHED``, a failed solve), and ``eps_abs=1e-5``,
+    ``eps_rel=0`` (stop when the primal and dual residuals, inf-norm, are <= eps_abs), ``verbose=False``,
+    ``compute_timings=False``, ``check_duality_gap=False``,
     ``eps_primal_inf=eps_dual_inf=1e-4``, ``default_rho=1e-6``, ``default_mu_eq=1e-3``,
     ``default_mu_in=0.1``, ``nb_iterative_refinement=10``, ``compute_preconditioner=True``,
     ``update_preconditioner=False`` (the Ruiz scaling of the first ``init`` is kept by ``update``),
@@ -88,8 +92,9 @@ class ProxqpBackend(Backend):
     supports_warm_start = True
     supports_constraints = True
     supports_semidefinite = True
+    project_caps: dict[str, Any] = {"max_iter": PROXQP_MAX_ITER, "max_iter_in": PROXQP_MAX_ITER_IN}
     default_settings: dict[str, Any] = {
-        "eps_abs": 1e-5, "eps_rel": 0.0, "max_iter": 10000, "max_iter_in": 1500, "verbose": False,
+        **project_caps, "eps_abs": 1e-5, "eps_rel": 0.0, "verbose": False,
         "compute_timings": False, "check_duality_gap": False, "eps_primal_inf": 1e-4, "eps_dual_inf": 1e-4,
         "default_rho": 1e-6, "default_mu_eq": 1e-3, "default_mu_in": 0.1, "nb_iterative_refinement": 10,
         "compute_preconditioner": True, "update_preconditioner": False, "preconditioner_max_iter": 10,

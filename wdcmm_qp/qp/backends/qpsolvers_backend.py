@@ -9,6 +9,12 @@ magnitude; beyond that a side is absent, like a box bound) and ``A x = b`` (the 
 see :meth:`QPProblem.qpsolvers_rows`; every qpsolvers solver
 takes them. A singular H is passed on only to the solvers in :data:`SEMIDEFINITE` (checked on
 this machine by tests/test_constraints.py); the others refuse it before solving.
+
+One call is bounded (:data:`PROJECT_CAPS`, :mod:`wdcmm_qp.budget`): ProxQP's outer iterations
+and the OSQP and Clarabel time limit are set by the project unless the settings give them (ProxQP's
+one-shot ``solve`` takes no inner cap, so its outer cap is the direct backend's total, 1e5, over
+ProxQP's 1,500 inner iterations: 66); the other installed solvers stop on their own iteration caps
+(PIQP 250, DAQP) or are finite active-set methods (quadprog).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ...budget import PROXQP_MAX_ITER, PROXQP_MAX_ITER_IN, SOLVER_TIME_LIMIT_S
 from ...errors import ConfigError
 from ..problem import QPProblem
 from ._common import InfeasibleBounds, box_bounds, row_bounds
@@ -29,6 +36,12 @@ EXACT = {"quadprog", "daqp", "qpoases", "cvxopt_exact"}
 #: DAQP's automatic proximal regularisation). quadprog (Goldfarb-Idnani needs a Cholesky factor
 #: of H) is not one; solvers not listed are treated as not accepting it.
 SEMIDEFINITE = {"clarabel", "daqp", "osqp", "piqp", "proxqp"}
+#: Settings the project gives a solver unless overridden: caps on the work of one call.
+PROJECT_CAPS: dict[str, dict[str, Any]] = {
+    "proxqp": {"max_iter": PROXQP_MAX_ITER * PROXQP_MAX_ITER_IN // 1500},
+    "osqp": {"time_limit": SOLVER_TIME_LIMIT_S},
+    "clarabel": {"time_limit": SOLVER_TIME_LIMIT_S},
+}
 
 
 class QpsolversBackend(Backend):
@@ -41,6 +54,8 @@ class QpsolversBackend(Backend):
         self.name = f"qpsolvers:{solver}"
         self.exact = solver in EXACT
         self.supports_semidefinite = solver in SEMIDEFINITE
+        self.project_caps = dict(PROJECT_CAPS.get(solver, {}))
+        self.default_settings = dict(self.project_caps)
         super().__init__(n, settings=settings, warm_start=warm_start)
         self._probe()
 
