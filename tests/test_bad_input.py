@@ -428,3 +428,35 @@ def test_non_utf8_formulation_and_robot_files(tmp_path) -> None:
         w.load_formulation(str(f))
     with pytest.raises(ModelError, match="UnicodeDecodeError"):
         w.load_robot(str(f))
+
+
+# -- the long commands' own options: exit 2, one line, before anything is created ----------------
+
+LONG_COMMAND_CASES = {
+    "bench_stride_0": (["bench", "--stride", "0"], "--stride must be an integer >= 1, got 0"),
+    "bench_stride_neg": (["bench", "--stride", "-1"], "got -1"),
+    "bench_timeout_nan": (["bench", "--timeout", "nan"], "--timeout must be a finite number of seconds > 0, got nan"),
+    "bench_timeout_0": (["bench", "--timeout", "0"], "got 0.0"),
+    "bench_timeout_neg": (["bench", "--timeout", "-1"], "got -1.0"),
+    "bench_timeout_inf": (["bench", "--timeout", "inf"], "got inf"),
+    **{f"qp_experiment_dt_{name}": (["qp-experiment", "--dt", v], f"got {got}")
+       for name, v, got in (("nan", "nan", "nan"), ("neg", "-1", "-1.0"), ("0", "0", "0.0"), ("inf", "inf", "inf"))},
+    "qp_experiment_dt_tiny": (["qp-experiment", "--dt", "1e-300"], "steps, more than the cap"),
+    **{f"acc_experiment_dt_{name}": (["acc-experiment", "--dt", v], f"--dt must be a finite positive step, got {got}")
+       for name, v, got in (("nan", "nan", "nan"), ("neg", "-1", "-1.0"), ("0", "0", "0.0"), ("inf", "inf", "inf"))},
+    "acc_experiment_dt_tiny": (["acc-experiment", "--dt", "1e-6"], "takes 3e+07 steps, more than the cap"),
+    "acc_experiment_solver": (["acc-experiment", "--solver", "nope"], "'nope'"),
+    "acc_experiment_workers": (["acc-experiment", "--workers", "0"], "workers must be an integer >= 1"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(LONG_COMMAND_CASES))
+def test_long_command_bad_option(case, tmp_path, capsys):
+    argv, fragment = LONG_COMMAND_CASES[case]
+    out = tmp_path / "out"
+    rc = main([*argv, "--out", str(out)])
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("wdcmm-qp: error: "), (rc, cap.err)
+    assert fragment in lines[0], (fragment, lines[0])
+    assert not out.exists() and cap.out == ""

@@ -43,7 +43,7 @@ def _nonneg(v: Any) -> bool:
 def _bad_formulation(doc: dict[str, Any]) -> str | None:
     """Why the formulation document breaks a documented rule, or None if no rule says so."""
     law = doc.get("law", "wdcmm")
-    if law not in LAWS:
+    if not isinstance(law, str) or law not in LAWS:
         return f"unknown law {law!r}"
     for key in ("name", "description"):
         if key in doc and not isinstance(doc[key], str):

@@ -68,6 +68,7 @@ def test_second_writer_is_refused_with_the_holders_pid(tmp_path: Path) -> None:
     ["bench", "--quick", "--solvers", "daqp", "--settings", "default", "--no-warm", "--no-kinematics"],
     ["reproduce", "--jobs", "1", "--compare", "none", "--no-figures"],
     ["qp-experiment", "--tasks", "circle", "--schemes", "wdcmm", "--variants", "closed", "--workers", "1"],
+    ["acc-experiment", "--tasks", "circle", "--variants", "acc", "--workers", "1", "--no-figures"],
 ], ids=lambda a: a[0])
 def test_every_long_command_refuses_a_directory_another_process_writes(argv: list[str], tmp_path: Path,
                                                                          capsys) -> None:

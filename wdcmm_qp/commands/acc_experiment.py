@@ -40,7 +40,7 @@ def _check_steps(tasks: list[str] | None, dt: float) -> None:
     from ..trajectories import make_trajectory
 
     if not (math.isfinite(dt) and dt > 0):
-        raise ConfigError(f"--dt must be a finite positive step [s], got {dt!r}", name="dt", value=dt)
+        raise ConfigError(f"--dt must be a finite positive step, got {dt!r} s", name="dt", value=dt)
     for name in tasks or list(DEFAULT_TASKS):
         if name in TASKS:  # an unknown one is named by the experiment
             kind, params = TASKS[name]
