@@ -9,6 +9,7 @@ Fast profile in the default suite; ``-m fuzz`` runs the long one (tests/fuzz_sup
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -184,6 +185,14 @@ def _within_limits(target: str, qdot: np.ndarray | None, doc: dict[str, Any]) ->
             fail(target, "wrong_success", f"|qdot| = {np.abs(qdot[sl]).max():.6g} > {key} = {v}")
 
 
+def _parsed(raw: bytes) -> dict[str, Any]:
+    """The TOML document in ``raw`` (a truncated file can still be one), or {} if it is none."""
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return {}
+
+
 @profiles(fast=60, long=3000)
 def test_random_formulation_files(data: Any) -> None:
     """A random formulation file: a typed error, or a law whose step is finite and within its limits."""
@@ -209,7 +218,9 @@ def test_random_formulation_files(data: Any) -> None:
         form = load_formulation(str(path))
         return _step(make_law(form, ROBOT.n_q, robot=ROBOT))
 
-    run_one("formulation files", build_and_step, lambda qdot: _within_limits("formulation files", qdot, doc),
+    written = doc if mode == "text" else _parsed(raw)  # the limits the file that was written states
+
+    run_one("formulation files", build_and_step, lambda qdot: _within_limits("formulation files", qdot, written),
             bad=bad if mode in ("text", "bad_utf8", "deep") else None)
 
 
