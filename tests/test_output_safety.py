@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -83,31 +82,45 @@ def test_the_lock_nests_within_one_process(tmp_path: Path) -> None:
 
 
 RACE = textwrap.dedent("""
-    import json, sys, time
+    import json, os, sys, time
+    from pathlib import Path
     from wdcmm_qp.errors import OutputError
     from wdcmm_qp.infra.lock import OutputLock
-    base, t0, n = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+    base, me, other, n = Path(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4])
+
+    def wait_for(path):
+        deadline = time.time() + 60.0
+        while not path.exists():
+            if time.time() > deadline:
+                raise SystemExit(f"timed out waiting for {path}")
+            time.sleep(0.001)
+
     out = []
     for i in range(n):
-        while time.time() < t0 + 0.4 * i:   # both processes try at the same instant
-            pass
+        (base / f"ready{i}.{me}").touch()      # a barrier: both try at about the same instant
+        wait_for(base / f"ready{i}.{other}")
         try:
-            with OutputLock(f"{base}/trial{i}", command="racer"):
-                time.sleep(0.2)
+            with OutputLock(base / f"trial{i}", command="racer"):
+                (base / f"tried{i}.{me}").touch()
+                wait_for(base / f"tried{i}.{other}")   # hold the lock until the other has tried
             out.append("ok")
         except OutputError as exc:
+            (base / f"tried{i}.{me}").touch()
             out.append(str(exc))
     print(json.dumps(out))
 """)
 
 
 def test_two_writers_racing_for_one_directory_one_is_refused_in_each_of_20_trials(tmp_path: Path) -> None:
+    """Two processes try to lock one directory at once, 20 times. The holder keeps the lock until
+    the other has tried, so the outcome does not depend on scheduling: exactly one may win."""
     n = 20
-    t0 = time.time() + 3.0  # after both interpreters have started
-    procs = [subprocess.Popen([sys.executable, "-c", RACE, str(tmp_path), str(t0), str(n)],
-                              stdout=subprocess.PIPE, text=True, cwd=ROOT) for _ in range(2)]
-    results = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
-    assert time.time() > t0, "the trials did not start at the planned instant"
+    procs = [subprocess.Popen([sys.executable, "-c", RACE, str(tmp_path), me, other, str(n)],
+                              stdout=subprocess.PIPE, text=True, cwd=ROOT)
+             for me, other in (("a", "b"), ("b", "a"))]
+    outs = [p.communicate(timeout=300)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    results = [json.loads(o) for o in outs]
     for i in range(n):
         a, b = results[0][i], results[1][i]
         assert sorted([a == "ok", b == "ok"]) == [False, True], f"trial {i}: {a!r} / {b!r}"
