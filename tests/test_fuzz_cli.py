@@ -72,6 +72,8 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
         argv += ["--task-param", f"duration={draw(st.sampled_from(['0.05', '0.1']))}"]
         for name, (valid, invalid) in MODEL_OPTIONS.items():
             opt(name, valid, invalid)
+        if "1e-9" in argv and "--max-steps" in argv and argv[argv.index("--max-steps") + 1] == "0":
+            argv[argv.index("--max-steps") + 1] = "100000"  # a lifted cap and dt 1e-9: a real 5e7-step run, not bad
         for _ in range(draw(st.integers(0, 2))):
             opt("--task-param", *TASK_PARAMS, p_invalid=3)
         for _ in range(draw(st.integers(0, 2))):
