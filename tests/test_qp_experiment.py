@@ -11,7 +11,7 @@ import pytest
 
 from wdcmm_qp.cli import main
 from wdcmm_qp.errors import ConfigError
-from wdcmm_qp.experiments.constrained import run_constrained_experiment, run_damper_sweep
+from wdcmm_qp.experiments.constrained import run_constrained_experiment, run_damper_sweep, run_tolerance_sweep
 from wdcmm_qp.experiments.constrained.metrics import SampledPath, speed_violation
 from wdcmm_qp.experiments.constrained.runs import JOINT_VMAX, WHEEL_VMAX
 from wdcmm_qp.result import SimulationResult
@@ -118,6 +118,30 @@ def test_damper_sweep_small_grid(tmp_path) -> None:
     assert (tmp_path / "damper_tradeoff.png").is_file() and "floor" in (tmp_path / "damper_sweep.md").read_text()
 
 
+def test_tolerance_sweep_small_grid(tmp_path) -> None:
+    """Scheme 1 circle at dt = 0.1 s: the kappa runs, the damper rows (the shipped Scheme-1
+    tracking-first QP has none), the reference; ratios from the recorded errors."""
+    sweep = run_tolerance_sweep(tmp_path, tasks=["circle"], schemes=["scheme1"], kappas=(0.0, 0.1), dt=0.1,
+                                workers=2)
+    rows = sweep.rows
+    assert [(r["variant_key"], r["kappa"], r["damper"]) for r in rows] == [
+        ("priority", 0.0, False), ("priority", 0.1, False), ("damped", 0.1, True), ("damped", None, True),
+        ("qp", None, False)]
+    ref = rows[-1]["max_position_error_m"]
+    for r in rows:
+        assert r["error"] is None and r["max_bound_violation_rad_s"] <= 1e-9
+        res = SimulationResult.load(tmp_path / f"{r['run']}.npz")
+        assert r["error_ratio_to_weighted"] == pytest.approx(res.position_error.max() / ref, rel=1e-12)
+        qp = res.params["formulation"]["tables"].get("qp", {})
+        if r["variant_key"] == "priority":
+            assert qp == {"objective": "tracking_first", "tracking_tolerance": r["kappa"]}
+        assert ("damper" in res.params["formulation"]["tables"]) == r["damper"]
+    assert "kappa" in (tmp_path / "tolerance_sweep.md").read_text()
+    with pytest.raises(ConfigError) as err:
+        run_tolerance_sweep(tmp_path / "never", kappas=(-0.1,))
+    assert err.value.name == "kappas" and not (tmp_path / "never").exists()
+
+
 @pytest.mark.parametrize("kw, name", [({"tasks": ["square"]}, "tasks"), ({"schemes": []}, "schemes"),
                                       ({"variants": ["qp", "qp"]}, "variants"), ({"dt": 0.0}, "dt"),
                                       ({"dt": float("nan")}, "dt"), ({"workers": 0}, "workers"),
@@ -142,6 +166,8 @@ def test_damper_sweep_bad_grid(tmp_path, kw, name) -> None:
 def test_cli_sweep_rejects_variants(tmp_path, capsys) -> None:
     assert main(["qp-experiment", "--damper-sweep", "--variants", "qp", "--out", str(tmp_path / "x")]) == 2
     assert "--variants" in capsys.readouterr().err
+    assert main(["qp-experiment", "--damper-sweep", "--tolerance-sweep", "--out", str(tmp_path / "y")]) == 2
+    assert "not both" in capsys.readouterr().err and not (tmp_path / "y").exists()
 
 
 @pytest.mark.slow

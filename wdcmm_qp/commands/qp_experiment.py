@@ -1,5 +1,6 @@
 """``wdcmm-qp qp-experiment``: circle and V under velocity limits, closed form vs clipping vs the QPs;
-``--damper-sweep``: the tracking-first QP's damper trade-off instead."""
+``--damper-sweep``: the tracking-first QP's damper trade-off instead; ``--tolerance-sweep``: the
+effect of its tracking tolerance kappa."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import argparse
 from ..errors import ConfigError
 from ..experiments.constrained.damper_sweep import FLOORS, GAINS
 from ..experiments.constrained.runs import SCHEMES, TASKS, VARIANTS
+from ..experiments.constrained.tolerance_sweep import KAPPAS
 from .common import add_max_steps_arg
 
 
@@ -42,6 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="damper floors for --damper-sweep, fractions of w_arm(0) (default %(default)s)")
     p.add_argument("--gains", type=_numbers, default=list(GAINS),
                    help="damper gains for --damper-sweep [1/s] (default %(default)s)")
+    p.add_argument("--tolerance-sweep", action="store_true",
+                   help="run the tracking-first QP over tracking tolerances kappa instead of the experiment")
+    p.add_argument("--kappas", type=_numbers, default=list(KAPPAS),
+                   help="tracking tolerances for --tolerance-sweep [-] (default %(default)s)")
     add_max_steps_arg(p)
     p.set_defaults(func=run)
 
@@ -58,7 +64,19 @@ def run(args: argparse.Namespace) -> int:
 
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
               "workers": args.workers, "figures": not args.no_figures}
+    if args.damper_sweep and args.tolerance_sweep:
+        raise ConfigError("give --damper-sweep or --tolerance-sweep, not both", name="tolerance_sweep", value=True)
     with deferred_lock(args.out, command="wdcmm-qp qp-experiment"):  # taken once the inputs are checked
+        if args.tolerance_sweep:
+            from ..experiments.constrained.tolerance_sweep import run_tolerance_sweep
+
+            if args.variants is not None:
+                raise ConfigError("--variants does not apply to --tolerance-sweep", name="variants",
+                                  value=args.variants)
+            common.pop("figures")
+            tol = run_tolerance_sweep(args.out, kappas=tuple(args.kappas), **common)
+            print((tol.out_dir / "tolerance_sweep.md").read_text())
+            return 0
         if args.damper_sweep:
             if args.variants is not None:
                 raise ConfigError("--variants does not apply to --damper-sweep (it runs the tracking-first QP "

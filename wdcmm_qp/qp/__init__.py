@@ -32,16 +32,20 @@ def qp_objective(formulation: Formulation) -> str:
     """The formulation's ``[qp] objective`` (default ``"weighted"``).
 
     Raises:
-        ConfigError: ``[qp]`` not a table, an unknown key, or an unknown objective.
+        ConfigError: ``[qp]`` not a table, an unknown key, an unknown objective, or a
+            ``tracking_tolerance`` with another objective than ``"tracking_first"``.
     """
     table = formulation.tables.get("qp", {})
-    if not isinstance(table, dict) or set(table) - {"objective"}:
-        raise ConfigError(f"[qp] takes only objective = one of {sorted(OBJECTIVES)}, got {table!r}", name="qp",
-                          value=table)
+    if not isinstance(table, dict) or set(table) - {"objective", "tracking_tolerance"}:
+        raise ConfigError(f"[qp] takes only objective = one of {sorted(OBJECTIVES)} and tracking_tolerance, got "
+                          f"{table!r}", name="qp", value=table)
     objective = table.get("objective", "weighted")
     if objective not in OBJECTIVES:
         raise ConfigError(f"unknown [qp] objective {objective!r}; known: {sorted(OBJECTIVES)}", name="qp.objective",
                           value=objective)
+    if "tracking_tolerance" in table and objective != "tracking_first":
+        raise ConfigError(f"[qp] tracking_tolerance applies to objective = \"tracking_first\" only, not {objective!r}",
+                          name="qp.tracking_tolerance", value=table["tracking_tolerance"])
     return str(objective)
 
 

@@ -13,6 +13,11 @@ optional damper row ``a^T x >= lower`` (:mod:`.damper`):
   the feasible set an interior where stage 1's optimum lies on a face of the box, which keeps
   active-set solvers off degenerate working sets): the eq. (4) objective, i.e. the point closest to
   eq. (4) in its own metric among the best-tracking velocities.
+* **tracking tolerance** kappa >= 0 (``[qp] tracking_tolerance``): the WDCMM stage may give up
+  tracking down to ``|J d| <= (1 + kappa) |delta|``, a relative degradation of the best achievable
+  tracking (lexicographic optimisation with a tolerance). The ball is replaced by the largest cube
+  centred at delta, with one axis along delta, that it contains (:func:`tolerance_rows`), so the
+  stage stays a QP and the bound holds exactly; kappa = 0 is the strict slab above.
 * **progress stage** (time scaling): eq. (4) is linear in the progress rate sigma,
   ``x4(sigma) = sigma p + q0`` with ``p = A^+ [v; 0]`` for the path tangent v. In ``d0 = x - x4(1)``
   and the lag rate ``s = 1 - sigma`` it is the LP ``min s`` s.t. the box, the damper,
@@ -64,14 +69,48 @@ def tracking_stage(J: np.ndarray, x4: np.ndarray, lb: np.ndarray | None,
     return QPProblem(H, np.zeros_like(x4), dlb, dub, meta={"stage": "tracking", **(meta or {})}, **kw)
 
 
+def tolerance_rows(J: np.ndarray, delta: np.ndarray, kappa: float, tau: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows ``lc <= C d <= uc`` that keep ``|J d| <= (1 + kappa) |delta|`` [m/s] (and contain
+    ``J d = delta`` with a margin of at least tau).
+
+    With ``rho = |delta|``, ``R = (1 + kappa) rho`` and Q an orthonormal basis whose first column
+    is ``delta / rho``, the rows are ``Q^T (J d - delta) in [-w, w]^3``: a cube centred at delta
+    whose farthest corners ``(rho + w, w, w)`` lie on the ball of radius R, i.e.
+    ``(rho + w)^2 + 2 w^2 = R^2``, ``w = (sqrt(3 R^2 - 2 rho^2) - rho) / 3``, and at least
+    ``sqrt(3) tau``, so that the cube contains the strict slab (the bound is then
+    ``max(R, rho + 3 tau)``). kappa = 0 (or ``rho = 0``) gives the strict slab ``|J d - delta| <= tau``.
+    """
+    rho = float(np.linalg.norm(delta))
+    if kappa <= 0.0 or rho == 0.0:
+        return J, delta - tau, delta + tau
+    R = (1.0 + kappa) * rho
+    w = max(np.sqrt(3.0) * tau, (np.sqrt(3.0 * R * R - 2.0 * rho * rho) - rho) / 3.0)
+    Q = _basis_along(delta / rho)
+    C = Q.T @ J
+    c0 = Q.T @ delta
+    return C, c0 - w, c0 + w
+
+
+def _basis_along(u: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (columns) whose first column is the unit vector u (a Householder
+    reflection of the identity)."""
+    e = np.zeros_like(u)
+    e[0] = 1.0
+    v = u - e if u[0] <= 0.0 else u + e
+    H = np.eye(u.size) - 2.0 * np.outer(v, v) / float(v @ v)
+    return H * (1.0 if u[0] <= 0.0 else -1.0)
+
+
 def wdcmm_stage(J: np.ndarray, M: np.ndarray, x4: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None,
-                row: Row | None, delta: np.ndarray, *, meta: dict | None = None) -> QPProblem:
-    """Stage 2 (module docstring): the eq. (4) metric, the tracking ``J d = delta`` kept to tau."""
+                row: Row | None, delta: np.ndarray, *, tolerance: float = 0.0, meta: dict | None = None) -> QPProblem:
+    """Stage 2 (module docstring): the eq. (4) metric, the tracking ``J d = delta`` kept to tau, or
+    with ``tolerance`` kappa > 0 to ``|J d| <= (1 + kappa) |delta|``."""
     dlb, dub = _shift(x4, lb, ub)
     tau = TAU_REL * max(1.0, float(np.max(np.abs(J @ x4))))
-    C, lc, uc = J, delta - tau, delta + tau
+    C, lc, uc = tolerance_rows(J, delta, tolerance, tau)
     if row is not None:
-        C = np.vstack([J, row[0]])
+        C = np.vstack([C, row[0]])
         lc = np.r_[lc, row[1] - row[0] @ x4]
         uc = np.r_[uc, np.inf]
     return QPProblem(M, np.zeros_like(x4), dlb, dub, meta={"stage": "wdcmm", **(meta or {})}, C=C, lc=lc, uc=uc)

@@ -3,7 +3,9 @@ certified (``[qp] objective = "tracking_first"`` or ``"time_scaled"``; derivatio
 ``formulations/qp_derivation.md``).
 
 * :class:`TrackingFirstLaw`: stage 1 gives the best task velocity the limits (and the damper) allow,
-  stage 2 the eq. (4) objective among the velocities that keep it. No bound active: eq. (4) itself.
+  stage 2 the eq. (4) objective among the velocities that keep it, or with ``[qp]
+  tracking_tolerance = kappa`` among those that track at most (1 + kappa) times worse
+  (:func:`tracking_tolerance`). No bound active: eq. (4) itself.
   Where stage 2 fails (a degenerate working set: as many active constraints as unknowns) stage 1's
   certified point is integrated and a ``secondary_failures`` event counted.
 * :class:`TimeScaledLaw`: the progress rate sigma = d tau / dt along the trajectory's geometric path
@@ -31,6 +33,23 @@ from .priority import STAGE1_STATIONARITY, feasible, progress_stage, tracking_st
 from .step_certificate import StepCertificate, certify
 
 
+def tracking_tolerance(formulation: Any) -> float:
+    """The formulation's ``[qp] tracking_tolerance`` kappa [-] (default 0: strict priority).
+
+    Raises:
+        ConfigError: not a finite number >= 0 (another objective than ``"tracking_first"`` is
+            refused by :func:`~wdcmm_qp.qp.qp_objective`).
+    """
+    table = formulation.tables.get("qp", {})
+    if "tracking_tolerance" not in table:
+        return 0.0
+    v = table["tracking_tolerance"]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ConfigError(f"[qp] tracking_tolerance must be a finite number >= 0, got {v!r}",
+                          name="qp.tracking_tolerance", value=v)
+    return float(v)
+
+
 class TrackingFirstLaw(QPLaw):
     """Tracking has strict priority over damping and manipulability (module docstring)."""
 
@@ -41,6 +60,7 @@ class TrackingFirstLaw(QPLaw):
         require(self.solver_name, constraints=True, semidefinite=False)
         self.backend_stage2 = self._new_backend(self.n_q)
         self.events.update(path_left_steps=0, secondary_failures=0)
+        self.tracking_tolerance = tracking_tolerance(self.formulation)
 
     def _resolve(self, ks: KinematicState, x4: np.ndarray, M: np.ndarray, lb: np.ndarray | None,
                  ub: np.ndarray | None, row: Any) -> tuple[np.ndarray | None, StepCertificate | None, str, Any]:
@@ -53,7 +73,8 @@ class TrackingFirstLaw(QPLaw):
                                           stationarity_tol=max(self.stationarity_tol, STAGE1_STATIONARITY))
         if x1 is None:
             return None, c1, f"tracking stage: {status}", sol
-        p2 = wdcmm_stage(ks.J, M, x4, lb, ub, row, ks.J @ (x1 - x4), meta=self.meta)
+        p2 = wdcmm_stage(ks.J, M, x4, lb, ub, row, ks.J @ (x1 - x4), tolerance=self.tracking_tolerance,
+                         meta=self.meta)
         x, c2, status2, sol2 = self._solve(self.backend_stage2, p2, x4, box=(lb, ub), eq4=False)
         if x is None:
             # stage 1's point keeps the best tracking and every limit (certified): integrate it,
