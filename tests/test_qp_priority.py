@@ -11,8 +11,7 @@ from scipy.optimize import linprog, lsq_linear
 
 import wdcmm_qp as w
 from wdcmm_qp.errors import ConfigError
-from wdcmm_qp.qp import make_qp_law
-from wdcmm_qp.qp import metric
+from wdcmm_qp.qp import make_qp_law, metric
 from wdcmm_qp.qp.priority import MU_TRACK, TAU_REL, tolerance_rows
 from wdcmm_qp.resolution import damped_term, null_space_term, wdcmm_velocity
 
@@ -133,7 +132,10 @@ def test_tracking_tolerance_bounds_the_loss(states, eta: float) -> None:
         d_best = best.x - x4
         slack = np.sqrt(3) * TAU_REL * max(1.0, np.linalg.norm(t4))
         rho = np.sqrt(2 * best.cost + MU_TRACK * d_best @ d_best) + slack  # stage 1's tracking, at most
-        cost = lambda x: 0.5 * (x - x4) @ M @ (x - x4)  # noqa: E731
+
+        def cost(x: np.ndarray, x4: np.ndarray = x4, M: np.ndarray = M) -> float:
+            return 0.5 * float((x - x4) @ M @ (x - x4))
+
         c_strict = cost(strict(ks, rp, q=np.zeros(8)))
         for kappa, law in laws.items():
             x = law(ks, rp, q=np.zeros(8))
