@@ -129,6 +129,8 @@ class Controller:
         objective: ``"weighted"``, ``"tracking_first"`` or ``"time_scaled"`` (then use :meth:`step_scaled`).
         limits: limit objects (any number; the same kind twice is refused).
         damper: a :class:`ManipulabilityDamper`, or None.
+        tracking_tolerance: with ``objective="tracking_first"``: each constrained step tracks at most
+            (1 + tracking_tolerance) times worse than the best the limits allow [-] (0: strict).
         dt: control period [s], for the acceleration bound.
         settings, warm_start, fallback: as in the formulation's ``[solver]`` / ``[fallback]`` tables.
 
@@ -138,7 +140,8 @@ class Controller:
 
     def __init__(self, robot: Robot, parameters: Parameters | None = None, *, solver: str,
                  objective: str = "weighted", limits: list[_Limit] | tuple[_Limit, ...] = (),
-                 damper: ManipulabilityDamper | None = None, dt: float | None = None,
+                 damper: ManipulabilityDamper | None = None, tracking_tolerance: float = 0.0,
+                 dt: float | None = None,
                  settings: dict[str, Any] | None = None, warm_start: bool = False, fallback: str = "raise") -> None:
         prm = parameters if parameters is not None else Parameters()
         table: dict[str, Any] = {}
@@ -154,7 +157,10 @@ class Controller:
         if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt)
                                or dt <= 0):
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)
-        tables: dict[str, Any] = {"qp": {"objective": objective}, "solver": {"name": solver}, "limits": table}
+        qp: dict[str, Any] = {"objective": objective}
+        if tracking_tolerance != 0.0:
+            qp["tracking_tolerance"] = tracking_tolerance
+        tables: dict[str, Any] = {"qp": qp, "solver": {"name": solver}, "limits": table}
         if damper is not None:
             tables["damper"] = damper.to_dict()
         form = Formulation("controller", law="qp", nu=prm.nu, eta=prm.eta, lambda_p=prm.lambda_p, Lambda=prm.Lambda,

@@ -51,7 +51,8 @@ def tracking_tolerance(formulation: Any) -> float:
 
 
 class TrackingFirstLaw(QPLaw):
-    """Tracking has strict priority over damping and manipulability (module docstring)."""
+    """Tracking has priority over damping and manipulability: strict, or within the tracking
+    tolerance (module docstring)."""
 
     def __init__(self, *args: Any, **kw: Any) -> None:
         super().__init__(*args, **kw)
