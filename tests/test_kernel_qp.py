@@ -101,3 +101,128 @@ def test_other_objectives_are_refused(robot, kin, name):
     with pytest.raises(ConfigError) as ei:
         simulate(robot, name, CircleTask(duration=0.1), kinematics=kin, compiled=True)
     assert ei.value.name == "compiled"
+
+
+# --- the lean step (kernels/qp_step.py) against the generic law's pieces ---------------------
+
+def _cert_fields(c):
+    return (c.primal, c.stationarity, c.eq4_distance, c.ok, c.reason, c.row_violation)
+
+
+def _same_cert(a, b):
+    fa, fb = _cert_fields(a), _cert_fields(b)
+    assert fa[3:] == fb[3:] and fa[:2] == fb[:2], (fa, fb)
+    assert (math.isnan(fa[2]) and math.isnan(fb[2])) or fa[2] == fb[2], (fa, fb)
+
+
+@pytest.mark.parametrize("name", ["wdcmm_qp_joint_limits", "wdcmm_qp_accel", "scheme1_qp_accel"])
+def test_fast_box_is_the_limit_set_box(robot, name):
+    from wdcmm_qp.kernels.qp_step import FastBox
+    from wdcmm_qp.qp.limits import parse_limits
+
+    form = load_formulation(name)
+    limits = parse_limits(form.tables.get("limits"), robot.n_arm, robot=robot)
+    rng = np.random.default_rng(7)
+    box = FastBox(limits, 0.01)
+    for k in range(300):
+        q = np.r_[rng.normal(size=2), rng.uniform(-4.0, 4.0, robot.n_arm)]
+        prev = None if k % 7 == 0 else rng.normal(scale=0.5, size=robot.n_q)
+        lb, ub = box(q, prev)
+        rl, ru = limits.box(q, prev, 0.01)
+        assert np.array_equal(lb, rl) and np.array_equal(ub, ru)
+
+
+def test_box_certificate_is_certify():
+    """Same floats as the generic certificate on box problems: active sides, equalities, absent
+    bounds, touching bounds, violations and non-stationary points."""
+    import daqp
+
+    from wdcmm_qp.kernels.qp_step import box_certificate, inside_certificate
+    from wdcmm_qp.qp.problem import QPProblem
+    from wdcmm_qp.qp.step_certificate import certify
+
+    rng = np.random.default_rng(11)
+    n = 8
+    failed = 0
+    for k in range(400):
+        B = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-3, 2)
+        M = B @ B.T + 1e-3 * np.eye(n)
+        x4 = rng.normal(scale=2.0, size=n)
+        lo, hi = -rng.uniform(0.0, 1.0, n), rng.uniform(0.0, 1.0, n)
+        kind = k % 5
+        if kind == 1:  # shifted box: some sides active at the clipped point
+            lo, hi = lo + rng.normal(size=n), hi + rng.normal(size=n)
+            lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        if kind == 2:
+            lo[0] = hi[0] = 0.3  # an equality
+            lo[1], hi[2] = -np.inf, np.inf  # absent sides
+        d = np.clip(rng.normal(size=n), lo, hi)
+        if k % 2 == 0:  # the optimum (DAQP), clipped into the box as the law does
+            bl, bu = np.maximum(lo, -1e30), np.minimum(hi, 1e30)
+            z, _, flag, _ = daqp.solve(M, np.zeros(n), np.zeros((0, n)), bu, bl, np.zeros(n, dtype=np.intc),
+                                       primal_tol=1e-12)
+            assert flag == 1
+            d = np.clip(z, lo, hi)
+        if kind == 3:
+            d[3] = hi[3] + 1e-12 * (1 + abs(hi[3])) * rng.uniform(-1, 1)  # touching, either side
+        if kind == 4:
+            d[4] = hi[4] + 1e-6  # a violation
+        prob = QPProblem(M, np.zeros(n), lo, hi)
+        ref = certify(prob, d, x4=x4, stationarity_tol=1e-8)
+        got = box_certificate(M, d, lo, hi, x4, stationarity_tol=1e-8)
+        _same_cert(got, ref)
+        failed += not ref.ok
+        zero = np.zeros(n)
+        if np.all(lo <= 0.0) and np.all(hi >= 0.0):
+            _same_cert(inside_certificate(lo, hi), certify(prob, zero, x4=x4, stationarity_tol=1e-8))
+    assert 40 < failed < 360  # both outcomes exercised
+
+
+def test_lean_step_matches_generic_step(robot, kin):
+    """The compiled law's lean step against the generic step (QPLaw._solve_step) on the same
+    kernel data: same qdot and certificate, at states with and without active bounds, and the
+    shared DAQP workspace alternating between the two entries."""
+    form = load_formulation("wdcmm_qp_joint_limits")
+    ck = CompiledKinematics(robot, form)
+    law = CompiledQPLaw(form, robot.n_q, robot=robot)
+    law.bind(dt=0.01)
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for k in range(200):
+        p = np.r_[rng.normal(size=2), rng.uniform(-math.pi, math.pi, 1 + robot.n_arm)]
+        q = np.r_[rng.normal(size=2), p[3:]]
+        rp = rng.normal(scale=0.3 if k % 2 else 0.02, size=3)
+        cs = ck.evaluate(p)
+        if cs.degenerate:
+            continue
+        x = law(cs, rp, q=q, qdot_prev=None)
+        lean = dict(law.last_info)
+        x4 = cs.G @ rp + cs.n
+        xg = law._generic(cs, rp, x4, q, None, 0.0)
+        gen = law.last_info
+        kinds.add(lean["solver_status"])
+        assert np.max(np.abs(x - xg)) <= 1e-12 * max(1.0, np.max(np.abs(x4)))
+        for key in ("bound_violation", "cert_ok", "cert_row_violation", "fallback_used"):
+            assert lean[key] == gen[key], key
+        assert (math.isnan(lean["cert_eq4_distance"]) == math.isnan(gen["cert_eq4_distance"]))
+        assert lean["cert_stationarity"] <= law.stationarity_tol
+        lb, ub = law.box(q, None)[:2]
+        assert np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
+    assert kinds == {"inside_box", "optimal"}
+
+
+def test_lean_step_refuses_bad_input_like_the_law(robot):
+    form = load_formulation("wdcmm_qp_limits")
+    ck = CompiledKinematics(robot, form)
+    law = CompiledQPLaw(form, robot.n_q, robot=robot)
+    law.bind(dt=0.01)
+    cs = ck.evaluate(np.r_[0.0, 0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9][:3 + robot.n_arm])
+    q = np.zeros(robot.n_q)
+    with pytest.raises(ConfigError) as ei:
+        law(cs, np.array([np.nan, 0.0, 0.0]), q=q)
+    assert ei.value.name == "r_prime"
+    with pytest.raises(ConfigError) as ei:
+        law(cs, np.zeros(3), q=np.full(robot.n_q, np.inf))
+    assert ei.value.name == "q"
+    with pytest.raises(ConfigError):
+        law(cs, np.zeros(3), q=None)

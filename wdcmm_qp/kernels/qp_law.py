@@ -4,12 +4,19 @@
 kinematics and everything of the step's QP except the box: a :class:`KernelState` carries
 ``G``, ``n`` (``x4 = G r' + n``) and the metric ``M``. :class:`CompiledQPLaw` is the QP law of
 :mod:`wdcmm_qp.qp.law` (same box, solver, certificate, fallback and recorded facts) building its
-deviation-form QP from that data instead of from SVDs in numpy. At a degenerate state (flag) it
-uses the numpy step. Supported: the ``weighted`` objective without ``[damper]``.
+deviation-form QP from that data instead of from SVDs in numpy, through the lean step of
+:mod:`.qp_step`: the box in few numpy calls; no solver call when eq. (4) lies in the box (then
+d = 0 exactly, status ``"inside_box"``, no iterations); otherwise DAQP's lean entry
+(:meth:`~wdcmm_qp.qp.backends.daqp_backend.DaqpBackend.solve_box`, other solvers through the
+generic step) and the box-only certificate. Whatever the lean step cannot settle (an empty box, a
+failed solve or certificate, non-finite input) goes through the generic step of
+:class:`~wdcmm_qp.qp.law.QPLaw`, which raises or falls back by the policy. At a degenerate state
+(flag) it uses the numpy step. Supported: the ``weighted`` objective without ``[damper]``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +34,7 @@ from ..robot import Robot
 from .buffer import Buffered
 from .closed_form import structure
 from .functions import qp_data_kernel
+from .qp_step import NO_BOUNDS, FastBox, box_certificate, inside_certificate
 
 
 @dataclass(frozen=True)
@@ -67,17 +75,24 @@ class CompiledKinematics:
         prm[:] = np.r_[law_prm, ETA_FLOOR]
         self._out = out = self._call.outputs[0]
         o = 5 + 3 * nq + nq
-        self._views = (out[:3], out[5:5 + 3 * nq].reshape((3, nq), order="F"), out[5 + 3 * nq:o],
-                       out[o:o + 3 * nq].reshape((nq, 3), order="F"), out[o + 3 * nq:o + 4 * nq],
-                       out[o + 4 * nq:o + 4 * nq + nq * nq].reshape((nq, nq), order="F"))
+        # slices of one copy of the output: g, J, xi, G, n (M is copied C-contiguous for the solver)
+        self._cuts = (slice(0, 3), slice(5, 5 + 3 * nq), slice(5 + 3 * nq, o), slice(o, o + 3 * nq),
+                      slice(o + 3 * nq, o + 4 * nq))
+        self._m = out[o + 4 * nq:o + 4 * nq + nq * nq].reshape((nq, nq), order="F")
         self._eval = self._call.eval
+        self._nq = nq
 
     def evaluate(self, p: np.ndarray) -> KernelState:
         self._p[:] = p
         self._eval()
-        g, J, xi, G, n, M = (v.copy() for v in self._views)
-        out = self._out
-        return KernelState(g, J, float(out[3]), float(out[4]), xi, None, G, n, M, bool(out[-1] != 0.0))
+        out = self._out.copy()
+        nq, (cg, cj, cx, cG, cn) = self._nq, self._cuts
+        st = object.__new__(KernelState)
+        # the frozen dataclass's fields set directly: ~4x cheaper than its __init__ (same instance)
+        st.__dict__.update(position=out[cg], J=out[cj].reshape((3, nq), order="F"), w=float(out[3]),
+                           w_arm=float(out[4]), xi=out[cx], xi_arm=None, G=out[cG].reshape((nq, 3), order="F"),
+                           n=out[cn], M=self._m.copy(), degenerate=bool(out[-1] != 0.0))
+        return st
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._kin, name)
@@ -87,9 +102,14 @@ class CompiledQPLaw(QPLaw):
     """The QP law (see :class:`~wdcmm_qp.qp.law.QPLaw`) on :class:`KernelState` data."""
 
     kernel_info: dict[str, Any] | None = None
+    _fast_box: FastBox | None = None
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "kernel": self.kernel_info}
+
+    def bind(self, *, dt: float) -> None:
+        super().bind(dt=dt)
+        self._fast_box = None
 
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
@@ -97,6 +117,54 @@ class CompiledQPLaw(QPLaw):
             return super().__call__(ks, r_prime, q=q, qdot_prev=qdot_prev)
         t0 = time.perf_counter()
         x4 = ks.G @ r_prime + ks.n  # type: ignore[operator]
+        if self.limits.any:
+            if q is None or not math.isfinite(float(x4 @ x4) + float(q @ q) + (
+                    0.0 if qdot_prev is None else float(qdot_prev @ qdot_prev))):
+                return self._generic(ks, r_prime, x4, q, qdot_prev, t0)  # raises the input's ConfigError
+            box = self._fast_box
+            if box is None:
+                box = self._fast_box = FastBox(self.limits, self.dt)
+            lb, ub = box(q, qdot_prev)
+            lo, hi = lb - x4, ub - x4
+            inside = bool((lo <= 0.0).all() and (hi >= 0.0).all())
+            if not inside and not (lb <= ub).all():
+                return self._generic(ks, r_prime, x4, q, qdot_prev, t0)  # an empty box: the policy decides
+        elif not math.isfinite(float(x4 @ x4)):
+            return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
+        else:
+            inside = True
+        sol = None
+        if inside:  # d = 0 is the exact solution
+            build_time = time.perf_counter() - t0
+            x, cert = x4, inside_certificate(lo, hi) if self.limits.any else NO_BOUNDS
+        else:
+            solve_box = getattr(self.backend, "solve_box", None)
+            if solve_box is None:
+                return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
+            M = ks.M
+            build_time = time.perf_counter() - t0
+            sol = solve_box(M, lo, hi)
+            if not sol.success:
+                return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
+            x = np.minimum(np.maximum(x4 + sol.x, lb), ub)
+            cert = box_certificate(M, x - x4, lo, hi, x4, stationarity_tol=self.stationarity_tol)  # type: ignore[arg-type]
+            if not cert.ok:
+                return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
+        self.last_info = {
+            "solver_status": "inside_box" if sol is None else sol.status, "solver_success": 1.0,
+            "solver_iterations": 0.0 if sol is None else float(sol.iterations),  # type: ignore[arg-type]
+            "build_time": build_time, "setup_time": 0.0 if sol is None else sol.setup_time,
+            "solve_time": 0.0 if sol is None else sol.solve_time, "bound_violation": cert.primal,
+            "cert_stationarity": cert.stationarity, "cert_eq4_distance": cert.eq4_distance, "cert_ok": 1.0,
+            "cert_row_violation": 0.0, "fallback_used": 0.0, "box_relaxed": 0.0,
+        }
+        return x
+
+    def _generic(self, ks: KernelState, r_prime: np.ndarray, x4: np.ndarray, q: np.ndarray | None,
+                 qdot_prev: np.ndarray | None, t0: float) -> np.ndarray:
+        """The generic step of :class:`QPLaw` on the kernel's data (input checks, empty boxes,
+        failures, fallbacks)."""
+        self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
         M = ks.M
         zeros = np.zeros(self.n_q)
 

@@ -21,6 +21,11 @@ presence, number of rows and which rows are equalities) call ``Model.update`` (H
 bounds) and re-solve in the same memory. Anything else, a failed solve, or :meth:`reset` sets
 up a new model.
 
+Lean entry (:meth:`DaqpBackend.solve_box`): ``min 1/2 x^T H x`` over a box only, for a caller
+that guarantees a finite symmetric positive definite H and NaN-free bounds (the compiled QP law);
+the same workspace, settings, key and exit handling as :meth:`solve`, without the problem object,
+its checks and the copies.
+
 Warm start (``warm_start=True``): DAQP's ``Model.update`` keeps the working set of the previous
 solve unless a ``sense`` array is passed, so a warm solve starts from the previous active set
 (typically 1 iteration on slowly varying problems, against one per active bound from scratch).
@@ -106,13 +111,63 @@ class DaqpBackend(Backend):
         except (TypeError, ValueError, OverflowError) as exc:
             raise ConfigError(f"solver 'daqp' rejected settings {self.settings}: {exc}", name="settings",
                               value=self.settings) from exc
+        self._zeros = np.zeros(0)
         self.setups = 0  # workspaces set up so far (the first solve, then each re-setup)
         self.reset()
 
     def reset(self) -> None:
         self._model: Any = None
+        self._kept: tuple[np.ndarray, ...] = ()  # the arrays DAQP points into
         self._key: tuple[Any, ...] | None = None
         self._sense0: Any = None  # every inequality inactive, the equalities (a cold start)
+
+    def _f0(self, n: int) -> np.ndarray:
+        """A kept zero cost vector of length n."""
+        if self._zeros.shape[0] != n:
+            self._zeros = np.zeros(n)
+        return self._zeros
+
+    def solve_box(self, H: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
+        """Solve ``min 1/2 x^T H x`` over ``lo <= x <= hi`` (see the module docstring; H is kept
+        by DAQP until the next solve, so it must not be modified in between)."""
+        t0 = time.perf_counter()
+        n = H.shape[0]
+        bl = np.clip(lo, -DAQP_INF, DAQP_INF)
+        bu = np.clip(hi, -DAQP_INF, DAQP_INF)
+        key = (n, True, 0, None)  # the key of solve() for a box without rows: one workspace for both
+        if self._model is None or key != self._key:
+            self.reset()
+            sense0 = np.zeros(n, dtype=np.intc)
+            model = daqp.Model()
+            model.settings = self.settings
+            flag, _ = model.setup(H, self._f0(n), np.zeros((0, n)), bu, bl, sense0.copy())
+            if flag < 0:
+                return QPSolution(None, False, f"setup failed: {_status(flag)}", None,
+                                  time.perf_counter() - t0, 0.0)
+            self._model, self._key, self._sense0 = model, key, sense0
+            self._kept = (H, bu, bl)
+            self.setups += 1
+        else:
+            # f too: after a setup by solve() DAQP would still point into that call's f
+            f = self._f0(n)
+            if self.warm_start:
+                flag = self._model.update(H=H, f=f, bupper=bu, blower=bl)
+            else:
+                flag = self._model.update(H=H, f=f, bupper=bu, blower=bl, sense=self._sense0.copy())
+            if flag < 0:
+                self.reset()
+                return QPSolution(None, False, f"update failed: {_status(flag)}", None,
+                                  time.perf_counter() - t0, 0.0)
+            self._kept = (H, bu, bl)
+        t1 = time.perf_counter()
+        x, _fval, exitflag, info = self._model.solve()
+        t2 = time.perf_counter()
+        if int(exitflag) != 1 or not np.isfinite(x).all():
+            self.reset()
+            status = _status(exitflag) if int(exitflag) != 1 else f"{_status(exitflag)} (non-finite x)"
+            return QPSolution(None, False, status, int(info["iterations"]), t1 - t0, t2 - t1)
+        return QPSolution(x, True, "optimal", int(info["iterations"]), t1 - t0, t2 - t1,
+                          dual_box=info["lam"])
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
