@@ -61,7 +61,7 @@ class _Recorder:
         n_p = len(y) - 2
         R = self.rows
         R["t"].append(t)
-        R["q"].append(np.r_[y[n_p:], y[3:n_p]])
+        R["q"].append(np.concatenate((y[n_p:], y[3:n_p])))
         R["pose"].append(y[:3].copy())
         R["qdot"].append(qdot)
         R["r"].append(r)
@@ -197,7 +197,7 @@ def simulate(
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:
         p = y[:n_p]
         ks = kin.evaluate(p)
-        q = np.r_[y[n_p:n_p + 2], y[3:n_p]]
+        q = np.concatenate((y[n_p:n_p + 2], y[3:n_p]))
         if scaled:  # the state's last entry is the progress tau along the path [s]
             r_d, tangent = ref.path(y[-1])
             qdot, sigma = the_law.step(ks, tangent, lam * (r_d - ks.position), q=q,  # type: ignore[attr-defined]
@@ -207,7 +207,7 @@ def simulate(
             qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
-        ydot = np.r_[kin.platform_rates(p[2], qdot), qdot[:2]]
+        ydot = np.concatenate((kin.platform_rates(p[2], qdot), qdot[:2]))
         if scaled:
             ydot = np.r_[ydot, sigma]
         return ydot, qdot, (ks, r_d)

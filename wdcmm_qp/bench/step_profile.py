@@ -5,6 +5,7 @@
   around it; the QP + DAQP step with box limits (``wdcmm_qp_limits``) split into the kernel call
   (kinematics, eq. (4), metric), the box and the QP build, the solver (DAQP's own setup + solve,
   and the backend wrapper), and the rest of the law (the project's certificate, bookkeeping);
+  the steps whose eq. (4) lies inside the box (no solver call) and those with an active bound;
   the uncompiled steps for comparison.
 * :func:`runs`: the 30 s circle, compiled and not: wall time, and for the compiled closed form
   the references (Python), the C loop and the result assembly.
@@ -83,7 +84,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
         law.bind(dt=qrun.params["dt_s"])  # type: ignore[attr-defined]
     qref = task.reference(qrun.r[0])
     cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_own", "solver_call",
-                                                     "step", "uncompiled")}
+                                                     "step", "step_inside", "step_active", "uncompiled")}
     gc.disable()
     try:
         for k in range(min(n, len(qrun.t))):
@@ -106,13 +107,15 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
             cols["build"].append(info["build_time"])
             cols["solver_own"].append(own)
             cols["step"].append(t2 - t0)
+            cols["step_inside" if info["solver_status"] == "inside_box" else "step_active"].append(t2 - t0)
             cols["uncompiled"].append(t3 - t2)
     finally:
         if gc_was:
             gc.enable()
     rest = np.array(cols["law"]) - np.array(cols["build"]) - np.array(cols["solver_own"])
     out["qp_daqp_limits"] = {**{k: _q(v) for k, v in cols.items() if v}, "law_rest": _q(rest),
-                             "compiled": ck.kernel.compiled}
+                             "compiled": ck.kernel.compiled,
+                             "active_fraction": len(cols["step_active"]) / max(1, len(cols["step"]))}
     return out
 
 
@@ -158,6 +161,10 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
          f"| closed form: Python around it (input/output copies) | {mp(cf['python'])} |",
          f"| closed form, uncompiled (Kinematics.evaluate + SVD law) | {mp(cf['uncompiled'])} |",
          f"| QP + DAQP, box limits: whole step (target <= 12 us median) | {mp(qp['step'])} |",
+         f"| QP: steps with eq. (4) inside the box (no solve) | {mp(qp['step_inside'])} |"
+         if "step_inside" in qp else "| QP: steps with eq. (4) inside the box (no solve) | none |",
+         f"| QP: steps with an active bound ({100 * qp['active_fraction']:.0f} % of the steps) | "
+         f"{mp(qp['step_active'])} |" if "step_active" in qp else "| QP: steps with an active bound | none |",
          f"| QP: compiled kernel (kinematics, eq. (4), metric) | {mp(qp['kernel'])} |",
          f"| QP: box + QP build | {mp(qp['build'])} |",
          f"| QP: DAQP's own setup + solve | {mp(qp['solver_own'])} |",

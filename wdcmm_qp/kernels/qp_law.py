@@ -107,6 +107,10 @@ class CompiledQPLaw(QPLaw):
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "kernel": self.kernel_info}
 
+    def __init__(self, formulation: Formulation, n_q: int, **options: Any) -> None:
+        super().__init__(formulation, n_q, **options)
+        self._limited = self.limits.any
+
     def bind(self, *, dt: float) -> None:
         super().bind(dt=dt)
         self._fast_box = None
@@ -117,7 +121,8 @@ class CompiledQPLaw(QPLaw):
             return super().__call__(ks, r_prime, q=q, qdot_prev=qdot_prev)
         t0 = time.perf_counter()
         x4 = ks.G @ r_prime + ks.n  # type: ignore[operator]
-        if self.limits.any:
+        limited = self._limited
+        if limited:
             if q is None or not math.isfinite(float(x4 @ x4) + float(q @ q) + (
                     0.0 if qdot_prev is None else float(qdot_prev @ qdot_prev))):
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)  # raises the input's ConfigError
@@ -136,7 +141,7 @@ class CompiledQPLaw(QPLaw):
         sol = None
         if inside:  # d = 0 is the exact solution
             build_time = time.perf_counter() - t0
-            x, cert = x4, inside_certificate(lo, hi) if self.limits.any else NO_BOUNDS
+            x, cert = x4, inside_certificate(lo, hi) if limited else NO_BOUNDS
         else:
             solve_box = getattr(self.backend, "solve_box", None)
             if solve_box is None:

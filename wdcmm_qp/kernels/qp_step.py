@@ -82,11 +82,11 @@ def box_certificate(M: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
     """:func:`~wdcmm_qp.qp.step_certificate.certify` of d for ``min 1/2 d^T M d``,
     ``lo <= d <= hi`` (no rows), see the module docstring. A loop over Python floats: at n = 9
     about 3x faster than the ~20 numpy calls of the vectorised form."""
-    primal = max(0.0, float((lo - d).max()), float((d - hi).max()))
     scale = float(np.sum(np.abs(M), axis=1).max())
-    stat = dmax = 0.0
+    primal = stat = dmax = 0.0
     touched = False
     for gk, v, lk, uk in zip((M @ d).tolist(), d.tolist(), lo.tolist(), hi.tolist(), strict=True):
+        primal = max(primal, lk - v, v - uk)
         av = abs(v)
         dmax = max(dmax, av)
         tol = ACTIVE_TOL * (1.0 + av)

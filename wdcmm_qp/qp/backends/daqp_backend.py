@@ -132,8 +132,8 @@ class DaqpBackend(Backend):
         by DAQP until the next solve, so it must not be modified in between)."""
         t0 = time.perf_counter()
         n = H.shape[0]
-        bl = np.clip(lo, -DAQP_INF, DAQP_INF)
-        bu = np.clip(hi, -DAQP_INF, DAQP_INF)
+        bl = np.minimum(np.maximum(lo, -DAQP_INF), DAQP_INF)
+        bu = np.minimum(np.maximum(hi, -DAQP_INF), DAQP_INF)
         key = (n, True, 0, None)  # the key of solve() for a box without rows: one workspace for both
         if self._model is None or key != self._key:
             self.reset()
