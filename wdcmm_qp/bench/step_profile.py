@@ -17,6 +17,7 @@ Every number is a median (and p95) in microseconds, or seconds for whole runs (m
 from __future__ import annotations
 
 import gc
+import os
 import time
 from typing import Any
 
@@ -43,7 +44,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     robot = robot if robot is not None else load_robot("wmsdm")
     kin = Kinematics(robot)
     task = CircleTrajectory(duration=duration)
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"load_average_start": os.getloadavg()[0]}
     gc_was = gc.isenabled()
     # closed form, along its own run
     run = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
@@ -83,7 +84,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     for law in (law_c, law_p):
         law.bind(dt=qrun.params["dt_s"])  # type: ignore[attr-defined]
     qref = task.reference(qrun.r[0])
-    cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_own", "solver_call",
+    cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_all", "solver_own",
                                                      "step", "step_inside", "step_active", "uncompiled")}
     gc.disable()
     try:
@@ -105,17 +106,20 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
             cols["kernel"].append(t1 - t0)
             cols["law"].append(t2 - t1)
             cols["build"].append(info["build_time"])
-            cols["solver_own"].append(own)
+            cols["solver_all"].append(own)
+            if info["solver_status"] != "inside_box":
+                cols["solver_own"].append(own)
             cols["step"].append(t2 - t0)
             cols["step_inside" if info["solver_status"] == "inside_box" else "step_active"].append(t2 - t0)
             cols["uncompiled"].append(t3 - t2)
     finally:
         if gc_was:
             gc.enable()
-    rest = np.array(cols["law"]) - np.array(cols["build"]) - np.array(cols["solver_own"])
+    rest = np.array(cols["law"]) - np.array(cols["build"]) - np.array(cols.pop("solver_all"))
     out["qp_daqp_limits"] = {**{k: _q(v) for k, v in cols.items() if v}, "law_rest": _q(rest),
                              "compiled": ck.kernel.compiled,
                              "active_fraction": len(cols["step_active"]) / max(1, len(cols["step"]))}
+    out["load_average_end"] = os.getloadavg()[0]
     return out
 
 
@@ -167,13 +171,34 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
          f"{mp(qp['step_active'])} |" if "step_active" in qp else "| QP: steps with an active bound | none |",
          f"| QP: compiled kernel (kinematics, eq. (4), metric) | {mp(qp['kernel'])} |",
          f"| QP: box + QP build | {mp(qp['build'])} |",
-         f"| QP: DAQP's own setup + solve | {mp(qp['solver_own'])} |",
+         f"| QP: DAQP's own setup + solve (steps with an active bound) | {mp(qp['solver_own'])} |",
          f"| QP: rest of the law (backend wrapper, certificate, bookkeeping) | {mp(qp['law_rest'])} |",
          f"| QP + DAQP, uncompiled step | {mp(qp['uncompiled'])} |"]
-    if not whole:
-        return L
-    L += ["", "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
-    targets = {"closed_form_compiled": " (target <= 0.05 s)", "qp_limits_compiled": " (target <= 0.4 s)"}
-    for label, v in whole.items():
-        L.append(f"| {label}{targets.get(label, '')} | {v['wall_s']:.3f} | {v['compute_time_sum_s']:.3f} |")
+    if whole:
+        L += ["", "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
+        targets = {"closed_form_compiled": " (target <= 0.05 s)", "qp_limits_compiled": " (target <= 0.4 s)"}
+        for label, v in whole.items():
+            L.append(f"| {label}{targets.get(label, '')} | {v['wall_s']:.3f} | {v['compute_time_sum_s']:.3f} |")
+    return L + ["", *target_lines(steps, whole)]
+
+
+def target_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> list[str]:
+    """The targets of the compiled kernels next to this run's numbers, with the machine's load."""
+    cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
+    load = (f"load average {steps['load_average_start']:.2f} -> {steps['load_average_end']:.2f}, "
+            f"{os.cpu_count()} cores" if "load_average_start" in steps else "load not recorded")
+
+    def row(what: str, value: float, limit: float, unit: str, extra: str = "") -> str:
+        verdict = "met" if value <= limit else "not met"
+        return f"| {what} <= {limit:g} {unit} | {value:.3g} {unit}{extra} | {verdict} |"
+
+    L = [f"Targets ({load}):", "", "| target | measured | verdict |", "|---|---|---|",
+         row("closed-form control step, median", cf["step"]["median"], 5.0, "us",
+             f" (p95 {cf['step']['p95']:.3g})"),
+         row("QP + DAQP step with box limits, median", qp["step"]["median"], 12.0, "us",
+             f" (p95 {qp['step']['p95']:.3g})")]
+    if whole:
+        for label, limit in (("closed_form_compiled", 0.05), ("qp_limits_compiled", 0.4)):
+            if label in whole:
+                L.append(row(f"30 s circle, {label}, wall", whole[label]["wall_s"], limit, "s"))
     return L
