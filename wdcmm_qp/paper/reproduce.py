@@ -162,15 +162,25 @@ def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str
     rob, kin = _model(robot)
     rd = get_reading(reading)
     error = None
+    opts = rd.simulate_options(integrator)
     try:
         res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
-                       **rd.simulate_options(integrator))  # validated as _config() before the workers start
+                       compiled=_compiled(spec, opts), **opts)  # validated as _config() before the workers start
     except SimulationError as exc:
         if exc.result is None:
             raise
         res, error = exc.result, str(exc)
     files = [res.save(d, spec.name) for d in out_dirs]
     return res, error, time.perf_counter() - t0, files
+
+
+def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
+    """Whether a run goes through the compiled RK4 loop (closed-form laws under RK4; the same arrays
+    to <= 1e-10 rad, docs/performance.md)."""
+    from ..formulation import load_formulation
+    from ..kernels.run import CLOSED_FORM_LAWS
+
+    return opts["integrator"] == "rk4" and load_formulation(spec.formulation).law in CLOSED_FORM_LAWS
 
 
 def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
