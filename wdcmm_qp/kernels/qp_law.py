@@ -131,7 +131,7 @@ class CompiledQPLaw(QPLaw):
                 box = self._fast_box = FastBox(self.limits, self.dt)
             lb, ub = box(q, qdot_prev)
             lo, hi = lb - x4, ub - x4
-            inside = bool((lo <= 0.0).all() and (hi >= 0.0).all())
+            inside = bool(lo.max() <= 0.0 and hi.min() >= 0.0)  # NaN-safe: a NaN is never inside
             if not inside and not (lb <= ub).all():
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)  # an empty box: the policy decides
         elif not math.isfinite(float(x4 @ x4)):
@@ -148,7 +148,7 @@ class CompiledQPLaw(QPLaw):
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
             M = ks.M
             build_time = time.perf_counter() - t0
-            sol = solve_box(M, lo, hi)
+            sol = solve_box(M, lo, hi, finite=box.finite)
             if not sol.success:
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
             x = np.minimum(np.maximum(x4 + sol.x, lb), ub)

@@ -39,6 +39,8 @@ class FastBox:
     def __init__(self, limits: LimitSet, dt: float | None) -> None:
         self.limits, self.dt = limits, dt
         self.vlb, self.vub = limits.velocity_box()
+        #: every box is finite (then so are lb - x4, ub - x4 for a finite x4): a finite velocity box
+        self.finite = bool(np.isfinite(self.vlb).all() and np.isfinite(self.vub).all())
         self._pos = limits.pos_gain is not None
         if self._pos:
             self._plo = (self.vlb[2:], self.vub[2:])

@@ -127,13 +127,17 @@ class DaqpBackend(Backend):
             self._zeros = np.zeros(n)
         return self._zeros
 
-    def solve_box(self, H: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> QPSolution:
-        """Solve ``min 1/2 x^T H x`` over ``lo <= x <= hi`` (see the module docstring; H is kept
-        by DAQP until the next solve, so it must not be modified in between)."""
+    def solve_box(self, H: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, finite: bool = False) -> QPSolution:
+        """Solve ``min 1/2 x^T H x`` over ``lo <= x <= hi`` (see the module docstring; H, lo and hi
+        are kept by DAQP until the next solve, so they must not be modified in between).
+        ``finite=True``: the caller knows every bound is finite (not replaced by ``DAQP_INF``)."""
         t0 = time.perf_counter()
         n = H.shape[0]
-        bl = np.minimum(np.maximum(lo, -DAQP_INF), DAQP_INF)
-        bu = np.minimum(np.maximum(hi, -DAQP_INF), DAQP_INF)
+        if finite:
+            bl, bu = lo, hi
+        else:
+            bl = np.minimum(np.maximum(lo, -DAQP_INF), DAQP_INF)
+            bu = np.minimum(np.maximum(hi, -DAQP_INF), DAQP_INF)
         key = (n, True, 0, None)  # the key of solve() for a box without rows: one workspace for both
         if self._model is None or key != self._key:
             self.reset()
