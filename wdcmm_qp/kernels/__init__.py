@@ -13,6 +13,8 @@ One concept per module:
 * :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws;
 * :mod:`.qp_data`, :mod:`.qp_law`: the QP step's data (x4, metric) in one compiled call, and the
   QP law on it (``simulate(..., compiled=True)`` for QP laws);
+* :mod:`.qp_step`: the lean QP step (the box, eq. (4) inside it without a solve, the box-only
+  certificate);
 * :mod:`.batch`: many (nu, eta) runs of a closed-form formulation as one batch (sweeps).
 
 Part of the library core: may import the core (errors, formulation, kinematics, robot, result,
