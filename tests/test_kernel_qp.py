@@ -134,15 +134,17 @@ def test_fast_box_is_the_limit_set_box(robot, name):
 
 def test_box_certificate_is_certify():
     """Same floats as the generic certificate on box problems: active sides, equalities, absent
-    bounds, touching bounds, violations and non-stationary points."""
+    bounds, touching bounds, violations and non-stationary points (the compiled certificate: the
+    same up to rounding in the stationarity)."""
     import daqp
 
-    from wdcmm_qp.kernels.qp_step import box_certificate, inside_certificate
+    from wdcmm_qp.kernels.qp_step import CertificateKernel, box_certificate, inside_certificate
     from wdcmm_qp.qp.problem import QPProblem
     from wdcmm_qp.qp.step_certificate import certify
 
     rng = np.random.default_rng(11)
     n = 8
+    compiled = CertificateKernel(n)
     failed = 0
     for k in range(400):
         B = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-3, 2)
@@ -171,6 +173,13 @@ def test_box_certificate_is_certify():
         ref = certify(prob, d, x4=x4, stationarity_tol=1e-8)
         got = box_certificate(M, d, lo, hi, x4, stationarity_tol=1e-8)
         _same_cert(got, ref)
+        # the compiled certificate: the same up to the summation order of M d and ||M||_inf
+        c = compiled(M, d, lo, hi, x4, stationarity_tol=1e-8)
+        assert (c.primal, c.ok, c.row_violation) == (ref.primal, ref.ok, ref.row_violation)
+        # (stationarity is relative to ||M|| max(1, |x|): rounding in M d changes it by ~1e-16)
+        assert abs(c.stationarity - ref.stationarity) <= 1e-14 + 1e-12 * ref.stationarity
+        assert (math.isnan(c.eq4_distance) and math.isnan(ref.eq4_distance)) or c.eq4_distance == ref.eq4_distance
+        assert c.reason.split(" ")[:2] == ref.reason.split(" ")[:2]
         failed += not ref.ok
         zero = np.zeros(n)
         if np.all(lo <= 0.0) and np.all(hi >= 0.0):

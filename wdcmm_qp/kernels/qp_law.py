@@ -8,7 +8,8 @@ deviation-form QP from that data instead of from SVDs in numpy, through the lean
 :mod:`.qp_step`: the box in few numpy calls; no solver call when eq. (4) lies in the box (then
 d = 0 exactly, status ``"inside_box"``, no iterations); otherwise DAQP's lean entry
 (:meth:`~wdcmm_qp.qp.backends.daqp_backend.DaqpBackend.solve_box`, other solvers through the
-generic step) and the box-only certificate. Whatever the lean step cannot settle (an empty box, a
+generic step) and the box-only certificate as a compiled kernel
+(:class:`~.qp_step.CertificateKernel`). Whatever the lean step cannot settle (an empty box, a
 failed solve or certificate, non-finite input) goes through the generic step of
 :class:`~wdcmm_qp.qp.law.QPLaw`, which raises or falls back by the policy. At a degenerate state
 (flag) it uses the numpy step. Supported: the ``weighted`` objective without ``[damper]``.
@@ -34,7 +35,7 @@ from ..robot import Robot
 from .buffer import Buffered
 from .closed_form import structure
 from .functions import qp_data_kernel
-from .qp_step import NO_BOUNDS, FastBox, box_certificate, inside_certificate
+from .qp_step import NO_BOUNDS, CertificateKernel, FastBox, inside_certificate
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,7 @@ class CompiledQPLaw(QPLaw):
 
     kernel_info: dict[str, Any] | None = None
     _fast_box: FastBox | None = None
+    _certifier: CertificateKernel | None = None
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "kernel": self.kernel_info}
@@ -152,7 +154,10 @@ class CompiledQPLaw(QPLaw):
             if not sol.success:
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
             x = np.minimum(np.maximum(x4 + sol.x, lb), ub)
-            cert = box_certificate(M, x - x4, lo, hi, x4, stationarity_tol=self.stationarity_tol)  # type: ignore[arg-type]
+            certifier = self._certifier
+            if certifier is None:
+                certifier = self._certifier = CertificateKernel(self.n_q)
+            cert = certifier(M, x - x4, lo, hi, x4, stationarity_tol=self.stationarity_tol)  # type: ignore[arg-type]
             if not cert.ok:
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
         self.last_info = {

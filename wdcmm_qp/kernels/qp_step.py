@@ -16,12 +16,18 @@ certificate; here the same numbers come from a handful of fixed-size numpy opera
   multipliers have the closed form of :func:`~wdcmm_qp.qp.certificate.certificate` (a side within
   ``1e-9 (1 + |d_i|)`` of d_i supplies ``max(-+g_i, 0)``, an equality ``lo_i = hi_i`` any value).
   The same operations in the same order give the same floats (tests/test_kernel_qp.py).
+  :class:`CertificateKernel` is the same certificate as generated C (one buffer call, about 7x
+  cheaper than the Python loop); its measures agree with it up to the summation order of
+  ``M d`` and ``||M||_inf`` (relative 1e-12, tested), its verdict and reasons are formed the same way.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..qp.limits import LimitSet
@@ -100,7 +106,12 @@ def box_certificate(M: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
         stat = max(stat, abs(gk + y))
         touch = TOUCH_TOL * (1.0 + av)
         touched = touched or v <= lk + touch or v >= uk - touch
-    xmax = float(np.abs(x4).max())
+    return _verdict(primal, stat, scale, dmax, float(np.abs(x4).max()), touched, stationarity_tol)
+
+
+def _verdict(primal: float, stat: float, scale: float, dmax: float, xmax: float, touched: bool,
+             stationarity_tol: float) -> StepCertificate:
+    """The certificate from its raw measures (stat: the absolute residual, scale: ||M||_inf)."""
     scale *= max(1.0, xmax, dmax)
     stat = stat / scale if scale > 0 else math.inf
     dist = math.nan if touched else dmax / max(1.0, xmax)
@@ -112,3 +123,53 @@ def box_certificate(M: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
     if not (math.isnan(dist) or dist <= EQ4_TOL):
         reasons.append(f"distance to eq. (4) {dist:.3g} > {EQ4_TOL:g}")
     return StepCertificate(primal, stat, dist, not reasons, "; ".join(reasons), 0.0)
+
+
+def certificate_function(n: int, name: str) -> ca.Function:
+    """``(M, d, lo, hi, x4) -> [primal, stat, ||M||_inf, max|d|, max|x4|, touched]``: the raw
+    measures of :func:`box_certificate` as one CasADi function (M column-major)."""
+    M, d, lo, hi, x4 = (ca.SX.sym(s, *sh) for s, sh in (("M", (n, n)), ("d", (n, 1)), ("lo", (n, 1)),
+                                                         ("hi", (n, 1)), ("x4", (n, 1))))
+    g = M @ d
+    primal = stat = dmax = touched = ca.SX(0.0)
+    for k in range(n):
+        v, lk, uk = d[k], lo[k], hi[k]
+        av = ca.fabs(v)
+        primal = ca.fmax(primal, ca.fmax(lk - v, v - uk))
+        dmax = ca.fmax(dmax, av)
+        tol = ACTIVE_TOL * (1.0 + av)
+        eq = lk == uk
+        y = (ca.if_else(ca.logic_or(eq, v - lk <= tol), -ca.fmax(g[k], 0.0), 0.0)
+             + ca.if_else(ca.logic_or(eq, uk - v <= tol), ca.fmax(-g[k], 0.0), 0.0))
+        stat = ca.fmax(stat, ca.fabs(g[k] + y))
+        touch = TOUCH_TOL * (1.0 + av)
+        touched = ca.fmax(touched, ca.if_else(ca.logic_or(v <= lk + touch, v >= uk - touch), 1.0, 0.0))
+    out = ca.vertcat(primal, stat, ca.mmax(ca.sum2(ca.fabs(M))), dmax, ca.mmax(ca.fabs(x4)), touched)
+    return ca.Function(name, [M, d, lo, hi, x4], [out], ["M", "d", "lo", "hi", "x4"], ["out"])
+
+
+class CertificateKernel:
+    """:func:`box_certificate` as one call of a compiled kernel (cached like every kernel)."""
+
+    def __init__(self, n: int, *, cache: str | Path | None = None) -> None:
+        from .buffer import Buffered
+        from .cache import load_kernel
+
+        self.kernel = load_kernel("wdcmm_box_cert", {"kind": "box_certificate", "n": n},
+                                  lambda name: certificate_function(n, name), cache=cache)
+        self._call: Any = Buffered(self.kernel.function)
+        M, self._d, self._lo, self._hi, self._x4 = self._call.inputs
+        self._M = M.reshape((n, n), order="F")
+        self._out = self._call.outputs[0]
+        self._eval = self._call.eval
+
+    def __call__(self, M: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray, x4: np.ndarray, *,
+                 stationarity_tol: float) -> StepCertificate:
+        self._M[...] = M
+        self._d[:] = d
+        self._lo[:] = lo
+        self._hi[:] = hi
+        self._x4[:] = x4
+        self._eval()
+        primal, stat, scale, dmax, xmax, touched = self._out.tolist()
+        return _verdict(primal, stat, scale, dmax, xmax, touched != 0.0, stationarity_tol)
