@@ -150,7 +150,7 @@ class CompiledQPLaw(QPLaw):
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
             M = ks.M
             build_time = time.perf_counter() - t0
-            sol = solve_box(M, lo, hi, finite=box.finite)
+            sol = solve_box(M, lo, hi, finite=self._fast_box.finite)  # type: ignore[union-attr]
             if not sol.success:
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
             x = np.minimum(np.maximum(x4 + sol.x, lb), ub)
