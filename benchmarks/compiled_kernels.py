@@ -19,6 +19,7 @@ import time
 import wdcmm_qp as w
 from wdcmm_qp.bench import peers, step_profile
 from wdcmm_qp.kernels.functions import law_kernel, qp_data_kernel, rk4_kernel
+from wdcmm_qp.kernels.qp_step import CertificateKernel
 
 
 def compile_times(robot) -> dict[str, float]:
@@ -30,6 +31,10 @@ def compile_times(robot) -> dict[str, float]:
             k = fn(robot, (0, 1), cache=d)
             out[name] = time.perf_counter() - t0
             assert k.compiled and not k.cached
+        t0 = time.perf_counter()
+        c = CertificateKernel(robot.n_q, cache=d)
+        out["box_certificate"] = time.perf_counter() - t0
+        assert c.kernel.compiled and not c.kernel.cached
     return out
 
 
