@@ -1,7 +1,8 @@
 """The compiled QP law's lean step against its generic step, side by side on the same states.
 
-Along the 30 s circle of ``wdcmm_qp_limits`` (box limits, DAQP), every recorded state is
-evaluated once by the compiled kernel; then, alternating per state, the lean step
+First the control step alone (kernel + lean law) over the states of the 30 s circle of
+``wdcmm_qp_limits`` (box limits, DAQP), in its own loop, and the whole 30 s compiled run. Then, at
+every state, the lean step
 (:class:`~wdcmm_qp.kernels.qp_law.CompiledQPLaw`, :mod:`wdcmm_qp.kernels.qp_step`) and the generic
 step of :class:`~wdcmm_qp.qp.law.QPLaw` (a :class:`QPProblem`, the backend's full ``solve``, the
 general certificate) on the same kernel data, so both see the same machine load. Prints medians
@@ -54,6 +55,21 @@ def main() -> None:
     for k in range(n):
         r_d, v_d = ref(float(run.t[k]))
         states.append((np.r_[run.pose[k], run.q[k, 2:]], run.q[k], run.qdot[k - 1] if k else None, r_d, v_d))
+    gc.disable()
+    alone = []
+    for _ in range(2):  # the first pass warms up
+        alone.clear()
+        for p, q, prev, r_d, v_d in states:
+            t0 = time.perf_counter()
+            cs = ck.evaluate(p)
+            law(cs, v_d + form.lambda_p * (r_d - cs.position), q=q, qdot_prev=prev)
+            alone.append(time.perf_counter() - t0)
+    gc.enable()
+    t0 = time.perf_counter()
+    simulate(robot, name, task, kinematics=kin, compiled=True)
+    wall = time.perf_counter() - t0
+    print(f"control step alone (kernel + lean law; target <= 12 us median): median / p95 {_q(alone)} us")
+    print(f"30 s circle, compiled QP with limits (target <= 0.4 s): {wall:.2f} s wall\n")
     cols: dict[str, list[float]] = {k: [] for k in ("kernel", "lean", "generic", "lean_in", "lean_active",
                                                      "generic_in", "generic_active")}
     cpu = {"lean": 0.0, "generic": 0.0}
@@ -93,7 +109,7 @@ def main() -> None:
     print(f"| law, all steps | {_q(cols['lean'])} | {_q(cols['generic'])} |")
     print(f"| law, eq. (4) inside the box | {_q(cols['lean_in'])} | {_q(cols['generic_in'])} |")
     print(f"| law, an active bound | {_q(cols['lean_active'])} | {_q(cols['generic_active'])} |")
-    print(f"| kernel + law (the control step; target <= 12 us median) | "
+    print(f"| kernel + law, interleaved with the generic step | "
           f"{_q(list(kern + np.asarray(cols['lean'])))} | {_q(list(kern + np.asarray(cols['generic'])))} |")
     print(f"| CPU time of the law per step [us] | {cpu['lean'] / n * 1e6:.1f} | {cpu['generic'] / n * 1e6:.1f} |")
     print(f"\nkernel call alone: {_q(cols['kernel'])} us; load average {os.getloadavg()[0]:.2f} at the end")
