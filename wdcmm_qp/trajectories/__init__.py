@@ -5,6 +5,8 @@ initial state (``theta0``, ``phi0``, ``xy0``). Kinds:
 
 * :class:`CircleTrajectory`, :class:`VTrajectory`: the paper's section-IV paths, relative to the
   initial end-effector position (:mod:`.paper`);
+* :class:`HelixTrajectory`, :class:`LissajousTrajectory`: a helix and a Lissajous figure in a
+  tilted plane, relative to r0 (:mod:`.curves`);
 * :func:`from_waypoints` (:class:`WaypointTrajectory`): smooth through world points, stopping at
   each, or turning at speed (:mod:`.waypoints`);
 * :func:`from_csv`, :func:`from_samples` (:class:`SampledTrajectory`): samples (t, x, y, z)
@@ -23,6 +25,7 @@ Part of the library core: imports :mod:`wdcmm_qp.errors` and numpy/scipy, never 
 from __future__ import annotations
 
 from .base import AbsoluteTrajectory, Reference, Trajectory
+from .curves import HelixTrajectory, LissajousTrajectory
 from .function import CallableTrajectory
 from .paper import CircleTrajectory, VTrajectory
 from .registry import NAMED, from_callable, from_csv, from_samples, from_waypoints, load_object, make_trajectory
@@ -32,6 +35,7 @@ from .waypoints import WaypointTrajectory
 
 __all__ = [
     "Trajectory", "AbsoluteTrajectory", "Reference", "CircleTrajectory", "VTrajectory", "WaypointTrajectory",
+    "HelixTrajectory", "LissajousTrajectory",
     "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable", "from_waypoints",
     "from_samples", "from_csv", "read_csv", "write_csv", "load_object", "NAMED", "TIME_SCALINGS",
     "time_scaling", "inverse_time_scaling",

@@ -12,12 +12,14 @@ from typing import Any
 
 from ..errors import ConfigError
 from .base import Trajectory
+from .curves import HelixTrajectory, LissajousTrajectory
 from .function import CallableTrajectory
 from .paper import CircleTrajectory, VTrajectory
 from .samples import SampledTrajectory, read_csv
 from .waypoints import WaypointTrajectory
 
-NAMED: dict[str, type[Trajectory]] = {"circle": CircleTrajectory, "v": VTrajectory, "waypoints": WaypointTrajectory}
+NAMED: dict[str, type[Trajectory]] = {"circle": CircleTrajectory, "v": VTrajectory, "waypoints": WaypointTrajectory,
+                                      "helix": HelixTrajectory, "lissajous": LissajousTrajectory}
 """The trajectories known by name (their parameters are the classes' fields)."""
 
 
@@ -110,7 +112,8 @@ def make_trajectory(spec: str | Trajectory = "circle", **params: Any) -> Traject
 
     ``spec`` is one of:
 
-    * a name: ``"circle"``, ``"v"`` (the paper's paths), ``"waypoints"`` (``points=`` and a timing);
+    * a name: ``"circle"``, ``"v"`` (the paper's paths), ``"waypoints"`` (``points=`` and a timing),
+      ``"helix"``, ``"lissajous"`` (:mod:`.curves`);
     * a CSV file of ``t, x, y, z`` samples (a path ending in ``.csv``);
     * ``module:function`` or ``file.py:function``: ``function(t)`` gives the world position (or
       (position, velocity)) and ``duration`` is required; the name may instead refer to a
