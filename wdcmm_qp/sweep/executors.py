@@ -1,7 +1,8 @@
 """Where the cells run: in this process, on a local process pool, or on a dask cluster; the progress bar.
 
 Each executor calls ``on_result(cell, record)`` in this process as each cell finishes, so the
-caller writes the files; workers only compute.
+caller writes the files; workers only compute. :func:`run_jobs` is the executor itself, for any
+list of picklable jobs (the trajectory suite runs its cells on it too).
 """
 
 from __future__ import annotations
@@ -43,46 +44,108 @@ def _warm_kernel(common: dict[str, Any]) -> None:
     rk4_kernel(cfg.robot, structure(cfg.formulation, cfg.robot.n_q)[0])
 
 
-def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult, *, compiled: bool = False) -> None:
-    common = _common(spec, compiled)
-    if batchable(common):
-        for cells in _batches(todo, BATCHES_PER_WORKER):
-            for c, rec in zip(cells, run_batch(common, [(c.nu, c.eta) for c in cells]), strict=True):
-                on_result(c, rec)
-        return
-    for c in todo:
-        on_result(c, run_cell(common, c.nu, c.eta))
+Job = tuple[str, Callable[..., Any], tuple[Any, ...]]
+"""One unit of work: ``(name, function, arguments)``; ``function(*arguments)`` runs on a worker."""
+OnDone = Callable[[str, Any], None]
 
 
-def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
-             on_result: OnResult, *, compiled: bool = False) -> None:
+def run_jobs(jobs: list[Job], on_done: OnDone, *, workers: int = 1, client: Any = None,
+             prefix: str = "wdcmm-sweep") -> None:
+    """Run ``jobs`` in this process (``workers == 1``), on a local pool of ``workers`` processes, or on
+    a dask ``client``; ``on_done(name, value)`` is called in this process as each job finishes.
+
+    Functions and arguments must be picklable (:mod:`wdcmm_qp.infra.parallel`). Used by the sweep
+    and by the trajectory suite (:mod:`wdcmm_qp.suite`).
+
+    Raises:
+        SimulationError: a worker process died, or a dask task did not return; the jobs finished
+            before are handed to ``on_done`` already.
+    """
+    if client is not None:
+        _dask_jobs(jobs, on_done, client, prefix)
+    elif workers <= 1 or len(jobs) <= 1:
+        for name, fn, args in jobs:
+            on_done(name, fn(*args))
+    else:
+        _pool_jobs(jobs, on_done, min(workers, len(jobs)))
+
+
+def _pool_jobs(jobs: list[Job], on_done: OnDone, workers: int) -> None:
     from concurrent.futures import Future, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    common = _common(spec, compiled)
-    batch = batchable(common)
-    if batch:
-        _warm_kernel(common)
     pool = process_pool(workers)
-    futs: dict[Future[Any], list[Cell]]
     try:
-        if batch:
-            futs = {pool.submit(run_batch, common, [(c.nu, c.eta) for c in cells]): cells
-                    for cells in _batches(todo, workers * BATCHES_PER_WORKER)}
-        else:
-            futs = {pool.submit(run_cell, common, c.nu, c.eta): [c] for c in todo}
+        futs: dict[Future[Any], str] = {pool.submit(fn, *args): name for name, fn, args in jobs}
         for fut in as_completed(futs):
             try:
-                recs = fut.result()
+                value = fut.result()
             except BrokenProcessPool as exc:
                 raise SimulationError(f"a worker process of the pool died ({exc}); the finished cells are "
                                       f"saved, run the same command again to resume; {MAIN_GUARD_HINT}") from exc
-            for c, rec in zip(futs[fut], recs if batch else [recs], strict=True):
-                on_result(c, rec)
+            on_done(futs[fut], value)
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+
+
+def _dask_jobs(jobs: list[Job], on_done: OnDone, client: Any, prefix: str) -> None:
+    from dask.distributed import as_completed
+
+    tag = uuid.uuid4().hex[:8]
+    futs = {client.submit(fn, *args, key=f"{prefix}-{tag}-{name}", pure=False): name for name, fn, args in jobs}
+    pending = set(futs)
+    try:
+        for fut in as_completed(list(futs)):
+            pending.discard(fut)
+            try:
+                value = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a worker died / the cluster went away
+                raise SimulationError(f"dask task for cell {futs[fut]} did not return ({type(exc).__name__}: "
+                                      f"{exc}); the finished cells are saved, run the same command again to "
+                                      "resume") from exc
+            on_done(futs[fut], value)
+    finally:
+        if pending:
+            try:
+                client.cancel(list(pending))
+            except Exception:  # noqa: BLE001 - best effort on the way out
+                pass
+
+
+def _cell_jobs(spec: SweepSpec, todo: list[Cell], n_batches: int,
+               compiled: bool) -> tuple[list[Job], dict[str, list[Cell]]]:
+    """The jobs of a sweep's cells (batches of compiled closed-form cells, else one per cell)."""
+    common = _common(spec, compiled)
+    if batchable(common):
+        groups = _batches(todo, n_batches)
+        cells = {g[0].key: g for g in groups}
+        return [(g[0].key, run_batch, (common, [(c.nu, c.eta) for c in g])) for g in groups], cells
+    return [(c.key, run_cell, (common, c.nu, c.eta)) for c in todo], {c.key: [c] for c in todo}
+
+
+def _run_cells(spec: SweepSpec, todo: list[Cell], on_result: OnResult, n_batches: int, compiled: bool,
+               **where: Any) -> None:
+    jobs, cells = _cell_jobs(spec, todo, n_batches, compiled)
+
+    def done(name: str, value: Any) -> None:
+        group = cells[name]
+        for c, rec in zip(group, value if isinstance(value, list) else [value], strict=True):
+            on_result(c, rec)
+
+    run_jobs(jobs, done, **where)
+
+
+def run_serial(spec: SweepSpec, todo: list[Cell], on_result: OnResult, *, compiled: bool = False) -> None:
+    _run_cells(spec, todo, on_result, BATCHES_PER_WORKER, compiled, workers=1)
+
+
+def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
+             on_result: OnResult, *, compiled: bool = False) -> None:
+    if batchable(_common(spec, compiled)):
+        _warm_kernel(_common(spec, compiled))
+    _run_cells(spec, todo, on_result, workers * BATCHES_PER_WORKER, compiled, workers=workers)
 
 
 def check_reachable(address: str, timeout: float) -> None:
@@ -141,39 +204,22 @@ def connect_dask(scheduler: str | None = None, *, local_workers: int | None = No
 
 def run_dask(spec: SweepSpec, todo: list[Cell], client: Any,
              on_result: OnResult, *, compiled: bool = False) -> None:
-    from dask.distributed import as_completed
+    """One dask task per cell (no batches: the cluster balances them)."""
+    def done(name: str, rec: Any) -> None:
+        on_result(by_key[name], rec)
 
-    common = _common(spec, compiled)
-    tag = uuid.uuid4().hex[:8]
-    futs = {client.submit(run_cell, common, c.nu, c.eta, key=f"wdcmm-sweep-{tag}-{c.key}", pure=False): c
-            for c in todo}
-    pending = set(futs)
-    try:
-        for fut in as_completed(list(futs)):
-            pending.discard(fut)
-            try:
-                rec = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a worker died / the cluster went away
-                raise SimulationError(f"dask task for cell {futs[fut].key} did not return ({type(exc).__name__}: "
-                                      f"{exc}); the finished cells are saved, run the same command again to "
-                                      "resume") from exc
-            on_result(futs[fut], rec)
-    finally:
-        if pending:
-            try:
-                client.cancel(list(pending))
-            except Exception:  # noqa: BLE001 - best effort on the way out
-                pass
+    by_key = {c.key: c for c in todo}
+    run_jobs([(c.key, run_cell, (_common(spec, compiled), c.nu, c.eta)) for c in todo], done, client=client)
 
 
 class Progress:
     """tqdm bar on stderr: cells done / total, failed, time left."""
 
-    def __init__(self, total: int, done: int, failed: int, enabled: bool) -> None:
+    def __init__(self, total: int, done: int, failed: int, enabled: bool, *, desc: str = "sweep") -> None:
         from tqdm import tqdm
 
         self.failed = failed
-        self.bar = tqdm(total=total, initial=done, desc="sweep", unit="cell", file=sys.stderr,
+        self.bar = tqdm(total=total, initial=done, desc=desc, unit="cell", file=sys.stderr,
                         disable=not enabled, dynamic_ncols=True, smoothing=0.1)
         self.bar.set_postfix(failed=failed, refresh=False)
 
