@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent / "wdcmm_qp"
-APPLICATIONS = ("paper", "sweep", "experiments", "bench", "commands", "cli")
+APPLICATIONS = ("paper", "sweep", "suite", "experiments", "bench", "commands", "cli")
 MAX_LINES = 400
 
 
