@@ -64,6 +64,7 @@ def build_trajectory(entry: TrajectoryEntry, robot_name: str, n_arm: int, home: 
                           f"({n_arm} joints [rad])", name="theta0", value=robot_name)
     state: dict[str, Any] = {"theta0": tuple(theta0), "phi0": entry.phi0, "xy0": entry.xy0,
                              "duration": entry.duration if duration is None else duration}
+    traj: Trajectory
     try:
         if entry.kind == RANDOM_REACH:
             unknown = sorted(set(entry.params) - _REACH_KEYS)

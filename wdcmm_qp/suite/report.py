@@ -19,7 +19,7 @@ import numpy as np
 from ..infra.numbers import fmt_number as fmt
 from .spec import SuiteSpec
 
-TIMING_KEYS = ("time_per_step_ms", "wall_time_s")
+TIMING_KEYS = ("time_per_step_ms", "wall_time_s", "cpu_time_s")
 """Entries that differ between two runs of the same suite (the machine's speed and load)."""
 
 #: (column, key, how the trajectories' values combine)
@@ -39,7 +39,9 @@ def _combine(vals: list[float], how: str) -> float | None:
         return None
     if how == "rms":
         return float(np.sqrt(np.mean(np.square(v))))
-    return float({"max": np.max, "min": np.min, "median": np.median}[how](v))
+    if how == "median":
+        return float(np.median(v))
+    return float(max(v) if how == "max" else min(v))
 
 
 def leaderboard(spec: SuiteSpec, records: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
@@ -119,7 +121,8 @@ def report_md(spec: SuiteSpec, records: dict[str, dict[str, Any]], *, elapsed_s:
     lines = [f"# Trajectory suite: {s.name} v{s.version}" + (" (quick subset)" if spec.quick else ""), "",
              f"{len(spec.entries)} trajectories x {len(spec.formulations)} formulations x {len(spec.robots)} robots "
              f"= {len(spec.cells)} runs (dt = {fmt(s.dt)} s, RK4); {computed} computed now on {where} in "
-             f"{elapsed_s:.1f} s.", "",
+             f"{elapsed_s:.1f} s (the runs' CPU time: {sum(r.get('cpu_time_s', 0.0) for r in records.values()):.0f} s; "
+             "timings depend on the machine and its load).", "",
              f"**Success**: the run completes, max |r_d - r| <= {fmt(crit.max_position_error_m)} m, "
              f"w_arm(t) / w_arm(0) >= {fmt(crit.min_w_arm_ratio)} throughout, and |phi-dot| <= "
              f"{fmt(crit.wheel_velocity_rad_s)} rad/s, |theta-dot| <= {fmt(crit.joint_velocity_rad_s)} rad/s "

@@ -8,7 +8,8 @@ The leaderboard's metrics of a run (all over the recorded steps):
 * ``min_w_arm``, ``min_w_arm_ratio``: the smallest arm manipulability, absolute and over w_arm(0);
 * ``bound_violation_rad_s``: ``max(|qdot| - bound, 0)`` against the criterion's wheel and joint
   bounds [rad/s], for every formulation (with or without limits of its own);
-* ``time_per_step_ms``: the run's wall time over its steps [ms] (the machine's load included).
+* ``time_per_step_ms``: the run's wall time over its steps [ms] (the machine's load included; the
+  record's ``cpu_time_s`` is the worker's CPU time for the run, which the load affects less).
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     from .. import __version__
     from ..simulator import simulate
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec: dict[str, Any] = {**cell, "status": "ok", "error_type": None, "error": None, "expected": True,
                            "metrics": {}, "success": False, "missed": [], "version": __version__}
     res = None
@@ -108,4 +109,5 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     if rec["status"] == "ok" and not rec["metrics"]:
         rec.update(status="failed", error_type="NoMetrics", error="the run recorded no steps", missed=["incomplete"])
     rec["wall_time_s"] = time.perf_counter() - t0
+    rec["cpu_time_s"] = time.process_time() - c0
     return rec
