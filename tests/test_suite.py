@@ -184,3 +184,21 @@ def test_bad_input_exit_2_before_anything_is_written(tmp_path, capsys, args, tex
     assert code == 2, err
     assert text in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_another_suite_run_in_out_is_refused_and_a_damaged_cell_recomputed(tmp_path):
+    out = tmp_path / "s"
+    one = {"quick": True, "trajectories": ["circle"], "robots": ["wmsdm"], "workers": 1, "plots": False}
+    run_suite(["wdcmm"], out=out, **one, **QUIET)
+    with pytest.raises(ConfigError, match="holds a suite with different arguments"):
+        run_suite(["scheme1"], out=out, **one, **QUIET)
+    cell = out / "cells" / "circle__wdcmm__wmsdm.json"
+    good = json.loads(cell.read_text())
+    cell.write_text(cell.read_text().replace('"success": false', '"success": true'))
+    logs: list[str] = []
+    res = run_suite(["wdcmm"], out=out, **one, progress=False, log=logs.append)
+    assert any("checksum mismatch" in m for m in logs) and "computing 1" in logs[1]
+    assert untimed(res.records["circle__wdcmm__wmsdm"]) == untimed(good)
+    replaced = run_suite(["scheme1"], out=out, overwrite=True, **one, **QUIET)
+    assert list(replaced.records) == ["circle__scheme1__wmsdm"]
+    assert sorted(p.name for p in (out / "cells").glob("*.json")) == ["circle__scheme1__wmsdm.json"]
