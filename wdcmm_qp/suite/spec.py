@@ -119,7 +119,8 @@ def make_suite_spec(
         trajectory_files: users' trajectory files, their trajectories run after the suite's.
         trajectories: run only these ids (of the suite and the files).
         suite: a suite file (default: the shipped standard suite).
-        quick: the suite's ``[quick]`` subset, each run lasting its duration (user trajectories too).
+        quick: the suite's ``[quick]`` subset (its trajectories, unless ``trajectories`` are given,
+            and the users'), each run lasting the subset's duration.
 
     Raises:
         ConfigError: a bad file, name or value, a duplicate id or name, an unknown id, a robot
@@ -142,16 +143,16 @@ def make_suite_spec(
             user_ids.append(t.id)
         home.update(tf.home)
     q = sf.quick
-    if quick:
-        wanted = [*q.trajectories, *user_ids]
-        entries = [e for e in entries if e.id in wanted]
     if trajectories is not None:
         known = [e.id for e in entries]
         bad = [t for t in trajectories if t not in known]
         if bad or not trajectories:
-            raise ConfigError(f"unknown trajectory id {bad[0] if bad else None!r}; known: {known}",
-                              name="trajectories", value=bad[0] if bad else list(trajectories))
+            raise ConfigError(f"unknown trajectory id {bad[0]!r}; known: {known}" if bad else
+                              "give at least one trajectory id", name="trajectories",
+                              value=bad[0] if bad else list(trajectories))
         entries = [e for e in entries if e.id in trajectories]
+    elif quick:
+        entries = [e for e in entries if e.id in (*q.trajectories, *user_ids)]
     form_given = _names(formulations, q.formulations if quick else DEFAULT_FORMULATIONS, "formulations")
     robot_given = _names(robots, q.robots if quick else DEFAULT_ROBOTS, "robots")
     forms = [load_formulation(f) for f in form_given]
