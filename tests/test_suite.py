@@ -202,3 +202,18 @@ def test_another_suite_run_in_out_is_refused_and_a_damaged_cell_recomputed(tmp_p
     replaced = run_suite(["scheme1"], out=out, overwrite=True, **one, **QUIET)
     assert list(replaced.records) == ["circle__scheme1__wmsdm"]
     assert sorted(p.name for p in (out / "cells").glob("*.json")) == ["circle__scheme1__wmsdm.json"]
+
+
+def test_pool_and_dask_give_the_same_records():
+    distributed = pytest.importorskip("distributed")
+    sel = {"quick": True, "trajectories": ["circle", "zigzag"], "robots": ["wmsdm"], "out": None, **QUIET}
+    serial = run_suite(["wdcmm", "scheme1"], workers=1, **sel)
+    pool = run_suite(["wdcmm", "scheme1"], workers=2, **sel)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                  host="127.0.0.1",
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        on_dask = run_suite(["wdcmm", "scheme1"], client=client, **sel)
+    want = {k: untimed(v) for k, v in serial.records.items()}
+    assert len(want) == 4
+    assert {k: untimed(v) for k, v in pool.records.items()} == want
+    assert {k: untimed(v) for k, v in on_dask.records.items()} == want
