@@ -66,7 +66,8 @@ def leaderboard(spec: SuiteSpec, records: dict[str, dict[str, Any]]) -> list[dic
 
 def results_doc(spec: SuiteSpec, records: dict[str, dict[str, Any]], *, elapsed_s: float, where: str) -> dict[str, Any]:
     """results.json: the suite, the criterion, every cell's record (without its time series), the leaderboard."""
-    cells = [{k: v for k, v in records[c.key].items() if k not in ("series", "checksum", "digest")}
+    cells = [{"key": c.key, **{k: v for k, v in records[c.key].items() if k not in ("series", "checksum", "digest",
+                                                                                  "key")}}
              for c in spec.cells if c.key in records]
     return {"suite": spec.suite.name, "suite_version": spec.suite.version, "quick": spec.quick,
             "criterion": spec.success.model_dump(), "dt_s": spec.suite.dt,
