@@ -134,13 +134,15 @@ def test_user_formulation_and_trajectory_join_with_one_option(tmp_path, capsys):
     traj.write_text('[[trajectory]]\nid = "my_lift"\nkind = "helix"\nduration = 6.0\nphi0 = 0.5\n'
                     'params = { radius = 0.1, turns = 1.0, rise = 0.2 }\n')
     out = tmp_path / "o"
-    code = main(["suite", "--quick", "--only", "circle,my_lift", "--formulations", f"wdcmm,{form}",
+    code = main(["suite", "--quick", "--only", "circle,my_lift", "--formulations", f"+{form}",
                  "--trajectory", str(traj), "--out", str(out), "--workers", "1", "--no-progress", "--no-plots"])
     assert code == 0, capsys.readouterr().err
     doc = json.loads((out / "results.json").read_text())
-    assert doc["formulations"] == ["wdcmm", "my_scheme"] and [t["id"] for t in doc["trajectories"]] == [
-        "circle", "my_lift"]
-    assert len(doc["cells"]) == 4 and all(c["status"] == "ok" for c in doc["cells"])
+    # "+FILE": the (quick subset's) default formulations and yours
+    assert doc["formulations"] == ["wdcmm", "wdcmm_qp_limits", "my_scheme"]
+    assert [t["id"] for t in doc["trajectories"]] == ["circle", "my_lift"]
+    assert len(doc["cells"]) == 6 and all(c["status"] == "ok" for c in doc["cells"])
+    assert "| my_scheme |" in (out / "report.md").read_text()
     lift = next(c for c in doc["cells"] if c["trajectory"] == "my_lift" and c["formulation"] == "my_scheme")
     assert lift["metrics"]["max_position_error_m"] < 1e-3
 
@@ -148,6 +150,8 @@ def test_user_formulation_and_trajectory_join_with_one_option(tmp_path, capsys):
 @pytest.mark.parametrize("args, text", [
     (["--formulations", "wdcmm,nosuch"], "nosuch"),
     (["--formulations", "wdcmm,wdcmm"], "wdcmm"),
+    (["--formulations", "+wdcmm"], "wdcmm"),
+    (["--formulations", "+"], "+"),
     (["--robots", "nosuchbot"], "nosuchbot"),
     (["--only", "circle,nosuch"], "nosuch"),
     (["--workers", "0"], "0"),

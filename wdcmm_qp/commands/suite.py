@@ -26,10 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "formulations and robots. Each finished run is saved at once; run the same command again "
                     "to resume an interrupted suite.")
     p.add_argument("--formulations", type=_list, default=None, metavar="NAME|FILE.toml,...",
-                   help=f"formulations, comma-separated (default: {','.join(DEFAULT_FORMULATIONS)}); your own "
-                        "file joins with e.g. --formulations wdcmm,my.toml")
+                   help=f"formulations, comma-separated (default: {','.join(DEFAULT_FORMULATIONS)}); "
+                        "+NAME adds to the defaults: --formulations +my.toml runs yours beside them")
     p.add_argument("--robots", type=_list, default=None, metavar="NAME|FILE.toml,...",
-                   help=f"robots, comma-separated (default: {','.join(DEFAULT_ROBOTS)})")
+                   help=f"robots, comma-separated (default: {','.join(DEFAULT_ROBOTS)}); +NAME adds to them")
     p.add_argument("--trajectory", action="append", default=[], metavar="FILE.toml",
                    help="a file of [[trajectory]] tables to add to the suite (repeatable)")
     p.add_argument("--only", type=_list, default=None, metavar="ID,...", help="run only these trajectory ids")

@@ -86,10 +86,14 @@ class SuiteSpec:
 
 
 def _names(values: Sequence[str] | None, default: Sequence[str], what: str) -> list[str]:
+    """The names given, or the defaults; when every name starts with ``+``, the defaults and them."""
     vals = list(default if values is None else values)
-    if not vals or any(not isinstance(v, str) or not v.strip() for v in vals):
+    if not vals or any(not isinstance(v, str) or not v.strip().lstrip("+").strip() for v in vals):
         raise ConfigError(f"{what}: give at least one name or file, got {values!r}", name=what, value=values)
-    return [v.strip() for v in vals]
+    vals = [v.strip() for v in vals]
+    if all(v.startswith("+") for v in vals):
+        return [*default, *(v[1:].strip() for v in vals)]
+    return vals
 
 
 def _unique(labels: list[str], given: list[str], what: str) -> None:
@@ -114,8 +118,10 @@ def make_suite_spec(
 
     Args:
         formulations: shipped names or TOML paths (default :data:`DEFAULT_FORMULATIONS`; with
-            ``quick``, the suite's ``[quick]`` ones).
-        robots: shipped names or TOML paths (default :data:`DEFAULT_ROBOTS`, or ``[quick]``'s).
+            ``quick``, the suite's ``[quick]`` ones); names all written ``+name`` are run after
+            the defaults (``["+my_scheme.toml"]``: the defaults and yours).
+        robots: shipped names or TOML paths (default :data:`DEFAULT_ROBOTS`, or ``[quick]``'s),
+            ``+`` as for formulations.
         trajectory_files: users' trajectory files, their trajectories run after the suite's.
         trajectories: run only these ids (of the suite and the files).
         suite: a suite file (default: the shipped standard suite).
