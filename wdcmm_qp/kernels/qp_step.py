@@ -81,7 +81,7 @@ NO_BOUNDS = StepCertificate(0.0, 0.0, 0.0, True, "", 0.0)
 
 def inside_certificate(lo: np.ndarray, hi: np.ndarray) -> StepCertificate:
     """The certificate of d = 0 when ``lo <= 0 <= hi`` (module docstring)."""
-    touched = bool((lo >= -TOUCH_TOL).any() or (hi <= TOUCH_TOL).any())
+    touched = bool(lo.max() >= -TOUCH_TOL or hi.min() <= TOUCH_TOL)  # lo, hi hold no NaN here
     return StepCertificate(0.0, 0.0, math.nan if touched else 0.0, True, "", 0.0)
 
 
