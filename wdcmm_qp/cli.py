@@ -23,7 +23,7 @@ from typing import NoReturn
 from . import __version__
 from .errors import SimulationError, WdcmmError
 
-COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep")
+COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "animate")
 
 
 class _Parser(argparse.ArgumentParser):
