@@ -1,9 +1,10 @@
 """The interactive replay: one self-contained HTML page (plotly; plotly.js embedded, nothing fetched).
 
-Left, the 3-D scene (:mod:`.scene`): the desired end-effector path (dashed), the actual path coloured
-by w_arm, the platform's path on the ground, and -- at the instant the slider shows -- the platform
-outline, wheels and heading and the arm as links. Right, w_arm(t) and |r_d - r|(t) [mm] with a marker
-at that instant. A play button runs the instants at the run's own pace (at most 25 shown per second).
+Left, the 3-D scene (:mod:`.scene`): the desired end-effector path (a wide orange band), the actual
+path drawn inside it and coloured by w_arm, the platform's path on the ground, and -- at the instant
+the slider shows -- the platform outline, wheels and heading and the arm as links. Right, w_arm(t)
+and |r_d - r|(t) [mm] with a marker at that instant. A play button runs the instants at the run's own
+pace (at most 25 shown per second).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def build_figure(s: Scene) -> dict[str, Any]:
         {**in3d, **_xyz(s.base_path), "mode": "lines", "name": "platform path (C)",
          "line": {"color": COLOURS["base"], "width": 3}},
         {**in3d, **_xyz(s.desired), "mode": "lines", "name": "desired path r_d",
-         "line": {"color": COLOURS["desired"], "width": 9, "dash": "dash"}},
+         "line": {"color": COLOURS["desired"], "width": 12}},
         {**in3d, **_xyz(s.actual), "mode": "lines", "name": "actual path r (colour: w_arm)",
          "line": {"color": _sig(s.w_arm), "colorscale": "Viridis", "width": 4,
                   "colorbar": {"title": {"text": "w_arm"}, "x": -0.02, "len": 0.5}}},
@@ -103,8 +104,8 @@ def _layout(fig: Any, s: Scene) -> None:
     span = hi - lo
     ratio = span / span.max()
     fig.update_layout(
-        title={"text": s.label, "x": 0.01}, template="plotly_white", margin={"l": 10, "r": 10, "t": 50, "b": 10},
-        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.6)"}, height=720, uirevision="replay",
+        title={"text": s.label, "x": 0.01}, template="plotly_white", margin={"l": 10, "r": 10, "t": 90, "b": 10},
+        legend={"orientation": "h", "x": 0.0, "y": 1.0, "yanchor": "bottom"}, height=720, uirevision="replay",
         scene={"xaxis": {"title": {"text": "x [m]"}, "range": [lo[0], hi[0]]},
                "yaxis": {"title": {"text": "y [m]"}, "range": [lo[1], hi[1]]},
                "zaxis": {"title": {"text": "z [m]"}, "range": [lo[2], hi[2]]},
