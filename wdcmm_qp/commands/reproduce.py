@@ -20,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", type=int, default=None,
                    help="worker processes (default: the cores available, at most 4); 1 = no worker processes")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-replays", action="store_true", help="skip the runs' replay pages <run>.html")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=run)
 
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         [get_reading(n.strip()).name for n in args.compare.split(",") if n.strip()]
     out = check_out_dir(args.out)  # OutputError before any work, nothing created yet
     rep = reproduce(out, reading=reading, compare=compare, dt=args.dt, integrator=args.integrator,
-                    robot=args.robot, figures=not args.no_figures, workers=args.jobs,
+                    robot=args.robot, figures=not args.no_figures, workers=args.jobs, replays=not args.no_replays,
                     progress=None if args.quiet else (lambda m: print(m, flush=True)))
     w = max(len(c.id) for c in rep.claims)
     print()

@@ -3,8 +3,9 @@
 Runs (Table I; paper section IV): the circle under Scheme 1 (formulation ``scheme1``, eta = 0) and
 Scheme 2 (``wdcmm``, eta = 0.01), the V path under Scheme 2 and, as a counterpart the paper does not
 show, Scheme 1. Each is written as ``<run>.npz`` + ``<run>.json`` (:meth:`SimulationResult.save`);
-then the figures (:mod:`wdcmm_qp.paper.figures`), ``claims.json`` and ``report.md``
-(:mod:`wdcmm_qp.paper.claims`, :mod:`wdcmm_qp.paper.report`).
+then the figures (:mod:`wdcmm_qp.paper.figures`), the replay pages ``<run>.html``
+(:mod:`wdcmm_qp.replay`), ``claims.json`` and ``report.md`` (:mod:`wdcmm_qp.paper.claims`,
+:mod:`wdcmm_qp.paper.report`).
 
 Readings (:mod:`wdcmm_qp.paper.readings`): the paper does not print where the circle lies, which
 way it is traversed, how the V is timed at its corner, nor the integrator. The runs are made
@@ -95,11 +96,12 @@ class ReproduceReport:
         out_dir: the output directory.
         runs: the results by run name under ``reading`` (a run that stopped early holds what was recorded).
         claims: the evaluated claims of section IV under ``reading``.
-        paths: every file written, by key (``<run>.npz``, ``<run>.json``, figure names, ``report``, ``claims``).
+        paths: every file written, by key (``<run>.npz``, ``<run>.json``, ``<run>.html``, figure names,
+            ``report``, ``claims``).
         wall_time_s: wall time of the whole reproduction [s].
-        timings: ``simulations_s`` (wall time until every run was done), ``claims_s``, ``figures_s``
-            (the figure jobs' summed time; they overlap the runs), ``run:<name>`` and ``figure:<name>``
-            (each job's own time) [s].
+        timings: ``simulations_s`` (wall time until every run was done), ``claims_s``, ``figures_s`` and
+            ``replays_s`` (the figure and replay jobs' summed time; they overlap the runs), ``run:<name>``,
+            ``figure:<name>`` and ``replay:<name>`` (each job's own time) [s].
         params: dt, integrator, robot, workers, version, the runs, the readings, date, cores, Python version.
         errors: run name -> why it stopped early under ``reading`` (empty when every run completed).
         reading: the name of the reading of ``runs`` and ``claims``.
@@ -188,6 +190,15 @@ def _figure_job(robot: str, name: str, runs: dict[str, SimulationResult], out_di
     return path, time.perf_counter() - t0
 
 
+def _replay_job(robot: str, name: str, res: SimulationResult, out_dir: str) -> tuple[Path, float]:
+    """Write one run's replay page ``<name>.html``; returns (path, seconds)."""
+    from ..replay import write_replay
+
+    t0 = time.perf_counter()
+    path = write_replay(res, Path(out_dir) / f"{name}.html", kinematics=_model(robot)[1], name=name)
+    return path, time.perf_counter() - t0
+
+
 def default_workers() -> int:
     """Worker processes used by default: the cores available (at most one per run), at least 1."""
     return max(1, min(available_cores(), len(RUNS)))
@@ -209,6 +220,7 @@ def reproduce(
     figures: bool = True,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
+    replays: bool = True,
 ) -> ReproduceReport:
     """Run the paper's four simulations under ``reading`` (and every reading in ``compare``), write them,
     the figures, ``claims.json`` and ``report.md``.
@@ -222,6 +234,7 @@ def reproduce(
         integrator: ``rk4`` or a scipy method for every run (default: each reading's own).
         robot: shipped robot name or robot TOML path (default: the paper's WMSDM).
         figures: draw the PNG figures (of ``reading``).
+        replays: write each run's interactive replay page ``<run>.html`` (of ``reading``; docs/replay.md).
         workers: worker processes (default :func:`default_workers`); 1 runs everything in this process.
         progress: called with a one-line message as each job ends.
 
@@ -248,13 +261,13 @@ def reproduce(
             jobs.setdefault(_run_key(oc.reading, s, integrator), []).append((n, s))
     with OutputLock(out, command="wdcmm-qp reproduce"):
         return _reproduce(out, outcomes, jobs, reading, dt, integrator, robot, figures, n_workers, progress,
-                          rob, kin, t_start)
+                          rob, kin, t_start, replays)
 
 
 def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, list[tuple[str, RunSpec]]],
                reading: str, dt: float, integrator: str | None, robot: str, figures: bool, n_workers: int,
                progress: Callable[[str], None] | None, rob: Robot, kin: Kinematics,
-               t_start: float) -> ReproduceReport:
+               t_start: float, replays: bool = True) -> ReproduceReport:
     """The runs, figures and reports of :func:`reproduce` (inputs checked, ``out`` locked)."""
     from .. import __version__
 
@@ -286,6 +299,9 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 kind, what = pending.pop(fut)
+                if kind == "replay":
+                    paths[f"{what}.html"], timings[f"replay:{what}"] = fut.result()
+                    continue
                 if kind == "figure":
                     fig_paths[what], sec = fut.result()
                     timings[f"figure:{what}"] = sec
@@ -300,6 +316,9 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
                     timings[f"run:{prefix}{s.name}"] = sec
                     if err:
                         oc.errors[s.name] = err
+                for n, s in what:
+                    if replays and n == reading:
+                        pending[pool.submit(_replay_job, robot, s.name, res, str(out))] = ("replay", s.name)
                 n0, s0 = what[0]
                 say(f"{s0.name} ({', '.join(n for n, _ in what)}): {s0.task} under {s0.scheme} ({s0.formulation}), "
                     f"{len(res.t)} steps, {sec:.2f} s{'  STOPPED EARLY: ' + err if err else ''}")
@@ -312,6 +331,7 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     timings["figures_s"] = sum(v for k, v in timings.items() if k.startswith("figure:"))
+    timings["replays_s"] = sum(v for k, v in timings.items() if k.startswith("replay:"))
     t0 = time.perf_counter()
     for oc in outcomes.values():
         oc.runs = {s.name: oc.runs[s.name] for s in RUNS}  # report order, not completion order

@@ -25,17 +25,30 @@ _DYNAMIC = ("body", "wheels", "heading", "arm", "ee", "w_now", "e_now")
 
 def _f4(a: np.ndarray) -> list[float | None]:
     """Numbers rounded to 4 decimals (0.1 mm) for the page, NaN as a gap (null)."""
-    a = np.round(np.asarray(a, dtype=float), 4)
-    return [None if not np.isfinite(v) else v for v in a.tolist()]
+    return _gaps(np.round(np.asarray(a, dtype=float), 4))
+
+
+def _gaps(a: np.ndarray) -> list[float | None]:
+    ok = np.isfinite(a)
+    if ok.all():
+        return a.tolist()  # type: ignore[no-any-return]
+    out = a.astype(object)
+    out[~ok] = None
+    return out.tolist()  # type: ignore[no-any-return]
 
 
 def _sig(a: np.ndarray) -> list[float | None]:
     """Numbers to 5 significant digits (w_arm, errors), NaN as a gap (null)."""
-    return [float(f"{v:.5g}") if np.isfinite(v) else None for v in np.asarray(a, dtype=float).tolist()]
+    a = np.asarray(a, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        digits = 4 - np.floor(np.log10(np.abs(np.where(a == 0, 1.0, a))))
+        scale = 10.0 ** np.where(np.isfinite(digits), digits, 0)
+        return _gaps(np.round(a * scale) / scale)
 
 
 def _xyz(a: np.ndarray) -> dict[str, list[float | None]]:
-    return {"x": _f4(a[:, 0]), "y": _f4(a[:, 1]), "z": _f4(a[:, 2])}
+    r = np.round(np.asarray(a, dtype=float), 4)
+    return {"x": _gaps(r[:, 0]), "y": _gaps(r[:, 1]), "z": _gaps(r[:, 2])}
 
 
 def _dynamic(s: Scene, k: int) -> list[dict[str, Any]]:
@@ -53,16 +66,8 @@ def _dynamic(s: Scene, k: int) -> list[dict[str, Any]]:
 
 
 def build_figure(s: Scene) -> dict[str, Any]:
-    """The plotly figure of a scene, as a dict: static traces, the moving ones at the first instant, and one
-    frame per instant. Only the layout goes through plotly's (validating, slow) objects; traces are dicts."""
-    from plotly.subplots import make_subplots
-
-    fig = make_subplots(rows=2, cols=2, column_widths=[0.66, 0.34], horizontal_spacing=0.06, vertical_spacing=0.14,
-                        specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}], [None, {"type": "xy"}]],
-                        subplot_titles=("", "arm manipulability w_arm", "position error |r_d - r| [mm]"))
-    _layout(fig, s)
-    doc: dict[str, Any] = fig.to_plotly_json()
-    doc["layout"].update(_controls(s))
+    """The plotly figure of a scene, as a plain dict (plotly's validating objects take about a second here):
+    static traces, the moving ones at the first instant, and one frame per instant."""
     in3d = {"type": "scatter3d", "scene": "scene"}
     top, bottom = {"type": "scatter", "xaxis": "x", "yaxis": "y"}, {"type": "scatter", "xaxis": "x2", "yaxis": "y2"}
     static: list[dict[str, Any]] = [
@@ -90,30 +95,52 @@ def build_figure(s: Scene) -> dict[str, Any]:
         {**top, **marker_now}, {**bottom, **marker_now},
     ]
     moving = [{**st, **tr, "hoverinfo": "skip"} for st, tr in zip(styles, _dynamic(s, 0), strict=True)]
-    doc["data"] = static + moving
     ids = list(range(len(static), len(static) + len(moving)))
-    doc["frames"] = [{"name": str(k), "data": _dynamic(s, k), "traces": ids} for k in range(s.n_frames)]
-    return doc
+    return {"data": static + moving, "layout": {**_layout(s), **_controls(s)},
+            "frames": [{"name": str(k), "data": _dynamic(s, k), "traces": ids} for k in range(s.n_frames)]}
 
 
-def _layout(fig: Any, s: Scene) -> None:
+_TEMPLATE: dict[str, Any] = {}
+
+
+def _template() -> dict[str, Any]:
+    """plotly's ``plotly_white`` look, as layout JSON (built once per process)."""
+    if not _TEMPLATE:
+        import plotly.io as pio
+
+        _TEMPLATE.update(pio.templates["plotly_white"].to_plotly_json())
+    return _TEMPLATE
+
+
+def _layout(s: Scene) -> dict[str, Any]:
+    """The scene (left, 62 % of the width) and the two time plots (right), axis ranges fixed over the run."""
     lo, hi = s.bounds
     pad = 0.05 * max(float(np.max(hi - lo)), 0.1)
     lo, hi = lo - pad, hi + pad
     lo[2] = max(lo[2], -pad)
-    span = hi - lo
-    ratio = span / span.max()
-    fig.update_layout(
-        title={"text": s.label, "x": 0.01}, template="plotly_white", margin={"l": 10, "r": 10, "t": 90, "b": 10},
-        legend={"orientation": "h", "x": 0.0, "y": 1.0, "yanchor": "bottom"}, height=720, uirevision="replay",
-        scene={"xaxis": {"title": {"text": "x [m]"}, "range": [lo[0], hi[0]]},
-               "yaxis": {"title": {"text": "y [m]"}, "range": [lo[1], hi[1]]},
-               "zaxis": {"title": {"text": "z [m]"}, "range": [lo[2], hi[2]]},
-               "aspectmode": "manual", "aspectratio": dict(zip("xyz", map(float, ratio), strict=True)),
-               "camera": {"eye": {"x": 1.3, "y": -1.3, "z": 0.9}}, "uirevision": "replay"},
-    )
-    fig.update_xaxes(title_text="t [s]", row=2, col=2)
-    fig.update_xaxes(row=1, col=2, matches="x2")
+    ratio = (hi - lo) / (hi - lo).max()
+    right = [0.68, 1.0]
+
+    def axis(name: str, k: int) -> dict[str, Any]:
+        return {"title": {"text": f"{name} [m]"}, "range": [float(lo[k]), float(hi[k])]}
+
+    def title(text: str, y: float) -> dict[str, Any]:
+        return {"text": text, "x": 0.84, "y": y, "xref": "paper", "yref": "paper", "xanchor": "center",
+                "yanchor": "bottom", "showarrow": False, "font": {"size": 16}}
+
+    return {
+        "template": _template(), "title": {"text": s.label, "x": 0.01}, "height": 720, "uirevision": "replay",
+        "margin": {"l": 10, "r": 10, "t": 90, "b": 10},
+        "legend": {"orientation": "h", "x": 0.0, "y": 1.0, "yanchor": "bottom"},
+        "scene": {"domain": {"x": [0.0, 0.62], "y": [0.0, 1.0]}, "xaxis": axis("x", 0), "yaxis": axis("y", 1),
+                  "zaxis": axis("z", 2), "aspectmode": "manual",
+                  "aspectratio": dict(zip("xyz", map(float, ratio), strict=True)),
+                  "camera": {"eye": {"x": 1.3, "y": -1.3, "z": 0.9}}, "uirevision": "replay"},
+        "xaxis": {"anchor": "y", "domain": right, "matches": "x2"}, "yaxis": {"anchor": "x", "domain": [0.57, 1.0]},
+        "xaxis2": {"anchor": "y2", "domain": right, "title": {"text": "t [s]"}},
+        "yaxis2": {"anchor": "x2", "domain": [0.0, 0.43]},
+        "annotations": [title("arm manipulability w_arm", 1.0), title("position error |r_d - r| [mm]", 0.43)],
+    }
 
 
 def _controls(s: Scene) -> dict[str, Any]:

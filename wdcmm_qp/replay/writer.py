@@ -11,7 +11,7 @@ from ..robot import Robot
 from .scene import build_scene, run_label
 from .source import check_output, load_run, robot_of_run
 
-#: Shown instants by default: the page (its size grows by about 1 kB per instant), a GIF or MP4.
+#: Shown instants by default: the page (its size grows by about 1.6 kB per instant), a GIF or MP4.
 DEFAULT_FRAMES = {"html": 200, "gif": 100, "mp4": 200}
 
 
