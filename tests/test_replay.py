@@ -220,3 +220,19 @@ def test_a_run_without_its_json_uses_the_robot_option(saved: Path, tmp_path: Pat
     assert "7 arm joints, the run has 6" in err and not saved.with_suffix(".html").exists()
     assert main(["animate", str(saved), "--frames", "3"]) == 0  # default: wmsdm, which fits
     assert "Plotly.newPlot" in saved.with_suffix(".html").read_text()
+
+
+# -- reproduce -----------------------------------------------------------------------------------
+
+def test_reproduce_writes_the_replay_of_each_run(tmp_path: Path) -> None:
+    from wdcmm_qp.paper import RUNS, reproduce
+
+    rep = reproduce(tmp_path / "with", dt=0.1, figures=False, workers=1, compare=())
+    for spec in RUNS:
+        page = tmp_path / "with" / f"{spec.name}.html"
+        assert rep.paths[f"{spec.name}.html"] == page and page.is_file()
+        assert f"{spec.name} | wmsdm" in page.read_text()  # the run's own title
+        assert rep.timings[f"replay:{spec.name}"] > 0
+    assert not list((tmp_path / "with" / "readings").rglob("*.html"))  # the compared readings: runs only
+    rep = reproduce(tmp_path / "without", dt=0.1, figures=False, workers=1, compare=(), replays=False)
+    assert not list((tmp_path / "without").glob("*.html")) and not any(k.endswith(".html") for k in rep.paths)
