@@ -136,9 +136,10 @@ def _layout(s: Scene) -> dict[str, Any]:
                   "zaxis": axis("z", 2), "aspectmode": "manual",
                   "aspectratio": dict(zip("xyz", map(float, ratio), strict=True)),
                   "camera": {"eye": {"x": 1.3, "y": -1.3, "z": 0.9}}, "uirevision": "replay"},
-        "xaxis": {"anchor": "y", "domain": right, "matches": "x2"}, "yaxis": {"anchor": "x", "domain": [0.57, 1.0]},
+        "xaxis": {"anchor": "y", "domain": right, "matches": "x2"},
+        "yaxis": {"anchor": "x", "domain": [0.57, 1.0], "exponentformat": "e"},
         "xaxis2": {"anchor": "y2", "domain": right, "title": {"text": "t [s]"}},
-        "yaxis2": {"anchor": "x2", "domain": [0.0, 0.43]},
+        "yaxis2": {"anchor": "x2", "domain": [0.0, 0.43], "exponentformat": "e"},
         "annotations": [title("arm manipulability w_arm", 1.0), title("position error |r_d - r| [mm]", 0.43)],
     }
 
