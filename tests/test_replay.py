@@ -227,12 +227,12 @@ def test_a_run_without_its_json_uses_the_robot_option(saved: Path, tmp_path: Pat
 def test_reproduce_writes_the_replay_of_each_run(tmp_path: Path) -> None:
     from wdcmm_qp.paper import RUNS, reproduce
 
-    rep = reproduce(tmp_path / "with", dt=0.1, figures=False, workers=1, compare=())
+    rep = reproduce(tmp_path / "with", dt=0.25, figures=False, workers=1, compare=())
     for spec in RUNS:
         page = tmp_path / "with" / f"{spec.name}.html"
         assert rep.paths[f"{spec.name}.html"] == page and page.is_file()
         assert f"{spec.name} | wmsdm" in page.read_text()  # the run's own title
         assert rep.timings[f"replay:{spec.name}"] > 0
     assert not list((tmp_path / "with" / "readings").rglob("*.html"))  # the compared readings: runs only
-    rep = reproduce(tmp_path / "without", dt=0.1, figures=False, workers=1, compare=(), replays=False)
+    rep = reproduce(tmp_path / "without", dt=0.25, figures=False, workers=1, compare=(), replays=False)
     assert not list((tmp_path / "without").glob("*.html")) and not any(k.endswith(".html") for k in rep.paths)
