@@ -20,12 +20,11 @@ from .source import ffmpeg_exe
 
 
 def _axes(s: Scene) -> tuple[Any, Any, Any, Any]:
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(9.6, 5.4), dpi=80)  # 768 x 432 pixels (even, as H.264 wants)
+    fig = Figure(figsize=(9.6, 5.4), dpi=80)  # 768 x 432 pixels (even, as H.264 wants); no pyplot state
+    FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 3, (1, 2), projection="3d")
     aw, ae = fig.add_subplot(2, 3, 3), fig.add_subplot(2, 3, 6)
     lo, hi = s.bounds
@@ -36,7 +35,7 @@ def _axes(s: Scene) -> tuple[Any, Any, Any, Any]:
     ax.set_box_aspect(tuple(hi - [lo[0], lo[1], max(lo[2], -pad)]))
     ax.view_init(elev=25, azim=-50)
     ax.plot(*s.base_path.T, color=COLOURS["base"], lw=1, label="platform path (C)")
-    ax.plot(*s.desired.T, color=COLOURS["desired"], lw=2.5, ls="--", label="desired path r_d")
+    ax.plot(*s.desired.T, color=COLOURS["desired"], lw=5, alpha=0.7, label="desired path r_d")
     seg = np.stack([s.actual[:-1], s.actual[1:]], axis=1)
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
@@ -93,9 +92,7 @@ class _Frames:
         return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()  # type: ignore[attr-defined]
 
     def close(self) -> None:
-        import matplotlib.pyplot as plt
-
-        plt.close(self.fig)
+        self.fig.clear()
 
 
 def _write_gif(frames: _Frames, tmp: Path, fps: float) -> None:
