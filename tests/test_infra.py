@@ -104,3 +104,17 @@ def test_pool_and_inline_give_the_same_results() -> None:
     fut = inline.submit(_fail, 4)  # the error stays in the future, as with a pool
     with pytest.raises(ValueError, match="bad 4"):
         fut.result()
+
+
+def test_outputs_get_the_usual_file_mode_not_mkstemps_0600(tmp_path) -> None:
+    import os
+    import stat
+
+    from wdcmm_qp.infra.files import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.json", "{}")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "a.json").st_mode) == 0o644

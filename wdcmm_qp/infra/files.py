@@ -142,6 +142,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         yield Path(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make outputs private to their writer
         record(path)
         check_target(path)
         os.replace(tmp, path)
@@ -153,6 +154,19 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     except BaseException:
         _unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the OS allows (threads may be writing)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _unlink(p: str | Path) -> None:
