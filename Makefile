@@ -4,6 +4,8 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= results/paper
+# pytest-xdist workers for `make test` (each takes whole test files).
+TEST_JOBS ?= 2
 
 .PHONY: reproduce test lint
 
@@ -19,7 +21,7 @@ reproduce: $(BIN)/python
 # Install with the test extras and run the default test suite (slow full-length runs excluded).
 test: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(TEST_JOBS) --dist loadfile --durations=15
 
 # Install with the test extras and check the code: ruff (style, imports, common bugs) and mypy
 # (types of every module, the public API included; settings in pyproject.toml).

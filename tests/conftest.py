@@ -336,3 +336,25 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):  # noqa: ARG0
     for target, counts in doc["targets"].items():
         terminalreporter.write_line(f"  {target}: " + ", ".join(f"{k} {v}" for k, v in counts.items() if v))
     fs.write_report()
+
+
+def pytest_sessionfinish(session, exitstatus):  # noqa: ARG001 - pytest's hook signature
+    """Under pytest-xdist a worker hands its fuzz tally to the controller, which prints the sum."""
+    import sys
+
+    workeroutput = getattr(session.config, "workeroutput", None)
+    fs = sys.modules.get("fuzz_support")
+    if workeroutput is not None and fs is not None and fs.TALLY:
+        workeroutput["fuzz_tally"] = {t: dict(c) for t, c in fs.TALLY.items()}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):  # noqa: ARG001 - pytest-xdist's hook signature
+    from collections import Counter
+
+    tally = getattr(node, "workeroutput", {}).get("fuzz_tally")
+    if tally:
+        import fuzz_support
+
+        for target, counts in tally.items():
+            fuzz_support.TALLY.setdefault(target, Counter()).update(counts)

@@ -10,7 +10,8 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
-@pytest.mark.parametrize("script", ["second_arm.py", "closed_form_vs_qp.py"])
+@pytest.mark.parametrize("script", ["second_arm.py",
+                                    pytest.param("closed_form_vs_qp.py", marks=pytest.mark.slow)])
 def test_example_script_runs(script: str, capsys) -> None:
     runpy.run_path(str(EXAMPLES / script), run_name="__main__")
     out = capsys.readouterr().out

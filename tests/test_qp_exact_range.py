@@ -143,7 +143,7 @@ def test_workspace_history_does_not_change_the_answer(kin: w.Kinematics) -> None
     assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("eta", [1e-6, 1e-4])
+@pytest.mark.parametrize("eta", [1e-6, pytest.param(1e-4, marks=pytest.mark.slow)])
 def test_whole_circle_run_equals_closed_form(kin: w.Kinematics, eta: float, tmp_path) -> None:
     """The paper's circle with a tiny eta: QP run = closed-form run to 1e-8 rad, every step certified,
     and the certificate saved per step in the run's npz."""

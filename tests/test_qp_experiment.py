@@ -102,6 +102,7 @@ def test_qp_experiment_command(tmp_path) -> None:
     assert {c["criterion"].split(":")[0] for c in doc["acceptance"]} >= {"tracking-first", "time-scaled"}
 
 
+@pytest.mark.slow
 def test_damper_sweep_small_grid(tmp_path) -> None:
     sweep = run_damper_sweep(tmp_path, floors=(0.0, 0.5), gains=(1.0,), dt=0.1, workers=2, figures=True)
     rows = sweep.rows
@@ -118,6 +119,7 @@ def test_damper_sweep_small_grid(tmp_path) -> None:
     assert (tmp_path / "damper_tradeoff.png").is_file() and "floor" in (tmp_path / "damper_sweep.md").read_text()
 
 
+@pytest.mark.slow
 def test_tolerance_sweep_small_grid(tmp_path) -> None:
     """Scheme 1 circle at dt = 0.1 s: the kappa runs, the damper rows (the shipped Scheme-1
     tracking-first QP has none), the reference; ratios from the recorded errors."""
