@@ -51,7 +51,7 @@ def plot_grids(spec: SuiteSpec, records: dict[str, dict[str, Any]], out: Path) -
         fig.legend(handles=handles, loc="outside right upper", fontsize=7)
         path = out / name
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=90)
+            fig.savefig(tmp, format="png", dpi=90)
         plt.close(fig)
         written.append(path)
     return written
