@@ -69,6 +69,13 @@ class BoxExactBackend(Backend):
         return QPSolution(_box_optimum(problem), True, "solved", 1)
 
 
+def _box(problem: QPProblem) -> tuple[np.ndarray, np.ndarray]:
+    """The problem's bounds with the absent ones infinite."""
+    n = problem.n
+    return (np.full(n, -np.inf) if problem.lb is None else problem.lb,
+            np.full(n, np.inf) if problem.ub is None else problem.ub)
+
+
 class OutsideBoxBackend(Backend):
     """The exact minimizer with every coordinate at a bound pushed 1e-3 beyond it (outside the box;
     projecting it back gives the minimizer again)."""
@@ -77,9 +84,7 @@ class OutsideBoxBackend(Backend):
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         x = _box_optimum(problem)
-        n = problem.n
-        lb = np.full(n, -np.inf) if problem.lb is None else problem.lb
-        ub = np.full(n, np.inf) if problem.ub is None else problem.ub
+        lb, ub = _box(problem)
         tol = 1e-9 * (1 + np.abs(x))
         x = np.where(x <= lb + tol, lb - 1e-3, x)
         x = np.where(x >= ub - tol, ub + 1e-3, x)
@@ -94,8 +99,6 @@ class InteriorBackend(Backend):
 
     def _solve(self, problem: QPProblem) -> QPSolution:
         x = _box_optimum(problem)
-        n = problem.n
-        lb = np.full(n, -np.inf) if problem.lb is None else problem.lb
-        ub = np.full(n, np.inf) if problem.ub is None else problem.ub
+        lb, ub = _box(problem)
         step = np.where(ub - x >= x - lb, 1e-4, -1e-4)
         return QPSolution(x + step, True, "solved", 1)

@@ -3,11 +3,9 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-
 import numpy as np
 import pytest
+from fault_tasks import BrokenCircle
 
 from wdcmm_qp import CircleTask, SimulationError, simulate
 from wdcmm_qp.kernels.batch import simulate_batch
@@ -34,25 +32,10 @@ def test_batch_equals_unbatched_uncompiled_runs(robot, kin, formulation):
         assert {k for k in m if not k.endswith("_us")} == {k for k in mr if not k.endswith("_us")}
 
 
-@dataclass(frozen=True)
-class _BrokenCircle(CircleTask):
-    """The circle whose reference becomes NaN from t = 1 s."""
-
-    name: str = field(default="broken", init=False)
-
-    def reference(self, r0):
-        base = super().reference(r0)
-
-        def ref(t):
-            rd, vd = base(t)
-            return (rd * math.nan, vd) if t >= 1.0 else (rd, vd)
-        return ref
-
-
 def test_batch_returns_the_error_of_a_cell_that_stops(robot, kin):
     from wdcmm_qp import load_formulation
 
-    task = _BrokenCircle(duration=2.0)
+    task = BrokenCircle(duration=2.0)
     cells = [(6.0, 0.01), (1.0, 0.0)]
     res = simulate_batch(robot, "wdcmm", task, cells, dt=0.01)
     for (nu, eta), r in zip(cells, res, strict=True):

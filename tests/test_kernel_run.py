@@ -3,11 +3,9 @@ arrays as the Python loop (to <= 1e-10 rad / m), stops the same way, and falls b
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-
 import numpy as np
 import pytest
+from fault_tasks import BrokenCircle
 
 from wdcmm_qp import CircleTask, ConfigError, SimulationError, VTask, simulate
 from wdcmm_qp.kernels import cache as kc
@@ -71,23 +69,8 @@ def test_non_unit_dt_and_parameters(robot, kin):
                         simulate(robot, f, task, dt=0.0137, kinematics=kin))
 
 
-@dataclass(frozen=True)
-class _BrokenCircle(CircleTask):
-    """The circle whose reference becomes NaN from t = 1 s."""
-
-    name: str = field(default="broken", init=False)
-
-    def reference(self, r0):
-        base = super().reference(r0)
-
-        def ref(t):
-            rd, vd = base(t)
-            return (rd * math.nan, vd) if t >= 1.0 else (rd, vd)
-        return ref
-
-
 def test_non_finite_stops_like_the_python_loop(robot, kin):
-    task = _BrokenCircle(duration=3.0)
+    task = BrokenCircle(duration=3.0)
     errs = []
     for compiled in (True, False):
         with pytest.raises(SimulationError) as ei:
