@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..qp.limits import LimitSet
-from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL, StepCertificate
+from ..qp.step_certificate import StepCertificate, judge
 
 #: Activity tolerance of the certificate's multipliers (as :meth:`QPProblem.kkt_residual`).
 ACTIVE_TOL = 1e-9
@@ -115,14 +115,7 @@ def _verdict(primal: float, stat: float, scale: float, dmax: float, xmax: float,
     scale *= max(1.0, xmax, dmax)
     stat = stat / scale if scale > 0 else math.inf
     dist = math.nan if touched else dmax / max(1.0, xmax)
-    reasons = []
-    if not primal <= PRIMAL_TOL:
-        reasons.append(f"bound violation {primal:.3g} > {PRIMAL_TOL:g}")
-    if not stat <= stationarity_tol:
-        reasons.append(f"KKT stationarity {stat:.3g} > {stationarity_tol:g}")
-    if not (math.isnan(dist) or dist <= EQ4_TOL):
-        reasons.append(f"distance to eq. (4) {dist:.3g} > {EQ4_TOL:g}")
-    return StepCertificate(primal, stat, dist, not reasons, "; ".join(reasons), 0.0)
+    return judge(primal, stat, dist, stationarity_tol=stationarity_tol)
 
 
 def certificate_function(n: int, name: str) -> ca.Function:

@@ -68,6 +68,13 @@ def certify(problem: QPProblem, d: np.ndarray, *, x4: np.ndarray, stationarity_t
     dist = math.nan
     if eq4 and not _active(problem, d):
         dist = float(np.max(np.abs(d))) / max(1.0, float(np.max(np.abs(x4))))
+    return judge(primal, stat, dist, rows, stationarity_tol=stationarity_tol, row_tol=row_tol)
+
+
+def judge(primal: float, stat: float, dist: float, rows: float = 0.0, *, stationarity_tol: float,
+          row_tol: float = PRIMAL_TOL) -> StepCertificate:
+    """The certificate from its measures (module docstring): ok when each is within its tolerance,
+    else the reasons; ``dist`` NaN when a bound is active (not measured)."""
     reasons = []
     if not primal <= PRIMAL_TOL:
         reasons.append(f"bound violation {primal:.3g} > {PRIMAL_TOL:g}")
