@@ -209,6 +209,19 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+def atomic_savefig(fig: Any, path: str | Path, **kwargs: Any) -> Path:
+    """Save a matplotlib figure to ``path`` through :func:`atomic_path`, in the format of the path's
+    suffix (the temporary's name has none); ``kwargs`` go to ``fig.savefig`` (``dpi=``, ...).
+
+    Raises:
+        OutputError: the file is refused or cannot be written.
+    """
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kwargs)
+    return path
+
+
 def write_json(path: str | Path, doc: Any, *, indent: int | None = 1, nonfinite: NonFinite = "text") -> Path:
     """Write ``doc`` as JSON (:func:`json_text`) atomically (:func:`atomic_write_text`).
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import OutputError
-from ..infra.files import atomic_path
+from ..infra.files import atomic_savefig
 from ..kinematics import Kinematics
 from ..result import SimulationResult
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, frame_points_series
@@ -45,8 +45,7 @@ def _figure(w: float, h: float) -> Any:
 
 def _save(fig: Any, path: Path) -> Path:
     try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=100)
+        atomic_savefig(fig, path, dpi=100)
     except OutputError:
         raise
     except OSError as exc:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ..infra.files import atomic_path
+from ..infra.files import atomic_savefig
 from .spec import SuiteSpec
 
 GRIDS = (("errors.png", "error_m", "|r_d - r| [m]", "max_position_error_m"),
@@ -50,8 +50,7 @@ def plot_grids(spec: SuiteSpec, records: dict[str, dict[str, Any]], out: Path) -
         handles = [plt.Line2D([], [], color=colours[f], label=f) for f in spec.formulations]
         fig.legend(handles=handles, loc="outside right upper", fontsize=7)
         path = out / name
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=90)
+        atomic_savefig(fig, path, dpi=90)
         plt.close(fig)
         written.append(path)
     return written

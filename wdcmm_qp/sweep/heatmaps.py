@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..infra.files import atomic_path
+from ..infra.files import atomic_savefig
 from .table import SweepTable
 
 HEATMAPS: tuple[tuple[str, str, bool], ...] = (
@@ -148,8 +148,7 @@ def plot_heatmaps(table: SweepTable, out: str | Path,
             cb.set_label(("log scale" if logc else "linear scale"), fontsize=8)
         p = out / f"heatmap_{metric}.png"
         try:
-            with atomic_path(p) as tmp:
-                fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+            atomic_savefig(fig, p, dpi=110, bbox_inches="tight")
         finally:
             plt.close(fig)
         paths.append(p)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ...infra.files import atomic_path
+from ...infra.files import atomic_savefig
 from ...result import SimulationResult
 from .metrics import task_path, w_arm_ratio
 from .runs import JOINT_VMAX, SCHEMES, TASKS, load_run
@@ -100,8 +100,7 @@ def make_figures(rows: list[dict[str, Any]], out: Path) -> list[Path]:
 def _save(plt: Any, fig: Any, path: Path) -> Path:
     fig.tight_layout()
     try:
-        with atomic_path(path) as tmp:  # the output rule of wdcmm_qp.infra.manifest
-            fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=90)
+        atomic_savefig(fig, path, dpi=90)  # the output rule of wdcmm_qp.infra.manifest
     finally:
         plt.close(fig)
     return path
