@@ -158,6 +158,7 @@ def _config(robot: Robot, spec: RunSpec, rd: Reading, dt: float, integrator: str
 def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
              out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
     """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
+    from ..adaptive import simulate_adaptive
     from ..simulator import simulate
 
     t0 = time.perf_counter()
@@ -166,8 +167,11 @@ def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str
     error = None
     opts = rd.simulate_options(integrator)
     try:
-        res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
-                       compiled=_compiled(spec, opts), **opts)  # validated as _config() before the workers start
+        if _adaptive(spec, opts):
+            res = simulate_adaptive(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin, **opts)
+        else:
+            res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
+                           compiled=_compiled(spec, opts), **opts)  # validated as _config() before the workers start
     except SimulationError as exc:
         if exc.result is None:
             raise
@@ -183,6 +187,15 @@ def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
     from ..kernels.run import CLOSED_FORM_LAWS
 
     return opts["integrator"] == "rk4" and load_formulation(spec.formulation).law in CLOSED_FORM_LAWS
+
+
+def _adaptive(spec: RunSpec, opts: dict[str, Any]) -> bool:
+    """Whether a run is integrated by scipy's adaptive method with the closed-form law's rate in compiled
+    code (:mod:`wdcmm_qp.adaptive`; the arrays of the Python path to round-off, well within rtol/atol)."""
+    from ..adaptive import applies
+    from ..formulation import load_formulation
+
+    return applies(load_formulation(spec.formulation).law, opts["integrator"])
 
 
 def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
