@@ -33,12 +33,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_name(module: str) -> str:
+    """The command a module of :data:`COMMANDS` registers (``qp_experiment`` -> ``qp-experiment``)."""
+    return module.replace("_", "-")
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or only of the command ``only`` (its module alone is imported:
+    a command's start-up does not pay for the others' imports)."""
     parser = _Parser(prog="wdcmm-qp", description="WDCMM coordinated motion planning "
                      "of wheeled mobile manipulators (closed form and QP).")
     parser.add_argument("--version", action="version", version=f"wdcmm-qp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
+        if only is not None and command_name(name) != only:
+            continue
         try:
             mod = importlib.import_module(f".commands.{name}", __package__)
         except ModuleNotFoundError as exc:
@@ -49,13 +58,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _requested(argv: Sequence[str]) -> str | None:
+    """The command named by ``argv`` when it is the first argument and a known command, else None."""
+    if argv and argv[0] in {command_name(n) for n in COMMANDS}:
+        return argv[0]
+    return None
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_requested(args_in))
+    args = parser.parse_args(args_in)
     try:
         return int(args.func(args) or 0)
     except SimulationError as exc:
