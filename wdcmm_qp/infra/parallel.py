@@ -16,7 +16,9 @@ Why:
   imports the script's module (:data:`MAIN_GUARD_HINT`).
 
 :func:`process_pool` gives a :class:`concurrent.futures.ProcessPoolExecutor` on this context, or,
-for one worker, an :class:`InlineExecutor` that runs each job at once in the calling process.
+for one worker, an :class:`InlineExecutor` that runs each job at once in the calling process;
+:func:`worker_processes` one such pool of one process per worker. :func:`start_workers` starts
+the fork server ahead of the first pool.
 """
 
 from __future__ import annotations
@@ -41,15 +43,37 @@ MAIN_GUARD_HINT = ('a script that starts worker processes must start them under 
 _CTX: BaseContext | None = None
 
 
-def mp_context() -> BaseContext:
-    """The multiprocessing context of :data:`START_METHOD` (fork server preloaded with :data:`PRELOAD`)."""
+def mp_context(preload: tuple[str, ...] = ()) -> BaseContext:
+    """The multiprocessing context of :data:`START_METHOD` (fork server preloaded with :data:`PRELOAD`).
+
+    ``preload``: more modules for the fork server to import, if it has not started yet (a started
+    server keeps what it has; a worker imports whatever else it needs itself).
+    """
     global _CTX
     if _CTX is None:
-        ctx = multiprocessing.get_context(START_METHOD)
-        if START_METHOD == "forkserver":
-            ctx.set_forkserver_preload(list(PRELOAD))  # type: ignore[attr-defined]
-        _CTX = ctx
+        _CTX = multiprocessing.get_context(START_METHOD)
+    if START_METHOD == "forkserver" and not _server_started():
+        _CTX.set_forkserver_preload([*PRELOAD, *(m for m in preload if m not in PRELOAD)])  # type: ignore[attr-defined]
     return _CTX
+
+
+def _server_started() -> bool:
+    from multiprocessing import forkserver
+
+    return getattr(forkserver._forkserver, "_forkserver_pid", None) is not None
+
+
+def start_workers(workers: int, preload: tuple[str, ...] = ()) -> None:
+    """Start the fork server now (it imports its modules while the caller goes on), if ``workers > 1``.
+
+    The first pool's workers are then forked from a server that is already (being) prepared, instead
+    of the pool's first job waiting for its imports.
+    """
+    if workers > 1 and START_METHOD == "forkserver":
+        from multiprocessing import forkserver
+
+        mp_context(preload)
+        forkserver.ensure_running()
 
 
 def available_cores() -> int:
@@ -76,11 +100,23 @@ class InlineExecutor(Executor):
         return f
 
 
-def process_pool(workers: int) -> Executor:
-    """A pool of ``workers`` processes on :func:`mp_context`, or an :class:`InlineExecutor` for one.
+def process_pool(workers: int, preload: tuple[str, ...] = ()) -> Executor:
+    """A pool of ``workers`` processes on :func:`mp_context` (``preload``: see there), or an
+    :class:`InlineExecutor` for one.
 
     Use as a context manager, or call ``shutdown()``.
     """
     if workers <= 1:
         return InlineExecutor()
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context())
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp_context(preload))
+
+
+def worker_processes(workers: int, preload: tuple[str, ...] = ()) -> list[Executor]:
+    """``workers`` one-process pools on :func:`mp_context` (a job can be sent to a given worker;
+    :class:`wdcmm_qp.infra.jobs.JobQueue`), or one :class:`InlineExecutor` for ``workers <= 1``.
+
+    Shut each down after use.
+    """
+    if workers <= 1:
+        return [InlineExecutor()]
+    return [ProcessPoolExecutor(max_workers=1, mp_context=mp_context(preload)) for _ in range(workers)]

@@ -26,6 +26,9 @@ from ..result import SimulationResult
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, frame_points_series
 
 N_STICKS = 11  # arm stick figures drawn per 3-D motion plot
+TITLE_Y = 1.0
+"""Title height of the 2-D panels (axes fraction): where matplotlib's automatic placement puts it
+for axes with their ticks below; given, it skips that placement's pass over every tick label."""
 
 
 def _positive(y: np.ndarray) -> np.ndarray:
@@ -88,7 +91,7 @@ def _manip(ax: Any, res: SimulationResult, title: str) -> None:
     ax.semilogy(res.t, _positive(res.w_arm), label="w_arm = det(J_arm J_arm^T)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("manipulability [m^6]")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=10, y=TITLE_Y)
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=8)
 
@@ -98,7 +101,7 @@ def _series(ax: Any, t: np.ndarray, y: np.ndarray, labels: list[str], ylabel: st
         ax.plot(t, y[:, i], lw=1.1, label=labels[i])
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=10, y=TITLE_Y)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=min(3, y.shape[1]))
 
@@ -112,7 +115,7 @@ def _error(ax: Any, runs: list[tuple[SimulationResult, str]], title: str) -> Non
         ax.semilogy(res.t, _positive(res.position_error), lw=1.0, label=label)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("position error |r_d - r| [m]")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=10, y=TITLE_Y)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
 

@@ -14,11 +14,14 @@ runs and figures at the top of ``out_dir``) and, for the claim x reading table, 
 other reading in ``compare`` (runs in ``out_dir/readings/<name>/``; a run that two readings
 share is simulated once).
 
-With ``workers > 1`` the runs and then the figures are jobs of a process pool
-(:func:`wdcmm_qp.infra.parallel.process_pool`; CasADi functions do not pickle, so each worker
-builds its own :class:`Kinematics` once and reuses it). A figure job starts as soon as the runs
-it draws are done. ``workers = 1`` does everything in this process with one shared
-:class:`Kinematics`. Both give identical arrays.
+With ``workers > 1`` the runs, figures and replay pages are jobs (:mod:`wdcmm_qp.paper.jobs`) of
+worker processes (:func:`wdcmm_qp.infra.parallel.worker_processes`, the fork server started
+before the inputs are checked), handed out by rank (:class:`wdcmm_qp.infra.jobs.JobQueue`,
+:data:`RANK`): the runs of ``reading`` first, each figure as soon as the runs it draws are done,
+then the longest jobs. One worker draws every figure (:data:`FIGURE_WORKER`; it imports the
+plotting library while the first runs are made). Each reading's claims are evaluated in this
+process as soon as its runs are done. ``workers = 1`` does everything in this process with one
+shared :class:`Kinematics`. Both give identical arrays.
 """
 
 from __future__ import annotations
@@ -26,22 +29,23 @@ from __future__ import annotations
 import platform
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from ..config import RunConfig, make_run_config
-from ..errors import ConfigError, SimulationError
+from ..errors import ConfigError
 from ..infra.files import check_out_dir, json_text
+from ..infra.jobs import JobQueue
 from ..infra.lock import OutputLock
-from ..infra.parallel import available_cores, process_pool
+from ..infra.parallel import available_cores, start_workers, worker_processes
 from ..kinematics import Kinematics
 from ..result import SimulationResult, ensure_out_dir
-from ..robot import Robot, load_robot
+from ..robot import Robot
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, Claim, evaluate_claims
 from .figures import FIGURES
+from .jobs import adaptive, figure_job, model, replay_job, run_job, warm_up_figures
 from .readings import DEFAULT_READING, READINGS, Reading, get_reading
 from .report import write_claims_json, write_report
 
@@ -62,6 +66,17 @@ RUNS: tuple[RunSpec, ...] = (
     RunSpec(V_S2, "v", "wdcmm", "Scheme 2"),
     RunSpec(V_S1, "v", "scheme1", "Scheme 1"),
 )
+
+
+RANK = {"warm-up": -1, "main run": 0, "figure": 1, "adaptive run": 2, "replay": 3, "run": 4}
+"""Job order when workers are free (lower first): the runs the figures and replays wait for, then the
+longest jobs, the short ones last."""
+
+FIGURE_WORKER = 1
+"""The worker that draws every figure (it alone imports matplotlib); the others make the runs first."""
+
+PRELOAD = ("wdcmm_qp.paper.jobs", "wdcmm_qp.adaptive", "scipy.integrate")
+"""Imported once by the fork server for every worker (besides :data:`wdcmm_qp.infra.parallel.PRELOAD`)."""
 
 
 @dataclass
@@ -137,65 +152,11 @@ class ReproduceReport:
         raise KeyError(claim_id)
 
 
-# -- jobs (module level so that a process pool can run them) -----------------------------------
-_KIN: dict[str, tuple[Robot, Kinematics]] = {}
-
-
-def _model(robot: str) -> tuple[Robot, Kinematics]:
-    """The robot and its one :class:`Kinematics` in this process (built on first use)."""
-    if robot not in _KIN:
-        rob = load_robot(robot)
-        _KIN[robot] = (rob, Kinematics(rob))
-    return _KIN[robot]
-
-
 def _config(robot: Robot, spec: RunSpec, rd: Reading, dt: float, integrator: str | None) -> RunConfig:
     """The run configuration of one run under a reading."""
     return make_run_config(robot, spec.formulation, rd.trajectory(spec.task), dt=dt,
                            **rd.simulate_options(integrator))
 
-
-def _run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
-             out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
-    """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
-    from ..adaptive import simulate_adaptive
-    from ..simulator import simulate
-
-    t0 = time.perf_counter()
-    rob, kin = _model(robot)
-    rd = get_reading(reading)
-    error = None
-    opts = rd.simulate_options(integrator)
-    try:
-        if _adaptive(spec, opts):
-            res = simulate_adaptive(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin, **opts)
-        else:
-            res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
-                           compiled=_compiled(spec, opts), **opts)  # validated as _config() before the workers start
-    except SimulationError as exc:
-        if exc.result is None:
-            raise
-        res, error = exc.result, str(exc)
-    files = [res.save(d, spec.name) for d in out_dirs]
-    return res, error, time.perf_counter() - t0, files
-
-
-def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
-    """Whether a run goes through the compiled RK4 loop (closed-form laws under RK4; the same arrays
-    to <= 1e-10 rad, docs/performance.md)."""
-    from ..formulation import load_formulation
-    from ..kernels.run import CLOSED_FORM_LAWS
-
-    return opts["integrator"] == "rk4" and load_formulation(spec.formulation).law in CLOSED_FORM_LAWS
-
-
-def _adaptive(spec: RunSpec, opts: dict[str, Any]) -> bool:
-    """Whether a run is integrated by scipy's adaptive method with the closed-form law's rate in compiled
-    code (:mod:`wdcmm_qp.adaptive`; the arrays of the Python path to round-off, well within rtol/atol)."""
-    from ..adaptive import applies
-    from ..formulation import load_formulation
-
-    return applies(load_formulation(spec.formulation).law, opts["integrator"])
 
 
 def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
@@ -203,23 +164,6 @@ def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
     return json_text([rd.trajectory(spec.task).to_dict(), spec.formulation, rd.simulate_options(integrator)],
                      sort_keys=True)
 
-
-def _figure_job(robot: str, name: str, runs: dict[str, SimulationResult], out_dir: str) -> tuple[Path, float]:
-    """Draw one figure; returns (PNG path, seconds)."""
-    from .figures import make_figures
-
-    t0 = time.perf_counter()
-    path = make_figures(runs, _model(robot)[1], out_dir, [name])[name]
-    return path, time.perf_counter() - t0
-
-
-def _replay_job(robot: str, name: str, res: SimulationResult, out_dir: str) -> tuple[Path, float]:
-    """Write one run's replay page ``<name>.html``; returns (path, seconds)."""
-    from ..replay import write_replay
-
-    t0 = time.perf_counter()
-    path = write_replay(res, Path(out_dir) / f"{name}.html", kinematics=_model(robot)[1], name=name)
-    return path, time.perf_counter() - t0
 
 
 def default_workers() -> int:
@@ -276,7 +220,8 @@ def reproduce(
     names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
     outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
-    rob, kin = _model(robot)  # validates the robot here; serves the claims (and inline jobs)
+    start_workers(n_workers, PRELOAD)  # the fork server's imports overlap the checks below
+    rob, kin = model(robot)  # validates the robot here; serves the claims (and inline jobs)
     jobs: dict[str, list[tuple[str, RunSpec]]] = {}  # run key -> the (reading, run) pairs it serves
     for n, oc in outcomes.items():
         for s in RUNS:  # every run's configuration valid for this robot, before any worker starts
@@ -307,21 +252,27 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
         "python": platform.python_version()}
 
     main = outcomes[reading]
-    pool = process_pool(n_workers)
-    timings: dict[str, float] = {}
+    workers = worker_processes(n_workers, PRELOAD)
+    timings: dict[str, float] = {"claims_s": 0.0}
     fig_paths: dict[str, Path] = {}
     paths: dict[str, Path] = {}
     try:
-        pending: dict[Future, tuple[str, Any]] = {}
+        queue = JobQueue(workers)
+        if figures:  # the figures' worker imports the plotting library while the first runs are made
+            queue.add(RANK["warm-up"], ("warm-up", None), warm_up_figures, worker=FIGURE_WORKER)
         for members in jobs.values():
             n0, s0 = members[0]
             dirs = [str(outcomes[n].out_dir) for n, _ in members]
-            pending[pool.submit(_run_job, robot, s0, n0, dt, integrator, dirs)] = ("run", members)
+            adaptive_run = adaptive(s0, outcomes[n0].reading.simulate_options(integrator))
+            rank = RANK["main run"] if any(n == reading for n, _ in members) else \
+                RANK["adaptive run"] if adaptive_run else RANK["run"]
+            queue.add(rank, ("run", members), run_job, robot, s0, n0, dt, integrator, dirs)
         figure_jobs = list(FIGURES) if figures else []
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                kind, what = pending.pop(fut)
+        while queue:
+            for (kind, what), fut in queue.done():
+                if kind == "warm-up":
+                    fut.result()
+                    continue
                 if kind == "replay":
                     paths[f"{what}.html"], timings[f"replay:{what}"] = fut.result()
                     continue
@@ -341,7 +292,7 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
                         oc.errors[s.name] = err
                 for n, s in what:
                     if replays and n == reading:
-                        pending[pool.submit(_replay_job, robot, s.name, res, str(out))] = ("replay", s.name)
+                        queue.add(RANK["replay"], ("replay", s.name), replay_job, robot, s.name, res, str(out))
                 n0, s0 = what[0]
                 say(f"{s0.name} ({', '.join(n for n, _ in what)}): {s0.task} under {s0.scheme} ({s0.formulation}), "
                     f"{len(res.t)} steps, {sec:.2f} s{'  STOPPED EARLY: ' + err if err else ''}")
@@ -350,16 +301,19 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
                 for fig in [f for f in figure_jobs if all(r in main.runs for r in f.runs)]:
                     figure_jobs.remove(fig)
                     sub = {r: main.runs[r] for r in fig.runs}
-                    pending[pool.submit(_figure_job, robot, fig.name, sub, str(out))] = ("figure", fig.name)
+                    queue.add(RANK["figure"], ("figure", fig.name), figure_job, robot, fig.name, sub, str(out),
+                              worker=FIGURE_WORKER)
+                for oc in {outcomes[n].reading.name: outcomes[n] for n, _ in what}.values():
+                    if len(oc.runs) == len(RUNS):  # the reading's claims while the workers go on
+                        t0 = time.perf_counter()
+                        oc.runs = {s.name: oc.runs[s.name] for s in RUNS}  # report order, not completion order
+                        oc.claims = evaluate_claims(oc.runs, kin)
+                        timings["claims_s"] += time.perf_counter() - t0
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for w in workers:
+            w.shutdown(wait=True, cancel_futures=True)
     timings["figures_s"] = sum(v for k, v in timings.items() if k.startswith("figure:"))
     timings["replays_s"] = sum(v for k, v in timings.items() if k.startswith("replay:"))
-    t0 = time.perf_counter()
-    for oc in outcomes.values():
-        oc.runs = {s.name: oc.runs[s.name] for s in RUNS}  # report order, not completion order
-        oc.claims = evaluate_claims(oc.runs, kin)
-    timings["claims_s"] = time.perf_counter() - t0
 
     figs = {f.name: fig_paths[f.name] for f in FIGURES if f.name in fig_paths}
     paths.update(figs)

@@ -1,0 +1,98 @@
+"""The jobs of :func:`wdcmm_qp.paper.reproduce.reproduce`: one run, one figure, one replay page.
+
+Module-level functions, so that a process pool can run them. CasADi functions do not pickle, so
+each worker process builds its robot's :class:`Kinematics` once (:func:`model`) and reuses it.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..errors import SimulationError
+from ..kinematics import Kinematics
+from ..result import SimulationResult
+from ..robot import Robot, load_robot
+from .readings import get_reading
+
+if TYPE_CHECKING:
+    from .reproduce import RunSpec
+
+_KIN: dict[str, tuple[Robot, Kinematics]] = {}
+
+
+def model(robot: str) -> tuple[Robot, Kinematics]:
+    """The robot and its one :class:`Kinematics` in this process (built on first use)."""
+    if robot not in _KIN:
+        rob = load_robot(robot)
+        _KIN[robot] = (rob, Kinematics(rob))
+    return _KIN[robot]
+
+
+def run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
+             out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
+    """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
+    from ..adaptive import simulate_adaptive
+    from ..simulator import simulate
+
+    t0 = time.perf_counter()
+    rob, kin = model(robot)
+    rd = get_reading(reading)
+    error = None
+    opts = rd.simulate_options(integrator)
+    try:
+        if adaptive(spec, opts):
+            res = simulate_adaptive(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin, **opts)
+        else:
+            res = simulate(rob, spec.formulation, rd.trajectory(spec.task), dt=dt, kinematics=kin,
+                           compiled=_compiled(spec, opts), **opts)  # validated by reproduce() before any job
+    except SimulationError as exc:
+        if exc.result is None:
+            raise
+        res, error = exc.result, str(exc)
+    files = [res.save(d, spec.name) for d in out_dirs]
+    return res, error, time.perf_counter() - t0, files
+
+
+def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
+    """Whether a run goes through the compiled RK4 loop (closed-form laws under RK4; the same arrays
+    to <= 1e-10 rad, docs/performance.md)."""
+    from ..formulation import load_formulation
+    from ..kernels.run import CLOSED_FORM_LAWS
+
+    return opts["integrator"] == "rk4" and load_formulation(spec.formulation).law in CLOSED_FORM_LAWS
+
+
+def adaptive(spec: RunSpec, opts: dict[str, Any]) -> bool:
+    """Whether a run is integrated by scipy's adaptive method with the closed-form law's rate in compiled
+    code (:mod:`wdcmm_qp.adaptive`; the arrays of the Python path to round-off, well within rtol/atol)."""
+    from ..adaptive import applies
+    from ..formulation import load_formulation
+
+    return applies(load_formulation(spec.formulation).law, opts["integrator"])
+
+
+def figure_job(robot: str, name: str, runs: dict[str, SimulationResult], out_dir: str) -> tuple[Path, float]:
+    """Draw one figure; returns (PNG path, seconds)."""
+    from .figures import make_figures
+
+    t0 = time.perf_counter()
+    path = make_figures(runs, model(robot)[1], out_dir, [name])[name]
+    return path, time.perf_counter() - t0
+
+
+def warm_up_figures() -> None:
+    """Import what the figure jobs draw with (so that the first figure does not wait for it)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import mpl_toolkits.mplot3d  # noqa: F401
+
+
+def replay_job(robot: str, name: str, res: SimulationResult, out_dir: str) -> tuple[Path, float]:
+    """Write one run's replay page ``<name>.html``; returns (path, seconds)."""
+    from ..replay import write_replay
+
+    t0 = time.perf_counter()
+    path = write_replay(res, Path(out_dir) / f"{name}.html", kinematics=model(robot)[1], name=name)
+    return path, time.perf_counter() - t0
