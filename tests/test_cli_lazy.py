@@ -40,3 +40,24 @@ def test_an_unknown_command_lists_them_all(capsys: pytest.CaptureFixture) -> Non
     assert ei.value.code == 2
     err = capsys.readouterr().err
     assert "invalid choice" in err and all(f"'{cli.command_name(m)}'" in err for m in cli.COMMANDS)
+
+
+def test_the_command_preloads_what_reproduce_preloads() -> None:
+    from wdcmm_qp.commands.reproduce import WORKER_PRELOAD
+    from wdcmm_qp.paper.reproduce import PRELOAD
+
+    assert WORKER_PRELOAD == PRELOAD
+
+
+def test_the_package_names_resolve_lazily() -> None:
+    import wdcmm_qp
+
+    for name in wdcmm_qp.__all__:
+        assert getattr(wdcmm_qp, name) is not None, name
+    assert set(wdcmm_qp.__all__) - {"__version__"} == set(wdcmm_qp._HOME)
+    with pytest.raises(AttributeError):
+        wdcmm_qp.no_such_name  # noqa: B018
+    code = ("import sys, wdcmm_qp.cli\n"
+            "heavy = [m for m in ('numpy', 'casadi', 'pydantic', 'wdcmm_qp.config') if m in sys.modules]\n"
+            "assert not heavy, heavy")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120, capture_output=True)

@@ -20,31 +20,69 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .config import RunConfig, SolverOptions, make_run_config
-from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, Step, VelocityLimit
-from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
-from .formulation import Formulation, available_formulations, load_formulation
-from .kinematics import Kinematics, KinematicState
-from .laws import ClosedFormLaw, make_law, wdcmm_velocity
-from .qp.damper import ManipulabilityDamper
-from .result import SimulationResult
-from .robot import Platform, Robot, load_robot
-from .simulator import simulate
-from .tasks import CircleTask, Task, VTask, make_task  # deprecated aliases of the trajectory names
-from .trajectories import (
-    CallableTrajectory,
-    CircleTrajectory,
-    Reference,
-    SampledTrajectory,
-    Trajectory,
-    VTrajectory,
-    WaypointTrajectory,
-    from_callable,
-    from_csv,
-    from_samples,
-    from_waypoints,
-    make_trajectory,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .config import RunConfig, SolverOptions, make_run_config
+    from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, Step, VelocityLimit
+    from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
+    from .formulation import Formulation, available_formulations, load_formulation
+    from .kinematics import Kinematics, KinematicState
+    from .laws import ClosedFormLaw, make_law, wdcmm_velocity
+    from .qp.damper import ManipulabilityDamper
+    from .result import SimulationResult
+    from .robot import Platform, Robot, load_robot
+    from .simulator import simulate
+    from .tasks import CircleTask, Task, VTask, make_task  # deprecated aliases of the trajectory names
+    from .trajectories import (
+        CallableTrajectory,
+        CircleTrajectory,
+        Reference,
+        SampledTrajectory,
+        Trajectory,
+        VTrajectory,
+        WaypointTrajectory,
+        from_callable,
+        from_csv,
+        from_samples,
+        from_waypoints,
+        make_trajectory,
+    )
+
+_LAZY: dict[str, tuple[str, ...]] = {
+    ".config": ("RunConfig", "SolverOptions", "make_run_config"),
+    ".controller": ("AccelerationLimit", "Controller", "JointPositionLimit", "Parameters", "Step", "VelocityLimit"),
+    ".errors": ("ConfigError", "ModelError", "OutputError", "SimulationError", "SolverError", "WdcmmError"),
+    ".formulation": ("Formulation", "available_formulations", "load_formulation"),
+    ".kinematics": ("Kinematics", "KinematicState"),
+    ".laws": ("ClosedFormLaw", "make_law", "wdcmm_velocity"),
+    ".qp.damper": ("ManipulabilityDamper",),
+    ".result": ("SimulationResult",),
+    ".robot": ("Platform", "Robot", "load_robot"),
+    ".simulator": ("simulate",),
+    ".tasks": ("CircleTask", "Task", "VTask", "make_task"),
+    ".trajectories": ("CallableTrajectory", "CircleTrajectory", "Reference", "SampledTrajectory", "Trajectory",
+                      "VTrajectory", "WaypointTrajectory", "from_callable", "from_csv", "from_samples",
+                      "from_waypoints", "make_trajectory"),
+}
+"""Where each public name lives: imported on first use, so that a module of the package (the command
+line, a worker process) does not import the whole library to start."""
+_HOME = {name: mod for mod, names in _LAZY.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    mod = _HOME.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_HOME})
+
 
 __all__ = [
     "__version__", "WdcmmError", "ConfigError", "ModelError", "OutputError", "SimulationError",

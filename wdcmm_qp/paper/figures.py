@@ -26,6 +26,8 @@ from ..result import SimulationResult
 from .claims import CIRCLE_S1, CIRCLE_S2, V_S1, V_S2, frame_points_series
 
 N_STICKS = 11  # arm stick figures drawn per 3-D motion plot
+PNG_COMPRESS_LEVEL = 1
+"""zlib level of the PNG files: the same pixels as the default 6, files ~5% larger, ~20 ms less a figure."""
 TITLE_Y = 1.0
 """Title height of the 2-D panels (axes fraction): where matplotlib's automatic placement puts it
 for axes with their ticks below; given, it skips that placement's pass over every tick label."""
@@ -48,7 +50,7 @@ def _figure(w: float, h: float) -> Any:
 
 def _save(fig: Any, path: Path) -> Path:
     try:
-        atomic_savefig(fig, path, dpi=100)
+        atomic_savefig(fig, path, dpi=100, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     except OutputError:
         raise
     except OSError as exc:

@@ -75,8 +75,10 @@ longest jobs, the short ones last."""
 FIGURE_WORKER = 1
 """The worker that draws every figure (it alone imports matplotlib); the others make the runs first."""
 
-PRELOAD = ("wdcmm_qp.paper.jobs", "wdcmm_qp.adaptive", "scipy.integrate")
-"""Imported once by the fork server for every worker (besides :data:`wdcmm_qp.infra.parallel.PRELOAD`)."""
+PRELOAD = ("wdcmm_qp.paper.jobs",)
+"""Imported once by the fork server for every worker (besides :data:`wdcmm_qp.infra.parallel.PRELOAD`);
+what only some jobs need (scipy's integrators, matplotlib) each worker imports itself, while the
+other works."""
 
 
 @dataclass
