@@ -160,12 +160,10 @@ def _config(robot: Robot, spec: RunSpec, rd: Reading, dt: float, integrator: str
                            **rd.simulate_options(integrator))
 
 
-
 def _run_key(rd: Reading, spec: RunSpec, integrator: str | None) -> str:
     """What makes a run: two readings with the same key share it."""
     return json_text([rd.trajectory(spec.task).to_dict(), spec.formulation, rd.simulate_options(integrator)],
                      sort_keys=True)
-
 
 
 def default_workers() -> int:
