@@ -123,7 +123,9 @@ def simulate(
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
         compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
             law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
-            step), a QP law's step data (kinematics, eq. (4), metric) in one compiled call.
+            step); a QP law's too, DAQP included (:mod:`wdcmm_qp.kernels.qp_run`), and where
+            that loop stops (or another solver is asked for) the Python loop on the step data
+            (kinematics, eq. (4), metric) in one compiled call.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
 
@@ -158,11 +160,12 @@ def simulate(
         from .kernels.run import check_compilable
 
         check_compilable(form, integrator, law)
-    the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     if compiled and form.law == "qp":
-        from .kernels.run import compiled_qp
+        from .kernels.run import compiled_qp_law
 
-        kin, the_law = compiled_qp(robot, form, kin, law_options or {})
+        the_law = compiled_qp_law(robot, form, law_options or {})
+    else:
+        the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
     n_steps = max(1, int(round(task.duration / dt)))
@@ -192,6 +195,15 @@ def simulate(
         if res is not None:
             return res
         params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
+    if compiled and form.law == "qp":
+        from .kernels.qp_run import run_compiled_qp
+        from .kernels.run import compiled_qp_kinematics
+
+        res, why = run_compiled_qp(robot, form, the_law, ref, p0, times, inner, params)
+        if res is not None:
+            return res
+        kin = compiled_qp_kinematics(robot, form, kin, the_law)
+        params["kernel"] = {"fallback": f"compiled QP loop not used: {why}; the step data compiled"}
     state = {"qdot_prev": None}
 
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:

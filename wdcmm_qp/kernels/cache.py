@@ -126,9 +126,11 @@ def _valid(lib: Path, meta: Path, key: str) -> bool:
             and f"wdcmm-kernel-key:{key}".encode() in data)
 
 
-def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, lib: Path) -> Path:
-    """Generate C for ``f`` (+ ``extra_c`` and the key symbol), compile into a temporary
-    directory inside ``out_dir``, rename into ``out_dir``; returns the library path."""
+def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, lib: Path,
+             flags: tuple[str, ...] = ()) -> Path:
+    """Generate C for ``f`` (+ ``extra_c`` and the key symbol), compile (with the extra ``flags``:
+    include paths, libraries) into a temporary directory inside ``out_dir``, rename into
+    ``out_dir``; returns the library path."""
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}_", dir=out_dir))
     try:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -141,7 +143,7 @@ def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, l
             fh.write(extra_c)
         so = tmp / f"{name}.so"
         try:
-            proc = subprocess.run([*compiler(), *CFLAGS, str(src), "-o", str(so), "-lm"], capture_output=True,
+            proc = subprocess.run([*compiler(), *CFLAGS, str(src), "-o", str(so), *flags, "-lm"], capture_output=True,
                                   text=True, timeout=COMPILE_TIMEOUT_S)
         except subprocess.TimeoutExpired as exc:
             raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
@@ -175,7 +177,8 @@ def _writable(d: Path) -> str | None:
 
 
 def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], ca.Function], *,
-                extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel:
+                extra_c: Callable[[str], str] | None = None, flags: tuple[str, ...] = (),
+                cache: str | Path | None = None) -> Kernel:
     """The kernel ``base`` for ``description``: from the cache, else built by ``build(name)`` and
     compiled (see module docstring for the faults handled).
 
@@ -186,9 +189,10 @@ def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], c
         build: makes the CasADi function of the given name (called only when the cache has no
             valid library).
         extra_c: C code appended to the generated source for the given function name (drivers).
+        flags: extra compiler arguments (include paths, libraries to link); part of the key.
         cache: cache directory (default: see :func:`cache_dir`).
     """
-    key = kernel_key(description)
+    key = kernel_key({**description, "flags": list(flags)} if flags else description)
     name = f"{base}_{key[:16]}"
     d = cache_dir(cache)
     lib, meta = d / f"{base}_{key}.so", d / f"{base}_{key}.json"
@@ -206,13 +210,13 @@ def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], c
             notice(f"wdcmm-qp: kernel cache {str(d)!r} is not writable ({reason}); compiling into a "
                    "temporary directory (not cached)", once=f"unwritable:{d}")
             tmpd = Path(tempfile.mkdtemp(prefix="wdcmm_kernels_"))
-            lib = _compile(name, key, f, extra_c(name) if extra_c else "", tmpd, tmpd / lib.name)
+            lib = _compile(name, key, f, extra_c(name) if extra_c else "", tmpd, tmpd / lib.name, flags)
         else:
             with (d / f"{base}_{key}.lock").open("a") as lock:
                 fcntl.flock(lock, fcntl.LOCK_EX)
                 if _valid(lib, meta, key):  # built by another process meanwhile
                     return Kernel(name, key, ca.external(name, str(lib)), lib, True, cached=True)
-                lib = _compile(name, key, f, extra_c(name) if extra_c else "", d, lib)
+                lib = _compile(name, key, f, extra_c(name) if extra_c else "", d, lib, flags)
     except (_CompileError, OSError) as exc:
         msg = " / ".join(exc.args[0]) if isinstance(exc, _CompileError) else str(exc)
         notice(f"wdcmm-qp: the C compiler failed ({msg}); kernels run on the CasADi graph (same results, "

@@ -55,8 +55,8 @@ class _Parts:
         qdot, flag = law_expr(J, xi, ref[3:6] + prm[0] * (ref[:3] - g), prm[1:], free)
         return g, w, w_arm, qdot, flag
 
-    def platform_rates(self, phi: ca.SX, qdot: ca.SX) -> ca.SX:
-        """p' = T(phi) qdot (as :meth:`Kinematics.platform_rates`)."""
+    def platform_rates(self, phi: Any, qdot: Any) -> Any:
+        """p' = T(phi) qdot (as :meth:`Kinematics.platform_rates`; SX or MX)."""
         v = self.r / 2 * (qdot[0] + qdot[1])
         om = self.c * (qdot[1] - qdot[0])
         cph, sph = ca.cos(phi), ca.sin(phi)

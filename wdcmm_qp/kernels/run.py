@@ -45,16 +45,23 @@ def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
                           name="law", value=type(law).__name__)
 
 
-def compiled_qp(robot: Robot, form: Formulation, kin: Any, law_options: dict[str, Any]) -> tuple[Any, Any]:
-    """(kinematics, law) of a compiled QP run: the QP-data kernel and the law on its data."""
-    from .qp_law import CompiledKinematics, CompiledQPLaw
+def compiled_qp_law(robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:
+    """The QP law of a compiled run (:class:`~.qp_law.CompiledQPLaw`)."""
+    from .qp_law import CompiledQPLaw
+
+    return CompiledQPLaw(form, robot.n_q, robot=robot, **law_options)
+
+
+def compiled_qp_kinematics(robot: Robot, form: Formulation, kin: Any, law: Any) -> Any:
+    """The kinematics of a compiled QP run stepped in Python: the QP-data kernel (recorded in
+    ``law.kernel_info``)."""
+    from .qp_law import CompiledKinematics
 
     ckin = CompiledKinematics(robot, form, kin=kin)
-    law = CompiledQPLaw(form, robot.n_q, robot=robot, **law_options)
     k = ckin.kernel
     law.kernel_info = {"name": k.name, "compiled": k.compiled, "cached": k.cached, "build_s": k.build_s,
                        "library": str(k.library) if k.library else None}
-    return ckin, law
+    return ckin
 
 
 def to_result(arr: TrajectoryArrays, t: np.ndarray, r_d: np.ndarray, n_q: int, params: dict[str, Any]

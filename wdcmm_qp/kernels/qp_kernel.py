@@ -1,0 +1,173 @@
+"""The whole QP control step, DAQP solve and certificate included, as one compiled function.
+
+``qp_step``: ``(p, ref, prm, lim, prev) -> [g, w, w_arm, qdot, info, flag]`` is, in one call,
+what the QP law of :mod:`.qp_law` does in Python for the ``weighted`` objective with box limits:
+
+1. kinematics and the QP data at p (:mod:`.qp_data`): ``x4 = G r' + n`` (paper eq. (4)) with
+   ``r' = rdot_d + lambda_p (r_d - g(p))``, the floored metric M and the degenerate flag;
+2. the limits' box at (theta, qdot_{k-1}), the operations of :meth:`.qp_step.FastBox.__call__`:
+   velocity box, joint-position bounds clamped into it, acceleration bound ``prev -+ a dt``;
+3. ``min 1/2 d^T M d`` over ``lb - x4 <= d <= ub - x4`` by DAQP (CasADi's ``conic`` plugin,
+   generated C; its exit status other than optimal makes the whole call return nonzero, which
+   the caller treats as a failed step), the bounds capped at ``+-DAQP_INF`` as the backend does;
+4. ``qdot = clip(x4 + d, lb, ub)`` and the box certificate of :func:`.qp_step.box_certificate`
+   at ``qdot - x4``, judged as :func:`~wdcmm_qp.qp.step_certificate.judge` judges it.
+
+``info = [inside, primal, stationarity, eq4_distance]``: eq. (4) inside the box (then d = 0
+exactly: DAQP's unconstrained point with f = 0), and the certificate's measures (distance NaN
+when a bound is touched). ``flag`` is 1.0 when the step needs the generic law: the degenerate
+flag of the data, an empty box, or a certificate that fails.
+
+``prm = [lambda_p, stationarity_tol, nu, eta, Lambda_D..., eta_floor]``;
+``lim = [vlb, vub, gain, pos_lower, pos_upper, step]`` (2+n, 2+n, 1, n, n, 2+n): the velocity
+box [rad/s], the joint-position gain [1/s] and window [rad] (off: gain 1 and the window
+``-+BIG``), the acceleration half-width ``a_max dt`` [rad/s] (off: ``BIG``); ``prev`` the
+previous velocity [rad/s] (none: zeros with ``step = BIG``). ``BIG = 1e300``: finite, so no
+``0 * inf``; a bound at ``-+BIG`` is inactive as the infinite one it stands for.
+
+``qp_rk4``: ``(y, h, ref, prm, lim, prev1, step1, prev2, own) -> [y_next, g, w, w_arm, qdot,
+info, flag]``: one RK4 step of four ``qp_step`` evaluations, as the simulator's loop takes it.
+Stage 1 uses ``prev1`` with the half-width ``step1`` (the recorded previous velocity); stages
+2-4 use stage 1's velocity when ``own`` is 1 (the first sub-step of a recorded step), else
+``prev2`` (a sub-step after a breakpoint). Recorded: stage 1's outputs; flag: any stage's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
+from ..robot import Robot
+from .cache import Kernel, cache_dir, load_kernel, notice
+from .functions import _LOADED, _Parts, robot_description
+from .qp_data import qp_data_function
+from .qp_step import certificate_function
+
+#: Stand-in for an absent bound (finite, see module docstring).
+BIG = 1e300
+#: DAQP's infinity (as :data:`wdcmm_qp.qp.backends.daqp_backend.DAQP_INF`).
+DAQP_INF = 1e30
+#: DAQP settings passed to the generated solver (the keys CasADi's plugin takes).
+DAQP_KEYS = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
+             "fval_bound", "rel_subopt", "abs_subopt")
+#: Entries of ``info``.
+N_INFO = 4
+
+
+def daqp_options(settings: dict[str, Any]) -> dict[str, Any]:
+    """The backend's DAQP settings that the generated solver takes."""
+    return {k: settings[k] for k in DAQP_KEYS if k in settings}
+
+
+def lim_size(n_q: int) -> int:
+    return 3 * n_q + 1 + 2 * (n_q - 2)
+
+
+def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
+    """The ``qp_step`` function of the module docstring."""
+    nq, n = robot.n_q, robot.n_arm
+    n_d = nq - len(free)
+    data = qp_data_function(robot, free, f"{name}_data")
+    cert = certificate_function(nq, f"{name}_cert")
+    solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity(0, nq)},
+                      {"daqp": daqp_options(settings), "error_on_fail": False})
+    p, ref = ca.MX.sym("p", 3 + n), ca.MX.sym("ref", 6)
+    prm, lim, prev = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq)), ca.MX.sym("prev", nq)
+    out = data(p, prm[2:])
+    o = 5 + 4 * nq
+    g, w, w_arm = out[0:3], out[3], out[4]
+    G = ca.reshape(out[o:o + 3 * nq], nq, 3)
+    nvec = out[o + 3 * nq:o + 4 * nq]
+    M = ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq)
+    degenerate = out[-1]
+    rp = ref[3:6] + prm[0] * (ref[0:3] - g)
+    x4 = ca.mtimes(G, rp) + nvec
+    vlb, vub, gain = lim[0:nq], lim[nq:2 * nq], lim[2 * nq]
+    plo, pup, step = lim[2 * nq + 1:2 * nq + 1 + n], lim[2 * nq + 1 + n:2 * nq + 1 + 2 * n], lim[-nq:]
+    th = p[3:]
+    lo_p = ca.fmin(ca.fmax(gain * (plo - th), vlb[2:]), vub[2:])
+    hi_p = ca.fmin(ca.fmax(gain * (pup - th), vlb[2:]), vub[2:])
+    lb = ca.fmax(ca.vertcat(vlb[:2], ca.fmax(vlb[2:], lo_p)), prev - step)
+    ub = ca.fmin(ca.vertcat(vub[:2], ca.fmin(vub[2:], hi_p)), prev + step)
+    lo, hi = lb - x4, ub - x4
+    sol = solver(h=M, g=ca.DM.zeros(nq), lbx=ca.fmin(ca.fmax(lo, -DAQP_INF), DAQP_INF),
+                 ubx=ca.fmin(ca.fmax(hi, -DAQP_INF), DAQP_INF))
+    qdot = ca.fmin(ca.fmax(x4 + sol["x"], lb), ub)
+    primal, stat, scale, dmax, xmax, touched = ca.vertsplit(cert(M, qdot - x4, lo, hi, x4))
+    scale = scale * ca.fmax(ca.fmax(1.0, xmax), dmax)
+    stat = ca.if_else(scale > 0, stat / scale, math.inf)
+    dist = ca.if_else(touched != 0, math.nan, dmax / ca.fmax(1.0, xmax))
+    ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= prm[1]),
+                      ca.logic_or(touched != 0, dist <= EQ4_TOL))
+    inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
+    empty = ca.mmax(lb - ub) > 0
+    flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), ca.if_else(empty, 1.0, 0.0))
+    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), primal, stat, dist)
+    return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
+                       ["p", "ref", "prm", "lim", "prev"], ["out"])
+
+
+def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
+    """The ``qp_rk4`` function of the module docstring."""
+    parts = _Parts(robot)
+    nq, n_p = robot.n_q, parts.n_p
+    n_d = nq - len(free)
+    step = step_function(robot, free, settings, f"{name}_step")
+    y, h, ref = ca.MX.sym("y", n_p + 2), ca.MX.sym("h"), ca.MX.sym("ref", 18)
+    prm, lim = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq))
+    prev1, step1, prev2, own = ca.MX.sym("prev1", nq), ca.MX.sym("step1", nq), ca.MX.sym("prev2", nq), ca.MX.sym("own")
+    lim1 = ca.vertcat(lim[:-nq], step1)
+    nrec = 5 + nq + N_INFO
+
+    def rates(yy: ca.MX, stage: int, lim_s: ca.MX, prev: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+        out = step(yy[:n_p], ref[6 * stage:6 * stage + 6], prm, lim_s, prev)
+        qdot = out[5:5 + nq]
+        return ca.vertcat(parts.platform_rates(yy[2], qdot), qdot[:2]), out, out[-1]
+
+    k1, out1, f1 = rates(y, 0, lim1, prev1)
+    prev = ca.if_else(own != 0, out1[5:5 + nq], prev2)
+    k2, _, f2 = rates(y + h / 2 * k1, 1, lim, prev)
+    k3, _, f3 = rates(y + h / 2 * k2, 1, lim, prev)
+    k4, _, f4 = rates(y + h * k3, 2, lim, prev)
+    y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    flag = ca.fmax(ca.fmax(f1, f2), ca.fmax(f3, f4))
+    return ca.Function(name, [y, h, ref, prm, lim, prev1, step1, prev2, own],
+                       [ca.vertcat(y_next, out1[:nrec], flag)],
+                       ["y", "h", "ref", "prm", "lim", "prev1", "step1", "prev2", "own"], ["out"])
+
+
+def daqp_flags() -> tuple[str, ...] | None:
+    """Compiler arguments for CasADi's bundled DAQP (headers, static library), or None if absent."""
+    root = Path(ca.__file__).parent
+    lib, inc = root / "libdaqpstat.a", root / "include" / "daqp"
+    if not (lib.is_file() and inc.is_dir()):
+        return None
+    return (f"-I{root / 'include'}", str(lib))
+
+
+def qp_kernel(kind: str, robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
+              extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel | None:
+    """The compiled ``qp_step`` or ``qp_rk4`` kernel (``kind``; with the C code ``extra_c``
+    appended), cached; None when CasADi ships no DAQP library to link (a one-line notice)."""
+    flags = daqp_flags()
+    if flags is None:
+        notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python",
+               once="no-daqp")
+        return None
+    opts = daqp_options(settings)
+    base = f"wdcmm_{kind}"
+    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
+    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
+    k = _LOADED.get(memo)
+    if k is None:
+        build = step_function if kind == "qp_step" else rk4_function
+        k = load_kernel(base, desc, lambda name: build(robot, free, opts, name), extra_c=extra_c, flags=flags,
+                        cache=cache)
+        _LOADED[memo] = k
+    return k
