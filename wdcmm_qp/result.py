@@ -67,8 +67,8 @@ class SimulationResult:
             ct = self.compute_time * 1e6
             m["law_time_median_us"] = float(np.median(ct))
             m["law_time_p95_us"] = float(np.percentile(ct, 95))
-        for key in ("build_time", "setup_time", "solve_time"):
-            if key in self.extra and len(self.extra[key]):
+        for key in ("build_time", "setup_time", "solve_time"):  # NaN where not measured (compiled QP loop)
+            if key in self.extra and len(self.extra[key]) and not np.isnan(self.extra[key]).all():
                 v = self.extra[key] * 1e6
                 m[f"{key}_median_us"] = float(np.nanmedian(v))
                 m[f"{key}_p95_us"] = float(np.nanpercentile(v, 95))

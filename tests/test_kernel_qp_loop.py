@@ -1,0 +1,172 @@
+"""The compiled QP loop (``simulate(..., compiled=True)`` for QP laws) and the compiled QP step.
+
+References: the uncompiled QP law (numpy SVDs, the DAQP backend, the generic certificate) at the
+loop's own states; whole uncompiled runs where the closed loop is not sensitive. With
+``wdcmm_qp_limits`` and its variants it is (see tests/test_kernel_qp.py: once the wheel bound is
+active, a rounding-level difference grows to millimetres, between two uncompiled solvers too),
+so those are compared step by step only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fault_tasks import BrokenCircle
+
+from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
+from wdcmm_qp.errors import SolverError, WdcmmError
+from wdcmm_qp.kernels.qp_control import CompiledQPStep
+from wdcmm_qp.qp import make_qp_law
+from wdcmm_qp.qp.eq4 import ETA_FLOOR
+from wdcmm_qp.trajectories.paper import VTrajectory
+
+ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+CIRCLE = CircleTask(duration=8.0)
+
+
+def _law(robot, form, dt):
+    law = make_qp_law(load_formulation(form), robot.n_q, robot=robot)
+    law.bind(dt=dt)
+    return law
+
+
+def _used_loop(res) -> bool:
+    return res.params["kernel"].get("loop") == "qp_rk4"
+
+
+@pytest.mark.parametrize(("name", "task"), [("wdcmm_qp_limits", CIRCLE), ("wdcmm_qp_limits", VTrajectory()),
+                                            ("wdcmm_qp_joint_limits", CIRCLE), ("wdcmm_qp_accel", VTrajectory())])
+def test_loop_is_the_law_at_its_own_states(robot, kin, name, task):
+    """At every recorded state of the compiled loop, the uncompiled law, given the loop's previous
+    velocity, gives the loop's velocity; and the recorded certificate holds."""
+    res = simulate(robot, name, task, kinematics=kin, compiled=True)
+    assert _used_loop(res) and res.complete
+    form = load_formulation(name)
+    law = _law(robot, name, res.params["dt_s"])
+    ref = task.reference(res.r[0])
+    worst, active = 0.0, 0
+    for k in range(len(res.t)):
+        p = np.r_[res.pose[k], res.q[k, 2:]]
+        prev = res.qdot[k - 1] if k else None
+        ks = kin.evaluate(p)
+        r_d, v_d = ref(float(res.t[k]))
+        x = law(ks, v_d + form.lambda_p * (r_d - ks.position), q=res.q[k], qdot_prev=prev)
+        worst = max(worst, float(np.max(np.abs(x - res.qdot[k]))) / max(1.0, float(np.max(np.abs(x)))))
+        lb, ub, _ = law.box(res.q[k], prev)
+        assert np.all(res.qdot[k] >= lb - 1e-9) and np.all(res.qdot[k] <= ub + 1e-9)
+        active += res.extra["solver_status"][k] == "optimal"
+    assert worst <= 1e-10, worst
+    assert 0 < active < len(res.t)  # both kinds of step occur
+    assert np.nanmax(res.extra["bound_violation"]) <= 1e-9
+    assert np.all(res.extra["cert_stationarity"] <= law.stationarity_tol)
+    inside = res.extra["solver_status"] == "inside_box"
+    assert np.all(res.extra["solver_iterations"][inside] == 0.0)
+
+
+@pytest.mark.parametrize("name", ["scheme1_qp_limits", "scheme1_qp_accel", "wdcmm_qp"])
+@pytest.mark.parametrize("task", [CIRCLE, VTrajectory()], ids=["circle", "v"])
+def test_whole_runs_agree_where_the_loop_is_not_sensitive(robot, kin, name, task):
+    """Stages 2-4 (their previous velocity), the breakpoint's sub-steps and the acceleration bound
+    from rest, over whole runs."""
+    a = simulate(robot, name, task, kinematics=kin, compiled=True)
+    b = simulate(robot, name, task, kinematics=kin)
+    assert _used_loop(a)
+    assert np.array_equal(a.t, b.t) and set(a.extra) == set(b.extra) and a.events == b.events
+    for k in ARRAYS:
+        assert float(np.max(np.abs(getattr(a, k) - getattr(b, k)))) <= 1e-10, k
+    m = a.metrics  # the times the loop does not measure are NaN and left out, not NaN metrics
+    assert "solve_time_median_us" not in m and m["solver_success_rate"] == 1.0
+
+
+def test_a_step_the_loop_cannot_settle_runs_in_python(robot, kin):
+    """wdcmm_qp_accel on the circle reaches, at t = 7.83 s, a state whose metric the numpy law
+    floors (the kernel's degenerate flag): the run is the Python loop's."""
+    a = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin, compiled=True)
+    b = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin)
+    assert not _used_loop(a) and "stopped at step" in a.params["kernel"]["fallback"]
+    assert a.params["law"]["kernel"]["name"].startswith("wdcmm_qp_data")
+    assert a.complete and a.events == b.events
+    assert float(np.max(np.abs(a.q - b.q))) <= 1e-8  # measured 3e-10: the lean and generic steps
+
+
+def test_other_solvers_run_in_python(robot, kin):
+    a = simulate(robot, "scheme1_qp_limits", CircleTask(duration=2.0), kinematics=kin, compiled=True,
+                 law_options={"solver": "quadprog"})
+    assert "solver 'quadprog'" in a.params["kernel"]["fallback"]
+    assert a.params["law"]["backend"]["name"].endswith("quadprog")
+
+
+def test_failures_are_the_python_loops(robot, kin):
+    """A NaN reference and an empty box stop the loop; the run then fails as the uncompiled one
+    (the law's input error, the solver error of the infeasible box in a SimulationError)."""
+    for task, form in ((BrokenCircle(duration=2.0), "wdcmm_qp_limits"), (CIRCLE, _conflicting())):
+        with pytest.raises(WdcmmError) as ea:
+            simulate(robot, form, task, kinematics=kin, compiled=True)
+        with pytest.raises(WdcmmError) as eb:
+            simulate(robot, form, task, kinematics=kin)
+        assert type(ea.value) is type(eb.value) and str(ea.value) == str(eb.value)
+        assert type(ea.value.__cause__) is type(eb.value.__cause__)
+
+
+def _conflicting():
+    """A joint window excluding the start, approached from rest under a tiny acceleration bound."""
+    f = load_formulation("wdcmm_qp_accel")
+    th0 = np.array(CIRCLE.theta0)
+    lim = {**f.tables["limits"], "acceleration": 0.05,
+           "joint_position": {"gain": 5.0, "lower": (th0 + 0.5).tolist(), "upper": (th0 + 1.0).tolist()}}
+    return f.with_params(tables={**f.tables, "limits": lim})
+
+
+@pytest.mark.parametrize("eta", [0.0, 1e-6, 1e-2, 1.0])
+def test_compiled_step_is_the_law(robot, kin, eta):
+    """One compiled QP step against the uncompiled law at random states (joint-position and
+    velocity bounds, a previous velocity for the acceleration bound), over the eta range; singular
+    states included (the arm stretched: theta_2 = theta_3 = 0), and empty boxes."""
+    base = load_formulation("wdcmm_qp_accel")
+    th0 = np.array(CIRCLE.theta0)
+    lim = {**base.tables["limits"], "joint_position": {"gain": 5.0, "lower": (th0 - 1.0).tolist(),
+                                                       "upper": (th0 + 1.0).tolist()}}
+    form = base.with_params(eta=eta, tables={**base.tables, "limits": lim})
+    step = CompiledQPStep(robot, form, dt=0.01)
+    law = make_qp_law(form, robot.n_q, robot=robot)
+    law.bind(dt=0.01)
+    free = make_qp_law(form.with_params(tables={**form.tables, "limits": {}}), robot.n_q, robot=robot)  # eq. (4)
+    rng = np.random.default_rng(11)
+    worst, kinds = 0.0, set()
+    for k in range(500):
+        p = np.r_[rng.normal(size=2), rng.uniform(-math.pi, math.pi), th0 + rng.uniform(-1.05, 1.05, robot.n_arm)]
+        if k % 10 == 0:
+            p[4:6] = 0.0
+        prev = None if k % 7 == 0 else np.r_[rng.uniform(-4.0, 4.0, 2), rng.uniform(-0.3, 0.3, robot.n_arm)]
+        ks = kin.evaluate(p)
+        r_d = ks.position + rng.normal(scale=0.3 if k % 2 else 1e-4, size=3)
+        v_d = rng.normal(scale=0.2 if k % 2 else 1e-3, size=3)
+        rp = v_d + form.lambda_p * (r_d - ks.position)
+        if k % 2 == 0 and prev is not None:  # near eq. (4): the acceleration box may contain it
+            prev = free(ks, rp) + rng.uniform(-0.005, 0.005, robot.n_q)
+        try:
+            y = law(ks, rp, q=np.r_[0.0, 0.0, p[3:]], qdot_prev=prev)
+        except SolverError:  # an empty box under the policy "raise": the compiled step raises it too
+            with pytest.raises(SolverError):
+                step.step(p, r_d, v_d, prev)
+            kinds.add("infeasible")
+            continue
+        x = step.step(p, r_d, v_d, prev)
+        kinds.add("fallback" if step.last["fallback"] else "inside" if step.last["inside"] else "active")
+        worst = max(worst, float(np.max(np.abs(x - y))) / max(1.0, float(np.max(np.abs(y)))))
+    assert worst <= 1e-9, worst
+    # below the metric's floor every step is the numpy law's (the kernel flags the floored metric)
+    assert ({"fallback"} if 0.0 < eta < ETA_FLOOR else {"inside", "active"}) <= kinds
+
+
+def test_compiled_step_refuses(robot):
+    with pytest.raises(ConfigError):
+        CompiledQPStep(robot, "wdcmm", dt=0.01)
+    with pytest.raises(ConfigError):
+        CompiledQPStep(robot, "wdcmm_qp_priority_limits", dt=0.01)
+    for dt in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ConfigError) as ei:
+            CompiledQPStep(robot, "wdcmm_qp_limits", dt=dt)
+        assert ei.value.name == "dt"
