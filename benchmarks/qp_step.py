@@ -1,7 +1,9 @@
 """The compiled QP law's lean step against its generic step, side by side on the same states.
 
-First the control step alone (kernel + lean law) over the states of the 30 s circle of
-``wdcmm_qp_limits`` (box limits, DAQP), in its own loop, and the whole 30 s compiled run. Then, at
+First the control step over the states of the 30 s circle of ``wdcmm_qp_limits`` (box limits,
+DAQP), in its own loop: as one compiled call (:class:`~wdcmm_qp.kernels.qp_control.CompiledQPStep`)
+and as compiled step data + the lean law in Python; and the whole 30 s compiled run (the C loop
+of :mod:`wdcmm_qp.kernels.qp_run`). Then, at
 every state, the lean step
 (:class:`~wdcmm_qp.kernels.qp_law.CompiledQPLaw`, :mod:`wdcmm_qp.kernels.qp_step`) and the generic
 step of :class:`~wdcmm_qp.qp.law.QPLaw` (a :class:`QPProblem`, the backend's full ``solve``, the
@@ -24,6 +26,7 @@ import numpy as np
 
 import wdcmm_qp as w
 from wdcmm_qp.formulation import load_formulation
+from wdcmm_qp.kernels.qp_control import CompiledQPStep
 from wdcmm_qp.kernels.qp_law import CompiledKinematics, CompiledQPLaw
 from wdcmm_qp.kinematics import Kinematics
 from wdcmm_qp.simulator import simulate
@@ -64,12 +67,27 @@ def main() -> None:
             cs = ck.evaluate(p)
             law(cs, v_d + form.lambda_p * (r_d - cs.position), q=q, qdot_prev=prev)
             alone.append(time.perf_counter() - t0)
+    one = CompiledQPStep(robot, form, dt=run.params["dt_s"])
+    fused = []
+    for _ in range(2):
+        fused.clear()
+        for p, _q_, prev, r_d, v_d in states:
+            t0 = time.perf_counter()
+            one.step(p, r_d, v_d, prev)
+            fused.append(time.perf_counter() - t0)
     gc.enable()
-    t0 = time.perf_counter()
-    simulate(robot, name, task, kinematics=kin, compiled=True)
-    wall = time.perf_counter() - t0
-    print(f"control step alone (kernel + lean law; target <= 12 us median): median / p95 {_q(alone)} us")
-    print(f"30 s circle, compiled QP with limits (target <= 0.4 s): {wall:.2f} s wall\n")
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        r = simulate(robot, name, task, kinematics=kin, compiled=True)
+        walls.append(time.perf_counter() - t0)
+    loop = r.params["kernel"].get("loop", "python (" + str(r.params["kernel"].get("fallback")) + ")")
+    print(f"control step, one compiled call (kinematics, QP, DAQP, certificate; target <= 12 us median): "
+          f"median / p95 {_q(fused)} us, {one.fallbacks} steps recomputed in Python")
+    print(f"control step, compiled step data + lean law in Python: median / p95 {_q(alone)} us")
+    print(f"30 s circle, compiled QP with limits (target <= 0.4 s; loop: {loop}): median of 3 "
+          f"{np.median(walls):.3f} s wall (compile/load of the loop's kernel in the first run: "
+          f"{run.params['kernel'].get('build_s', 0.0):.2f} s)\n")
     cols: dict[str, list[float]] = {k: [] for k in ("kernel", "lean", "generic", "lean_in", "lean_active",
                                                      "generic_in", "generic_active")}
     cpu = {"lean": 0.0, "generic": 0.0}

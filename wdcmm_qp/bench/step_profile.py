@@ -7,8 +7,9 @@
   and the backend wrapper), and the rest of the law (the project's certificate, bookkeeping);
   the steps whose eq. (4) lies inside the box (no solver call) and those with an active bound;
   the uncompiled steps for comparison.
-* :func:`runs`: the 30 s circle, compiled and not: wall time, and for the compiled closed form
-  the references (Python), the C loop and the result assembly.
+  The same steps through the one-call compiled QP step (:class:`~wdcmm_qp.kernels.qp_control.CompiledQPStep`),
+  split into the compiled call and the Python around it.
+* :func:`runs`: the 30 s circle, compiled and not: wall time (the compiled runs are whole C loops).
 
 Every number is a median (and p95) in microseconds, or seconds for whole runs (median of
 ``repeats``); GC off while timing single steps.
@@ -115,6 +116,29 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     finally:
         if gc_was:
             gc.enable()
+    # the same states through the one-call compiled step (kinematics, QP, DAQP, certificate in C)
+    from ..kernels.qp_control import CompiledQPStep
+
+    one = CompiledQPStep(robot, form, dt=qrun.params["dt_s"])
+    c_step: list[float] = []
+    c_call: list[float] = []
+    gc.disable()
+    try:
+        for k in range(min(n, len(qrun.t))):
+            p = np.r_[qrun.pose[k], qrun.q[k, 2:]]
+            prev = qrun.qdot[k - 1] if k else None
+            r_d, v_d = qref(float(qrun.t[k]))
+            t0 = time.perf_counter()
+            one.step(p, r_d, v_d, prev)
+            t1 = time.perf_counter()
+            one._eval()
+            c_step.append(t1 - t0)
+            c_call.append(time.perf_counter() - t1)
+    finally:
+        if gc_was:
+            gc.enable()
+    out["qp_compiled_step"] = {"step": _q(c_step), "kernel": _q(c_call), "python": _q(np.array(c_step) - c_call),
+                               "fallbacks": one.fallbacks}
     rest = np.array(cols["law"]) - np.array(cols["build"]) - np.array(cols.pop("solver_all"))
     out["qp_daqp_limits"] = {**{k: _q(v) for k, v in cols.items() if v}, "law_rest": _q(rest),
                              "compiled": ck.kernel.compiled,
@@ -155,6 +179,7 @@ def runs(robot: Any = None, *, repeats: int = 3) -> dict[str, Any]:
 def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> list[str]:
     """Markdown tables of :func:`control_steps` and (if given) :func:`runs`, with the targets."""
     cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
+    one = steps.get("qp_compiled_step") or qp
 
     def mp(d: dict[str, float]) -> str:
         return f"{d['median']:.2f} / {d['p95']:.2f}"
@@ -164,7 +189,11 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
          f"| closed form: compiled kernel (kinematics + eq. (4)) | {mp(cf['kernel'])} |",
          f"| closed form: Python around it (input/output copies) | {mp(cf['python'])} |",
          f"| closed form, uncompiled (Kinematics.evaluate + SVD law) | {mp(cf['uncompiled'])} |",
-         f"| QP + DAQP, box limits: whole step (target <= 12 us median) | {mp(qp['step'])} |",
+         *([f"| QP + DAQP, box limits: one compiled call from Python (target <= 12 us median) | {mp(one['step'])} |",
+            f"| QP one-call step: the compiled call (kinematics, QP data, box, DAQP, certificate) | "
+            f"{mp(one['kernel'])} |", f"| QP one-call step: Python around it | {mp(one['python'])} |"]
+           if "python" in one else []),
+         f"| QP + DAQP, box limits: step data compiled, lean law in Python | {mp(qp['step'])} |",
          f"| QP: steps with eq. (4) inside the box (no solve) | {mp(qp['step_inside'])} |"
          if "step_inside" in qp else "| QP: steps with eq. (4) inside the box (no solve) | none |",
          f"| QP: steps with an active bound ({100 * qp['active_fraction']:.0f} % of the steps) | "
@@ -185,6 +214,7 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
 def target_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> list[str]:
     """The targets of the compiled kernels next to this run's numbers, with the machine's load."""
     cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
+    one = steps.get("qp_compiled_step") or qp
     load = (f"load average {steps['load_average_start']:.2f} -> {steps['load_average_end']:.2f}, "
             f"{os.cpu_count()} cores" if "load_average_start" in steps else "load not recorded")
 
@@ -195,8 +225,8 @@ def target_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
     L = [f"Targets ({load}):", "", "| target | measured | verdict |", "|---|---|---|",
          row("closed-form control step, median", cf["step"]["median"], 5.0, "us",
              f" (p95 {cf['step']['p95']:.3g})"),
-         row("QP + DAQP step with box limits, median", qp["step"]["median"], 12.0, "us",
-             f" (p95 {qp['step']['p95']:.3g})")]
+         row("QP + DAQP step with box limits, median", one["step"]["median"], 12.0, "us",
+             f" (p95 {one['step']['p95']:.3g})")]
     if whole:
         for label, limit in (("closed_form_compiled", 0.05), ("qp_limits_compiled", 0.4)):
             if label in whole:
