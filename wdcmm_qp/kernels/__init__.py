@@ -12,9 +12,12 @@ One concept per module:
 * :mod:`.trajectory`: the C loop over RK4 steps and what it records;
 * :mod:`.run`: ``simulate(..., compiled=True)`` for closed-form laws;
 * :mod:`.qp_data`, :mod:`.qp_law`: the QP step's data (x4, metric) in one compiled call, and the
-  QP law on it (``simulate(..., compiled=True)`` for QP laws);
+  QP law on it (compiled QP runs where the C loop does not apply);
 * :mod:`.qp_step`: the lean QP step (the box, eq. (4) inside it without a solve, the box-only
   certificate);
+* :mod:`.qp_kernel`: the whole QP control step (data, box, DAQP, certificate) and its RK4 step
+  as generated functions; :mod:`.qp_control`: :class:`CompiledQPStep`, that step from Python;
+  :mod:`.qp_run`: a QP law's whole RK4 trajectory in one C loop (``simulate(..., compiled=True)``);
 * :mod:`.batch`: many (nu, eta) runs of a closed-form formulation as one batch (sweeps).
 
 Part of the library core: may import the core (errors, formulation, kinematics, robot, result,
@@ -26,5 +29,6 @@ from __future__ import annotations
 
 from .cache import KernelNotice, cache_dir
 from .law import CompiledClosedForm
+from .qp_control import CompiledQPStep
 
-__all__ = ["CompiledClosedForm", "KernelNotice", "cache_dir"]
+__all__ = ["CompiledClosedForm", "CompiledQPStep", "KernelNotice", "cache_dir"]
