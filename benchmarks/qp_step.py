@@ -71,7 +71,7 @@ def main() -> None:
     fused = []
     for _ in range(2):
         fused.clear()
-        for p, _q_, prev, r_d, v_d in states:
+        for p, _, prev, r_d, v_d in states:
             t0 = time.perf_counter()
             one.step(p, r_d, v_d, prev)
             fused.append(time.perf_counter() - t0)

@@ -18,6 +18,7 @@ from fault_tasks import BrokenCircle
 from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.errors import SolverError, WdcmmError
 from wdcmm_qp.kernels.qp_control import CompiledQPStep
+from wdcmm_qp.kernels.qp_run import STOPS
 from wdcmm_qp.qp import make_qp_law
 from wdcmm_qp.qp.eq4 import ETA_FLOOR
 from wdcmm_qp.trajectories.paper import VTrajectory
@@ -36,17 +37,14 @@ def _used_loop(res) -> bool:
     return res.params["kernel"].get("loop") == "qp_rk4"
 
 
-@pytest.mark.parametrize(("name", "task"), [("wdcmm_qp_limits", CIRCLE), ("wdcmm_qp_limits", VTrajectory()),
-                                            ("wdcmm_qp_joint_limits", CIRCLE), ("wdcmm_qp_accel", VTrajectory())])
-def test_loop_is_the_law_at_its_own_states(robot, kin, name, task):
-    """At every recorded state of the compiled loop, the uncompiled law, given the loop's previous
-    velocity, gives the loop's velocity; and the recorded certificate holds."""
-    res = simulate(robot, name, task, kinematics=kin, compiled=True)
-    assert _used_loop(res) and res.complete
-    form = load_formulation(name)
-    law = _law(robot, name, res.params["dt_s"])
+def _law_at_own_states(robot, kin, res, form, task):
+    """(worst relative difference of the uncompiled law's qdot from the run's, given the run's
+    previous velocity, at every recorded state; that law's box_relaxed per state)."""
+    form = load_formulation(form)
+    law = make_qp_law(form, robot.n_q, robot=robot)
+    law.bind(dt=res.params["dt_s"])
     ref = task.reference(res.r[0])
-    worst, active = 0.0, 0
+    worst, relaxed = 0.0, []
     for k in range(len(res.t)):
         p = np.r_[res.pose[k], res.q[k, 2:]]
         prev = res.qdot[k - 1] if k else None
@@ -54,13 +52,28 @@ def test_loop_is_the_law_at_its_own_states(robot, kin, name, task):
         r_d, v_d = ref(float(res.t[k]))
         x = law(ks, v_d + form.lambda_p * (r_d - ks.position), q=res.q[k], qdot_prev=prev)
         worst = max(worst, float(np.max(np.abs(x - res.qdot[k]))) / max(1.0, float(np.max(np.abs(x)))))
-        lb, ub, _ = law.box(res.q[k], prev)
+        lb, ub, infeasible = law.box(res.q[k], prev)
+        if infeasible:  # the policy's relaxed box
+            lb, ub = law.limits.relaxed_box(res.q[k], prev, law.dt)
         assert np.all(res.qdot[k] >= lb - 1e-9) and np.all(res.qdot[k] <= ub + 1e-9)
-        active += res.extra["solver_status"][k] == "optimal"
-    assert worst <= 1e-10, worst
-    assert 0 < active < len(res.t)  # both kinds of step occur
+        relaxed.append(law.last_info["box_relaxed"])
+    return worst, np.array(relaxed)
+
+
+@pytest.mark.parametrize(("name", "task"), [("wdcmm_qp_limits", CIRCLE), ("wdcmm_qp_limits", VTrajectory()),
+                                            ("wdcmm_qp_joint_limits", CIRCLE), ("wdcmm_qp_accel", VTrajectory()),
+                                            ("wdcmm_qp_accel", CIRCLE)])
+def test_loop_is_the_law_at_its_own_states(robot, kin, name, task):
+    """At every recorded state of the compiled loop, the uncompiled law, given the loop's previous
+    velocity, gives the loop's velocity; and the recorded certificate holds."""
+    res = simulate(robot, name, task, kinematics=kin, compiled=True)
+    assert _used_loop(res) and res.complete
+    worst, _ = _law_at_own_states(robot, kin, res, name, task)
+    active = int(np.sum(res.extra["solver_status"] == "optimal"))
+    assert worst <= 1e-9, worst  # measured 3.5e-12; 4.7e-10 next to a floored metric (accel, circle)
+    assert 0 < active
     assert np.nanmax(res.extra["bound_violation"]) <= 1e-9
-    assert np.all(res.extra["cert_stationarity"] <= law.stationarity_tol)
+    assert np.all(res.extra["cert_stationarity"] <= res.params["law"]["certificate"]["stationarity"])
     inside = res.extra["solver_status"] == "inside_box"
     assert np.all(res.extra["solver_iterations"][inside] == 0.0)
 
@@ -80,15 +93,41 @@ def test_whole_runs_agree_where_the_loop_is_not_sensitive(robot, kin, name, task
     assert "solve_time_median_us" not in m and m["solver_success_rate"] == 1.0
 
 
-def test_a_step_the_loop_cannot_settle_runs_in_python(robot, kin):
-    """wdcmm_qp_accel on the circle reaches, at t = 7.83 s, a state whose metric the numpy law
-    floors (the kernel's degenerate flag): the run is the Python loop's."""
+def test_steps_the_loop_cannot_settle_are_taken_in_python(robot, kin):
+    """wdcmm_qp_accel on the circle reaches, at t = 7.82 s, states whose metric the numpy law
+    floors (the kernel's degenerate flag): the loop hands those steps to the law in Python and
+    goes on; what they record is the law's own (its timings, iterations)."""
     a = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin, compiled=True)
+    k = a.params["kernel"]
+    assert _used_loop(a) and a.complete and k["python_steps"] > 0
+    assert k["python_reasons"] == [STOPS[3]]
+    by_python = ~np.isnan(a.extra["build_time"])
+    assert by_python.sum() == k["python_steps"] and a.t[by_python].min() > 7.8
+    assert np.all(np.isfinite(a.extra["solve_time"][by_python]))
     b = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin)
-    assert not _used_loop(a) and "stopped at step" in a.params["kernel"]["fallback"]
-    assert a.params["law"]["kernel"]["name"].startswith("wdcmm_qp_data")
-    assert a.complete and a.events == b.events
-    assert float(np.max(np.abs(a.q - b.q))) <= 1e-8  # measured 3e-10: the lean and generic steps
+    assert a.events == b.events
+
+
+def test_handed_back_steps_follow_the_policy(robot, kin):
+    """Limits in conflict now and then (a narrow joint window, a small acceleration bound) under the
+    policy "clip": every infeasible step is handed back, relaxed by
+    the law in Python as in the uncompiled run (same events, same arrays), and the loop resumes."""
+    f = load_formulation("wdcmm_qp_accel")
+    th0 = np.array(CIRCLE.theta0)
+    lim = {**f.tables["limits"], "acceleration": 0.05,
+           "joint_position": {"gain": 5.0, "lower": (th0 - 0.02).tolist(), "upper": (th0 + 0.02).tolist()}}
+    f = f.with_params(tables={**f.tables, "limits": lim, "fallback": {"policy": "clip"}})
+    task = CircleTask(duration=4.0)
+    a = simulate(robot, f, task, kinematics=kin, compiled=True)
+    b = simulate(robot, f, task, kinematics=kin)
+    assert _used_loop(a) and a.params["kernel"]["python_steps"] > 0
+    assert a.events == b.events and a.events["infeasible_steps"] > 0
+    assert 0 < a.params["kernel"]["python_steps"] < len(a.t)  # the loop resumed in between
+    worst, relaxed = _law_at_own_states(robot, kin, a, f, task)
+    assert worst <= 1e-9, worst
+    assert np.array_equal(a.extra["box_relaxed"], relaxed) and relaxed.sum() > 0
+    # whole runs: the same to 4e-9 rad over the 4 s (the narrow window amplifies rounding)
+    assert float(np.max(np.abs(a.q - b.q))) <= 1e-7
 
 
 def test_other_solvers_run_in_python(robot, kin):

@@ -202,6 +202,8 @@ def simulate(
         res, why = run_compiled_qp(robot, form, the_law, ref, p0, times, inner, params)
         if res is not None:
             return res
+        the_law = compiled_qp_law(robot, form, law_options or {})  # a new law: no events of the loop's try
+        the_law.bind(dt=h)
         kin = compiled_qp_kinematics(robot, form, kin, the_law)
         params["kernel"] = {"fallback": f"compiled QP loop not used: {why}; the step data compiled"}
     state = {"qdot_prev": None}

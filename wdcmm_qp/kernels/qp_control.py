@@ -26,8 +26,7 @@ from ..formulation import Formulation, load_formulation
 from ..robot import Robot, load_robot
 from .buffer import Buffered
 from .closed_form import structure
-from .qp_kernel import qp_kernel
-from .qp_run import loop_inputs
+from .qp_kernel import loop_inputs, qp_kernel
 
 
 class CompiledQPStep:

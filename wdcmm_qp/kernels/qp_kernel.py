@@ -41,10 +41,13 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
+from ..qp.eq4 import ETA_FLOOR
 from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
 from ..robot import Robot
 from .cache import Kernel, cache_dir, load_kernel, notice
+from .closed_form import structure
 from .functions import _LOADED, _Parts, robot_description
 from .qp_data import qp_data_function
 from .qp_step import certificate_function
@@ -140,6 +143,24 @@ def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], 
     return ca.Function(name, [y, h, ref, prm, lim, prev1, step1, prev2, own],
                        [ca.vertcat(y_next, out1[:nrec], flag)],
                        ["y", "h", "ref", "prm", "lim", "prev1", "step1", "prev2", "own"], ["out"])
+
+
+def loop_inputs(law: Any, form: Any, n_q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(prm, lim, step, step0) of the kernel and its loop for the bound QP law (module docstring
+    of :mod:`.qp_kernel`)."""
+    free, law_prm = structure(form, n_q)
+    L, n = law.limits, n_q - 2
+    prm = np.r_[form.lambda_p, law.stationarity_tol, law_prm, ETA_FLOOR]
+    vlb, vub = L.velocity_box()
+    if L.pos_gain is not None:
+        gain, plo, pup = float(L.pos_gain), np.asarray(L.pos_lower, float), np.asarray(L.pos_upper, float)
+    else:
+        gain, plo, pup = 1.0, np.full(n, -BIG), np.full(n, BIG)
+    acc = L.acc_max is not None and law.dt is not None
+    step = L.acc_max * law.dt if acc else np.full(n_q, BIG)
+    step0 = step if (acc and L.initial_velocity == "zero") else np.full(n_q, BIG)
+    lim = np.r_[vlb, vub, gain, plo, pup, step]
+    return prm, lim, np.asarray(step, float), np.asarray(step0, float)
 
 
 def daqp_flags() -> tuple[str, ...] | None:

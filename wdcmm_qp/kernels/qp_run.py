@@ -13,9 +13,12 @@ them (``solver_status`` ``"inside_box"`` or ``"optimal"``, the certificate's mea
 solve times (NaN; ``compute_time`` is the wall time of the whole RK4 step) and DAQP's
 iteration count (NaN where it solved, 0 inside the box).
 
-The loop stops at the first step it cannot settle (a degenerate state, an empty box, a solver
-status other than optimal, a certificate that fails, a non-finite value); the caller then runs
-the trajectory through the Python loop with the QP law, which decides by its policy and raises
+A sub-step the loop cannot settle (a degenerate state, an empty box, a solver status other than
+optimal, a certificate that fails, a non-finite value) is handed back: the QP law takes it in
+Python as the simulator's loop would (the lean step on the compiled step data, the numpy step at
+degenerate states, the policy for empty boxes and failures), its row records the law's own facts,
+and the loop resumes after it. Where the law fails there too (its policy raises, a non-finite
+value) the caller runs the whole trajectory through the Python loop with a new law, which raises
 the run's error (``None`` is returned, with the reason).
 """
 
@@ -28,12 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from ..qp.eq4 import ETA_FLOOR
 from ..result import SimulationResult
 from ..robot import Robot
 from .cache import Kernel
 from .closed_form import structure
-from .qp_kernel import BIG, N_INFO, qp_kernel
+from .qp_kernel import N_INFO, loop_inputs, qp_kernel
 from .run import to_result
 from .trajectory import TrajectoryArrays, _cdll, _dp, schedule
 
@@ -42,9 +44,10 @@ DRIVER = """
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-CASADI_SYMBOL_EXPORT int {name}_traj(const casadi_real* y0, const casadi_real* H, const casadi_real* REF,
-    const long long* ROW, const casadi_real* prm, const casadi_real* lim, const casadi_real* step,
-    const casadi_real* step0, long long n_sub, casadi_real* Y, casadi_real* REC, double* CT, long long* status) {{
+CASADI_SYMBOL_EXPORT int {name}_traj(casadi_real* y_io, casadi_real* qrec_io, long long j0, long long row0,
+    const casadi_real* H, const casadi_real* REF, const long long* ROW, const casadi_real* prm,
+    const casadi_real* lim, const casadi_real* step, const casadi_real* step0, long long n_sub, casadi_real* Y,
+    casadi_real* REC, double* CT, long long* status) {{
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   if ({name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return 1;
   const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)(sz_arg > 9 ? sz_arg : 9));
@@ -53,24 +56,26 @@ CASADI_SYMBOL_EXPORT int {name}_traj(const casadi_real* y0, const casadi_real* H
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)(sz_w > 0 ? sz_w : 1));
   casadi_real y[{ny}], out[{nout}], qrec[{nq}], own;
   struct timespec t0, t1;
-  long long j, i, row = 0;
+  long long j, i, row = row0;
   int rec;
   double dt;
-  status[0] = 0; status[1] = n_sub;
-  memcpy(y, y0, sizeof(y));
-  memset(qrec, 0, sizeof(qrec));
-  for (j = 0; j <= n_sub; ++j) {{
+  status[0] = 0; status[1] = n_sub; status[2] = row0;
+  memcpy(y, y_io, sizeof(y));
+  memcpy(qrec, qrec_io, sizeof(qrec));
+  for (j = j0; j <= n_sub; ++j) {{
     rec = ROW[j] >= 0;
     own = rec ? 1.0 : 0.0;
     arg[0] = y; arg[1] = H + j; arg[2] = REF + 18 * j; arg[3] = prm; arg[4] = lim; arg[5] = qrec;
     arg[6] = (rec && ROW[j] == 0) ? step0 : step; arg[7] = qrec; arg[8] = &own; res[0] = out;
     clock_gettime(CLOCK_MONOTONIC, &t0);
-    if ({name}(arg, res, iw, w, 0)) {{ status[0] = 4; status[1] = j; goto done; }}
+    if ({name}(arg, res, iw, w, 0)) {{ status[0] = 4; goto stop; }}
     clock_gettime(CLOCK_MONOTONIC, &t1);
     dt = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
     for (i = {ny} + 5; i < {ny} + 5 + {nq}; ++i)
-      if (!isfinite(out[i])) {{ status[0] = 1; status[1] = j; goto done; }}
-    if (out[{nout} - 1] != 0.0) {{ status[0] = 3; status[1] = j; goto done; }}
+      if (!isfinite(out[i])) {{ status[0] = 1; goto stop; }}
+    if (out[{nout} - 1] != 0.0) {{ status[0] = 3; goto stop; }}
+    for (i = 0; i < {ny}; ++i)
+      if (j < n_sub && !isfinite(out[i])) {{ status[0] = 2; goto stop; }}
     if (rec) {{
       row = ROW[j];
       CT[row] = dt;
@@ -81,10 +86,13 @@ CASADI_SYMBOL_EXPORT int {name}_traj(const casadi_real* y0, const casadi_real* H
       CT[row] += dt;
     }}
     if (j == n_sub) break;
-    for (i = 0; i < {ny}; ++i)
-      if (!isfinite(out[i])) {{ status[0] = 2; status[1] = j; goto done; }}
     memcpy(y, out, sizeof(y));
   }}
+  goto done;
+stop:
+  status[1] = j; status[2] = row;
+  memcpy(y_io, y, sizeof(y));
+  memcpy(qrec_io, qrec, sizeof(qrec));
 done:
   free(arg); free(res); free(iw); free(w);
   return 0;
@@ -96,81 +104,153 @@ STOPS = {1: "a non-finite velocity", 2: "a non-finite state", 3: "a step the lea
          "(degenerate state, empty box or failed certificate)", 4: "a DAQP status other than optimal"}
 
 
-def loop_inputs(law: Any, form: Any, n_q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(prm, lim, step, step0) of the kernel and its loop for the bound QP law (module docstring
-    of :mod:`.qp_kernel`)."""
-    free, law_prm = structure(form, n_q)
-    L, n = law.limits, n_q - 2
-    prm = np.r_[form.lambda_p, law.stationarity_tol, law_prm, ETA_FLOOR]
-    vlb, vub = L.velocity_box()
-    if L.pos_gain is not None:
-        gain, plo, pup = float(L.pos_gain), np.asarray(L.pos_lower, float), np.asarray(L.pos_upper, float)
-    else:
-        gain, plo, pup = 1.0, np.full(n, -BIG), np.full(n, BIG)
-    acc = L.acc_max is not None and law.dt is not None
-    step = L.acc_max * law.dt if acc else np.full(n_q, BIG)
-    step0 = step if (acc and L.initial_velocity == "zero") else np.full(n_q, BIG)
-    lim = np.r_[vlb, vub, gain, plo, pup, step]
-    return prm, lim, np.asarray(step, float), np.asarray(step0, float)
+class _GiveUp(Exception):
+    """A step the Python law cannot take either: the caller re-runs in Python for the run's error."""
 
 
 def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray, times: list[float],
                     inner: dict[int, list[float]], params: dict[str, Any], *,
                     cache: str | Path | None = None) -> tuple[SimulationResult | None, str]:
     """Integrate the bound QP ``law`` of ``form`` on ``robot`` as :func:`.run.run_compiled` does
-    for closed forms; ``(None, reason)`` when the loop does not apply or stopped (module docstring)."""
+    for closed forms (module docstring); ``(None, reason)`` when the loop does not apply, or when
+    a step it hands back fails in Python too (then ``law`` has been used: take a new one)."""
     if law.solver_name != "daqp":
         return None, f"solver {law.solver_name!r} (the compiled loop solves with DAQP)"
     free, _ = structure(form, robot.n_q)
-    t0 = time.perf_counter()
     n_y, nq = 5 + robot.n_arm, robot.n_q
+    t0 = time.perf_counter()
     kernel = qp_kernel("qp_rk4", robot, free, law.backend.settings, cache=cache,
                        extra_c=lambda name: DRIVER.format(name=name, ny=n_y, nq=nq, nrec=5 + nq + N_INFO,
                                                           nout=n_y + 5 + nq + N_INFO + 1))
     load_s = time.perf_counter() - t0
     if kernel is None or kernel.library is None:
         return None, "no compiled library (the loop needs generated C)"
-    prm, lim, step, step0 = loop_inputs(law, form, robot.n_q)
     sched = schedule(ref, times, inner, tuple(getattr(ref, "breakpoints", ())))
-    arr = _run(kernel, np.r_[p0, 0.0, 0.0], sched, prm, lim, step, step0, n_q=robot.n_q)
-    if arr.status != 0:
-        return None, f"stopped at step {arr.step} by {STOPS[arr.status]}"
-    nq = robot.n_q
+    loop = _Loop(kernel, sched, loop_inputs(law, form, nq), np.r_[p0, 0.0, 0.0], nq)
+    python = _PythonSteps(robot, form, law, sched, loop)
+    try:
+        while True:
+            st, j = loop.run()
+            if st == 0:
+                break
+            python.step(j, STOPS[st])
+            if j == len(sched.H) - 1:
+                break
+            loop.j0 = j + 1
+    except _GiveUp as exc:
+        return None, str(exc)
     law.kernel_info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
-                       "load_s": load_s, "library": str(kernel.library), "loop": "qp_rk4"}
+                       "load_s": load_s, "library": str(kernel.library), "loop": "qp_rk4",
+                       "python_steps": python.count, "python_reasons": sorted(python.reasons)}
+    arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
     res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq,
                     {**params, "kernel": law.kernel_info})
-    info = arr.rec[:, 5 + nq:]
-    inside = info[:, 0] != 0.0
-    n = len(info)
-    nan, zero, one = np.full(n, np.nan), np.zeros(n), np.ones(n)
-    res.extra.update(
-        solver_status=np.where(inside, "inside_box", "optimal"), solver_success=one,
-        solver_iterations=np.where(inside, 0.0, np.nan), build_time=nan, setup_time=nan.copy(),
-        solve_time=nan.copy(), bound_violation=info[:, 1].copy(), cert_stationarity=info[:, 2].copy(),
-        cert_eq4_distance=info[:, 3].copy(), cert_ok=one.copy(), cert_row_violation=zero, fallback_used=zero.copy(),
-        box_relaxed=zero.copy())
+    res.extra.update(_facts(loop.rec[:, 5 + nq:], python.info))
     res.events.update(dict(getattr(law, "events", {}) or {}))
     res.params["law"] = law.describe()
     return res, ""
 
 
-def _run(kernel: Kernel, y0: np.ndarray, sched: Any, prm: np.ndarray, lim: np.ndarray, step: np.ndarray,
-         step0: np.ndarray, *, n_q: int) -> TrajectoryArrays:
-    n_sub = len(sched.H) - 1
-    n_y, n_rec = len(y0), 5 + n_q + N_INFO
-    Y, rec, ct = np.zeros((sched.n_rows, n_y)), np.zeros((sched.n_rows, n_rec)), np.zeros(sched.n_rows)
-    f64 = [np.ascontiguousarray(a, dtype=float) for a in (y0, sched.H, sched.REF, prm, lim, step, step0)]
-    ROW = np.ascontiguousarray(sched.ROW, dtype=np.int64)
-    fn = getattr(_cdll(str(kernel.library)), f"{kernel.name}_traj")
-    status = np.zeros(2, dtype=np.int64)
-    llp = ctypes.POINTER(ctypes.c_longlong)
-    y0c, H, REF, prmc, limc, stepc, step0c = f64
-    fn(_dp(y0c), _dp(H), _dp(REF), ROW.ctypes.data_as(llp), _dp(prmc), _dp(limc), _dp(stepc), _dp(step0c),
-       ctypes.c_longlong(n_sub), _dp(Y), _dp(rec), _dp(ct), status.ctypes.data_as(llp))
-    st, j = int(status[0]), int(status[1])
-    if st == 0:
-        return TrajectoryArrays(Y, rec, ct, 0, sched.n_rows - 1)
-    rows = ROW[:j + 1]
-    return TrajectoryArrays(Y[:0], rec[:0], ct[:0], st, int(rows[rows >= 0][-1]) if (rows >= 0).any() else 0)
+def _facts(info: np.ndarray, python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
+    """The per-step facts of the QP law (module docstring); rows stepped in Python: the law's own."""
+    inside = info[:, 0] != 0.0
+    n = len(info)
+    facts: dict[str, Any] = {
+        "solver_status": np.where(inside, "inside_box", "optimal").astype(object), "solver_success": np.ones(n),
+        "solver_iterations": np.where(inside, 0.0, np.nan), "build_time": np.full(n, np.nan),
+        "setup_time": np.full(n, np.nan), "solve_time": np.full(n, np.nan), "bound_violation": info[:, 1].copy(),
+        "cert_stationarity": info[:, 2].copy(), "cert_eq4_distance": info[:, 3].copy(), "cert_ok": np.ones(n),
+        "cert_row_violation": np.zeros(n), "fallback_used": np.zeros(n), "box_relaxed": np.zeros(n)}
+    for row, d in python.items():
+        for key, v in d.items():
+            if key in facts:
+                facts[key][row] = np.nan if v is None else v
+    facts["solver_status"] = np.array([str(v) for v in facts["solver_status"]])
+    return facts
 
+
+class _Loop:
+    """The C loop's buffers and its resumable state (sub-step j0, y, the last recorded qdot, row)."""
+
+    def __init__(self, kernel: Kernel, sched: Any, inputs: tuple[np.ndarray, ...], y0: np.ndarray, n_q: int) -> None:
+        n_rec = 5 + n_q + N_INFO
+        self.Y, self.rec = np.zeros((sched.n_rows, len(y0))), np.zeros((sched.n_rows, n_rec))
+        self.ct = np.zeros(sched.n_rows)
+        self.y, self.qrec = np.array(y0, dtype=float), np.zeros(n_q)
+        self.j0, self.status = 0, np.zeros(3, dtype=np.int64)
+        self.n_sub = len(sched.H) - 1
+        self._const = [np.ascontiguousarray(a, dtype=float) for a in (sched.H, sched.REF, *inputs)]
+        self._row = np.ascontiguousarray(sched.ROW, dtype=np.int64)
+        self._fn = getattr(_cdll(str(kernel.library)), f"{kernel.name}_traj")
+
+    def run(self) -> tuple[int, int]:
+        """Run from sub-step j0; (status, the sub-step it stopped at)."""
+        llp = ctypes.POINTER(ctypes.c_longlong)
+        H, REF, prm, lim, step, step0 = self._const
+        row0 = int(self.status[2])
+        self._fn(_dp(self.y), _dp(self.qrec), ctypes.c_longlong(self.j0), ctypes.c_longlong(row0), _dp(H), _dp(REF),
+                 self._row.ctypes.data_as(llp), _dp(prm), _dp(lim), _dp(step), _dp(step0),
+                 ctypes.c_longlong(self.n_sub), _dp(self.Y), _dp(self.rec), _dp(self.ct),
+                 self.status.ctypes.data_as(llp))
+        return int(self.status[0]), int(self.status[1])
+
+
+class _PythonSteps:
+    """Sub-steps the C loop hands back, taken by the QP law in Python as the simulator's RK4 loop
+    takes them (the lean step on the compiled step data; the numpy step at degenerate states)."""
+
+    def __init__(self, robot: Robot, form: Any, law: Any, sched: Any, loop: _Loop) -> None:
+        self.robot, self.form, self.law, self.sched, self.loop = robot, form, law, sched, loop
+        self.kin: Any = None
+        self.count = 0
+        self.reasons: set[str] = set()
+        self.info: dict[int, dict[str, Any]] = {}
+
+    def _rates(self, y: np.ndarray, ref: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, Any]:
+        from ..errors import WdcmmError
+
+        n_p = len(y) - 2
+        p = y[:n_p]
+        ks = self.kin.evaluate(p)
+        q = np.concatenate((y[n_p:], y[3:n_p]))
+        try:
+            qdot = self.law(ks, ref[3:6] + self.form.lambda_p * (ref[:3] - ks.position), q=q, qdot_prev=prev)
+        except WdcmmError as exc:
+            raise _GiveUp(f"a step handed back to Python failed there too ({type(exc).__name__})") from exc
+        if not np.all(np.isfinite(qdot)):
+            raise _GiveUp("a non-finite velocity")
+        return np.concatenate((self.kin.platform_rates(p[2], qdot), qdot[:2])), qdot, ks
+
+    def step(self, j: int, why: str) -> None:
+        """Take sub-step j from the loop's state; record its row; leave the next state in the loop."""
+        if self.kin is None:
+            from .run import compiled_qp_kinematics
+
+            self.kin = compiled_qp_kinematics(self.robot, self.form, None, self.law)
+        L, S = self.loop, self.sched
+        self.count += 1
+        self.reasons.add(why)
+        t0 = time.perf_counter()
+        y, h, R, k = L.y.copy(), float(S.H[j]), S.REF[j], int(S.ROW[j])
+        if k >= 0:
+            s1, qdot, ks = self._rates(y, R[:6], None if k == 0 else L.qrec.copy())
+            nq = len(qdot)
+            L.Y[k], L.rec[k, :5 + nq] = y, np.r_[ks.position, ks.w, ks.w_arm, qdot]
+            L.rec[k, 5 + nq:] = 0.0
+            self.info[k] = dict(getattr(self.law, "last_info", {}) or {})
+            L.qrec[:] = qdot
+            L.status[2] = k
+        else:
+            s1 = self._rates(y, R[:6], L.qrec.copy())[0]
+        if j < len(S.H) - 1:
+            prev = L.qrec.copy()
+            s2 = self._rates(y + h / 2 * s1, R[6:12], prev)[0]
+            s3 = self._rates(y + h / 2 * s2, R[6:12], prev)[0]
+            s4 = self._rates(y + h * s3, R[12:], prev)[0]
+            y = y + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+            if not np.all(np.isfinite(y)):
+                raise _GiveUp("a non-finite state")
+            L.y[:] = y
+        dt = time.perf_counter() - t0
+        row = int(L.status[2])
+        L.ct[row] = dt if k >= 0 else L.ct[row] + dt
