@@ -41,3 +41,16 @@ def test_step_profile_breakdown_adds_up():
     assert qp["kernel"]["median"] > 0 and qp["solver_own"]["median"] > 0 and qp["law_rest"]["median"] > 0
     lines = step_profile.report_lines(res)
     assert any("target <= 5 us" in s for s in lines) and any("target <= 12 us" in s for s in lines)
+    one = res["qp_compiled_step"]
+    assert one["step"]["median"] > 0 and one["kernel"]["median"] > 0 and one["fallbacks"] == 0
+    assert any("one compiled call" in s for s in lines)
+
+
+def test_step_profile_without_active_bounds_reports_none():
+    """The first steps of the slow circle (bench --quick) have no active bound: no solver parts."""
+    from wdcmm_qp.bench import step_profile
+
+    res = step_profile.control_steps(n=20, duration=30.0)
+    assert "step_active" not in res["qp_daqp_limits"] and "solver_own" not in res["qp_daqp_limits"]
+    lines = step_profile.report_lines(res)
+    assert any("DAQP's own setup + solve" in s and s.endswith("| none |") for s in lines)

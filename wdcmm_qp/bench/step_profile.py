@@ -181,28 +181,27 @@ def report_lines(steps: dict[str, Any], whole: dict[str, Any] | None = None) -> 
     cf, qp = steps["closed_form"], steps["qp_daqp_limits"]
     one = steps.get("qp_compiled_step") or qp
 
-    def mp(d: dict[str, float]) -> str:
-        return f"{d['median']:.2f} / {d['p95']:.2f}"
+    def mp(d: dict[str, float] | None) -> str:
+        return "none" if d is None else f"{d['median']:.2f} / {d['p95']:.2f}"
 
-    L = ["| per-step part | median / p95 [us] |", "|---|---|",
-         f"| closed form: whole step from Python (target <= 5 us median) | {mp(cf['step'])} |",
-         f"| closed form: compiled kernel (kinematics + eq. (4)) | {mp(cf['kernel'])} |",
-         f"| closed form: Python around it (input/output copies) | {mp(cf['python'])} |",
-         f"| closed form, uncompiled (Kinematics.evaluate + SVD law) | {mp(cf['uncompiled'])} |",
-         *([f"| QP + DAQP, box limits: one compiled call from Python (target <= 12 us median) | {mp(one['step'])} |",
-            f"| QP one-call step: the compiled call (kinematics, QP data, box, DAQP, certificate) | "
-            f"{mp(one['kernel'])} |", f"| QP one-call step: Python around it | {mp(one['python'])} |"]
-           if "python" in one else []),
-         f"| QP + DAQP, box limits: step data compiled, lean law in Python | {mp(qp['step'])} |",
-         f"| QP: steps with eq. (4) inside the box (no solve) | {mp(qp['step_inside'])} |"
-         if "step_inside" in qp else "| QP: steps with eq. (4) inside the box (no solve) | none |",
-         f"| QP: steps with an active bound ({100 * qp['active_fraction']:.0f} % of the steps) | "
-         f"{mp(qp['step_active'])} |" if "step_active" in qp else "| QP: steps with an active bound | none |",
-         f"| QP: compiled kernel (kinematics, eq. (4), metric) | {mp(qp['kernel'])} |",
-         f"| QP: box + QP build | {mp(qp['build'])} |",
-         f"| QP: DAQP's own setup + solve (steps with an active bound) | {mp(qp['solver_own'])} |",
-         f"| QP: rest of the law (backend wrapper, certificate, bookkeeping) | {mp(qp['law_rest'])} |",
-         f"| QP + DAQP, uncompiled step | {mp(qp['uncompiled'])} |"]
+    rows = [("closed form: whole step from Python (target <= 5 us median)", cf.get("step")),
+            ("closed form: compiled kernel (kinematics + eq. (4))", cf.get("kernel")),
+            ("closed form: Python around it (input/output copies)", cf.get("python")),
+            ("closed form, uncompiled (Kinematics.evaluate + SVD law)", cf.get("uncompiled"))]
+    if "python" in one:
+        rows += [("QP + DAQP, box limits: one compiled call from Python (target <= 12 us median)", one["step"]),
+                 ("QP one-call step: the compiled call (kinematics, QP data, box, DAQP, certificate)", one["kernel"]),
+                 ("QP one-call step: Python around it", one["python"])]
+    rows += [("QP + DAQP, box limits: step data compiled, lean law in Python", qp.get("step")),
+             ("QP: steps with eq. (4) inside the box (no solve)", qp.get("step_inside")),
+             (f"QP: steps with an active bound ({100 * qp.get('active_fraction', 0.0):.0f} % of the steps)",
+              qp.get("step_active")),
+             ("QP: compiled kernel (kinematics, eq. (4), metric)", qp.get("kernel")),
+             ("QP: box + QP build", qp.get("build")),
+             ("QP: DAQP's own setup + solve (steps with an active bound)", qp.get("solver_own")),
+             ("QP: rest of the law (backend wrapper, certificate, bookkeeping)", qp.get("law_rest")),
+             ("QP + DAQP, uncompiled step", qp.get("uncompiled"))]
+    L = ["| per-step part | median / p95 [us] |", "|---|---|", *(f"| {what} | {mp(v)} |" for what, v in rows)]
     if whole:
         L += ["", "| 30 s circle (3001 RK4 steps) | wall [s] | sum of compute_time [s] |", "|---|---|---|"]
         targets = {"closed_form_compiled": " (target <= 0.05 s)", "qp_limits_compiled": " (target <= 0.4 s)"}
