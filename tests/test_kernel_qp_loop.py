@@ -209,3 +209,26 @@ def test_compiled_step_refuses(robot):
         with pytest.raises(ConfigError) as ei:
             CompiledQPStep(robot, "wdcmm_qp_limits", dt=dt)
         assert ei.value.name == "dt"
+
+
+def test_failing_compiler_leaves_the_python_loop(robot, kin, tmp_path, monkeypatch):
+    """No compiled library: the run is the Python loop's on the graph (same arrays), the compiler's
+    message shown once; the one-call step refuses with a typed error."""
+    from wdcmm_qp.errors import ModelError
+    from wdcmm_qp.kernels import cache as kc
+
+    cc = tmp_path / "bad-cc"
+    cc.write_text("#!/bin/sh\necho 'bad-cc: simulated failure' >&2\nexit 1\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "cache"))  # a new cache: nothing loaded yet
+    monkeypatch.setattr(kc, "_NOTICES", set())
+    task = CircleTask(duration=0.5)
+    with pytest.warns(kc.KernelNotice, match="simulated failure"):
+        a = simulate(robot, "scheme1_qp_limits", task, kinematics=kin, compiled=True)
+    assert "no compiled library" in a.params["kernel"]["fallback"]
+    b = simulate(robot, "scheme1_qp_limits", task, kinematics=kin)
+    for key in ARRAYS:
+        assert float(np.max(np.abs(getattr(a, key) - getattr(b, key)))) <= 1e-10, key
+    with pytest.raises(ModelError):
+        CompiledQPStep(robot, "wdcmm_qp_limits", dt=0.01)
