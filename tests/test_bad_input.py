@@ -341,6 +341,8 @@ CLI_CASES = {
     "urdf": (["--robot", "{broken}"], "{broken_urdf}"),
     "ee_frame": (["--robot", "{no_tool}"], "'tool0'"),
     "out": (["--out", "{blocker}/runs"], "{blocker}/runs"),
+    "task_param_twice": (["--task-param", "duration=0.1"], "duration is given twice"),
+    "param_twice": (["--param", "nu=1", "--param", "nu = 2"], "nu is given twice"),
 }
 
 

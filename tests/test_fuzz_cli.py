@@ -81,6 +81,10 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
                 opt("--param", *PARAMS, p_invalid=3)
             else:
                 opt("--param", ["lambda_p=10", "Lambda=arm"], ["Lambda=5", "nu=1", "lambda_p=-1", "mu=1"], p_invalid=3)
+        for flag in ("--task-param", "--param"):  # a key given twice is refused (which value was meant?)
+            keys = [argv[i + 1].split("=", 1)[0].strip() for i, a in enumerate(argv[:-1]) if a == flag]
+            if len(keys) != len(set(keys)):
+                bad.append(f"{flag} key given twice")
         if cmd == "simulate":
             if draw(st.integers(0, 3)) == 0:
                 solver = draw(st.sampled_from(["daqp", "daqp", "osqp", "nope"]))

@@ -24,14 +24,17 @@ def parse_assignments(items: list[str] | None, what: str) -> dict[str, Any]:
     """``["a=1", "b=[0,1]"]`` -> ``{"a": 1, "b": [0, 1]}``.
 
     Raises:
-        ConfigError: an item without ``=``.
+        ConfigError: an item without ``=``, or a key given twice (which value was meant is unclear).
     """
     out: dict[str, Any] = {}
     for it in items or []:
         if "=" not in it:
             raise ConfigError(f"{what} {it!r} is not KEY=VALUE", name=what, value=it)
-        k, v = it.split("=", 1)
-        out[k.strip()] = parse_value(v.strip())
+        k, v = (s.strip() for s in it.split("=", 1))
+        if k in out:
+            raise ConfigError(f"{what} {k} is given twice ({k}={out[k]!r} and {it!r}); give it once",
+                              name=what, value=it)
+        out[k] = parse_value(v)
     return out
 
 
