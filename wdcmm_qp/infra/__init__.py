@@ -4,6 +4,7 @@
   (numpy arrays and scalars, paths, non-finite floats);
 * :mod:`.parallel`: the process pool (one start method, justified there) and an in-process
   stand-in with the same interface;
+* :mod:`.jobs`: jobs handed to worker processes by rank, optionally to a given worker;
 * :mod:`.numbers`: how numbers are written in reports and tables.
 
 Imports only :mod:`wdcmm_qp.errors`, the standard library and numpy; nothing here knows about
