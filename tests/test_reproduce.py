@@ -299,6 +299,12 @@ def test_every_reading_by_default_and_shared_runs_once(tmp_path: Path) -> None:
         assert all((d / f"{s.name}.npz").exists() for s in RUNS)
     a, b = rep.readings["baseline"].runs["v_scheme2"], rep.readings["baseline-cw"].runs["v_scheme2"]
     assert a is b
+    for ext in ("npz", "json"):  # the shared run's files in both readings' directories, the same
+        one, two = (tmp_path / "readings" / n / f"v_scheme2.{ext}" for n in ("baseline", "baseline-cw"))
+        assert one.read_bytes() == two.read_bytes()
+        assert rep.paths[f"readings/baseline-cw/v_scheme2.{ext}"] == two
+    adaptive = rep.readings["behind-cw-rk45"].runs["circle_scheme2"]
+    assert adaptive.params["kernel"]["compiled"] and "fallback" not in adaptive.params["kernel"]
     assert rep.readings["behind-cw-rk45"].runs["circle_scheme2"].params["integrator"] == "RK45"
     doc = json.loads((tmp_path / "claims.json").read_text())
     assert list(doc["readings"]) == list(rep.readings)

@@ -51,8 +51,23 @@ def run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str 
         if exc.result is None:
             raise
         res, error = exc.result, str(exc)
-    files = [res.save(d, spec.name) for d in out_dirs]
+    first = res.save(out_dirs[0], spec.name)
+    files = [first, *(_copy(first, Path(d)) for d in out_dirs[1:])]  # a shared run: the same files again
     return res, error, time.perf_counter() - t0, files
+
+
+def _copy(files: tuple[Path, Path], out_dir: Path) -> tuple[Path, Path]:
+    """The run files ``files`` (npz, json) written again into ``out_dir`` (both targets checked first,
+    as :meth:`SimulationResult.save` does)."""
+    from ..infra.files import atomic_write_bytes, ensure_out_dir
+    from ..infra.manifest import check_target
+
+    ensure_out_dir(out_dir)
+    targets = [out_dir / f.name for f in files]
+    for t in targets:
+        check_target(t)
+    npz, js = (atomic_write_bytes(t, f.read_bytes()) for t, f in zip(targets, files, strict=True))
+    return npz, js
 
 
 def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
