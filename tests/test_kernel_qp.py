@@ -23,6 +23,7 @@ from wdcmm_qp.qp import make_qp_law
 from wdcmm_qp.qp.eq4 import ETA_FLOOR, build_wdcmm_step
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+EPS = float(np.finfo(float).eps)
 
 
 @pytest.mark.parametrize("eta", [0.0, 1e-6, 1e-2, 1.0])
@@ -235,3 +236,85 @@ def test_lean_step_refuses_bad_input_like_the_law(robot):
     assert ei.value.name == "q"
     with pytest.raises(ConfigError):
         law(cs, np.zeros(3), q=None)
+
+
+@pytest.mark.parametrize("eta", [1e-6, 1e-5, 3e-4, 1e-2])
+def test_floored_metric_is_the_numpy_metric(robot, kin, eta):
+    """The metric the compiled QP step uses (the data's M; where its ``low`` test fires, the
+    Jacobi-floored M of :func:`floored_metric_function`) against :func:`wdcmm_qp.qp.eq4.metric`,
+    at random and nearly singular states (theta_3 or theta_5 within 1e-7 .. 1e-3 of 0)."""
+    import casadi as ca
+
+    from wdcmm_qp.kernels.closed_form import structure
+    from wdcmm_qp.kernels.qp_data import floored_metric_function
+    from wdcmm_qp.qp.eq4 import metric
+
+    form = load_formulation("wdcmm_qp").with_params(eta=eta, nu=4.0)
+    free, law_prm = structure(form, robot.n_q)
+    ck = CompiledKinematics(robot, form)
+    floor_fn = floored_metric_function(robot, free, "floor_test")
+    prm = np.r_[law_prm, ETA_FLOOR]
+    lam = form.Lambda_diag(robot.n_q)
+    rng = np.random.default_rng(17)
+    floored = 0
+    for k in range(200):
+        p = np.r_[rng.normal(size=2), rng.uniform(-math.pi, math.pi, 7)]
+        if k % 2:
+            p[3 + (2 if k % 4 == 1 else 4)] = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-7, -3)
+        cs = ck.evaluate(p)
+        ks = kin.evaluate(p)
+        ref = metric(ks.J, eta=eta, Lambda=lam)
+        raw = ck._out  # the data's last output: [..., dep, low]
+        if raw[-2] != 0.0:  # undamped columns dependent: the numpy step (not this metric)
+            continue
+        M = cs.M if raw[-1] == 0.0 else np.array(ca.DM(floor_fn(ks.J, prm, cs.M)))
+        ev = np.linalg.eigvalsh(0.5 * (ref + ref.T))
+        floored += bool(np.isclose(ev[0], ETA_FLOOR**2 * max(1.0, ev[-1]), rtol=1e-6))
+        assert np.linalg.norm(M - ref) <= 1e-12 * np.linalg.norm(ref), k
+    assert floored >= 10  # the floor acts on many of these states (14 of 200 at eta = 1e-2)
+
+
+def _exact_scheme1_metric(J: np.ndarray) -> np.ndarray:
+    """The eta = 0 metric of :func:`wdcmm_qp.qp.eq4.metric` in 40-digit arithmetic (mpmath SVD):
+    ``V diag(max(s, floor)^2) V^T + N_J``, every eigenvalue raised to ``floor^2 max(1, lambda_max)``."""
+    import mpmath as mp
+
+    with mp.workdps(40):
+        _, S, V = mp.svd_r(mp.matrix(J.tolist()))
+        s = [S[i] for i in range(J.shape[0])]
+        F = mp.mpf(ETA_FLOOR)
+        kept = [i for i in range(len(s)) if s[i] > mp.mpf("1e-15") * max(s)]
+        c = F**2 * max([mp.mpf(1)] + [max(s[i], F) ** 2 for i in kept])
+        M = mp.eye(J.shape[1]) * max(1, c)
+        for i in kept:
+            M += (max(max(s[i], F) ** 2, c) - max(1, c)) * (V[i, :].T * V[i, :])
+        return np.array(M.tolist(), dtype=float)
+
+
+def test_floored_metric_at_eta_zero_is_exact():
+    """eta = 0 (Scheme 1): the spectrum floor in closed form, against the metric in 40-digit
+    arithmetic, at Jacobians with sigma_max > 1 and sigma_min down to 1e-9 (below eta_floor: the
+    floor acts) and at ordinary ones. The metric's directions of a tiny singular value are only
+    defined to ``eps sigma_max / sigma_min`` (measured: the kernel within 0.13 of that bound,
+    numpy's metric likewise about 1e-8 away at sigma_min = 1e-9)."""
+    import casadi as ca
+
+    from wdcmm_qp.kernels.qp_data import qp_data_expr
+
+    nq = 8
+    J, xi, prm = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("prm", 3 + nq - 2)
+    f = ca.Function("m0", [J, xi, prm], [qp_data_expr(J, xi, prm, (0, 1))[2]])
+    rng = np.random.default_rng(4)
+    floored, worst = 0, 0.0
+    for _ in range(40):
+        U = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        V = np.linalg.qr(rng.normal(size=(nq, 3)))[0]
+        s = np.sort([10.0 ** rng.uniform(-1, 1.5), 10.0 ** rng.uniform(-2, 0), 10.0 ** rng.uniform(-9, -3)])[::-1]
+        Jk = U @ np.diag(s) @ V.T
+        ref = _exact_scheme1_metric(Jk)
+        M = np.array(ca.DM(f(Jk, np.zeros(nq), np.r_[1.0, 0.0, np.ones(nq - 2), ETA_FLOOR])))
+        floored += bool(np.linalg.eigvalsh(ref)[0] > ETA_FLOOR**2 * (1 + 1e-9))  # raised by max(1, lambda_max)
+        bound = EPS * s[0] / s[-1]
+        worst = max(worst, float(np.linalg.norm(M - ref) / np.linalg.norm(ref)) / max(bound, 1e-12))
+    assert worst <= 1.0, worst
+    assert floored >= 10

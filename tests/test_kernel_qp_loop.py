@@ -20,11 +20,12 @@ from wdcmm_qp.errors import SolverError, WdcmmError
 from wdcmm_qp.kernels.qp_control import CompiledQPStep
 from wdcmm_qp.kernels.qp_run import STOPS
 from wdcmm_qp.qp import make_qp_law
-from wdcmm_qp.qp.eq4 import ETA_FLOOR
+from wdcmm_qp.qp.eq4 import metric
 from wdcmm_qp.trajectories.paper import VTrajectory
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 CIRCLE = CircleTask(duration=8.0)
+EPS = float(np.finfo(float).eps)
 
 
 def _law(robot, form, dt):
@@ -93,17 +94,12 @@ def test_whole_runs_agree_where_the_loop_is_not_sensitive(robot, kin, name, task
     assert "solve_time_median_us" not in m and m["solver_success_rate"] == 1.0
 
 
-def test_steps_the_loop_cannot_settle_are_taken_in_python(robot, kin):
-    """wdcmm_qp_accel on the circle reaches, at t = 7.82 s, states whose metric the numpy law
-    floors (the kernel's degenerate flag): the loop hands those steps to the law in Python and
-    goes on; what they record is the law's own (its timings, iterations)."""
+def test_floored_metric_steps_stay_in_the_loop(robot, kin):
+    """wdcmm_qp_accel on the circle reaches, from t = 7.82 s, states whose metric the numpy law
+    floors: the loop floors it too (the law at those states: the test above) and hands nothing back."""
     a = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin, compiled=True)
-    k = a.params["kernel"]
-    assert _used_loop(a) and a.complete and k["python_steps"] > 0
-    assert k["python_reasons"] == [STOPS[3]]
-    by_python = ~np.isnan(a.extra["build_time"])
-    assert by_python.sum() == k["python_steps"] and a.t[by_python].min() > 7.8
-    assert np.all(np.isfinite(a.extra["solve_time"][by_python]))
+    assert _used_loop(a) and a.complete and a.params["kernel"]["python_steps"] == 0
+    assert np.all(np.isnan(a.extra["build_time"]))  # no row stepped in Python
     b = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin)
     assert a.events == b.events
 
@@ -123,6 +119,7 @@ def test_handed_back_steps_follow_the_policy(robot, kin):
     assert _used_loop(a) and a.params["kernel"]["python_steps"] > 0
     assert a.events == b.events and a.events["infeasible_steps"] > 0
     assert 0 < a.params["kernel"]["python_steps"] < len(a.t)  # the loop resumed in between
+    assert set(a.params["kernel"]["python_reasons"]) <= {STOPS[3], STOPS[4]}  # the empty box
     worst, relaxed = _law_at_own_states(robot, kin, a, f, task)
     assert worst <= 1e-9, worst
     assert np.array_equal(a.extra["box_relaxed"], relaxed) and relaxed.sum() > 0
@@ -162,7 +159,8 @@ def _conflicting():
 def test_compiled_step_is_the_law(robot, kin, eta):
     """One compiled QP step against the uncompiled law at random states (joint-position and
     velocity bounds, a previous velocity for the acceleration bound), over the eta range; singular
-    states included (the arm stretched: theta_2 = theta_3 = 0), and empty boxes."""
+    states included (the arm stretched: theta_2 = theta_3 = 0), and empty boxes; below eta_floor
+    the metric is floored (cond(M) up to 1e8), so the bound scales with the QP's conditioning."""
     base = load_formulation("wdcmm_qp_accel")
     th0 = np.array(CIRCLE.theta0)
     lim = {**base.tables["limits"], "joint_position": {"gain": 5.0, "lower": (th0 - 1.0).tolist(),
@@ -194,10 +192,13 @@ def test_compiled_step_is_the_law(robot, kin, eta):
             continue
         x = step.step(p, r_d, v_d, prev)
         kinds.add("fallback" if step.last["fallback"] else "inside" if step.last["inside"] else "active")
-        worst = max(worst, float(np.max(np.abs(x - y))) / max(1.0, float(np.max(np.abs(y)))))
-    assert worst <= 1e-9, worst
-    # below the metric's floor every step is the numpy law's (the kernel flags the floored metric)
-    assert ({"fallback"} if 0.0 < eta < ETA_FLOOR else {"inside", "active"}) <= kinds
+        # the QP's own conditioning bounds how far two correct solutions may lie apart: cond(M) up to
+        # 1 / eta_floor^2 = 1e8 where the metric is floored (measured: at most 7 eps cond(M))
+        kappa = float(np.linalg.cond(metric(ks.J, eta=eta, Lambda=form.Lambda_diag(robot.n_q))))
+        rel = float(np.max(np.abs(x - y))) / max(1.0, float(np.max(np.abs(y))))
+        worst = max(worst, rel / (1e-9 + 10 * EPS * kappa))
+    assert worst <= 1.0, worst
+    assert {"inside", "active"} <= kinds
 
 
 def test_compiled_step_refuses(robot):

@@ -2,20 +2,25 @@
 
 The QP of :mod:`wdcmm_qp.qp.eq4` is ``min 1/2 d^T M d`` over ``lb - x4 <= d <= ub - x4`` with
 ``x4`` = eq. (4). Everything but the box (which depends on q and the previous velocity, computed
-by the law) comes from one call ``(p, prm) -> [g, w, w_arm, J, xi, G, n, M, flag]``:
+by the law) comes from one call ``(p, prm) -> [g, w, w_arm, J, xi, G, n, M, dep, low]``:
 
 * ``x4 = G r' + n``: eq. (4) is linear in r', so the kernel returns ``G = A^+ [I; 0]``
   ((2+n) x 3, the columns ``A^+ [e_i; 0]`` of the stable form of :mod:`.closed_form`) and
   ``n = nu (I - J^+ J) xi``; r' (which needs g) is applied by the caller.
-* ``M``, the floored metric: for eta > 0, ``J^T J + max(eta, eta_floor)^2 Lambda^2``; for eta = 0,
-  ``I + sum_i (max(sigma_i, eta_floor)^2 - 1) v_i v_i^T`` over the kept singular pairs of J
-  (``= V diag(max(s, eta_floor)^2) V^T + N_J``), from the same Jacobi SVD.
-* ``flag``: the degenerate state of the closed form; undamped columns of J with
-  ``sigma_min(J_F) <= 1e-8 max(sigma_max(J_F), 1)`` (then the metric needs ``N_A``); or a metric
-  whose spectrum the numpy metric floors (``lambda_min(M) < eta_floor^2 max(1, lambda_max)``),
-  detected without an eigen-decomposition: an LDL^T factorization of ``M - c I`` with
+* ``M``, the metric of :func:`wdcmm_qp.qp.eq4.metric`: for eta > 0,
+  ``J^T J + max(eta, eta_floor)^2 Lambda^2``; for eta = 0,
+  ``V diag(max(s, eta_floor)^2) V^T + N_J`` over the kept singular pairs of J, from the same
+  Jacobi SVD, with its spectrum floor in closed form (every eigenvalue raised to
+  ``c = eta_floor^2 max(1, lambda_max)``), so it is the numpy metric at every state.
+* ``dep``: the degenerate state of the closed form, or undamped columns of J with
+  ``sigma_min(J_F) <= 1e-8 max(sigma_max(J_F), 1)`` (then the metric needs ``N_A``): the caller
+  uses the numpy QP step.
+* ``low`` (eta > 0): a metric whose spectrum the numpy metric floors
+  (``lambda_min(M) < eta_floor^2 max(1, lambda_max)``, always for eta well below eta_floor), detected
+  without an eigen-decomposition: an LDL^T factorization of ``M - c I`` with
   ``c = eta_floor^2 max(1, trace M)`` (>= that floor) has a pivot <= 0 exactly when
-  ``lambda_min(M) <= c``. The caller then uses the numpy QP step.
+  ``lambda_min(M) <= c``. Then M is the unfloored one; :func:`floored_metric_expr` floors it (the
+  compiled QP step evaluates it only then), or the caller uses the numpy QP step.
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]``. Units: p as in :mod:`.functions`, G [rad/m], n and
 x4 [rad/s].
@@ -32,6 +37,8 @@ from .linalg import RCOND, pinv_apply, row_svd
 
 #: Dependence threshold of the undamped columns (as :func:`wdcmm_qp.qp.eq4.metric`).
 FREE_TOL = 1e-8
+#: Jacobi sweeps of the floored metric's eigen-pairs (8 rows; 6 reach rounding, measured).
+FLOOR_SWEEPS = 6
 
 
 def _free_dependent(J: ca.SX, free: tuple[int, ...]) -> ca.SX:
@@ -64,8 +71,9 @@ def _spectrum_low(M: ca.SX, c: ca.SX) -> ca.SX:
     return low
 
 
-def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """G, n, M, flag of the module docstring."""
+def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """G, n, M, dep, low of the module docstring."""
     nq = J.shape[1]
     nu, eta, lam_d, floor = prm[0], prm[1], prm[2:-1], prm[-1]
     V, rows = row_svd(J)
@@ -90,23 +98,60 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]) -> tupl
     smax2 = s2[0]
     for v in s2[1:]:
         smax2 = ca.fmax(smax2, v)
-    M_plain = ca.SX.eye(nq)
-    for w, v in zip(rows, s2, strict=True):
-        # (max(sigma, floor)^2 - 1) v_i v_i^T with v_i = w_i / sigma_i
-        keep = v > RCOND * RCOND * smax2
-        M_plain += ca.if_else(keep, (ca.fmax(v, floor * floor) - 1.0) / v, 0.0) * (w.T @ w)
+    # eta = 0: eigenvalues max(sigma_i, floor)^2 on the kept rows, 1 on the rest, each floored at
+    # c = floor^2 max(1, lambda_max) (the numpy metric's spectrum floor, in closed form)
+    keeps = [v > RCOND * RCOND * smax2 for v in s2]
+    lmax = ca.SX(1.0)
+    for v, keep in zip(s2, keeps, strict=True):
+        lmax = ca.fmax(lmax, ca.if_else(keep, ca.fmax(v, floor * floor), 0.0))
+    c = floor * floor * lmax
+    one = ca.fmax(1.0, c)
+    M_plain = one * ca.SX.eye(nq)
+    for w, v, keep in zip(rows, s2, keeps, strict=True):
+        # (max(sigma^2, floor^2, c) - max(1, c)) v_i v_i^T with v_i = w_i / sigma_i
+        M_plain += ca.if_else(keep, (ca.fmax(ca.fmax(v, floor * floor), c) - one) / v, 0.0) * (w.T @ w)
     M = ca.if_else(damped, M_damped, M_plain)
-    flag = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], _free_dependent(J, free))), 0.0)
-    flag = ca.fmax(flag, _spectrum_low(M, floor * floor * ca.fmax(1.0, ca.trace(M))))
-    return ca.horzcat(*cols), n, M, flag
+    dep = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], _free_dependent(J, free))), 0.0)
+    low = ca.if_else(damped, _spectrum_low(M_damped, floor * floor * ca.fmax(1.0, ca.trace(M_damped))), 0.0)
+    return ca.horzcat(*cols), n, M, dep, low
+
+
+def floored_metric_expr(J: ca.SX, prm: ca.SX, M: ca.SX, free: tuple[int, ...], *, sweeps: int = FLOOR_SWEEPS) -> ca.SX:
+    """The damped metric M (eta > 0) with its spectrum floored as the numpy metric floors it:
+    ``Q max(lambda, c) Q^T``, ``c = eta_floor^2 max(1, lambda_max)``, when ``lambda_min < c``, else M
+    itself. The eigen-pairs of ``M = A^T A``, ``A = [J; e Lambda]``, from the one-sided Jacobi SVD of
+    the rows of A^T (no squaring of A's condition number)."""
+    nq = J.shape[1]
+    eta, lam_d, floor = prm[1], prm[2:-1], prm[-1]
+    lam = ca.SX.zeros(nq, 1)
+    for k, i in enumerate(i for i in range(nq) if i not in free):
+        lam[i] = lam_d[k]
+    V, rows = row_svd(ca.horzcat(J.T, ca.diag(ca.fmax(eta, floor) * lam)), sweeps=sweeps)
+    ev = [ca.dot(w, w) for w in rows]
+    lmax, lmin = ev[0], ev[0]
+    for v in ev[1:]:
+        lmax, lmin = ca.fmax(lmax, v), ca.fmin(lmin, v)
+    c = floor * floor * ca.fmax(1.0, lmax)
+    Mf = ca.SX.zeros(nq, nq)
+    for i, v in enumerate(ev):
+        Mf += ca.fmax(v, c) * (V[:, i] @ V[:, i].T)
+    return ca.if_else(lmin < c, 0.5 * (Mf + Mf.T), M)
+
+
+def floored_metric_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
+    """``(J, prm, M) -> M_floored`` (:func:`floored_metric_expr`; J 3 x (2+n), M column-major)."""
+    nq = robot.n_q
+    n_d = nq - len(free)
+    J, prm, M = ca.SX.sym("J", 3, nq), ca.SX.sym("prm", 3 + n_d), ca.SX.sym("M", nq, nq)
+    return ca.Function(name, [J, prm, M], [floored_metric_expr(J, prm, M, free)], ["J", "prm", "M"], ["M_floored"])
 
 
 def qp_data_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
-    """``(p, prm) -> [g, w, w_arm, vec(J), xi, vec(G), n, vec(M), flag]`` (column-major)."""
+    """``(p, prm) -> [g, w, w_arm, vec(J), xi, vec(G), n, vec(M), dep, low]`` (column-major)."""
     parts = _Parts(robot)
     n_d = parts.n_q - len(free)
     p, prm = ca.SX.sym("p", parts.n_p), ca.SX.sym("prm", 3 + n_d)
     g, J, w, w_arm, xi = parts.kinematics(p)
-    G, n, M, flag = qp_data_expr(J, xi, prm, free)
-    out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), flag)
+    G, n, M, dep, low = qp_data_expr(J, xi, prm, free)
+    out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), dep, low)
     return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"])

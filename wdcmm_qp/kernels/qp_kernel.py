@@ -4,7 +4,9 @@
 what the QP law of :mod:`.qp_law` does in Python for the ``weighted`` objective with box limits:
 
 1. kinematics and the QP data at p (:mod:`.qp_data`): ``x4 = G r' + n`` (paper eq. (4)) with
-   ``r' = rdot_d + lambda_p (r_d - g(p))``, the floored metric M and the degenerate flag;
+   ``r' = rdot_d + lambda_p (r_d - g(p))``, the metric M (its spectrum floored as the numpy
+   metric floors it, evaluated only where the data's ``low`` test says it may be needed) and the
+   degenerate flag;
 2. the limits' box at (theta, qdot_{k-1}), the operations of :meth:`.qp_step.FastBox.__call__`:
    velocity box, joint-position bounds clamped into it, acceleration bound ``prev -+ a dt``;
 3. ``min 1/2 d^T M d`` over ``lb - x4 <= d <= ub - x4`` by DAQP (CasADi's ``conic`` plugin,
@@ -49,7 +51,7 @@ from ..robot import Robot
 from .cache import Kernel, cache_dir, load_kernel, notice
 from .closed_form import structure
 from .functions import _LOADED, _Parts, robot_description
-from .qp_data import qp_data_function
+from .qp_data import floored_metric_function, qp_data_function
 from .qp_step import certificate_function
 
 #: Stand-in for an absent bound (finite, see module docstring).
@@ -77,6 +79,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     nq, n = robot.n_q, robot.n_arm
     n_d = nq - len(free)
     data = qp_data_function(robot, free, f"{name}_data")
+    floor = floored_metric_function(robot, free, f"{name}_floor")
     cert = certificate_function(nq, f"{name}_cert")
     solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity(0, nq)},
                       {"daqp": daqp_options(settings), "error_on_fail": False})
@@ -88,7 +91,9 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     G = ca.reshape(out[o:o + 3 * nq], nq, 3)
     nvec = out[o + 3 * nq:o + 4 * nq]
     M = ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq)
-    degenerate = out[-1]
+    J = ca.reshape(out[5:5 + 3 * nq], 3, nq)
+    M = ca.if_else(out[-1] != 0, floor(J, prm[2:], M), M, True)  # floored only where it may need to be
+    degenerate = out[-2]
     rp = ref[3:6] + prm[0] * (ref[0:3] - g)
     x4 = ca.mtimes(G, rp) + nvec
     vlb, vub, gain = lim[0:nq], lim[nq:2 * nq], lim[2 * nq]

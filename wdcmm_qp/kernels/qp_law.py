@@ -92,7 +92,7 @@ class CompiledKinematics:
         # the frozen dataclass's fields set directly: ~4x cheaper than its __init__ (same instance)
         st.__dict__.update(position=out[cg], J=out[cj].reshape((3, nq), order="F"), w=float(out[3]),
                            w_arm=float(out[4]), xi=out[cx], xi_arm=None, G=out[cG].reshape((nq, 3), order="F"),
-                           n=out[cn], M=self._m.copy(), degenerate=bool(out[-1] != 0.0))
+                           n=out[cn], M=self._m.copy(), degenerate=bool(out[-1] != 0.0 or out[-2] != 0.0))
         return st
 
     def __getattr__(self, name: str) -> Any:
