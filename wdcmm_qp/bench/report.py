@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..infra.files import atomic_write_text
+from ..infra.files import atomic_savefig, atomic_write_text
 from .pools import Key, Pool, fmt, form_of, group, label, pct, record_label
 from .report_certificate import certificate_section
 from .settings import BASELINE_FORM, BASELINES, FORMS, HIGH_ACCURACY, ROUTING_NOTES, SETTINGS, TOL_ACCURATE, TOL_EXACT
@@ -168,7 +168,7 @@ def plots(out: Path, pools: dict[Key, Pool]) -> list[str]:
         ax.set_xlabel("solve time per QP [us] (box: quartiles, whiskers: p5-p95, |: max)")
         ax.set_title("Latency per solver, default settings, cold start, all sets")
         fig.tight_layout()
-        fig.savefig(out / "latency.png", dpi=110)
+        atomic_savefig(fig, out / "latency.png", dpi=110)
         plt.close(fig)
         files.append("latency.png")
     pts = [(k, p) for k, p in sorted(pools.items()) if "call_s" in p.arrays]
@@ -195,7 +195,7 @@ def plots(out: Path, pools: dict[Key, Pool]) -> list[str]:
         ax.set_title("Accuracy vs time (all sets; hollow: deviation form); dashed 1e-6, dotted 1e-9")
         ax.legend(fontsize=6, ncol=2, loc="best")
         fig.tight_layout()
-        fig.savefig(out / "accuracy_vs_time.png", dpi=110)
+        atomic_savefig(fig, out / "accuracy_vs_time.png", dpi=110)
         plt.close(fig)
         files.append("accuracy_vs_time.png")
     return files

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ...infra.files import atomic_savefig
 from ...result import SimulationResult
 from .runs import accelerations
 
@@ -44,7 +45,7 @@ def make_figures(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         fig.suptitle(f"{task}: velocity level vs acceleration level")
         fig.tight_layout()
         p = out / f"acc_{task}.png"
-        fig.savefig(p, dpi=110)
+        atomic_savefig(fig, p, dpi=110)
         plt.close(fig)
         files.append(p)
     return files
