@@ -65,7 +65,8 @@ CASES: dict[str, tuple[list[str], str]] = {
     "bench --timeout -1": (["bench", "--timeout", "-1"], "got -1.0"),
     # hangs: caps on steps and cells, the count in the message
     "--dt 1e-9": ([*S, "--dt", "1e-9"], "5e+07 steps"),
-    "duration=1e300": ([*S, "--task-param", "duration=1e300"], "1e+302 steps"),
+    "duration=1e300": (["simulate", "--task-param", "duration=1e300"], "1e+302 steps"),
+    "duration twice": ([*S, "--task-param", "duration=1e300"], "duration is given twice"),
     "sweep 1000 x 1000": ([*SWEEP, "--nu", "lin:0:1:1000", "--eta", "lin:0:1:1000", "--formulation", "wdcmm_qp",
                            "--solver", "daqp"], "1000000 cells"),
     "sweep --nu lin:0:1:1000000 --eta 0": ([*SWEEP, "--nu", "lin:0:1:1000000", "--eta", "0"], "1000000"),

@@ -24,7 +24,8 @@ The fault-injection backends that test the isolation live with the tests (``test
 
 from __future__ import annotations
 
-from .problem_sets import QUICK_SETS, SETS, ProblemSet, load_set
+from .problem_set import ProblemSet, load_set
+from .problem_sets import QUICK_SETS, SETS
 from .runner import BenchConfig, run_benchmark
 from .settings import SETTINGS
 

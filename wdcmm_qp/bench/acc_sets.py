@@ -71,11 +71,12 @@ class AccelerationSteps:
 
 
 def generate_acceleration(spec: Any, *, stride: int, robot: Any, variant: str) -> Any:
-    """The :class:`~.problem_sets.ProblemSet` of an acceleration-level spec (module docstring)."""
+    """The :class:`~.problem_set.ProblemSet` of an acceleration-level spec (module docstring)."""
     from .. import __version__
     from ..kinematics import Kinematics
     from ..trajectories import make_trajectory
-    from .problem_sets import FORMAT_VERSION, ProblemSet, checksum, sim_solver
+    from .problem_set import FORMAT_VERSION, ProblemSet, checksum
+    from .problem_sets import sim_solver
     from .reference import active_count, exact_box_qp
 
     form = load_formulation(spec.formulation)

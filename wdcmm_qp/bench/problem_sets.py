@@ -13,23 +13,16 @@ checksum over the arrays, so a run can be repeated on the very same instances.
 
 from __future__ import annotations
 
-import hashlib
-import json
-import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, OutputError
-from ..infra.files import atomic_path, json_text
+from ..errors import ConfigError
 from ..infra.manifest import check_target
 from ..qp.eq4 import build_wdcmm_qp
-from ..qp.problem import QPProblem
-
-#: Format of the saved sets; a file of another version is not loaded (:func:`ensure_sets` generates it again).
-FORMAT_VERSION = 1
+from .problem_set import FORMAT_VERSION, ProblemSet, checksum, load_set, save_set, set_path
 
 
 @dataclass(frozen=True)
@@ -79,56 +72,6 @@ SETS: dict[str, SetSpec] = {s.name: s for s in (
 QUICK_SETS = ("circle_s2", "v_s1", "circle_s2_limits", "v_s2_accel")
 QUICK_STRIDE = 60
 FULL_STRIDE = 2  # every other control step (0.02 s apart): the full run stays under 15 min on 2 cores
-
-
-@dataclass
-class ProblemSet:
-    """One saved set: per-problem arrays (first dimension = problem index) and metadata.
-
-    Arrays: ``t`` (N,) [s]; ``p`` (N, 3+n) state for the kinematics; ``qj`` (N, 2+n) joint state;
-    ``J`` (N, 3, 2+n); ``xi``; ``r_prime`` (N, 3); ``qdot_prev`` (N, 2+n) (NaN row: none); ``P``
-    (N, 2+n, 2+n); ``q`` (N, 2+n); ``lb``, ``ub`` (+-inf where absent); ``x_ref``; ``ref_kkt``
-    (KKT residual of the reference); ``ref_viol`` (its bound violation [rad/s]); ``cond_H``;
-    ``n_active`` (bounds active at the reference).
-    """
-
-    name: str
-    arrays: dict[str, np.ndarray]
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.arrays["q"].shape[0])
-
-    @property
-    def constrained(self) -> bool:
-        return bool(self.meta.get("constrained", False))
-
-    @property
-    def checksum(self) -> str:
-        return str(self.meta["checksum"])
-
-    def problem(self, i: int) -> QPProblem:
-        a = self.arrays
-        lb = a["lb"][i] if self.constrained else None
-        ub = a["ub"][i] if self.constrained else None
-        return QPProblem(a["P"][i], a["q"][i], lb, ub, reference=a["x_ref"][i],
-                         meta={"set": self.name, "index": i})
-
-    def qdot_prev(self, i: int) -> np.ndarray | None:
-        v = self.arrays["qdot_prev"][i]
-        return None if np.any(np.isnan(v)) else v
-
-
-def checksum(arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 over every array's name, dtype, shape and bytes (sorted by name)."""
-    h = hashlib.sha256()
-    for k in sorted(arrays):
-        a = np.ascontiguousarray(arrays[k])
-        h.update(k.encode())
-        h.update(str(a.dtype).encode())
-        h.update(str(a.shape).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
 
 
 class _Capture:
@@ -248,95 +191,6 @@ def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, var
     }
     meta["checksum"] = checksum(arrays)
     return ProblemSet(spec.name, arrays, meta)
-
-
-def set_path(out_dir: Path, name: str, variant: str) -> Path:
-    return Path(out_dir) / "sets" / f"{name}-{variant}.npz"
-
-
-def save_set(ps: ProblemSet, path: Path) -> Path:
-    """Write the set as ``.npz`` (arrays + ``__meta__`` JSON) through :func:`~wdcmm_qp.infra.files.atomic_path`.
-
-    Raises:
-        OutputError: the file is refused (not one wdcmm-qp wrote) or cannot be written.
-    """
-    path = Path(path)
-    arrays: dict[str, Any] = {"__meta__": np.array(json_text(ps.meta, indent=None)), **ps.arrays}
-    try:
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-    except OutputError:
-        raise
-    except OSError as exc:
-        raise OutputError(f"cannot write problem set {str(path)!r}: {exc}") from exc
-    return path
-
-
-#: The arrays of every set; NaN only in whole rows of ``qdot_prev`` (no previous step), +-inf only in the box.
-ARRAYS = ("t", "p", "qj", "J", "xi", "r_prime", "qdot_prev", "P", "q", "lb", "ub", "x_ref", "ref_kkt", "ref_viol",
-          "cond_H", "n_active")
-
-
-def check_arrays(data: dict[str, np.ndarray]) -> str | None:
-    """Why ``data`` is not the arrays of a problem set (a missing array, lengths that differ, a NaN or
-    an infinity where none belongs, lb > ub), or None."""
-    missing = [k for k in ARRAYS if k not in data]
-    if missing:
-        return f"arrays {missing} are missing"
-    n = {k: data[k].shape[0] if data[k].ndim else -1 for k in ARRAYS}
-    if len(set(n.values())) != 1 or n["q"] < 1:
-        return f"the arrays' lengths differ or are 0 ({n})"
-    for k in ARRAYS:
-        a = data[k]
-        if a.dtype.kind not in "fi":
-            return f"array {k!r} is of type {a.dtype}, not numbers"
-        if a.dtype.kind == "i":
-            continue
-        if k == "qdot_prev":
-            rows = np.isnan(a).reshape(len(a), -1)
-            bad = ~(rows.all(1) | ~rows.any(1)) | np.isinf(a).reshape(len(a), -1).any(1)
-        elif k in ("lb", "ub"):
-            bad = np.isnan(a).reshape(len(a), -1).any(1)
-        else:
-            bad = ~np.isfinite(a).reshape(len(a), -1).all(1)
-        if bad.any():
-            return f"array {k!r} holds a non-finite value at problem {int(np.argmax(bad))}"
-    if np.any(data["lb"] > data["ub"]):
-        return "a lower bound exceeds its upper bound"
-    return None
-
-
-def load_set(path: str | Path) -> ProblemSet:
-    """Load and verify a saved set.
-
-    Raises:
-        ConfigError: missing, unreadable or corrupted file, checksum mismatch, other format version.
-    """
-    path = Path(path)
-    hint = "wdcmm-qp bench generates it again"
-    if not path.is_file():
-        raise ConfigError(f"problem set file {str(path)!r} does not exist", name="set", value=str(path))
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data.pop("__meta__")))
-        if not isinstance(meta, dict):
-            raise ValueError(f"its metadata is a {type(meta).__name__}, not an object")
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError, RecursionError) as exc:
-        raise ConfigError(f"problem set {str(path)!r} is corrupted or not a problem set ({type(exc).__name__}: "
-                          f"{exc}); {hint}", name="set", value=str(path)) from exc
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ConfigError(f"problem set {str(path)!r} has format version {meta.get('format_version')!r}, "
-                          f"expected {FORMAT_VERSION}; {hint}", name="set", value=str(path))
-    got = checksum(data)
-    if got != meta.get("checksum"):
-        raise ConfigError(f"problem set {str(path)!r} fails its checksum (stored {str(meta.get('checksum'))[:12]}, "
-                          f"computed {got[:12]}): the file is corrupted; {hint}", name="set", value=str(path))
-    why = check_arrays(data) if isinstance(meta.get("name"), str) else "its metadata names no set"
-    if why is not None:
-        raise ConfigError(f"problem set {str(path)!r} is not a valid problem set: {why}; {hint}", name="set",
-                          value=str(path))
-    return ProblemSet(str(meta["name"]), data, meta)
 
 
 def check_set_names(names: list[str] | tuple[str, ...]) -> list[str]:

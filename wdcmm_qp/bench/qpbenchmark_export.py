@@ -22,7 +22,7 @@ import qpbenchmark
 
 from ..errors import ConfigError
 from ..infra.files import atomic_write_text
-from .problem_sets import load_set
+from .problem_set import load_set
 
 
 class WdcmmQpSets(qpbenchmark.TestSet):

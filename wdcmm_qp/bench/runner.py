@@ -32,7 +32,8 @@ from ..infra.files import ensure_out_dir, write_json
 from ..infra.manifest import check_target
 from ..infra.parallel import mp_context
 from .environment import environment
-from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets, set_path
+from .problem_set import set_path
+from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets
 from .results import Results, write_arrays
 from .settings import BASELINE_FORM, BASELINES, FORMS, SETTINGS, solver_settings
 

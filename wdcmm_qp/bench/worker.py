@@ -42,7 +42,7 @@ from ..qp.problem import QPProblem
 from ..qp.step_certificate import PRIMAL_TOL
 from .acceptance import accept, reason_kinds, stationarity_tolerance
 from .baselines import make_baseline
-from .problem_sets import load_set
+from .problem_set import load_set
 from .settings import BASELINES, FORMS, TOL_ACCURATE, TOL_EXACT
 
 
