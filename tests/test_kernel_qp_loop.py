@@ -233,3 +233,20 @@ def test_failing_compiler_leaves_the_python_loop(robot, kin, tmp_path, monkeypat
         assert float(np.max(np.abs(getattr(a, key) - getattr(b, key)))) <= 1e-10, key
     with pytest.raises(ModelError):
         CompiledQPStep(robot, "wdcmm_qp_limits", dt=0.01)
+
+
+@pytest.mark.parametrize("bad", ["p_size", "r_d_size", "prev_size", "prev_text", "p_nan", "prev_nan", "r_d_inf",
+                                 "rdot_d_nan"])
+def test_compiled_step_bad_input_is_a_typed_error(robot, bad):
+    """Wrong sizes, text, NaN or inf in any input: a ConfigError naming it, never a velocity (C's
+    fmin / fmax would turn a NaN bound into a finite one)."""
+    step = CompiledQPStep(robot, "wdcmm_qp_accel", dt=0.01)
+    args = {"p": np.r_[0.0, 0.0, 0.3, 0.1, 0.5, -0.4, 0.2, 0.3, 0.1], "r_d": np.zeros(3), "rdot_d": np.zeros(3),
+            "qdot_prev": np.zeros(robot.n_q)}
+    what, kind = bad.rsplit("_", 1)
+    key = {"prev": "qdot_prev"}.get(what, what)
+    args[key] = {"size": np.zeros(2), "text": "x", "nan": np.full_like(args[key], np.nan),
+                 "inf": np.full_like(args[key], np.inf)}[kind]
+    with pytest.raises(ConfigError) as ei:
+        step.step(args["p"], args["r_d"], args["rdot_d"], args["qdot_prev"])
+    assert ei.value.name in (key, "r_prime")  # a bad reference reaches the law as its command r'

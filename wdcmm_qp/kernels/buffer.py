@@ -8,8 +8,28 @@ size argument crashes in CasADi 3.8).
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
+
+from ..errors import ConfigError
+
+
+def input_error(exc: Exception, *, sizes: dict[str, int], **values: Any) -> ConfigError:
+    """The :class:`ConfigError` of a step input that does not fit its buffer (``exc``: what numpy
+    said), naming the first input of the wrong size or kind."""
+    for name, v in values.items():
+        if v is None:
+            continue
+        try:
+            a = np.asarray(v, dtype=float)
+        except (ValueError, TypeError):
+            return ConfigError(f"step input {name} must be numbers, got {v!r}", name=name, value=v)
+        if a.size != sizes[name]:
+            return ConfigError(f"step input {name} must have {sizes[name]} entries, got shape {a.shape}",
+                               name=name, value=v)
+    return ConfigError(f"a step input does not fit: {exc}", name="input", value=None)
 
 
 class Buffered:

@@ -18,7 +18,7 @@ from ..formulation import Formulation, load_formulation
 from ..kinematics import Kinematics
 from ..laws import ClosedFormLaw
 from ..robot import Robot, load_robot
-from .buffer import Buffered
+from .buffer import Buffered, input_error
 from .closed_form import structure
 from .functions import law_kernel
 
@@ -56,10 +56,18 @@ class CompiledClosedForm:
         return self.kernel.compiled
 
     def step(self, p: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray) -> np.ndarray:
-        """qdot [rad/s] of one control step (a new array)."""
-        self._p[:] = p
-        self._ref[:3] = r_d
-        self._ref[3:] = rdot_d
+        """qdot [rad/s] of one control step (a new array).
+
+        Raises:
+            ConfigError: an input of the wrong size or not numbers.
+        """
+        try:
+            self._p[:] = p
+            self._ref[:3] = r_d
+            self._ref[3:] = rdot_d
+        except (ValueError, TypeError) as exc:
+            raise input_error(exc, p=p, r_d=r_d, rdot_d=rdot_d,
+                              sizes={"p": self._p.size, "r_d": 3, "rdot_d": 3}) from None
         self._eval()
         if self._out[-1] != 0.0:
             return self._svd_step(np.asarray(p, dtype=float))

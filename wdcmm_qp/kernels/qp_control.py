@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import ConfigError, ModelError
 from ..formulation import Formulation, load_formulation
 from ..robot import Robot, load_robot
-from .buffer import Buffered
+from .buffer import Buffered, input_error
 from .closed_form import structure
 from .qp_kernel import loop_inputs, qp_kernel
 
@@ -79,16 +79,21 @@ class CompiledQPStep:
 
     def step(self, p: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray, qdot_prev: np.ndarray | None = None
              ) -> np.ndarray:
-        """qdot [rad/s] of one control step (a new array)."""
-        self._p[:] = p
-        self._ref[:3] = r_d
-        self._ref[3:] = rdot_d
-        if qdot_prev is None:
-            self._prev[:] = 0.0
-            if self._free_start:
-                self._lim[-self.n_q:] = self._step0
-        else:
-            self._prev[:] = qdot_prev
+        """qdot [rad/s] of one control step (a new array).
+
+        Raises:
+            ConfigError: an input of the wrong size or not numbers (non-finite ones: the law's error).
+        """
+        try:
+            self._p[:] = p
+            self._ref[:3] = r_d
+            self._ref[3:] = rdot_d
+            self._prev[:] = 0.0 if qdot_prev is None else qdot_prev
+        except (ValueError, TypeError) as exc:
+            raise input_error(exc, p=p, r_d=r_d, rdot_d=rdot_d, qdot_prev=qdot_prev,
+                              sizes={"p": self._p.size, "r_d": 3, "rdot_d": 3, "qdot_prev": self.n_q}) from None
+        if qdot_prev is None and self._free_start:
+            self._lim[-self.n_q:] = self._step0
         self._eval()
         if qdot_prev is None and self._free_start:
             self._lim[-self.n_q:] = self._step

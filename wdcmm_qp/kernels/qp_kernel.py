@@ -18,7 +18,8 @@ what the QP law of :mod:`.qp_law` does in Python for the ``weighted`` objective 
 ``info = [inside, primal, stationarity, eq4_distance]``: eq. (4) inside the box (then d = 0
 exactly: DAQP's unconstrained point with f = 0), and the certificate's measures (distance NaN
 when a bound is touched). ``flag`` is 1.0 when the step needs the generic law: the degenerate
-flag of the data, an empty box, or a certificate that fails.
+flag of the data, an empty box, a certificate that fails, or a non-finite input or result (C's
+``fmin`` / ``fmax`` would drop a NaN silently).
 
 ``prm = [lambda_p, stationarity_tol, nu, eta, Lambda_D..., eta_floor]``;
 ``lim = [vlb, vub, gain, pos_lower, pos_upper, step]`` (2+n, 2+n, 1, n, n, 2+n): the velocity
@@ -115,7 +116,11 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
-    flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), ca.if_else(empty, 1.0, 0.0))
+    # C's fmin / fmax drop a NaN, so a non-finite input would pass silently: flag it (the law's error)
+    total = ca.sum1(p) + ca.sum1(ref) + ca.sum1(prev) + ca.sum1(x4) + ca.sum1(ca.vec(M)) + ca.sum1(qdot)
+    finite = ca.fabs(total) < math.inf
+    flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), ca.if_else(ca.logic_or(empty, ca.logic_not(finite)),
+                                                                           1.0, 0.0))
     info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), primal, stat, dist)
     return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
                        ["p", "ref", "prm", "lim", "prev"], ["out"])
