@@ -136,6 +136,32 @@ def test_random_states_through_the_law_objects(data: Any) -> None:
 test_law_objects_fast, test_law_objects_long = test_random_states_through_the_law_objects
 del test_random_states_through_the_law_objects
 
+_STEPS: dict[str, Any] = {}
+
+
+@profiles(fast=60, long=3000)
+def test_random_states_through_the_compiled_qp_step(data: Any) -> None:
+    """The one-call compiled QP step (generated C: kinematics, QP, DAQP, certificate) at a random
+    state, reference and previous velocity (velocity and acceleration limits): a typed error, or a
+    finite qdot inside the velocity limits; what is not finite or misshapen must be refused."""
+    from wdcmm_qp.kernels import CompiledQPStep
+
+    if "accel" not in _STEPS:
+        _STEPS["accel"] = CompiledQPStep(ROBOT, "wdcmm_qp_accel", dt=0.01)
+    p, bp = data.draw(vectors(3 + N))
+    r_d, br = data.draw(vectors(3))
+    v_d, bv = data.draw(vectors(3))
+    prev, bq = data.draw(vectors(2 + N)) if data.draw(st.booleans()) else (None, None)
+
+    def step() -> np.ndarray:
+        return _STEPS["accel"].step(p, r_d, v_d, prev)
+
+    run_one("compiled QP step", step, lambda x: _in_limits("compiled QP step", x), bad=bp or br or bv or bq)
+
+
+test_compiled_qp_step_fast, test_compiled_qp_step_long = test_random_states_through_the_compiled_qp_step
+del test_random_states_through_the_compiled_qp_step
+
 FAULTS = ("correct", "nan", "inf", "outside_bounds", "random", "reports_failure", "raises", "success_without_x",
           "perturbed")
 
