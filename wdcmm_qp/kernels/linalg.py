@@ -38,12 +38,14 @@ def _rotation(a: ca.SX, b: ca.SX, g: ca.SX) -> tuple[ca.SX, ca.SX]:
     return c, c * t
 
 
-def row_svd(M: ca.SX, *, sweeps: int = SWEEPS) -> tuple[ca.SX, list[ca.SX]]:
+def row_svd(M: ca.SX, *, sweeps: int = SWEEPS, start: ca.SX | None = None) -> tuple[ca.SX, list[ca.SX]]:
     """One-sided Jacobi on the rows of M (m x k): returns V (m x m) and the rows w_i (1 x k) of
-    ``W = V^T M``; ``M = V W``, the w_i mutually orthogonal."""
+    ``W = V^T M``; ``M = V W``, the w_i mutually orthogonal. ``start``: the rotations so far
+    (sweeps continued from an earlier call, M then being its W), default the identity."""
     m = M.shape[0]
     rows = [M[i, :] for i in range(m)]
-    V = [ca.SX.eye(m)[:, i] for i in range(m)]
+    V0 = ca.SX.eye(m) if start is None else start
+    V = [V0[:, i] for i in range(m)]
     pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
     for _ in range(sweeps):
         for i, j in pairs:

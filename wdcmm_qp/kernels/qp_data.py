@@ -19,7 +19,7 @@ by the law) comes from one call ``(p, prm) -> [g, w, w_arm, J, xi, G, n, M, dep,
   (``lambda_min(M) < eta_floor^2 max(1, lambda_max)``, always for eta well below eta_floor), detected
   without an eigen-decomposition: an LDL^T factorization of ``M - c I`` with
   ``c = eta_floor^2 max(1, trace M)`` (>= that floor) has a pivot <= 0 exactly when
-  ``lambda_min(M) <= c``. Then M is the unfloored one; :func:`floored_metric_expr` floors it (the
+  ``lambda_min(M) <= c``. Then M is the unfloored one; :func:`floored_metric_function` floors it (the
   compiled QP step evaluates it only then), or the caller uses the numpy QP step.
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]``. Units: p as in :mod:`.functions`, G [rad/m], n and
@@ -116,18 +116,19 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
     return ca.horzcat(*cols), n, M, dep, low
 
 
-def floored_metric_expr(J: ca.SX, prm: ca.SX, M: ca.SX, free: tuple[int, ...], *, sweeps: int = FLOOR_SWEEPS) -> ca.SX:
-    """The damped metric M (eta > 0) with its spectrum floored as the numpy metric floors it:
-    ``Q max(lambda, c) Q^T``, ``c = eta_floor^2 max(1, lambda_max)``, when ``lambda_min < c``, else M
-    itself. The eigen-pairs of ``M = A^T A``, ``A = [J; e Lambda]``, from the one-sided Jacobi SVD of
-    the rows of A^T (no squaring of A's condition number)."""
-    nq = J.shape[1]
-    eta, lam_d, floor = prm[1], prm[2:-1], prm[-1]
-    lam = ca.SX.zeros(nq, 1)
-    for k, i in enumerate(i for i in range(nq) if i not in free):
-        lam[i] = lam_d[k]
-    V, rows = row_svd(ca.horzcat(J.T, ca.diag(ca.fmax(eta, floor) * lam)), sweeps=sweeps)
-    ev = [ca.dot(w, w) for w in rows]
+def _sweep_function(m: int, k: int, name: str) -> ca.Function:
+    """One cyclic sweep of :func:`~.linalg.row_svd` as a function ``(W, V) -> (W', V')`` (W m x k,
+    V m x m), so that the sweeps of :func:`floored_metric_function` are one generated routine."""
+    W, V = ca.SX.sym("W", m, k), ca.SX.sym("V", m, m)
+    Vn, rows = row_svd(W, sweeps=1, start=V)
+    return ca.Function(name, [W, V], [ca.vertcat(*rows), Vn])
+
+
+def _floor_from_rows(W: ca.SX, V: ca.SX, prm: ca.SX, M: ca.SX) -> ca.SX:
+    """``V max(lambda, c) V^T`` with ``lambda_i = |w_i|^2`` (the rows of W), ``c = eta_floor^2
+    max(1, lambda_max)``, when ``lambda_min < c``; else M."""
+    nq, floor = M.shape[0], prm[-1]
+    ev = [ca.dot(W[i, :], W[i, :]) for i in range(nq)]
     lmax, lmin = ev[0], ev[0]
     for v in ev[1:]:
         lmax, lmin = ca.fmax(lmax, v), ca.fmin(lmin, v)
@@ -138,12 +139,29 @@ def floored_metric_expr(J: ca.SX, prm: ca.SX, M: ca.SX, free: tuple[int, ...], *
     return ca.if_else(lmin < c, 0.5 * (Mf + Mf.T), M)
 
 
-def floored_metric_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
-    """``(J, prm, M) -> M_floored`` (:func:`floored_metric_expr`; J 3 x (2+n), M column-major)."""
+def floored_metric_function(robot: Robot, free: tuple[int, ...], name: str, *, sweeps: int = FLOOR_SWEEPS
+                            ) -> ca.Function:
+    """``(J, prm, M) -> M_floored``: the damped metric M (eta > 0) with its spectrum floored as the
+    numpy metric floors it: ``Q max(lambda, c) Q^T``, ``c = eta_floor^2 max(1, lambda_max)``, when
+    ``lambda_min < c``, else M itself. The eigen-pairs of ``M = A^T A``, ``A = [J; e Lambda]``,
+    from the one-sided Jacobi SVD of the rows of A^T (no squaring of A's condition number; each
+    sweep one call of the same generated routine). J 3 x (2+n), M column-major."""
     nq = robot.n_q
     n_d = nq - len(free)
     J, prm, M = ca.SX.sym("J", 3, nq), ca.SX.sym("prm", 3 + n_d), ca.SX.sym("M", nq, nq)
-    return ca.Function(name, [J, prm, M], [floored_metric_expr(J, prm, M, free)], ["J", "prm", "M"], ["M_floored"])
+    eta, lam_d, floor = prm[1], prm[2:-1], prm[-1]
+    lam = ca.SX.zeros(nq, 1)
+    for k, i in enumerate(i for i in range(nq) if i not in free):
+        lam[i] = lam_d[k]
+    start = ca.Function(f"{name}_a", [J, prm], [ca.horzcat(J.T, ca.diag(ca.fmax(eta, floor) * lam))])
+    Wx, Vx = ca.SX.sym("W", nq, 3 + nq), ca.SX.sym("V", nq, nq)
+    end = ca.Function(f"{name}_m", [Wx, Vx, prm, M], [_floor_from_rows(Wx, Vx, prm, M)])
+    sweep = _sweep_function(nq, 3 + nq, f"{name}_sweep")
+    Jm, pm, Mm = ca.MX.sym("J", 3, nq), ca.MX.sym("prm", 3 + n_d), ca.MX.sym("M", nq, nq)
+    W, V = start(Jm, pm), ca.MX.eye(nq)
+    for _ in range(sweeps):
+        W, V = sweep(W, V)
+    return ca.Function(name, [Jm, pm, Mm], [end(W, V, pm, Mm)], ["J", "prm", "M"], ["M_floored"])
 
 
 def qp_data_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
