@@ -121,7 +121,8 @@ class CompiledQPStep:
             self._kin = Kinematics(self.robot)
         self.fallbacks += 1
         ks = self._kin.evaluate(p)
-        rp = self._ref[3:] + self.formulation.lambda_p * (self._ref[:3] - ks.position)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
+            rp = self._ref[3:] + self.formulation.lambda_p * (self._ref[:3] - ks.position)
         q = np.r_[0.0, 0.0, p[3:]]  # the limits read the joint angles only
         return np.asarray(self.law(ks, rp, q=q, qdot_prev=qdot_prev))
 
