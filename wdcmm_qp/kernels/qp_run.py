@@ -100,8 +100,9 @@ done:
 """
 
 #: Why the loop stopped (the ``status`` of the driver).
-STOPS = {1: "a non-finite velocity", 2: "a non-finite state", 3: "a step the lean law cannot settle "
-         "(degenerate state, empty box or failed certificate)", 4: "a DAQP status other than optimal"}
+STOPS = {1: "a non-finite velocity", 2: "a non-finite state", 3: "a step the compiled step cannot settle "
+         "(degenerate state, empty box, failed certificate or a non-finite value)",
+         4: "a DAQP status other than optimal"}
 
 
 class _GiveUp(Exception):
