@@ -75,12 +75,21 @@ def lim_size(n_q: int) -> int:
     return 3 * n_q + 1 + 2 * (n_q - 2)
 
 
+def _floor_switch(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
+    """``(low, J, prm, M) -> M``: :func:`~.qp_data.floored_metric_function` where ``low`` is
+    nonzero, else M itself; a switch on its own inputs, so that neither branch recomputes the data."""
+    fl = floored_metric_function(robot, free, f"{name}_on")
+    J, prm, M = (ca.MX.sym(n, fl.size1_in(i), fl.size2_in(i)) for i, n in enumerate(("J", "prm", "M")))
+    keep = ca.Function(f"{name}_off", [J, prm, M], [M])
+    return ca.Function.conditional(name, [keep], fl)
+
+
 def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
     """The ``qp_step`` function of the module docstring."""
     nq, n = robot.n_q, robot.n_arm
     n_d = nq - len(free)
     data = qp_data_function(robot, free, f"{name}_data")
-    floor = floored_metric_function(robot, free, f"{name}_floor")
+    floor = _floor_switch(robot, free, f"{name}_floor")
     cert = certificate_function(nq, f"{name}_cert")
     solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity(0, nq)},
                       {"daqp": daqp_options(settings), "error_on_fail": False})
@@ -93,7 +102,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     nvec = out[o + 3 * nq:o + 4 * nq]
     M = ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq)
     J = ca.reshape(out[5:5 + 3 * nq], 3, nq)
-    M = ca.if_else(out[-1] != 0, floor(J, prm[2:], M), M, True)  # floored only where it may need to be
+    M = floor(out[-1] != 0, J, prm[2:], M)  # floored only where it may need to be
     degenerate = out[-2]
     rp = ref[3:6] + prm[0] * (ref[0:3] - g)
     x4 = ca.mtimes(G, rp) + nvec
