@@ -298,3 +298,26 @@ def test_unknown_spec_and_parameter():
         make_trajectory("circle", sense="left")
     with raises(ConfigError, "timing", "'whole'"):
         make_trajectory("v", timing="whole")
+
+
+@pytest.mark.parametrize("kw", [{}, {"sense": "ccw", "radius": 0.7, "duration": 11.0, "scaling": "quintic"}])
+def test_circle_reference_is_its_vector_formula_to_the_bit(kw):
+    """The circle's evaluator works on Python floats; it gives the very floats of the formula on
+    numpy vectors, r_d = r0 + R ((cos a - 1) u + sin a w), v_d = R a' (cos a w - sin a u)."""
+
+    from wdcmm_qp.trajectories import CircleTrajectory
+    from wdcmm_qp.trajectories.timing import time_scaling
+
+    task = CircleTrajectory(**kw)
+    r0 = np.array([0.3, -0.2, 0.9])
+    ref = task.reference(r0)
+    R, D = task.radius, task.duration
+    _, u, w = task.frame()
+    turn = 2 * math.pi if task.sense == "ccw" else -2 * math.pi
+    for t in np.r_[np.random.default_rng(0).uniform(0.0, D, 2000), 0.0, D]:
+        for side in (1, -1):
+            s, sd = time_scaling(task.scaling, float(t), D, side)
+            ca, sa = math.cos(turn * s), math.sin(turn * s)
+            r_d, v_d = ref(float(t), side)
+            assert np.array_equal(r_d, r0 + R * ((ca - 1.0) * u + sa * w))
+            assert np.array_equal(v_d, R * (turn * sd) * (ca * w - sa * u))

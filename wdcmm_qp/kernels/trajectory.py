@@ -109,23 +109,25 @@ def schedule(ref: Callable[..., tuple[np.ndarray, np.ndarray]], times: list[floa
         for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
             knots.append((a, b, k if i == 0 else -1))
     jumps = {*breakpoints, times[-1]}
-    cache: dict[tuple[float, int], np.ndarray] = {}
+    cache: dict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def at(t: float, side: int) -> np.ndarray:
+    def at(t: float, side: int) -> tuple[np.ndarray, np.ndarray]:
         key = (t, side if t in jumps else 1)
         v = cache.get(key)
         if v is None:
-            v = cache[key] = np.concatenate(ref(t, key[1]))
+            v = cache[key] = ref(t, key[1])
         return v
 
     S = len(knots)
-    H, REF, ROW = np.zeros(S + 1), np.empty((S + 1, 18)), np.full(S + 1, -1, dtype=np.int64)
+    H, ROW = np.zeros(S + 1), np.full(S + 1, -1, dtype=np.int64)
+    parts = []
     for j, (a, b, row) in enumerate(knots):
         h = b - a
         H[j], ROW[j] = h, row
-        REF[j, :6], REF[j, 6:12], REF[j, 12:] = at(a, 1), np.concatenate(ref(a + h / 2)), at(b, -1)
-    REF[S] = np.tile(at(times[-1], 1), 3)
+        parts.append(at(a, 1) + ref(a + h / 2) + at(b, -1))
+    parts.append(at(times[-1], 1) * 3)
     ROW[S] = n
+    REF = np.array(parts, dtype=float).reshape(S + 1, 18)  # one conversion of all (r_d, v_d) pairs
     return Schedule(H, REF, ROW, n + 1)
 
 

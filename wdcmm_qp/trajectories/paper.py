@@ -91,11 +91,18 @@ class CircleTrajectory(Trajectory):
         _, u, w = self.frame()
         turn = 2 * math.pi if self.sense == "ccw" else -2 * math.pi
 
+        (x0, y0, z0), (u0, u1, u2), (w0, w1, w2) = r0.tolist(), u.tolist(), w.tolist()
+
         def ev(t: float, side: int) -> tuple[np.ndarray, np.ndarray]:
+            # r_d = c + R (cos a u + sin a w), written per component on Python floats (the same
+            # operations in the same order as on numpy vectors, so the same floats, ~4x cheaper)
             s, sd = time_scaling(sc, t, D, side)
             a, ad = turn * s, turn * sd
             ca, sa = math.cos(a), math.sin(a)
-            return r0 + R * ((ca - 1.0) * u + sa * w), R * ad * (ca * w - sa * u)  # = c + R (cos a u + sin a w)
+            c1, Rad = ca - 1.0, R * ad
+            return (np.array((x0 + R * (c1 * u0 + sa * w0), y0 + R * (c1 * u1 + sa * w1),
+                              z0 + R * (c1 * u2 + sa * w2))),
+                    np.array((Rad * (ca * w0 - sa * u0), Rad * (ca * w1 - sa * u1), Rad * (ca * w2 - sa * u2))))
 
         return ev
 
