@@ -21,3 +21,18 @@ class BrokenCircle(CircleTask):
             rd, vd = base(t)
             return (rd * math.nan, vd) if t >= 1.0 else (rd, vd)
         return ref
+
+
+def parallel_wheels_task(kin):
+    """A short circle starting where the two wheel columns of J are parallel (theta_1 found by
+    bisection on the sign of their cross product): the partitioned eq. (4) flags that state."""
+    import numpy as np
+
+    def sine(th1):
+        J = kin.evaluate(np.r_[0.0, 0.0, 0.3, th1, 0.4, 0.5, 0.2, 0.3, 0.1]).J
+        return np.cross(J[:, 0], J[:, 1])[2]
+    a, b = -2.0, -1.5
+    for _ in range(80):
+        m = 0.5 * (a + b)
+        a, b = (a, m) if sine(a) * sine(m) <= 0 else (m, b)
+    return CircleTask(theta0=(0.5 * (a + b), 0.4, 0.5, 0.2, 0.3, 0.1), phi0=0.3, duration=0.5, radius=0.2)

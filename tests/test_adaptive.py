@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from fault_tasks import BrokenCircle
+from fault_tasks import BrokenCircle, parallel_wheels_task
 
 from wdcmm_qp import CircleTask, ConfigError, SimulationError, simulate
 from wdcmm_qp.adaptive import applies, simulate_adaptive
@@ -103,14 +103,7 @@ def test_degenerate_flag_gives_the_python_paths_run(robot, kin, monkeypatch, x_c
 def test_degenerate_start_as_the_python_path(robot, kin):
     # theta_1 where the two wheel columns of J are parallel (as in test_kernel_run): the kernel flags
     # it, and the Python path's RK45 stops there; the same error either way
-    def sine(th1):
-        J = kin.evaluate(np.r_[0.0, 0.0, 0.3, th1, 0.4, 0.5, 0.2, 0.3, 0.1]).J
-        return np.cross(J[:, 0], J[:, 1])[2]
-    a, b = -2.0, -1.5
-    for _ in range(80):
-        m = 0.5 * (a + b)
-        a, b = (a, m) if sine(a) * sine(m) <= 0 else (m, b)
-    task = CircleTask(theta0=(0.5 * (a + b), 0.4, 0.5, 0.2, 0.3, 0.1), phi0=0.3, duration=0.5, radius=0.2)
+    task = parallel_wheels_task(kin)
     errs = []
     for run in (simulate_adaptive, simulate):
         with pytest.raises(SimulationError) as ei:

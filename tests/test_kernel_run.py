@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fault_tasks import BrokenCircle
+from fault_tasks import BrokenCircle, parallel_wheels_task
 
 from wdcmm_qp import CircleTask, ConfigError, SimulationError, VTask, simulate
 from wdcmm_qp.kernels import cache as kc
@@ -84,14 +84,7 @@ def test_non_finite_stops_like_the_python_loop(robot, kin):
 
 def test_degenerate_start_falls_back_to_the_svd_law(robot, kin):
     # theta_1 where the two wheel columns of J are parallel (see test_kernel_accuracy)
-    def sine(th1):
-        J = kin.evaluate(np.r_[0.0, 0.0, 0.3, th1, 0.4, 0.5, 0.2, 0.3, 0.1]).J
-        return np.cross(J[:, 0], J[:, 1])[2]
-    a, b = -2.0, -1.5
-    for _ in range(80):
-        m = 0.5 * (a + b)
-        a, b = (a, m) if sine(a) * sine(m) <= 0 else (m, b)
-    task = CircleTask(theta0=(0.5 * (a + b), 0.4, 0.5, 0.2, 0.3, 0.1), phi0=0.3, duration=0.5, radius=0.2)
+    task = parallel_wheels_task(kin)
     res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
     assert "fallback" in res.params["kernel"]
     assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin), tol=0.0)

@@ -85,22 +85,22 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     for law in (law_c, law_p):
         law.bind(dt=qrun.params["dt_s"])  # type: ignore[attr-defined]
     qref = task.reference(qrun.r[0])
+    # (p, q, qdot_{k-1}, r_d, v_d) at the run's recorded states
+    states = [(np.r_[qrun.pose[k], qrun.q[k, 2:]], qrun.q[k], qrun.qdot[k - 1] if k else None,
+               *qref(float(qrun.t[k]))) for k in range(min(n, len(qrun.t)))]
     cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_all", "solver_own",
                                                      "step", "step_inside", "step_active", "uncompiled")}
     gc.disable()
     try:
-        for k in range(min(n, len(qrun.t))):
-            p = np.r_[qrun.pose[k], qrun.q[k, 2:]]
-            prev = qrun.qdot[k - 1] if k else None
-            r_d, v_d = qref(float(qrun.t[k]))
+        for p, q, prev, r_d, v_d in states:
             t0 = time.perf_counter()
             cs = ck.evaluate(p)
             rp = v_d + form.lambda_p * (r_d - cs.position)
             t1 = time.perf_counter()
-            law_c(cs, rp, q=qrun.q[k], qdot_prev=prev)
+            law_c(cs, rp, q=q, qdot_prev=prev)
             t2 = time.perf_counter()
             ks = kin.evaluate(p)
-            law_p(ks, v_d + form.lambda_p * (r_d - ks.position), q=qrun.q[k], qdot_prev=prev)
+            law_p(ks, v_d + form.lambda_p * (r_d - ks.position), q=q, qdot_prev=prev)
             t3 = time.perf_counter()
             info = law_c.last_info
             own = info["setup_time"] + info["solve_time"]
@@ -124,10 +124,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     c_call: list[float] = []
     gc.disable()
     try:
-        for k in range(min(n, len(qrun.t))):
-            p = np.r_[qrun.pose[k], qrun.q[k, 2:]]
-            prev = qrun.qdot[k - 1] if k else None
-            r_d, v_d = qref(float(qrun.t[k]))
+        for p, _, prev, r_d, v_d in states:
             t0 = time.perf_counter()
             one.step(p, r_d, v_d, prev)
             t1 = time.perf_counter()
