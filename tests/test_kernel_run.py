@@ -102,9 +102,20 @@ def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, m
 
 
 @pytest.mark.parametrize("kw, name", [({"formulation": "wdcmm_clipped"}, "compiled"),
-                                      ({"integrator": "RK45"}, "integrator")])
+                                      ({"formulation": "wdcmm_qp_limits", "integrator": "RK45"}, "integrator")])
 def test_what_cannot_be_compiled(robot, kin, kw, name):
     args = {"formulation": "wdcmm", **kw}
     with pytest.raises(ConfigError) as ei:
         simulate(robot, args.pop("formulation"), CircleTask(duration=0.1), kinematics=kin, compiled=True, **args)
     assert ei.value.name == name
+
+
+def test_an_adaptive_integrator_evaluates_the_compiled_rate(robot, kin):
+    """``compiled=True`` with RK45 for a closed-form law: scipy's RK45 on the compiled law kernel
+    (:mod:`wdcmm_qp.adaptive`), within the integrator's tolerance of the Python path."""
+    task = CircleTask(duration=2.0)
+    a = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True, integrator="RK45", rtol=1e-9, atol=1e-11)
+    b = simulate(robot, "wdcmm", task, kinematics=kin, integrator="RK45", rtol=1e-9, atol=1e-11)
+    assert a.params["kernel"]["name"].startswith("wdcmm_law") and "kernel" not in b.params
+    assert np.array_equal(a.t, b.t)
+    assert float(np.max(np.abs(a.q - b.q))) <= 1e-9  # the same steps to round-off (measured 8.5e-14)

@@ -44,45 +44,24 @@ def applies(formulation_law: str, integrator: str) -> bool:
 
 def simulate_adaptive(robot: Robot | str, formulation: Any, task: Any, *, dt: float = 0.01,
                       integrator: str = "RK45", rtol: float = 1e-10, atol: float = 1e-12,
-                      kinematics: Kinematics | None = None, cache: str | Path | None = None) -> SimulationResult:
+                      kinematics: Kinematics | None = None) -> SimulationResult:
     """:func:`wdcmm_qp.simulator.simulate` of a closed-form formulation under the adaptive
-    ``integrator`` (see module docstring); the same arguments, validated the same way.
+    ``integrator`` with ``compiled=True`` (see module docstring); the same arguments, validated
+    the same way (and refused for another law or RK4).
 
     Raises:
         ConfigError: a bad argument, a law that is not closed-form, or ``integrator="rk4"``.
         SimulationError: the run stopped early (made by the Python path; ``err.result``).
     """
-    from . import __version__
     from .errors import ConfigError
-    from .simulator import _anchored, _grid, simulate
+    from .simulator import simulate
 
     cfg = make_run_config(robot, formulation, task, dt=dt, integrator=integrator, rtol=rtol, atol=atol)
-    rob, form, trj = cfg.robot, cfg.formulation, cfg.task
-    if not applies(form.law, cfg.integrator):
+    if not applies(cfg.formulation.law, cfg.integrator):
         raise ConfigError(f"simulate_adaptive runs the closed-form laws {list(ADAPTIVE_LAWS)} under an adaptive "
-                          f"integrator, not law {form.law!r} under {cfg.integrator!r}", name="integrator",
+                          f"integrator, not law {cfg.formulation.law!r} under {cfg.integrator!r}", name="integrator",
                           value=cfg.integrator)
-    kin = kinematics if kinematics is not None else Kinematics(rob)
-    p0 = trj.initial_p(rob.n_arm)
-    n_steps = max(1, int(round(trj.duration / cfg.dt)))
-    h = trj.duration / n_steps
-    ref = _anchored(trj, kin.evaluate(p0).position)
-    times, _ = _grid(trj.duration, n_steps, ref.breakpoints)
-    params: dict[str, Any] = {  # as simulate() records them
-        "robot": {"name": rob.name, "urdf": str(rob.urdf_path), "ee_frame": rob.ee_frame,
-                  "base_frame": rob.base_frame, "n_arm": rob.n_arm,
-                  "platform": {"wheel_radius_m": rob.platform.wheel_radius,
-                               "half_axle_m": rob.platform.half_axle, "offset_m": rob.platform.offset}},
-        "formulation": form.to_dict(), "task": trj.to_dict(),
-        "dt_s": h, "dt_requested_s": cfg.dt, "integrator": cfg.integrator, "version": __version__,
-        "law_options": {}, "rtol": cfg.rtol, "atol": cfg.atol,
-    }
-    res, why = run_adaptive(rob, form, kin, ref, p0, times, params, integrator=cfg.integrator, rtol=cfg.rtol,
-                            atol=cfg.atol, cache=cache)
-    if res is None:
-        res = simulate(cfg, kinematics=kin)
-        res.params["kernel"] = {"fallback": why}
-    return res
+    return simulate(cfg, kinematics=kinematics, compiled=True)
 
 
 def run_adaptive(robot: Robot, form: Any, kin: Kinematics, ref: Any, p0: np.ndarray, times: list[float],

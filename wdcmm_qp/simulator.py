@@ -123,9 +123,10 @@ def simulate(
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
         compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
             law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
-            step); a QP law's too, DAQP included (:mod:`wdcmm_qp.kernels.qp_run`), and where
-            that loop stops (or another solver is asked for) the Python loop on the step data
-            (kinematics, eq. (4), metric) in one compiled call.
+            step), or under an adaptive integrator its rate in one compiled call
+            (:mod:`wdcmm_qp.adaptive`); a QP law's RK4 trajectory in one loop too, DAQP included
+            (:mod:`wdcmm_qp.kernels.qp_run`; another solver: the Python loop on the step data,
+            kinematics, eq. (4) and metric, in one compiled call).
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
 
@@ -188,13 +189,20 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
-    if compiled and form.law != "qp":
+    if compiled and form.law != "qp" and integrator == "rk4":
         from .kernels.run import run_compiled
 
         res = run_compiled(robot, form, ref, p0, times, inner, params)
         if res is not None:
             return res
         params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
+    elif compiled and form.law != "qp":
+        from .adaptive import run_adaptive
+
+        res, why = run_adaptive(robot, form, kin, ref, p0, times, params, integrator=integrator, rtol=rtol, atol=atol)
+        if res is not None:
+            return res
+        params["kernel"] = {"fallback": why}
     if compiled and form.law == "qp":
         from .kernels.qp_run import run_compiled_qp
         from .kernels.run import compiled_qp_kinematics

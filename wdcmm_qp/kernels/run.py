@@ -28,8 +28,9 @@ CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
 
 
 def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
-    """Raise ConfigError unless a compiled run applies: a closed-form law, or a QP law of the
-    weighted objective without damper (:mod:`.qp_law`), built from the formulation, RK4."""
+    """Raise ConfigError unless a compiled run applies: a closed-form law (RK4, or an adaptive scipy
+    method through :mod:`wdcmm_qp.adaptive`), or a QP law of the weighted objective without damper
+    (:mod:`.qp_law`, RK4), built from the formulation."""
     if form.law == "qp":
         from .qp_law import check_qp_compilable
 
@@ -37,9 +38,9 @@ def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
     elif form.law not in CLOSED_FORM_LAWS:
         raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)} and QP laws, "
                           f"not law {form.law!r}", name="compiled", value=form.law)
-    if integrator != "rk4":
-        raise ConfigError(f"compiled runs use the fixed-step rk4 integrator, not {integrator!r}",
-                          name="integrator", value=integrator)
+    if integrator != "rk4" and form.law not in CLOSED_FORM_LAWS:
+        raise ConfigError(f"compiled QP runs use the fixed-step rk4 integrator, not {integrator!r} (closed-form "
+                          "laws take an adaptive one too)", name="integrator", value=integrator)
     if law is not None:
         raise ConfigError("compiled runs build the law from the formulation; do not pass law=",
                           name="law", value=type(law).__name__)
