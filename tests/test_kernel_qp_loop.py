@@ -80,10 +80,12 @@ def test_loop_is_the_law_at_its_own_states(robot, kin, name, task):
 
 
 @pytest.mark.parametrize("name", ["scheme1_qp_limits", "scheme1_qp_accel", "wdcmm_qp"])
-@pytest.mark.parametrize("task", [CIRCLE, VTrajectory()], ids=["circle", "v"])
+@pytest.mark.parametrize("task", [CIRCLE, VTrajectory(), VTrajectory(timing="corners", duration=20.005)],
+                         ids=["circle", "v", "v-corner-inside-a-step"])
 def test_whole_runs_agree_where_the_loop_is_not_sensitive(robot, kin, name, task):
-    """Stages 2-4 (their previous velocity), the breakpoint's sub-steps and the acceleration bound
-    from rest, over whole runs."""
+    """Stages 2-4 (their previous velocity), the acceleration bound from rest, and a breakpoint
+    inside a step (the V's corner at t = 10.0025 s: a sub-step after it, not recorded), over whole
+    runs."""
     a = simulate(robot, name, task, kinematics=kin, compiled=True)
     b = simulate(robot, name, task, kinematics=kin)
     assert _used_loop(a)
