@@ -252,3 +252,47 @@ def test_compiled_step_bad_input_is_a_typed_error(robot, bad):
     with pytest.raises(ConfigError) as ei:
         step.step(args["p"], args["r_d"], args["rdot_d"], args["qdot_prev"])
     assert ei.value.name in (key, "r_prime")  # a bad reference reaches the law as its command r'
+
+
+@pytest.mark.parametrize(("name", "task"), [("wdcmm_clipped", CIRCLE), ("wdcmm_clipped", VTrajectory()),
+                                            ("wdcmm_clipped_accel", VTrajectory()), ("scheme1_clipped", CIRCLE),
+                                            ("scheme1_clipped_accel", CIRCLE)])
+def test_clipped_baseline_runs_in_the_loop(robot, kin, name, task):
+    """The clipped baseline (eq. (4) clipped into the box) as one compiled loop: the same arrays,
+    facts and events as the Python loop."""
+    a = simulate(robot, name, task, kinematics=kin, compiled=True)
+    b = simulate(robot, name, task, kinematics=kin)
+    assert a.params["kernel"]["loop"] == "clipped_rk4" and a.params["kernel"]["python_steps"] == 0
+    assert set(a.extra) == set(b.extra) and a.events == b.events
+    for key in ARRAYS:
+        assert float(np.max(np.abs(getattr(a, key) - getattr(b, key)))) <= 1e-10, key
+    assert np.array_equal(a.extra["box_relaxed"], b.extra["box_relaxed"])
+    assert float(np.max(np.abs(a.extra["bound_violation"] - b.extra["bound_violation"]))) <= 1e-12
+
+
+def test_clipped_baseline_at_its_own_states_and_relaxed_boxes(robot, kin):
+    """Scheme 1 clipped on the V comes near the arm's singularity (w_arm ~ 7e-8), where the
+    closed loop amplifies rounding (whole runs part after t = 5.1 s): the uncompiled law at the
+    loop's own states gives the loop's velocity. Conflicting limits: the empty boxes are handed to
+    the law, which relaxes them as in the uncompiled run."""
+    from wdcmm_qp.laws import make_law
+
+    task = VTrajectory()
+    a = simulate(robot, "scheme1_clipped", task, kinematics=kin, compiled=True)
+    form = load_formulation("scheme1_clipped")
+    law = make_law(form, robot.n_q, robot=robot)
+    law.bind(dt=a.params["dt_s"])
+    ref = task.reference(a.r[0])
+    worst = 0.0
+    for k in range(len(a.t)):
+        ks = kin.evaluate(np.r_[a.pose[k], a.q[k, 2:]])
+        r_d, v_d = ref(float(a.t[k]))
+        x = law(ks, v_d + form.lambda_p * (r_d - ks.position), q=a.q[k], qdot_prev=a.qdot[k - 1] if k else None)
+        worst = max(worst, float(np.max(np.abs(x - a.qdot[k]))))
+    assert worst <= 1e-9, worst  # measured 2.8e-12
+    f = _conflicting().with_params(law="clipped", tables={"limits": _conflicting().tables["limits"]})
+    c = simulate(robot, f, CircleTask(duration=2.0), kinematics=kin, compiled=True)
+    d = simulate(robot, f, CircleTask(duration=2.0), kinematics=kin)
+    assert c.params["kernel"]["python_steps"] > 0 and c.events == d.events and c.events["relaxed_steps"] > 0
+    for key in ARRAYS:
+        assert float(np.max(np.abs(getattr(c, key) - getattr(d, key)))) <= 1e-10, key

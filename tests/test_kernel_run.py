@@ -101,7 +101,7 @@ def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, m
     assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin))
 
 
-@pytest.mark.parametrize("kw, name", [({"formulation": "wdcmm_clipped"}, "compiled"),
+@pytest.mark.parametrize("kw, name", [({"formulation": "wdcmm_qp_priority_limits"}, "compiled"),
                                       ({"formulation": "wdcmm_qp_limits", "integrator": "RK45"}, "integrator")])
 def test_what_cannot_be_compiled(robot, kin, kw, name):
     args = {"formulation": "wdcmm", **kw}

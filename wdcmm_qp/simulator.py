@@ -124,7 +124,8 @@ def simulate(
         compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
             law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
             step), or under an adaptive integrator its rate in one compiled call
-            (:mod:`wdcmm_qp.adaptive`); a QP law's RK4 trajectory in one loop too, DAQP included
+            (:mod:`wdcmm_qp.adaptive`); a QP law's (and the clipped baseline's) RK4 trajectory in
+            one loop too, DAQP included
             (:mod:`wdcmm_qp.kernels.qp_run`; another solver: the Python loop on the step data,
             kinematics, eq. (4) and metric, in one compiled call).
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
@@ -189,31 +190,35 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
-    if compiled and form.law != "qp" and integrator == "rk4":
+    if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
         from .kernels.run import run_compiled
 
         res = run_compiled(robot, form, ref, p0, times, inner, params)
         if res is not None:
             return res
         params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
-    elif compiled and form.law != "qp":
+    elif compiled and form.law not in ("qp", "clipped"):
         from .adaptive import run_adaptive
 
         res, why = run_adaptive(robot, form, kin, ref, p0, times, params, integrator=integrator, rtol=rtol, atol=atol)
         if res is not None:
             return res
         params["kernel"] = {"fallback": why}
-    if compiled and form.law == "qp":
+    if compiled and form.law in ("qp", "clipped"):
         from .kernels.qp_run import run_compiled_qp
         from .kernels.run import compiled_qp_kinematics
 
         res, why = run_compiled_qp(robot, form, the_law, ref, p0, times, inner, params)
         if res is not None:
             return res
-        the_law = compiled_qp_law(robot, form, law_options or {})  # a new law: no events of the loop's try
-        the_law.bind(dt=h)
-        kin = compiled_qp_kinematics(robot, form, kin, the_law)
-        params["kernel"] = {"fallback": f"compiled QP loop not used: {why}; the step data compiled"}
+        if form.law == "qp":  # a new law: no events of the loop's try
+            the_law = compiled_qp_law(robot, form, law_options or {})
+            kin = compiled_qp_kinematics(robot, form, kin, the_law)
+            params["kernel"] = {"fallback": f"compiled QP loop not used: {why}; the step data compiled"}
+        else:
+            the_law = make_law(form, robot.n_q, robot=robot)
+            params["kernel"] = {"fallback": f"compiled loop not used: {why}"}
+        the_law.bind(dt=h)  # type: ignore[attr-defined]
     state = {"qdot_prev": None}
 
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:

@@ -34,7 +34,7 @@ PARALLEL_TOL = 1e-8
 
 
 def structure(formulation: Formulation, n_q: int) -> tuple[tuple[int, ...], np.ndarray]:
-    """(F, params) of a closed-form (or QP: its eq. (4)) formulation: the undamped coordinates
+    """(F, params) of a closed-form (or QP, or clipped: its eq. (4)) formulation: the undamped coordinates
     (Lambda_i = 0) and the runtime parameter vector ``[nu, eta, Lambda_D...]`` (mvn: nu = eta = 0;
     eq. (2): eta = 0).
 
@@ -42,7 +42,7 @@ def structure(formulation: Formulation, n_q: int) -> tuple[tuple[int, ...], np.n
         ConfigError: not a closed-form or QP law, or |F| > 2.
     """
     law = formulation.law
-    if law not in ("mvn", "gradient_projection", "wdcmm", "qp"):
+    if law not in ("mvn", "gradient_projection", "wdcmm", "qp", "clipped"):
         raise ConfigError(f"law {law!r} has no closed-form kernel", name="law", value=law)
     lam = formulation.Lambda_diag(n_q)
     free = tuple(int(i) for i in np.flatnonzero(lam == 0.0))
@@ -50,7 +50,7 @@ def structure(formulation: Formulation, n_q: int) -> tuple[tuple[int, ...], np.n
         raise ConfigError(f"the compiled kernel supports at most 2 undamped coordinates (Lambda_i = 0), "
                           f"got {len(free)}: {list(lam)}", name="Lambda", value=list(lam))
     nu = formulation.nu if law != "mvn" else 0.0
-    eta = formulation.eta if law in ("wdcmm", "qp") else 0.0
+    eta = formulation.eta if law in ("wdcmm", "qp", "clipped") else 0.0
     return free, np.r_[nu, eta, lam[lam != 0.0]]
 
 

@@ -84,6 +84,49 @@ def _floor_switch(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function
     return ca.Function.conditional(name, [keep], fl)
 
 
+def _box(th: ca.MX, lim: ca.MX, prev: ca.MX, nq: int) -> tuple[ca.MX, ca.MX]:
+    """(lb, ub) of the limits at the joint angles th and the previous velocity (the operations of
+    :meth:`.qp_step.FastBox.__call__`; ``lim`` as in the module docstring)."""
+    n = nq - 2
+    vlb, vub, gain = lim[0:nq], lim[nq:2 * nq], lim[2 * nq]
+    plo, pup, step = lim[2 * nq + 1:2 * nq + 1 + n], lim[2 * nq + 1 + n:2 * nq + 1 + 2 * n], lim[-nq:]
+    lo_p = ca.fmin(ca.fmax(gain * (plo - th), vlb[2:]), vub[2:])
+    hi_p = ca.fmin(ca.fmax(gain * (pup - th), vlb[2:]), vub[2:])
+    lb = ca.fmax(ca.vertcat(vlb[:2], ca.fmax(vlb[2:], lo_p)), prev - step)
+    ub = ca.fmin(ca.vertcat(vub[:2], ca.fmin(vub[2:], hi_p)), prev + step)
+    return lb, ub
+
+
+def _unsettled(empty: ca.MX, *values: ca.MX) -> ca.MX:
+    """1.0 for an empty box or a non-finite value among ``values`` (C's fmin / fmax drop a NaN, so
+    a non-finite input would otherwise pass silently), else 0.0."""
+    finite = ca.fabs(sum((ca.sum1(v) for v in values), ca.MX(0.0))) < math.inf
+    return ca.if_else(ca.logic_or(empty, ca.logic_not(finite)), 1.0, 0.0)
+
+
+def clipped_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
+    """``clipped_step``: the inputs and outputs of ``qp_step`` for the clipped baseline (law =
+    ``"clipped"``): eq. (4) in the closed form of :mod:`.closed_form`, clipped into the box.
+    ``info = [inside, 0, NaN, NaN]`` (no QP, no certificate); ``flag``: the closed form's degenerate
+    state, an empty box (the law relaxes it, in Python) or a non-finite value. ``settings``: unused."""
+    from .functions import law_function
+
+    nq, n = robot.n_q, robot.n_arm
+    n_d = nq - len(free)
+    law = law_function(robot, free, f"{name}_law")
+    p, ref = ca.MX.sym("p", 3 + n), ca.MX.sym("ref", 6)
+    prm, lim, prev = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq)), ca.MX.sym("prev", nq)
+    out = law(p, ref, ca.vertcat(prm[0], prm[2:-1]))
+    g, w, w_arm, x4, degenerate = out[0:3], out[3], out[4], out[5:5 + nq], out[-1]
+    lb, ub = _box(p[3:], lim, prev, nq)
+    qdot = ca.fmin(ca.fmax(x4, lb), ub)
+    inside = ca.logic_and(ca.mmin(x4 - lb) >= 0, ca.mmin(ub - x4) >= 0)
+    flag = ca.fmax(degenerate, _unsettled(ca.mmax(lb - ub) > 0, p, ref, prev, x4))
+    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), 0.0, math.nan, math.nan)
+    return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
+                       ["p", "ref", "prm", "lim", "prev"], ["out"])
+
+
 def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
     """The ``qp_step`` function of the module docstring."""
     nq, n = robot.n_q, robot.n_arm
@@ -106,13 +149,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     degenerate = out[-2]
     rp = ref[3:6] + prm[0] * (ref[0:3] - g)
     x4 = ca.mtimes(G, rp) + nvec
-    vlb, vub, gain = lim[0:nq], lim[nq:2 * nq], lim[2 * nq]
-    plo, pup, step = lim[2 * nq + 1:2 * nq + 1 + n], lim[2 * nq + 1 + n:2 * nq + 1 + 2 * n], lim[-nq:]
-    th = p[3:]
-    lo_p = ca.fmin(ca.fmax(gain * (plo - th), vlb[2:]), vub[2:])
-    hi_p = ca.fmin(ca.fmax(gain * (pup - th), vlb[2:]), vub[2:])
-    lb = ca.fmax(ca.vertcat(vlb[:2], ca.fmax(vlb[2:], lo_p)), prev - step)
-    ub = ca.fmin(ca.vertcat(vub[:2], ca.fmin(vub[2:], hi_p)), prev + step)
+    lb, ub = _box(p[3:], lim, prev, nq)
     lo, hi = lb - x4, ub - x4
     sol = solver(h=M, g=ca.DM.zeros(nq), lbx=ca.fmin(ca.fmax(lo, -DAQP_INF), DAQP_INF),
                  ubx=ca.fmin(ca.fmax(hi, -DAQP_INF), DAQP_INF))
@@ -125,22 +162,20 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
-    # C's fmin / fmax drop a NaN, so a non-finite input would pass silently: flag it (the law's error)
-    total = ca.sum1(p) + ca.sum1(ref) + ca.sum1(prev) + ca.sum1(x4) + ca.sum1(ca.vec(M)) + ca.sum1(qdot)
-    finite = ca.fabs(total) < math.inf
-    flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), ca.if_else(ca.logic_or(empty, ca.logic_not(finite)),
-                                                                           1.0, 0.0))
+    bad = _unsettled(empty, p, ref, prev, x4, ca.vec(M), qdot)
+    flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), bad)
     info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), primal, stat, dist)
     return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
                        ["p", "ref", "prm", "lim", "prev"], ["out"])
 
 
-def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
-    """The ``qp_rk4`` function of the module docstring."""
+def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str, *,
+                 clipped: bool = False) -> ca.Function:
+    """The ``qp_rk4`` function of the module docstring (``clipped``: of :func:`clipped_step_function`)."""
     parts = _Parts(robot)
     nq, n_p = robot.n_q, parts.n_p
     n_d = nq - len(free)
-    step = step_function(robot, free, settings, f"{name}_step")
+    step = (clipped_step_function if clipped else step_function)(robot, free, settings, f"{name}_step")
     y, h, ref = ca.MX.sym("y", n_p + 2), ca.MX.sym("h"), ca.MX.sym("ref", 18)
     prm, lim = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq))
     prev1, step1, prev2, own = ca.MX.sym("prev1", nq), ca.MX.sym("step1", nq), ca.MX.sym("prev2", nq), ca.MX.sym("own")
@@ -169,7 +204,7 @@ def loop_inputs(law: Any, form: Any, n_q: int) -> tuple[np.ndarray, np.ndarray, 
     of :mod:`.qp_kernel`)."""
     free, law_prm = structure(form, n_q)
     L, n = law.limits, n_q - 2
-    prm = np.r_[form.lambda_p, law.stationarity_tol, law_prm, ETA_FLOOR]
+    prm = np.r_[form.lambda_p, getattr(law, "stationarity_tol", 1.0), law_prm, ETA_FLOOR]
     vlb, vub = L.velocity_box()
     if L.pos_gain is not None:
         gain, plo, pup = float(L.pos_gain), np.asarray(L.pos_lower, float), np.asarray(L.pos_upper, float)
@@ -193,21 +228,26 @@ def daqp_flags() -> tuple[str, ...] | None:
 
 def qp_kernel(kind: str, robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
               extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel | None:
-    """The compiled ``qp_step`` or ``qp_rk4`` kernel (``kind``; with the C code ``extra_c``
-    appended), cached; None when CasADi ships no DAQP library to link (a one-line notice)."""
-    flags = daqp_flags()
+    """The compiled ``qp_step``, ``qp_rk4``, ``clipped_step`` or ``clipped_rk4`` kernel (``kind``;
+    with the C code ``extra_c`` appended), cached; None when a QP kernel cannot link CasADi's DAQP
+    (a one-line notice)."""
+    clipped = kind.startswith("clipped")
+    flags = () if clipped else daqp_flags()
     if flags is None:
         notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python",
                once="no-daqp")
         return None
-    opts = daqp_options(settings)
+    opts = {} if clipped else daqp_options(settings)
     base = f"wdcmm_{kind}"
     desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
     memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
     k = _LOADED.get(memo)
     if k is None:
-        build = step_function if kind == "qp_step" else rk4_function
-        k = load_kernel(base, desc, lambda name: build(robot, free, opts, name), extra_c=extra_c, flags=flags,
-                        cache=cache)
+        def build(name: str) -> ca.Function:
+            if kind.endswith("_step"):
+                return (clipped_step_function if clipped else step_function)(robot, free, opts, name)
+            return rk4_function(robot, free, opts, name, clipped=clipped)
+
+        k = load_kernel(base, desc, build, extra_c=extra_c, flags=flags, cache=cache)
         _LOADED[memo] = k
     return k

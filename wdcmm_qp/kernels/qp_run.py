@@ -1,4 +1,5 @@
-"""A QP law's whole RK4 trajectory as one compiled loop (``simulate(..., compiled=True)``).
+"""A QP law's whole RK4 trajectory as one compiled loop (``simulate(..., compiled=True)``); the
+clipped baseline's (law = ``"clipped"``) too, on its own step (eq. (4) clipped into the box).
 
 The loop of :mod:`.trajectory`, around the ``qp_rk4`` kernel of :mod:`.qp_kernel` (kinematics, QP
 data, box, DAQP and certificate of each RK4 stage in generated C): every step runs without
@@ -115,12 +116,14 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     """Integrate the bound QP ``law`` of ``form`` on ``robot`` as :func:`.run.run_compiled` does
     for closed forms (module docstring); ``(None, reason)`` when the loop does not apply, or when
     a step it hands back fails in Python too (then ``law`` has been used: take a new one)."""
-    if law.solver_name != "daqp":
+    clipped = form.law == "clipped"
+    if not clipped and law.solver_name != "daqp":
         return None, f"solver {law.solver_name!r} (the compiled loop solves with DAQP)"
     free, _ = structure(form, robot.n_q)
     n_y, nq = 5 + robot.n_arm, robot.n_q
     t0 = time.perf_counter()
-    kernel = qp_kernel("qp_rk4", robot, free, law.backend.settings, cache=cache,
+    kernel = qp_kernel("clipped_rk4" if clipped else "qp_rk4", robot, free,
+                       {} if clipped else law.backend.settings, cache=cache,
                        extra_c=lambda name: DRIVER.format(name=name, ny=n_y, nq=nq, nrec=5 + nq + N_INFO,
                                                           nout=n_y + 5 + nq + N_INFO + 1))
     load_s = time.perf_counter() - t0
@@ -140,16 +143,30 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
             loop.j0 = j + 1
     except _GiveUp as exc:
         return None, str(exc)
-    law.kernel_info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
-                       "load_s": load_s, "library": str(kernel.library), "loop": "qp_rk4",
-                       "python_steps": python.count, "python_reasons": sorted(python.reasons)}
+    info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
+            "load_s": load_s, "library": str(kernel.library), "loop": "clipped_rk4" if clipped else "qp_rk4",
+            "python_steps": python.count, "python_reasons": sorted(python.reasons)}
     arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
-    res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq,
-                    {**params, "kernel": law.kernel_info})
-    res.extra.update(_facts(loop.rec[:, 5 + nq:], python.info))
+    res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
+    facts = _clipped_facts if clipped else _facts
+    res.extra.update(facts(loop.rec[:, 5 + nq:], python.info))
     res.events.update(dict(getattr(law, "events", {}) or {}))
-    res.params["law"] = law.describe()
+    if hasattr(law, "describe"):
+        law.kernel_info = info
+        res.params["law"] = law.describe()
     return res, ""
+
+
+def _clipped_facts(info: np.ndarray, python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
+    """The per-step facts of the clipped law: a clipped velocity lies in its box (no violation),
+    and no box was relaxed, except on the rows stepped in Python (the law's own)."""
+    n = len(info)
+    facts = {"bound_violation": np.zeros(n), "box_relaxed": np.zeros(n)}
+    for row, d in python.items():
+        for key, v in d.items():
+            if key in facts:
+                facts[key][row] = np.nan if v is None else v
+    return facts
 
 
 def _facts(info: np.ndarray, python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -225,9 +242,14 @@ class _PythonSteps:
     def step(self, j: int, why: str) -> None:
         """Take sub-step j from the loop's state; record its row; leave the next state in the loop."""
         if self.kin is None:
-            from .run import compiled_qp_kinematics
+            if self.form.law == "clipped":
+                from ..kinematics import Kinematics
 
-            self.kin = compiled_qp_kinematics(self.robot, self.form, None, self.law)
+                self.kin = Kinematics(self.robot)
+            else:
+                from .run import compiled_qp_kinematics
+
+                self.kin = compiled_qp_kinematics(self.robot, self.form, None, self.law)
         L, S = self.loop, self.sched
         self.count += 1
         self.reasons.add(why)

@@ -35,9 +35,9 @@ def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
         from .qp_law import check_qp_compilable
 
         check_qp_compilable(form)
-    elif form.law not in CLOSED_FORM_LAWS:
-        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)} and QP laws, "
-                          f"not law {form.law!r}", name="compiled", value=form.law)
+    elif form.law not in (*CLOSED_FORM_LAWS, "clipped"):
+        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)}, the clipped "
+                          f"baseline and QP laws, not law {form.law!r}", name="compiled", value=form.law)
     if integrator != "rk4" and form.law not in CLOSED_FORM_LAWS:
         raise ConfigError(f"compiled QP runs use the fixed-step rk4 integrator, not {integrator!r} (closed-form "
                           "laws take an adaptive one too)", name="integrator", value=integrator)
