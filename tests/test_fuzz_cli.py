@@ -173,7 +173,7 @@ class _Typed(Exception):
     """The command line ended in a typed error (exit 2 or 3, one line)."""
 
 
-@profiles(fast=12, long=300)
+@profiles(fast=12, long=1200)
 def test_random_command_lines(data: Any) -> None:
     """One random command line; its outcome class."""
     tmp = tempfile.mkdtemp(prefix="wdcmm-fuzz-cli-")
