@@ -221,3 +221,16 @@ def test_pool_and_dask_give_the_same_records():
     assert len(want) == 4
     assert {k: untimed(v) for k, v in pool.records.items()} == want
     assert {k: untimed(v) for k, v in on_dask.records.items()} == want
+
+
+@pytest.mark.parametrize("kw, name", [({"scheduler": 5}, "scheduler"), ({"scheduler": " "}, "scheduler"),
+                                      ({"workers": True}, "workers"), ({"dask": "remote"}, "dask"),
+                                      ({"connect_timeout": math.nan}, "connect_timeout")])
+def test_api_executor_arguments_are_checked_as_the_sweeps(tmp_path, kw, name):
+    """The suite's executor arguments go through the sweep's checks: a typed error naming the value,
+    nothing written (a non-string scheduler was an AttributeError from the reachability check)."""
+    from wdcmm_qp.suite import run_suite
+
+    with pytest.raises(ConfigError) as ei:
+        run_suite(quick=True, out=tmp_path / "out", progress=False, **kw)
+    assert ei.value.name == name and not (tmp_path / "out").exists()

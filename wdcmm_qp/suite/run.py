@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -12,10 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from ..budget import MAX_STEPS
-from ..errors import ConfigError
 from ..infra.files import atomic_write_text, check_out_dir, write_json
 from ..infra.lock import OutputLock
-from ..sweep.executors import Progress, check_reachable, connect_dask, run_jobs
+from ..sweep.executors import Progress, check_executor_args, check_scheduler, connect_dask, run_jobs
 from .figures import plot_grids
 from .report import leaderboard, leaderboard_csv, report_md, results_doc
 from .spec import SuiteCell, SuiteSpec, make_suite_spec
@@ -89,20 +87,11 @@ def run_suite(
         def log(msg: str) -> None:
             if progress:
                 print(msg, file=sys.stderr)
-    if sum(x is not None for x in (scheduler, dask, client)) > 1:
-        raise ConfigError("give at most one of scheduler, dask and client", name="scheduler", value=scheduler)
-    if dask is not None and dask != "local":
-        raise ConfigError(f"dask must be 'local' (or give a scheduler address), got {dask!r}", name="dask", value=dask)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}", name="workers", value=workers)
-    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) \
-            or not math.isfinite(connect_timeout) or connect_timeout <= 0:
-        raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
-                          name="connect_timeout", value=connect_timeout)
+    check_executor_args(workers, scheduler, dask, client, connect_timeout)
     spec = make_suite_spec(formulations, robots, trajectory_files=trajectory_files, trajectories=trajectories,
                            suite=suite, quick=quick, compiled=compiled, max_steps=max_steps)
-    if scheduler is not None:
-        check_reachable(scheduler, connect_timeout)
+    if scheduler is not None:  # fail fast, before anything is written
+        check_scheduler(scheduler, connect_timeout)
     if out is None:
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log)

@@ -7,6 +7,7 @@ list of picklable jobs (the trajectory suite runs its cells on it too).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import socket
@@ -148,6 +149,32 @@ def run_pool(spec: SweepSpec, todo: list[Cell], workers: int,
     _run_cells(spec, todo, on_result, workers * BATCHES_PER_WORKER, compiled, workers=workers)
 
 
+def check_executor_args(workers: int | None, scheduler: Any, dask: str | None, client: Any,
+                        connect_timeout: float) -> None:
+    """Raise ConfigError unless the executor arguments of a sweep or suite run are valid: at most
+    one of scheduler, dask and client; dask ``"local"``; workers an integer >= 1; a positive,
+    finite connect_timeout [s]."""
+    if sum(x is not None for x in (scheduler, dask, client)) > 1:
+        raise ConfigError("give at most one of scheduler, dask and client", name="scheduler", value=scheduler)
+    if dask is not None and dask != "local":
+        raise ConfigError(f"dask must be 'local' (or give a scheduler address), got {dask!r}", name="dask",
+                          value=dask)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}", name="workers", value=workers)
+    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) \
+            or not math.isfinite(connect_timeout) or connect_timeout <= 0:
+        raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
+                          name="connect_timeout", value=connect_timeout)
+
+
+def check_scheduler(scheduler: Any, timeout: float) -> None:
+    """Raise ConfigError unless ``scheduler`` is an address string that answers within ``timeout`` [s]."""
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
+                          name="scheduler", value=scheduler)
+    check_reachable(scheduler, timeout)
+
+
 def check_reachable(address: str, timeout: float) -> None:
     """Fail fast (within ``timeout``) if a tcp:// scheduler address does not accept connections."""
     m = re.match(r"^(?:tcp://)?(\[[^\]]+\]|[^:/\[\]]+):(\d+)/?$", address.strip())
@@ -177,10 +204,7 @@ def connect_dask(scheduler: str | None = None, *, local_workers: int | None = No
         raise ConfigError("running a sweep on dask needs dask.distributed: pip install 'wdcmm-qp[dask]'",
                           name="scheduler", value=scheduler) from exc
     if scheduler is not None:
-        if not isinstance(scheduler, str) or not scheduler.strip():
-            raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
-                              name="scheduler", value=scheduler)
-        check_reachable(scheduler, connect_timeout)
+        check_scheduler(scheduler, connect_timeout)
         try:
             client = Client(scheduler, timeout=connect_timeout)
         except ValueError as exc:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -12,13 +11,12 @@ from typing import Any
 
 from ..budget import MAX_CELLS, MAX_STEPS
 from ..config import refuse_with
-from ..errors import ConfigError
 from ..formulation import Formulation
 from ..infra.files import atomic_write_text, check_out_dir
 from ..infra.lock import OutputLock
 from ..robot import Robot
 from ..trajectories import Trajectory
-from .executors import Progress, check_reachable, connect_dask, run_dask, run_pool, run_serial
+from .executors import Progress, check_executor_args, check_scheduler, connect_dask, run_dask, run_pool, run_serial
 from .grid import DEFAULT_ETA, DEFAULT_NU
 from .heatmaps import plot_heatmaps
 from .spec import Cell, SweepSpec, make_spec
@@ -99,18 +97,7 @@ def run_sweep(
         def log(msg: str) -> None:
             if progress:
                 print(msg, file=sys.stderr)
-    n_set = sum(x is not None for x in (scheduler, dask, client))
-    if n_set > 1:
-        raise ConfigError("give at most one of scheduler, dask and client", name="scheduler", value=scheduler)
-    if dask is not None and dask != "local":
-        raise ConfigError(f"dask must be 'local' (or give a scheduler address), got {dask!r}", name="dask",
-                          value=dask)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}", name="workers", value=workers)
-    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) \
-            or not math.isfinite(connect_timeout) or connect_timeout <= 0:
-        raise ConfigError(f"connect_timeout must be a positive number of seconds, got {connect_timeout!r}",
-                          name="connect_timeout", value=connect_timeout)
+    check_executor_args(workers, scheduler, dask, client, connect_timeout)
     if isinstance(task, SweepSpec):
         refuse_with("SweepSpec", formulation=(formulation, "wdcmm"), nu=(nu, DEFAULT_NU), eta=(eta, DEFAULT_ETA),
                     solver=(solver, None), dt=(dt, 0.01), task_params=(task_params, None), robot=(robot, "wmsdm"),
@@ -121,10 +108,7 @@ def run_sweep(
         spec = make_spec(task, formulation, nu, eta, solver=solver, dt=dt, task_params=task_params, robot=robot,
                          integrator=integrator, params=params, max_cells=max_cells, max_steps=max_steps)
     if scheduler is not None:  # fail fast, before anything is written
-        if not isinstance(scheduler, str) or not scheduler.strip():
-            raise ConfigError(f"scheduler must be an address like tcp://host:8786, got {scheduler!r}",
-                              name="scheduler", value=scheduler)
-        check_reachable(scheduler, connect_timeout)
+        check_scheduler(scheduler, connect_timeout)
     if out is None:
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log, compiled)
