@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 import wdcmm_qp as w
+from wdcmm_qp.bench.step_profile import recorded_states
 from wdcmm_qp.formulation import load_formulation
 from wdcmm_qp.kernels.qp_control import CompiledQPStep
 from wdcmm_qp.kernels.qp_law import CompiledKinematics, CompiledQPLaw
@@ -52,12 +53,8 @@ def main() -> None:
     ck = CompiledKinematics(robot, form, kin=kin)
     law = CompiledQPLaw(form, robot.n_q, robot=robot)
     law.bind(dt=run.params["dt_s"])
-    ref = task.reference(run.r[0])
-    n = min(args.steps, len(run.t))
-    states = []
-    for k in range(n):
-        r_d, v_d = ref(float(run.t[k]))
-        states.append((np.r_[run.pose[k], run.q[k, 2:]], run.q[k], run.qdot[k - 1] if k else None, r_d, v_d))
+    states = recorded_states(run, task, args.steps)
+    n = len(states)
     gc.disable()
     alone = []
     for _ in range(2):  # the first pass warms up

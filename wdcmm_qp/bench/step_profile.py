@@ -30,6 +30,14 @@ def _q(a: list[float] | np.ndarray, scale: float = 1e6) -> dict[str, float]:
     return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
 
 
+def recorded_states(run: Any, task: Any, n: int) -> list[tuple[Any, ...]]:
+    """``(p, q, qdot_{k-1}, r_d, v_d)`` at the first ``n`` recorded states of ``run`` along ``task``
+    (qdot_{k-1} None at k = 0; the reference anchored at the run's first end-effector position)."""
+    ref = task.reference(run.r[0])
+    return [(np.r_[run.pose[k], run.q[k, 2:]], run.q[k], run.qdot[k - 1] if k else None, *ref(float(run.t[k])))
+            for k in range(min(n, len(run.t)))]
+
+
 def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -> dict[str, Any]:
     """Per-step times [us] at the first ``n`` steps of the circle of ``duration`` [s] (see module
     docstring)."""
@@ -84,10 +92,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     law_p = make_law(form, robot.n_q, robot=robot)
     for law in (law_c, law_p):
         law.bind(dt=qrun.params["dt_s"])  # type: ignore[attr-defined]
-    qref = task.reference(qrun.r[0])
-    # (p, q, qdot_{k-1}, r_d, v_d) at the run's recorded states
-    states = [(np.r_[qrun.pose[k], qrun.q[k, 2:]], qrun.q[k], qrun.qdot[k - 1] if k else None,
-               *qref(float(qrun.t[k]))) for k in range(min(n, len(qrun.t)))]
+    states = recorded_states(qrun, task, n)
     cols: dict[str, list[float]] = {k: [] for k in ("kernel", "law", "build", "solver_all", "solver_own",
                                                      "step", "step_inside", "step_active", "uncompiled")}
     gc.disable()
