@@ -148,8 +148,8 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
             "python_steps": python.count, "python_reasons": sorted(python.reasons)}
     arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
     res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
-    facts = _clipped_facts if clipped else _facts
-    res.extra.update(facts(loop.rec[:, 5 + nq:], python.info))
+    facts = (_clipped_facts if clipped else _facts)(loop.rec[:, 5 + nq:])
+    res.extra.update(_with_python_rows(facts, python.info))
     res.events.update(dict(getattr(law, "events", {}) or {}))
     if hasattr(law, "describe"):
         law.kernel_info = info
@@ -157,34 +157,31 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     return res, ""
 
 
-def _clipped_facts(info: np.ndarray, python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
+def _clipped_facts(info: np.ndarray) -> dict[str, np.ndarray]:
     """The per-step facts of the clipped law: a clipped velocity lies in its box (no violation),
-    and no box was relaxed, except on the rows stepped in Python (the law's own)."""
-    n = len(info)
-    facts = {"bound_violation": np.zeros(n), "box_relaxed": np.zeros(n)}
-    for row, d in python.items():
-        for key, v in d.items():
-            if key in facts:
-                facts[key][row] = np.nan if v is None else v
-    return facts
+    and no box was relaxed."""
+    return {"bound_violation": np.zeros(len(info)), "box_relaxed": np.zeros(len(info))}
 
 
-def _facts(info: np.ndarray, python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
-    """The per-step facts of the QP law (module docstring); rows stepped in Python: the law's own."""
+def _facts(info: np.ndarray) -> dict[str, np.ndarray]:
+    """The per-step facts of the QP law (module docstring)."""
     inside = info[:, 0] != 0.0
     n = len(info)
-    facts: dict[str, Any] = {
+    return {
         "solver_status": np.where(inside, "inside_box", "optimal").astype(object), "solver_success": np.ones(n),
         "solver_iterations": np.where(inside, 0.0, np.nan), "build_time": np.full(n, np.nan),
         "setup_time": np.full(n, np.nan), "solve_time": np.full(n, np.nan), "bound_violation": info[:, 1].copy(),
         "cert_stationarity": info[:, 2].copy(), "cert_eq4_distance": info[:, 3].copy(), "cert_ok": np.ones(n),
         "cert_row_violation": np.zeros(n), "fallback_used": np.zeros(n), "box_relaxed": np.zeros(n)}
+
+
+def _with_python_rows(facts: dict[str, np.ndarray], python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:
+    """``facts`` with the rows stepped in Python replaced by the law's own (strings as str arrays)."""
     for row, d in python.items():
         for key, v in d.items():
             if key in facts:
                 facts[key][row] = np.nan if v is None else v
-    facts["solver_status"] = np.array([str(v) for v in facts["solver_status"]])
-    return facts
+    return {k: np.array([str(x) for x in v]) if v.dtype == object else v for k, v in facts.items()}
 
 
 class _Loop:
