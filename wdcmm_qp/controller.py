@@ -41,7 +41,8 @@ class Parameters:
 
     Attributes:
         nu: null-space gain [-]. eta: damping coefficient [-] (0: Scheme 1).
-        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1) or 2+n numbers.
+        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1), ``"limits"`` =
+            1 / each coordinate's velocity limit (the controller's VelocityLimit, in numbers), or 2+n numbers.
     """
 
     nu: float = 6.0
@@ -50,7 +51,8 @@ class Parameters:
     Lambda: str | tuple[float, ...] = "arm"
 
     def __post_init__(self) -> None:
-        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=self.Lambda)
+        lam = "arm" if self.Lambda == "limits" else self.Lambda  # "limits" is resolved against the controller's
+        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=lam)
 
 
 class _Limit:

@@ -11,7 +11,8 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
     lambda_p = 20.0              # position feedback gain lambda_p of eq. (4) [1/s]
-    Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
+    Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), "limits" = 1 / the
+                                 # [limits] velocity limits [s/rad], or a list
 
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
 :attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
@@ -93,6 +94,41 @@ def _nonneg(name: str, value: Any) -> float:
     return float(value)
 
 
+#: Named diagonals of Lambda: "arm" = diag(0, 0, 1, ..., 1) (the paper's), "limits" = each coordinate's
+#: 1 / its velocity limit [s/rad] from the formulation's own [limits] table (damping by capacity).
+LAMBDA_NAMES = ("arm", "limits")
+
+
+def capacity_Lambda(limits: Any, n_q: int | None, name: str = "") -> np.ndarray:
+    """diag(Lambda) = 1 / velocity limit per coordinate [s/rad]: ``[limits] wheel_velocity`` for the two
+    wheels, ``joint_velocity`` for the n joints (each a number or a list); ``n_q = None`` checks the
+    numbers only and returns an empty array.
+
+    Raises:
+        ConfigError: no [limits] table, a velocity limit missing or not numbers > 0 ("urdf" included:
+            give the numbers), or a list of the wrong length.
+    """
+    what = f"formulation {name!r}: " if name else ""
+    table = limits if isinstance(limits, dict) else {}
+    parts = []
+    for key, size in (("wheel_velocity", 2), ("joint_velocity", None if n_q is None else n_q - 2)):
+        v = table.get(key)
+        vals = [v] if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+        ok = isinstance(vals, (list, tuple)) and len(vals) > 0 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in vals)
+        if not ok:
+            raise ConfigError(f"{what}Lambda = 'limits' weights each coordinate by 1 / its velocity limit: give "
+                              f"[limits] {key} as a number or a list of numbers > 0 [rad/s], got {v!r}",
+                              name="Lambda", value=v)
+        assert isinstance(vals, (list, tuple))
+        if size is not None and len(vals) not in (1, size):
+            raise ConfigError(f"{what}[limits] {key} has {len(vals)} entries, expected {size}", name="Lambda",
+                              value=list(vals))
+        parts.append(np.full(size, float(vals[0])) if size is not None and len(vals) == 1 else
+                     np.array(vals, dtype=float))
+    return 1.0 / np.concatenate(parts) if n_q is not None else np.zeros(0)
+
+
 @dataclass(frozen=True)
 class Formulation:
     """A redundancy-resolution scheme and its parameters (paper eq. (2)/(4), Table I).
@@ -105,7 +141,8 @@ class Formulation:
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
-        Lambda: diagonal of the weighted damping matrix Lambda, or ``"arm"`` for diag(0, 0, 1, ..., 1).
+        Lambda: diagonal of the weighted damping matrix Lambda, ``"arm"`` for diag(0, 0, 1, ..., 1), or
+            ``"limits"`` for 1 / each coordinate's velocity limit (:func:`capacity_Lambda`).
         description: free text.
         tables: the other TOML tables (``solver``, ``limits``, ``fallback``), uninterpreted here.
         source: file it was loaded from, if any.
@@ -132,9 +169,11 @@ class Formulation:
             raise ConfigError(f"formulation name and description must be strings, got {bad!r}", name="name",
                               value=bad)
         if isinstance(self.Lambda, str):
-            if self.Lambda != "arm":
-                raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}",
-                                  name="Lambda", value=self.Lambda)
+            if self.Lambda not in LAMBDA_NAMES:
+                raise ConfigError(f"Lambda must be one of {list(LAMBDA_NAMES)} or a list of numbers, got "
+                                  f"{self.Lambda!r}", name="Lambda", value=self.Lambda)
+            if self.Lambda == "limits":
+                capacity_Lambda(self.tables.get("limits"), None, self.name)
         elif isinstance(self.Lambda, (list, tuple, np.ndarray)):
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
@@ -152,6 +191,8 @@ class Formulation:
         Raises:
             ConfigError: an explicit Lambda of the wrong length.
         """
+        if self.Lambda == "limits":
+            return capacity_Lambda(self.tables.get("limits"), n_q, self.name)
         if isinstance(self.Lambda, str):
             return np.r_[0.0, 0.0, np.ones(n_q - 2)]
         if len(self.Lambda) != n_q:
