@@ -75,3 +75,20 @@ class SimulationError(WdcmmError):
         self.result = result
         self.step = step
         self.time = time
+
+
+class PlanError(SimulationError):
+    """A whole-task plan (:mod:`wdcmm_qp.planning`) did not converge or is infeasible; no run is written.
+
+    Attributes:
+        status: the NLP solver's return status (ipopt's ``return_status``, e.g. ``"Infeasible_Problem_Detected"``).
+        iterations: the solver's iteration count.
+        solve_time: wall time of the solve [s].
+    """
+
+    def __init__(self, message: str, *, status: str, iterations: int | None = None,
+                 solve_time: float | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.iterations = iterations
+        self.solve_time = solve_time

@@ -170,6 +170,7 @@ def simulate(
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
+    timed = bool(getattr(the_law, "timed", False))  # a law of time (a replayed plan) is also given t and side
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
@@ -231,7 +232,8 @@ def simulate(
                                        qdot_prev=state["qdot_prev"])
         else:
             r_d, v_d = ref(t, side)
-            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
+            kw = {"t": t, "side": side} if timed else {}
+            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"], **kw)
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
         ydot = np.concatenate((kin.platform_rates(p[2], qdot), qdot[:2]))

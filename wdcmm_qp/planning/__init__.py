@@ -1,5 +1,10 @@
-"""Planning over the whole task: the exact discrete model (:mod:`.model`)."""
+"""Planning over the whole task: the exact discrete model (:mod:`.model`), the NLP (:mod:`.nlp`),
+the planner that solves it and re-simulates the plan as an ordinary run (:mod:`.plan`)."""
 
 from .model import DiscreteModel, discrete_model, sinc
+from .nlp import PlanProblem, PlanSolution, build_problem, solve_problem
+from .plan import CONTROL_DT, FLOOR, plan
+from .replay import ControlReplay
 
-__all__ = ["DiscreteModel", "discrete_model", "sinc"]
+__all__ = ["CONTROL_DT", "FLOOR", "ControlReplay", "DiscreteModel", "PlanProblem", "PlanSolution", "build_problem",
+           "discrete_model", "plan", "sinc", "solve_problem"]

@@ -1,0 +1,119 @@
+"""The offline planner: a short task planned, re-simulated and checked independently; its errors typed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wdcmm_qp as w
+from wdcmm_qp.cli import main
+from wdcmm_qp.commands import plan as plan_cmd
+from wdcmm_qp.errors import ConfigError, PlanError
+from wdcmm_qp.planning import CONTROL_DT, FLOOR, ControlReplay, plan
+from wdcmm_qp.qp.limits import LimitSet
+from wdcmm_qp.result import SimulationResult
+
+TASK = w.CircleTask(duration=2.0, radius=0.05)
+H = 0.02
+
+
+@pytest.fixture(scope="module")
+def short_plan() -> SimulationResult:
+    return plan("wmsdm", "wdcmm_qp_limits", TASK, control_dt=H)
+
+
+def test_plan_holds_the_box_and_floor_at_every_resimulated_sample(short_plan: SimulationResult) -> None:
+    res = short_plan
+    assert res.events["plan_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert len(res.t) == 201 and res.params["dt_s"] == pytest.approx(0.01)
+    limit = np.r_[4.0, 4.0, np.full(6, 0.3)]
+    assert np.max(np.abs(res.qdot) - limit) <= 1e-9  # the box, from the recorded velocities themselves
+    assert res.metrics["max_bound_violation"] <= 1e-9
+    assert np.min(res.w_arm / res.w_arm[0]) >= 0.5 * (1 - 1e-9)
+    # the controls are held over each 0.02 s interval (2 recorded steps), as planned
+    held = res.qdot[:200].reshape(100, 2, 8)
+    assert np.array_equal(held, np.broadcast_to(held[:, :1], held.shape))
+    # the plan's exact model and the simulator's RK4 agree on what was integrated
+    assert res.events["plan_resimulation_gap_m"] <= 1e-9
+
+
+def test_reported_error_is_an_independent_recomputation(short_plan: SimulationResult) -> None:
+    res = short_plan
+    robot = w.load_robot()
+    kin = w.Kinematics(robot)
+    r = np.array([kin.position(np.r_[pose, q[2:]]) for pose, q in zip(res.pose, res.q, strict=True)])
+    ref = TASK.reference(r[0])
+    r_d = np.array([ref(t)[0] for t in res.t])
+    err = np.linalg.norm(r - r_d, axis=1)
+    assert res.metrics["max_position_error_m"] == pytest.approx(float(err.max()), rel=1e-9, abs=1e-15)
+    # a 5 cm circle in 2 s is well inside the box: the plan tracks it (measured about 1e-6 m)
+    assert err.max() <= 1e-4
+
+
+def test_the_run_is_written_and_read_back(short_plan: SimulationResult, tmp_path: Path) -> None:
+    npz, js = short_plan.save(tmp_path, "p")
+    back = SimulationResult.load(npz)
+    assert np.array_equal(back.qdot, short_plan.qdot)
+    doc = json.loads(js.read_text())
+    assert doc["params"]["plan"]["control_dt_s"] == pytest.approx(H)
+    assert doc["metrics"]["plan_iterations"] >= 1 and doc["metrics"]["plan_solve_time_s"] > 0
+
+
+def test_an_infeasible_plan_is_a_typed_error(tmp_path: Path) -> None:
+    """A box too small to move, and the start outside the joint window: no control reaches it."""
+    theta0 = np.array([np.pi / 12, 5 * np.pi / 12, np.pi / 3, np.pi / 2, np.pi / 2, 0.0])
+    f = tmp_path / "stuck.toml"
+    f.write_text('name = "stuck"\nlaw = "qp"\n[limits]\nwheel_velocity = 1e-3\njoint_velocity = 1e-3\n'
+                 f"joint_position = {{ gain = 5.0, lower = {(theta0 + 0.2).tolist()}, "
+                 f"upper = {(theta0 + 1).tolist()} }}\n")
+    with pytest.raises(PlanError) as ei:
+        plan("wmsdm", str(f), TASK, control_dt=0.5, warm_start=False)
+    assert ei.value.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert ei.value.status in str(ei.value) and isinstance(ei.value, w.WdcmmError)
+    out = tmp_path / "out"
+    assert main(["plan", "--formulation", str(f), "--task-param", "duration=2", "--task-param", "radius=0.05",
+                 "--control-dt", "0.5", "--no-warm-start", "--out", str(out)]) == 3
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--control-dt", "0"], "control_dt"),
+    (["--control-dt", "-0.1"], "control_dt"),
+    (["--control-dt", "nan"], "control_dt"),
+    (["--control-dt", "3"], "control_dt"),  # longer than the 2 s task
+    (["--control-dt", "0.015"], "whole number"),
+    (["--floor", "1.5"], "floor"),
+    (["--max-iter", "0"], "max-iter"),
+    (["--formulation", "acc_wdcmm_qp_limits"], "velocity-level"),
+    (["--task", "nowhere"], "nowhere"),
+])
+def test_bad_input_exits_2_in_one_line(argv: list[str], fragment: str, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "out"
+    assert main(["plan", "--task-param", "duration=2", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and fragment in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_library_arguments_are_config_errors() -> None:
+    for kw in ({"control_dt": True}, {"control_dt": 0.0}, {"floor": -0.1}, {"floor": float("nan")},
+               {"ipopt_options": ["max_iter"]}):
+        with pytest.raises(ConfigError):
+            plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)  # type: ignore[arg-type]
+
+
+def test_replay_holds_each_control_on_its_interval() -> None:
+    U = np.arange(3 * 8, dtype=float).reshape(3, 8)
+    law = ControlReplay(U, 0.05, LimitSet(6))
+    assert law.index(0.0) == 0 and law.index(0.05, 1) == 1 and law.index(0.05, -1) == 0
+    assert law.index(0.05 * (1 - 1e-12), 1) == 1  # a switch time met by rounding counts as the switch
+    assert law.index(0.15, -1) == 2 and law.index(0.15, 1) == 2  # the last control held to the end
+    assert law.index(0.074, 1) == law.index(0.074, -1) == 1
+
+
+def test_command_defaults_are_the_librarys() -> None:
+    assert (plan_cmd.CONTROL_DT, plan_cmd.FLOOR) == (CONTROL_DT, FLOOR)

@@ -1,0 +1,60 @@
+"""``wdcmm-qp plan``: the whole task as one trajectory optimisation, re-simulated and written as a run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .common import parse_assignments
+
+#: wdcmm_qp.planning's CONTROL_DT [s] and FLOOR, repeated so that building the parser imports no CasADi.
+CONTROL_DT, FLOOR = 0.05, 0.5
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="plan the whole task under a formulation's limits (ipopt), re-simulate it as a run")
+    p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
+    p.add_argument("--task", default="circle", metavar="NAME|FILE.csv|MODULE:FUNCTION",
+                   help="the trajectory, as for simulate (default: circle)")
+    p.add_argument("--task-param", action="append", metavar="KEY=VALUE", help="set a trajectory parameter")
+    p.add_argument("--formulation", default="wdcmm_qp_limits",
+                   help="velocity-level formulation whose limits bound the plan (default: wdcmm_qp_limits)")
+    p.add_argument("--param", action="append", metavar="KEY=VALUE", help="override a formulation parameter")
+    p.add_argument("--dt", type=float, default=0.01,
+                   help="the run's step [s]: re-simulation and sampling (default 0.01)")
+    p.add_argument("--control-dt", type=float, default=CONTROL_DT,
+                   help=f"control interval [s], a whole number of steps (default {CONTROL_DT})")
+    p.add_argument("--floor", type=float, default=FLOOR,
+                   help=f"manipulability floor w_arm >= FLOOR w_arm(0) at every sample (default {FLOOR}; 0: none)")
+    p.add_argument("--max-iter", type=int, default=1000, help="ipopt's iteration cap (default 1000)")
+    p.add_argument("--no-warm-start", action="store_true", help="start ipopt at rest, not from the per-step run")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>_plan)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
+    from ..infra.files import check_out_dir, plain_name
+    from ..infra.lock import OutputLock
+    from ..planning import plan
+
+    if isinstance(args.max_iter, bool) or args.max_iter < 1:
+        raise ConfigError(f"--max-iter must be >= 1, got {args.max_iter!r}", name="--max-iter", value=args.max_iter)
+    task_name = str(args.task).rsplit("/", 1)[-1].split(":")[0].removesuffix(".csv")
+    form_name = str(args.formulation).rsplit("/", 1)[-1].removesuffix(".toml")
+    name = plain_name(args.name or f"{task_name}_{form_name}_plan", "--name")
+    out = check_out_dir(args.out)  # created only when the run is written
+    res = plan(args.robot, args.formulation, args.task, control_dt=args.control_dt, dt=args.dt, floor=args.floor,
+               params=parse_assignments(args.param, "--param"),
+               task_params=parse_assignments(args.task_param, "--task-param"),
+               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=not args.no_warm_start)
+    with OutputLock(out, command="wdcmm-qp plan"):
+        npz, js = res.save(out, name)
+    m = res.metrics
+    keys = ("max_position_error_m", "rms_position_error_m", "min_w_arm", "max_abs_theta_dot_rad_s",
+            "max_abs_phi_dot_rad_s", "max_bound_violation", "max_joint_position_violation_rad", "plan_status",
+            "plan_iterations", "plan_solve_time_s", "plan_resimulation_gap_m")
+    print(json.dumps({k: m[k] for k in keys if k in m}, indent=1))
+    print(f"wrote {npz} and {js}")
+    return 0
