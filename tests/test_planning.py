@@ -12,7 +12,7 @@ import wdcmm_qp as w
 from wdcmm_qp.cli import main
 from wdcmm_qp.commands import plan as plan_cmd
 from wdcmm_qp.errors import ConfigError, PlanError
-from wdcmm_qp.planning import CONTROL_DT, FLOOR, ControlReplay, plan
+from wdcmm_qp.planning import CONTROL_DT, FLOOR, WARM_STARTS, ControlReplay, plan
 from wdcmm_qp.qp.limits import LimitSet
 from wdcmm_qp.result import SimulationResult
 
@@ -70,12 +70,12 @@ def test_an_infeasible_plan_is_a_typed_error(tmp_path: Path) -> None:
                  f"joint_position = {{ gain = 5.0, lower = {(theta0 + 0.2).tolist()}, "
                  f"upper = {(theta0 + 1).tolist()} }}\n")
     with pytest.raises(PlanError) as ei:
-        plan("wmsdm", str(f), TASK, control_dt=0.5, warm_start=False)
+        plan("wmsdm", str(f), TASK, control_dt=0.5, dt=0.1, warm_start="rest")
     assert ei.value.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert ei.value.status in str(ei.value) and isinstance(ei.value, w.WdcmmError)
     out = tmp_path / "out"
     assert main(["plan", "--formulation", str(f), "--task-param", "duration=2", "--task-param", "radius=0.05",
-                 "--control-dt", "0.5", "--no-warm-start", "--out", str(out)]) == 3
+                 "--control-dt", "0.5", "--dt", "0.1", "--warm-start", "rest", "--out", str(out)]) == 3
     assert not out.exists()
 
 
@@ -101,7 +101,7 @@ def test_bad_input_exits_2_in_one_line(argv: list[str], fragment: str, tmp_path:
 
 def test_bad_library_arguments_are_config_errors() -> None:
     for kw in ({"control_dt": True}, {"control_dt": 0.0}, {"floor": -0.1}, {"floor": float("nan")},
-               {"ipopt_options": ["max_iter"]}):
+               {"ipopt_options": ["max_iter"]}, {"warm_start": "somewhere"}):
         with pytest.raises(ConfigError):
             plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)  # type: ignore[arg-type]
 
@@ -117,3 +117,14 @@ def test_replay_holds_each_control_on_its_interval() -> None:
 
 def test_command_defaults_are_the_librarys() -> None:
     assert (plan_cmd.CONTROL_DT, plan_cmd.FLOOR) == (CONTROL_DT, FLOOR)
+    assert plan_cmd.WARM_STARTS == WARM_STARTS
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["circle", "v"])
+def test_full_length_plan_tracks_on_time_under_the_paper_box(task: str) -> None:
+    """The acceptance of benchmarks/planning.py as a test: <= 1e-4 m re-simulated, floor held, no violation."""
+    res = plan("wmsdm", "wdcmm_qp_limits", task, compiled=True)
+    assert res.metrics["max_position_error_m"] <= 1e-4
+    assert np.min(res.w_arm / res.w_arm[0]) >= 0.5 * (1 - 1e-9)
+    assert np.max(np.abs(res.qdot) - np.r_[4.0, 4.0, np.full(6, 0.3)]) <= 1e-9

@@ -7,8 +7,9 @@ import json
 
 from .common import parse_assignments
 
-#: wdcmm_qp.planning's CONTROL_DT [s] and FLOOR, repeated so that building the parser imports no CasADi.
+#: wdcmm_qp.planning's CONTROL_DT [s], FLOOR and WARM_STARTS, repeated so that building the parser imports no CasADi.
 CONTROL_DT, FLOOR = 0.05, 0.5
+WARM_STARTS = ("closed_form", "law", "rest")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,7 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--floor", type=float, default=FLOOR,
                    help=f"manipulability floor w_arm >= FLOOR w_arm(0) at every sample (default {FLOOR}; 0: none)")
     p.add_argument("--max-iter", type=int, default=1000, help="ipopt's iteration cap (default 1000)")
-    p.add_argument("--no-warm-start", action="store_true", help="start ipopt at rest, not from the per-step run")
+    p.add_argument("--warm-start", choices=WARM_STARTS, default="closed_form",
+                   help="where ipopt starts: the per-step eq. (4) without limits (default), the formulation's own "
+                        "per-step run, or at rest")
+    p.add_argument("--compiled", action="store_true",
+                   help="solve on generated C, compiled once per problem and cached (full-length tasks: much faster)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>_plan)")
     p.set_defaults(func=run)
@@ -48,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     res = plan(args.robot, args.formulation, args.task, control_dt=args.control_dt, dt=args.dt, floor=args.floor,
                params=parse_assignments(args.param, "--param"),
                task_params=parse_assignments(args.task_param, "--task-param"),
-               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=not args.no_warm_start)
+               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=args.warm_start, compiled=args.compiled)
     with OutputLock(out, command="wdcmm-qp plan"):
         npz, js = res.save(out, name)
     m = res.metrics

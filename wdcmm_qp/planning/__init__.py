@@ -3,8 +3,8 @@ the planner that solves it and re-simulates the plan as an ordinary run (:mod:`.
 
 from .model import DiscreteModel, discrete_model, sinc
 from .nlp import PlanProblem, PlanSolution, build_problem, solve_problem
-from .plan import CONTROL_DT, FLOOR, plan
+from .plan import CONTROL_DT, FLOOR, WARM_STARTS, plan
 from .replay import ControlReplay
 
-__all__ = ["CONTROL_DT", "FLOOR", "ControlReplay", "DiscreteModel", "PlanProblem", "PlanSolution", "build_problem",
-           "discrete_model", "plan", "sinc", "solve_problem"]
+__all__ = ["CONTROL_DT", "FLOOR", "WARM_STARTS", "ControlReplay", "DiscreteModel", "PlanProblem", "PlanSolution",
+           "build_problem", "discrete_model", "plan", "sinc", "solve_problem"]

@@ -114,7 +114,8 @@ def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
 
 def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits: LimitSet, *,
                   duration: float, control_dt: float, samples: int, dt: float, lambda_p: float, eta: float,
-                  Lambda: np.ndarray, floor: float, ipopt_options: dict[str, Any] | None = None) -> PlanProblem:
+                  Lambda: np.ndarray, floor: float, ipopt_options: dict[str, Any] | None = None,
+                  compiled: bool = False) -> PlanProblem:
     """Build the NLP of the module docstring.
 
     Args:
@@ -123,7 +124,10 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         limits: the formulation's limits. duration: D [s]. control_dt: H [s], D / N.
         samples: M per interval. dt: the run's step [s] (the acceleration bound's step).
         lambda_p: tracking weight [1/s]. eta, Lambda: damping of eq. (4). floor: w_arm floor [-].
-        ipopt_options: ipopt options over the defaults (``tol`` 1e-10, ``max_iter`` 1000, quiet).
+        ipopt_options: ipopt options over the defaults (``tol`` 1e-8, constraint violation 1e-9 [m, rad]
+            also at an acceptable point, ``max_iter`` 1000, bounds neither relaxed nor left, quiet).
+        compiled: solve on generated C, compiled once and cached (:mod:`.compiled`; needs cc): the
+            same problem, each iteration about 10 times faster than on CasADi's graph.
     """
     N = int(round(duration / control_dt))
     M = int(samples)
@@ -167,14 +171,22 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         xub[3:3 + n, 1:] = np.asarray(limits.pos_upper)[:, None]
     lbx = np.r_[xlb.ravel(order="F"), np.tile(vlb, N)]
     ubx = np.r_[xub.ravel(order="F"), np.tile(vub, N)]
-    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 1000,
+    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-9,
+                                           "acceptable_constr_viol_tol": 1e-9, "max_iter": 1000,
                                            "bound_relax_factor": 0.0, "honor_original_bounds": "yes"}}
     opts["ipopt"].update(ipopt_options or {})
     nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": ca.vertcat(*g)}
-    solver = ca.nlpsol("wdcmm_plan", "ipopt", nlp, opts)
+    build: dict[str, Any] = {"compiled": False}
+    if compiled:
+        from .compiled import compiled_solver
+
+        solver, build = compiled_solver("wdcmm_plan", nlp, opts)
+    else:
+        solver = ca.nlpsol("wdcmm_plan", "ipopt", nlp, opts)
     meta = {"n_intervals": N, "samples_per_interval": M, "control_dt_s": control_dt, "floor": floor,
             "lambda_p": lambda_p, "eta": eta, "Lambda": [float(v) for v in Lambda], "w_arm_0": w0,
-            "acceleration_step_s": dt if limits.acc_max is not None else None, "ipopt": opts["ipopt"]}
+            "acceleration_step_s": dt if limits.acc_max is not None else None, "ipopt": opts["ipopt"],
+            "build": build}
     return PlanProblem(solver, N, M, control_dt, nx, nu, np.asarray(x0, dtype=float), r_d, lbx, ubx,
                        np.concatenate(lbg), np.concatenate(ubg), w0, floor, meta)
 

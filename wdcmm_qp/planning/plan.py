@@ -60,23 +60,35 @@ def check_floor(floor: Any) -> float:
     return float(floor)
 
 
-def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int) -> tuple[np.ndarray, np.ndarray, str]:
-    """States at the nodes and interval-mean controls of the formulation's per-step run (its partial
-    record when it stops early, the last state held after it)."""
+#: Where ipopt starts: the per-step eq. (4) without the limits (closed form, the formulation's nu,
+#: eta, lambda_p, Lambda), the formulation's own per-step run, or the start at rest.
+WARM_STARTS = ("closed_form", "law", "rest")
+
+
+def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """States at the nodes and interval-mean controls of a per-step run (its partial record when it
+    stops early, the last state held after it), or the start at rest."""
     from ..simulator import simulate
 
-    try:
-        res = simulate(cfg, kinematics=kin)
-        how = "per-step run"
-    except SimulationError as exc:
-        res = exc.result
-        how = f"per-step run, stopped early ({exc})"
     n = cfg.robot.n_arm
+    if how == "closed_form":
+        f = cfg.formulation
+        free = Formulation(f"{f.name}_closed_form", law="wdcmm", nu=f.nu, eta=f.eta, lambda_p=f.lambda_p,
+                           Lambda=tuple(f.Lambda_diag(cfg.robot.n_q).tolist()))
+        cfg = cfg.model_copy(update={"formulation": free, "solver": type(cfg.solver)()})
+    res: SimulationResult | None = None
+    if how != "rest":
+        try:
+            res = simulate(cfg, kinematics=kin)
+            how = f"{how}: per-step run of {cfg.formulation.name!r}"
+        except SimulationError as exc:
+            res = exc.result
+            how = f"{how}: per-step run of {cfg.formulation.name!r}, stopped early ({exc})"
     nx, nu = 5 + n, 2 + n
     rows = len(res.t) if res is not None else 0
     if rows == 0:
         p0 = cfg.task.initial_p(n)
-        return np.tile(np.r_[p0, 0.0, 0.0][:, None], N + 1), np.zeros((nu, N)), "start held (no per-step run)"
+        return np.tile(np.r_[p0, 0.0, 0.0][:, None], N + 1), np.zeros((nu, N)), "rest: the start held"
     assert res is not None
     xs = np.hstack((res.pose, res.q[:, 2:], res.q[:, :2]))
     idx = np.minimum(np.arange(N + 1) * M, rows - 1)
@@ -100,7 +112,8 @@ def plan(
     params: dict[str, Any] | None = None,
     task_params: dict[str, Any] | None = None,
     ipopt_options: dict[str, Any] | None = None,
-    warm_start: bool = True,
+    warm_start: str = "closed_form",
+    compiled: bool = False,
 ) -> SimulationResult:
     """Plan ``task`` under ``formulation``'s limits over the whole task, and re-simulate the plan.
 
@@ -112,7 +125,11 @@ def plan(
         dt: the run's step [s]: the re-simulation's RK4 step and the plan's sampling.
         floor: w_arm >= floor w_arm(0) at every sample (0: no floor) [-].
         ipopt_options: ipopt options over the planner's (``max_iter``, ``tol``, ``print_level``, ...).
-        warm_start: start ipopt from the formulation's per-step run (else from the start, at rest).
+        warm_start: where ipopt starts (:data:`WARM_STARTS`): ``"closed_form"`` (default), the per-step
+            eq. (4) with the formulation's parameters and no limits (on the path; its controls are
+            clipped into the box), ``"law"``, the formulation's own per-step run (under the limits it
+            leaves the path, and ipopt starts far from the optimum), or ``"rest"``.
+        compiled: solve on generated C, compiled once per problem and cached (:mod:`.compiled`).
 
     Returns:
         The re-simulated run; ``params["plan"]`` holds the NLP's settings and the solve, the events
@@ -134,6 +151,9 @@ def plan(
     if ipopt_options is not None and not isinstance(ipopt_options, dict):
         raise ConfigError(f"ipopt_options must be a dict, got {ipopt_options!r}", name="ipopt_options",
                           value=ipopt_options)
+    if warm_start not in WARM_STARTS:
+        raise ConfigError(f"warm_start must be one of {list(WARM_STARTS)}, got {warm_start!r}", name="warm_start",
+                          value=warm_start)
     kin = cfg.check_start()
     rob = cfg.robot
     n = rob.n_arm
@@ -150,11 +170,8 @@ def plan(
     r_d = np.column_stack([ref(float(t), -1 if k == N * M else 1)[0] for k, t in enumerate(times)])
     problem = build_problem(model, x0, r_d, limits, duration=cfg.task.duration, control_dt=H, samples=M, dt=h,
                             lambda_p=form.lambda_p, eta=form.eta, Lambda=form.Lambda_diag(rob.n_q), floor=fl,
-                            ipopt_options=ipopt_options)
-    if warm_start:
-        Xg, Ug, how = _warm_start(cfg, kin, N, M)
-    else:
-        Xg, Ug, how = np.tile(x0[:, None], N + 1), np.zeros((model.nu, N)), "start held"
+                            ipopt_options=ipopt_options, compiled=compiled)
+    Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start)
     sol = solve_problem(problem, Xg, Ug)
     solve = {"status": sol.status, "iterations": sol.iterations, "solve_time_s": sol.solve_time,
              "objective": sol.objective, "warm_start": how}
