@@ -171,11 +171,12 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         xub[3:3 + n, 1:] = np.asarray(limits.pos_upper)[:, None]
     lbx = np.r_[xlb.ravel(order="F"), np.tile(vlb, N)]
     ubx = np.r_[xub.ravel(order="F"), np.tile(vub, N)]
-    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-9,
-                                           "acceptable_constr_viol_tol": 1e-9, "max_iter": 1000,
-                                           "bound_relax_factor": 0.0, "honor_original_bounds": "yes"}}
-    opts["ipopt"].update(ipopt_options or {})
-    nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": ca.vertcat(*g)}
+    ipopt: dict[str, Any] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-9,
+                             "acceptable_constr_viol_tol": 1e-9, "max_iter": 1000, "bound_relax_factor": 0.0,
+                             "honor_original_bounds": "yes"}
+    ipopt.update(ipopt_options or {})
+    opts: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
+    nlp: dict[str, Any] = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": ca.vertcat(*g)}
     build: dict[str, Any] = {"compiled": False}
     if compiled:
         from .compiled import compiled_solver
