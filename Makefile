@@ -23,9 +23,11 @@ test: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
 	$(BIN)/pytest -q -n $(TEST_JOBS) --dist loadfile --durations=15
 
-# Install with the test extras and check the code: ruff (style, imports, common bugs) and mypy
-# (types of every module, the public API included; settings in pyproject.toml).
+# Install with the test extras and check the code: ruff (style, imports, common bugs), mypy (types of
+# every module, the public API included) and import-linter (the layers and no import cycles,
+# docs/architecture.md); settings in pyproject.toml.
 lint: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
 	$(BIN)/ruff check wdcmm_qp tests benchmarks examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports

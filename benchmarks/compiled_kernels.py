@@ -18,7 +18,8 @@ import time
 
 import wdcmm_qp as w
 from wdcmm_qp.bench import peers, step_profile
-from wdcmm_qp.kernels.functions import law_kernel, qp_data_kernel, rk4_kernel
+from wdcmm_qp.kernels.functions import law_kernel, rk4_kernel
+from wdcmm_qp.kernels.qp_data import qp_data_kernel
 from wdcmm_qp.kernels.qp_step import CertificateKernel
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import wdcmm_qp as w
-from wdcmm_qp.acceleration import simulate_acceleration
+from wdcmm_qp.acc_simulation import simulate_acceleration
 from wdcmm_qp.trajectories import CircleTrajectory
 
 GAINS = {"kp": 400.0, "kv": 40.0, "kn": 10.0}

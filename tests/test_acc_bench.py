@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wdcmm_qp.acceleration import simulate_acceleration
+from wdcmm_qp.acc_simulation import simulate_acceleration
 from wdcmm_qp.bench import problem_sets as psm
 from wdcmm_qp.bench.runner import BenchConfig, record_key, run_benchmark
 

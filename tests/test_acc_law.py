@@ -175,7 +175,7 @@ def test_constrained_step_against_bounded_least_squares(cases):
 
 
 def test_velocity_level_formulations_are_refused():
-    from wdcmm_qp.acceleration.law import make_acceleration_law
+    from wdcmm_qp.acceleration.make import make_acceleration_law
 
     with pytest.raises(w.ConfigError, match="velocity-level"):
         make_acceleration_law(w.load_formulation("wdcmm"), 8)

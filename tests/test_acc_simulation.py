@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import wdcmm_qp as w
-from wdcmm_qp.acceleration import simulate_acceleration
+from wdcmm_qp.acc_simulation import simulate_acceleration
 from wdcmm_qp.trajectories import CircleTrajectory, VTrajectory
 
 VMAX = np.r_[4.0, 4.0, np.full(6, 0.3)]  # acc_wdcmm_qp_limits [rad/s]

@@ -11,8 +11,9 @@ import pytest
 from fault_tasks import BrokenCircle, parallel_wheels_task
 
 from wdcmm_qp import CircleTask, ConfigError, SimulationError, simulate
-from wdcmm_qp.adaptive import applies, simulate_adaptive
+from wdcmm_qp.adaptive import applies
 from wdcmm_qp.paper.readings import get_reading
+from wdcmm_qp.simulator import simulate_adaptive
 from wdcmm_qp.trajectories import VTrajectory
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")

@@ -8,7 +8,7 @@ import pytest
 from fault_tasks import BrokenCircle
 
 from wdcmm_qp import CircleTask, SimulationError, simulate
-from wdcmm_qp.kernels.batch import simulate_batch
+from wdcmm_qp.batch import simulate_batch
 from wdcmm_qp.sweep import run_sweep
 
 ARRAYS = ("t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm")

@@ -18,12 +18,13 @@ section IV reproduced), :mod:`.experiments` (the constrained experiment), :mod:`
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from .version import __version__
+
 if TYPE_CHECKING:
+    from .acc_simulation import simulate_acceleration
     from .config import RunConfig, SolverOptions, make_run_config
     from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, Step, VelocityLimit
     from .errors import ConfigError, ModelError, OutputError, SimulationError, SolverError, WdcmmError
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     from .qp.damper import ManipulabilityDamper
     from .result import SimulationResult
     from .robot import Platform, Robot, load_robot
-    from .simulator import simulate
+    from .simulator import simulate, simulate_adaptive
     from .tasks import CircleTask, Task, VTask, make_task  # deprecated aliases of the trajectory names
     from .trajectories import (
         CallableTrajectory,
@@ -60,7 +61,8 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ".qp.damper": ("ManipulabilityDamper",),
     ".result": ("SimulationResult",),
     ".robot": ("Platform", "Robot", "load_robot"),
-    ".simulator": ("simulate",),
+    ".simulator": ("simulate", "simulate_adaptive"),
+    ".acc_simulation": ("simulate_acceleration",),
     ".tasks": ("CircleTask", "Task", "VTask", "make_task"),
     ".trajectories": ("CallableTrajectory", "CircleTrajectory", "Reference", "SampledTrajectory", "Trajectory",
                       "VTrajectory", "WaypointTrajectory", "from_callable", "from_csv", "from_samples",
@@ -88,7 +90,8 @@ __all__ = [
     "__version__", "WdcmmError", "ConfigError", "ModelError", "OutputError", "SimulationError",
     "SolverError", "Formulation", "load_formulation", "available_formulations", "Kinematics",
     "KinematicState", "ClosedFormLaw", "make_law", "wdcmm_velocity", "SimulationResult", "Platform",
-    "Robot", "load_robot", "simulate", "Trajectory", "Reference", "CircleTrajectory", "VTrajectory",
+    "Robot", "load_robot", "simulate", "simulate_acceleration", "simulate_adaptive",
+    "Trajectory", "Reference", "CircleTrajectory", "VTrajectory",
     "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
     "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
     "Controller", "Parameters", "Step", "VelocityLimit", "JointPositionLimit", "AccelerationLimit",

@@ -1,6 +1,6 @@
 """A closed-form law under an adaptive scipy integrator, its rate evaluated in compiled code.
 
-:func:`simulate_adaptive` integrates exactly as :func:`wdcmm_qp.simulator.simulate` does with an
+:func:`wdcmm_qp.simulator.simulate_adaptive` integrates exactly as :func:`wdcmm_qp.simulator.simulate` does with an
 adaptive method: scipy's ``solve_ivp`` with the same method, ``rtol`` and ``atol``, restarted at
 every breakpoint of the reference with its one-sided values, recorded on the uniform grid with the
 law re-evaluated at each recorded state. Only the rate ``p' = T(phi) qdot``, ``qdot`` from paper
@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from .config import make_run_config
 from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot
 
 ADAPTIVE_LAWS = ("mvn", "gradient_projection", "wdcmm")
-"""The laws :func:`simulate_adaptive` evaluates in compiled code (the closed-form ones)."""
+"""The laws :func:`wdcmm_qp.simulator.simulate_adaptive` evaluates in compiled code (the closed-form ones)."""
 
 
 class _Fallback(Exception):
@@ -38,30 +37,8 @@ class _Fallback(Exception):
 
 
 def applies(formulation_law: str, integrator: str) -> bool:
-    """Whether :func:`simulate_adaptive` evaluates a run of this law and integrator in compiled code."""
+    """Whether :func:`wdcmm_qp.simulator.simulate_adaptive` runs this law and integrator in compiled code."""
     return integrator != "rk4" and formulation_law in ADAPTIVE_LAWS
-
-
-def simulate_adaptive(robot: Robot | str, formulation: Any, task: Any, *, dt: float = 0.01,
-                      integrator: str = "RK45", rtol: float = 1e-10, atol: float = 1e-12,
-                      kinematics: Kinematics | None = None) -> SimulationResult:
-    """:func:`wdcmm_qp.simulator.simulate` of a closed-form formulation under the adaptive
-    ``integrator`` with ``compiled=True`` (see module docstring); the same arguments, validated
-    the same way (and refused for another law or RK4).
-
-    Raises:
-        ConfigError: a bad argument, a law that is not closed-form, or ``integrator="rk4"``.
-        SimulationError: the run stopped early (made by the Python path; ``err.result``).
-    """
-    from .errors import ConfigError
-    from .simulator import simulate
-
-    cfg = make_run_config(robot, formulation, task, dt=dt, integrator=integrator, rtol=rtol, atol=atol)
-    if not applies(cfg.formulation.law, cfg.integrator):
-        raise ConfigError(f"simulate_adaptive runs the closed-form laws {list(ADAPTIVE_LAWS)} under an adaptive "
-                          f"integrator, not law {cfg.formulation.law!r} under {cfg.integrator!r}", name="integrator",
-                          value=cfg.integrator)
-    return simulate(cfg, kinematics=kinematics, compiled=True)
 
 
 def run_adaptive(robot: Robot, form: Any, kin: Kinematics, ref: Any, p0: np.ndarray, times: list[float],

@@ -145,7 +145,7 @@ class RunConfig(BaseModel):
         from .laws import make_law
 
         if self.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
-            from .acceleration import make_acceleration_law as make_law  # type: ignore[assignment]
+            from .acceleration.make import make_acceleration_law as make_law  # type: ignore[assignment]
         try:
             law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
         except ImportError as exc:

@@ -16,7 +16,7 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
 :attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
 laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
-their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`).
+their tables are validated on loading (:mod:`wdcmm_qp.acc_spec`).
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ class Formulation:
             raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}", name="Lambda",
                               value=self.Lambda)
         if self.law in ACCELERATION_LAWS:
-            from .acceleration.spec import check_formulation
+            from .acc_spec import check_formulation
 
             check_formulation(self)
 

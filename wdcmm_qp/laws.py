@@ -94,7 +94,7 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
     """
     if formulation.law.startswith("acc_"):
         raise ConfigError(f"formulation {formulation.name!r} is acceleration-level (law {formulation.law!r}): run "
-                          "it with wdcmm_qp.acceleration.simulate_acceleration", name="law", value=formulation.law)
+                          "it with wdcmm_qp.simulate_acceleration", name="law", value=formulation.law)
     if formulation.law == "qp":
         from .qp import make_qp_law  # the QP layer; imported lazily (it is the heavier part)
 

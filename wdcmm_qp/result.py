@@ -101,7 +101,7 @@ class SimulationResult:
             ConfigError: ``name`` is not a plain file name.
             OutputError: the directory or files cannot be written, or a target is refused.
         """
-        from . import __version__
+        from .version import __version__
 
         plain_name(name, "run name")
         d = ensure_out_dir(out_dir)

@@ -138,7 +138,7 @@ def simulate(
         ConfigError: bad parameter (before any step is taken).
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
-    from . import __version__
+    from .version import __version__
 
     if isinstance(robot, RunConfig):
         refuse_with("RunConfig", formulation=(formulation, "wdcmm"), task=(task, None), dt=(dt, 0.01),
@@ -307,6 +307,27 @@ def simulate(
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
     return rec.result(params, events)
+
+
+def simulate_adaptive(robot: Robot | str, formulation: Any, task: Any, *, dt: float = 0.01,
+                      integrator: str = "RK45", rtol: float = 1e-10, atol: float = 1e-12,
+                      kinematics: Kinematics | None = None) -> SimulationResult:
+    """:func:`simulate` of a closed-form formulation under the adaptive
+    ``integrator`` with ``compiled=True`` (:mod:`wdcmm_qp.adaptive`); the same arguments, validated
+    the same way (and refused for another law or RK4).
+
+    Raises:
+        ConfigError: a bad argument, a law that is not closed-form, or ``integrator="rk4"``.
+        SimulationError: the run stopped early (made by the Python path; ``err.result``).
+    """
+    from .adaptive import ADAPTIVE_LAWS, applies
+
+    cfg = make_run_config(robot, formulation, task, dt=dt, integrator=integrator, rtol=rtol, atol=atol)
+    if not applies(cfg.formulation.law, cfg.integrator):
+        raise ConfigError(f"simulate_adaptive runs the closed-form laws {list(ADAPTIVE_LAWS)} under an adaptive "
+                          f"integrator, not law {cfg.formulation.law!r} under {cfg.integrator!r}", name="integrator",
+                          value=cfg.integrator)
+    return simulate(cfg, kinematics=kinematics, compiled=True)
 
 
 def _anchored(task: Trajectory, r0: np.ndarray) -> Reference:

@@ -28,11 +28,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..acc_spec import Gains, check_formulation
 from ..errors import ConfigError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
 from ..resolution import wdcmm_velocity
-from .spec import ACCELERATION_LAWS, Gains, check_formulation
 
 
 class AccelerationLaw(Protocol):
@@ -93,24 +93,3 @@ class ClosedFormAccelerationLaw:
 
     def describe(self) -> dict[str, Any]:
         return {"law": "acc_wdcmm", "gains": self.gains.to_dict()}
-
-
-def make_acceleration_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any) -> AccelerationLaw:
-    """The law of an acceleration-level formulation: closed form (``acc_wdcmm``) or QP (``acc_qp``,
-    options ``solver=``, ``settings=``, ``warm_start=``, ``fallback=``, ``form=``).
-
-    Raises:
-        ConfigError: a velocity-level formulation, or options for the closed form.
-    """
-    if formulation.law not in ACCELERATION_LAWS:
-        raise ConfigError(f"formulation {formulation.name!r} has the velocity-level law {formulation.law!r}; the "
-                          f"acceleration-level laws are {list(ACCELERATION_LAWS)}", name="formulation",
-                          value=formulation.name)
-    if formulation.law == "acc_qp":
-        from .qp_law import AccelerationQPLaw
-
-        return AccelerationQPLaw(formulation, n_q, robot=robot, **kw)
-    if kw:
-        raise ConfigError(f"options {sorted(kw)} apply only to acceleration-level QP formulations", name="options",
-                          value=sorted(kw))
-    return ClosedFormAccelerationLaw(formulation, n_q)

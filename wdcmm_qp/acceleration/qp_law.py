@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ..acc_spec import check_formulation
 from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
 from ..kinematics import KinematicState
@@ -37,7 +38,6 @@ from ..qp.law import QPLaw
 from ..qp.problem import QPProblem
 from ..qp.step_certificate import certify
 from .law import wdcmm_acceleration
-from .spec import check_formulation
 
 FORMS = ("deviation", "textbook")
 
@@ -113,7 +113,7 @@ class AccelerationQPLaw(QPLaw):
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         raise ConfigError("an acceleration-level law resolves q-ddot: call accelerate(), or run it with "
-                          "wdcmm_qp.acceleration.simulate_acceleration", name="law", value="acc_qp")
+                          "wdcmm_qp.simulate_acceleration", name="law", value="acc_qp")
 
     def box_at(self, qdot: np.ndarray, dt: float | None) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The box (A8) on q'' at velocity qdot, or (None, None) without limits."""

@@ -1,7 +1,7 @@
 """Problem sets of the acceleration-level law for the solver benchmark (acc_derivation.md eq. (A7)).
 
 Generated like the velocity-level sets (:mod:`.problem_sets`): the set's run
-(:func:`wdcmm_qp.acceleration.simulate_acceleration`, RK4, dt = 0.01 s) and, at every recorded
+(:func:`wdcmm_qp.simulate_acceleration`, RK4, dt = 0.01 s) and, at every recorded
 step (subsampled with the stride), what the law saw, recomputed from the recorded state (the
 recorded q'' is the law at the recorded state): J, xi, the task acceleration
 ``a_task = a_d - J' q'`` [m/s^2] (stored as ``r_prime``) and the velocity q'_k [rad/s] (stored as
@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from ..acc_simulation import simulate_acceleration
 from ..acceleration import (
     AccelerationKinematics,
     acceleration_box,
     build_acceleration_qp,
     commanded_acceleration,
-    simulate_acceleration,
     wdcmm_acceleration,
 )
 from ..formulation import Formulation, load_formulation
@@ -72,12 +72,12 @@ class AccelerationSteps:
 
 def generate_acceleration(spec: Any, *, stride: int, robot: Any, variant: str) -> Any:
     """The :class:`~.problem_set.ProblemSet` of an acceleration-level spec (module docstring)."""
-    from .. import __version__
     from ..kinematics import Kinematics
     from ..trajectories import make_trajectory
+    from ..version import __version__
     from .problem_set import FORMAT_VERSION, ProblemSet, checksum
-    from .problem_sets import sim_solver
     from .reference import active_count, exact_box_qp
+    from .settings import sim_solver
 
     form = load_formulation(spec.formulation)
     task = make_trajectory(spec.task)

@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from ..infra.manifest import check_target
 from ..qp.eq4 import build_wdcmm_qp
 from .problem_set import FORMAT_VERSION, ProblemSet, checksum, load_set, save_set, set_path
+from .settings import sim_solver
 
 
 @dataclass(frozen=True)
@@ -93,24 +94,9 @@ class _Capture:
         return getattr(self.law, name)
 
 
-def sim_solver() -> str:
-    """The solver the constrained trajectories are simulated with: DAQP (direct backend if present)."""
-    from ..qp.backends import make_backend
-
-    for name in ("daqp", "qpsolvers:daqp", "quadprog"):
-        try:
-            make_backend(name, 2)
-            return name
-        except ConfigError:
-            continue
-    raise ConfigError("no exact QP solver (daqp, quadprog) is installed to simulate the constrained sets",
-                      name="solver", value=None)
-
-
 def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, variant: str = "full"
              ) -> ProblemSet:
     """Run the task under the spec's formulation and build its problem set (see module docstring)."""
-    from .. import __version__
     from ..formulation import load_formulation
     from ..kinematics import Kinematics
     from ..laws import make_law
@@ -118,6 +104,7 @@ def generate(spec: SetSpec, *, stride: int = FULL_STRIDE, robot: Any = None, var
     from ..robot import load_robot
     from ..simulator import simulate
     from ..tasks import make_task
+    from ..version import __version__
     from .reference import active_count, exact_box_qp
 
     robot = robot if robot is not None else load_robot("wmsdm")

@@ -96,3 +96,17 @@ ROUTING_NOTES: dict[str, str] = {
     "highs": "through qpsolvers; default and high_accuracy give identical iterates here (HiGHS' QP solver keeps "
              "primal feasibility and ignores the primal tolerance, per qpbenchmark's note)",
 }
+
+
+def sim_solver() -> str:
+    """The solver the constrained trajectories are simulated with: DAQP (direct backend if present)."""
+    from ..qp.backends import make_backend
+
+    for name in ("daqp", "qpsolvers:daqp", "quadprog"):
+        try:
+            make_backend(name, 2)
+            return name
+        except ConfigError:
+            continue
+    raise ConfigError("no exact QP solver (daqp, quadprog) is installed to simulate the constrained sets",
+                      name="solver", value=None)

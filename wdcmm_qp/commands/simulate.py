@@ -56,6 +56,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate_acceleration(cfg: Any, kin: Any) -> Any:
-    from ..acceleration import simulate_acceleration
+    from ..acc_simulation import simulate_acceleration
 
     return simulate_acceleration(cfg, kinematics=kin)

@@ -117,10 +117,3 @@ def rk4_kernel(robot: Robot, free: tuple[int, ...], *, cache: str | Path | None 
     from .trajectory import driver_c
 
     return _load("wdcmm_rk4", robot, free, rk4_function, cache, driver_c(5 + robot.n_arm, robot.n_q))
-
-
-def qp_data_kernel(robot: Robot, free: tuple[int, ...], *, cache: str | Path | None = None) -> Kernel:
-    """The compiled QP-data kernel (:mod:`.qp_data`) of ``robot`` (cached)."""
-    from .qp_data import qp_data_function
-
-    return _load("wdcmm_qp_data", robot, free, qp_data_function, cache)

@@ -28,11 +28,14 @@ x4 [rad/s].
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 
 from ..robot import Robot
+from .cache import Kernel
 from .closed_form import _damped
-from .functions import _Parts
+from .functions import _load, _Parts
 from .linalg import RCOND, pinv_apply, row_svd
 
 #: Dependence threshold of the undamped columns (as :func:`wdcmm_qp.qp.eq4.metric`).
@@ -173,3 +176,8 @@ def qp_data_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Funct
     G, n, M, dep, low = qp_data_expr(J, xi, prm, free)
     out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), dep, low)
     return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"])
+
+
+def qp_data_kernel(robot: Robot, free: tuple[int, ...], *, cache: str | Path | None = None) -> Kernel:
+    """The compiled QP-data kernel (:mod:`.qp_data`) of ``robot`` (cached)."""
+    return _load("wdcmm_qp_data", robot, free, qp_data_function, cache)

@@ -34,7 +34,7 @@ from ..qp.problem import QPProblem
 from ..robot import Robot
 from .buffer import Buffered
 from .closed_form import structure
-from .functions import qp_data_kernel
+from .qp_data import qp_data_kernel
 from .qp_step import NO_BOUNDS, CertificateKernel, FastBox, inside_certificate
 
 

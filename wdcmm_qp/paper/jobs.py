@@ -33,8 +33,7 @@ def model(robot: str) -> tuple[Robot, Kinematics]:
 def run_job(robot: str, spec: RunSpec, reading: str, dt: float, integrator: str | None,
              out_dirs: list[str]) -> tuple[SimulationResult, str | None, float, list[tuple[Path, Path]]]:
     """Simulate one run under a reading and save it in each of ``out_dirs``; (result, error or None, seconds, files)."""
-    from ..adaptive import simulate_adaptive
-    from ..simulator import simulate
+    from ..simulator import simulate, simulate_adaptive
 
     t0 = time.perf_counter()
     rob, kin = model(robot)

@@ -28,7 +28,7 @@ def write_claims_json(path: str | Path, claims: list[Claim], *, params: dict[str
     Raises:
         OutputError: the file cannot be written.
     """
-    from .. import __version__
+    from ..version import __version__
 
     n_hold = sum(c.holds for c in claims)
     doc = {"version": __version__, "params": params, "wall_time_s": wall_time_s,

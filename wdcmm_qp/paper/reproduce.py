@@ -237,7 +237,7 @@ def _reproduce(out: Path, outcomes: dict[str, ReadingOutcome], jobs: dict[str, l
                progress: Callable[[str], None] | None, rob: Robot, kin: Kinematics,
                t_start: float, replays: bool = True) -> ReproduceReport:
     """The runs, figures and reports of :func:`reproduce` (inputs checked, ``out`` locked)."""
-    from .. import __version__
+    from ..version import __version__
 
     ensure_out_dir(out)
     for oc in outcomes.values():

@@ -79,8 +79,8 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     ``cell``: the trajectory id, formulation and robot names; ``config``: its
     :class:`~wdcmm_qp.config.RunConfig`.
     """
-    from .. import __version__
     from ..simulator import simulate
+    from ..version import __version__
 
     t0, c0 = time.perf_counter(), time.process_time()
     rec: dict[str, Any] = {**cell, "status": "ok", "error_type": None, "error": None, "expected": True,

@@ -80,7 +80,7 @@ def run_sweep(
         max_cells: refuse a sweep of more cells than this; max_steps: a cell's run of more steps
             (``None``: no cap; :mod:`wdcmm_qp.budget`).
         compiled: run the cells with generated C (``simulate(..., compiled=True)``); cells of a
-            closed-form formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same
+            closed-form formulation then run as batches (:mod:`wdcmm_qp.batch`). Same
             table (timing columns aside).
 
     Returns:

@@ -68,7 +68,7 @@ class SweepStore:
 
     def __init__(self, out: str | Path, spec: StoreSpec, *, overwrite: bool = False,
                  log: Callable[[str], None] | None = None) -> None:
-        from .. import __version__
+        from ..version import __version__
 
         self.log = log or (lambda _msg: None)
         self.out = Path(out)

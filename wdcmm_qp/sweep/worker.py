@@ -46,8 +46,8 @@ def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = Non
     SimulationResult or the SimulationError that stopped it) when it was computed in a batch
     (:func:`run_batch`), which took ``wall_s`` per cell.
     """
-    from .. import __version__
     from ..simulator import simulate
+    from ..version import __version__
 
     t0 = time.perf_counter()
     rec: dict[str, Any] = {"nu": float(nu), "eta": float(eta), "status": "ok", "error_type": None,
@@ -99,8 +99,8 @@ def batchable(common: dict[str, Any]) -> bool:
 
 def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[dict[str, Any]]:
     """The records of several cells of a closed-form formulation, computed as one batch
-    (:func:`wdcmm_qp.kernels.batch.simulate_batch`); same records as :func:`run_cell`."""
-    from ..kernels.batch import simulate_batch
+    (:func:`wdcmm_qp.batch.simulate_batch`); same records as :func:`run_cell`."""
+    from ..batch import simulate_batch
 
     t0 = time.perf_counter()
     try:

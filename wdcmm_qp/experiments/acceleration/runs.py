@@ -96,7 +96,7 @@ def measure(res: SimulationResult) -> dict[str, Any]:
 def run_one(spec: AccRunSpec, out: str, dt: float) -> dict[str, Any]:
     """Simulate, save and measure one run (a process-pool job); a run that stops early is recorded
     with its error and measured on what it recorded."""
-    from ...acceleration import simulate_acceleration
+    from ...acc_simulation import simulate_acceleration
     from ...simulator import simulate
     from ...trajectories import make_trajectory
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 from numbers import Integral, Real
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ...errors import ConfigError
+
+if TYPE_CHECKING:
+    from ..problem import QPProblem
 
 #: Kinds a setting may have: "bool" (True/False or 0/1), "int" (>= 0), "float" (finite or +inf,
 #: >= 0; an int is fine), "real" (any finite float, sign free), or a tuple of accepted values.
@@ -102,3 +105,29 @@ def row_bounds(lc: np.ndarray | None, uc: np.ndarray | None, m: int, big: float
     if m and not ((lo <= up).all() and lo.max() < big and up.min() > -big):
         raise InfeasibleBounds(INFEASIBLE_ROWS)
     return lo, up, lo == up
+
+
+Box = tuple[np.ndarray, np.ndarray]
+Rows = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def problem_bounds(problem: QPProblem, big: float) -> tuple[Box | None, Rows | None]:
+    """The problem's box (:func:`box_bounds`) and constraint rows (:func:`row_bounds`, None when
+    it has no rows), sanitised for a solver whose infinity is ``big``.
+
+    Raises:
+        InfeasibleBounds: as :func:`box_bounds` and :func:`row_bounds`.
+    """
+    m = 0 if problem.C is None else problem.C.shape[0]
+    box = box_bounds(problem.lb, problem.ub, problem.n, big)
+    return box, (row_bounds(problem.lc, problem.uc, m, big) if m else None)
+
+
+def stacked_bounds(box: Box | None, rows: Rows | None) -> Box | None:
+    """(lo, up) of the stacked constraints ``[I; C]`` (the box's rows first, then C's), or None when
+    there is neither."""
+    if rows is None:
+        return box
+    if box is None:
+        return rows[0], rows[1]
+    return np.concatenate([box[0], rows[0]]), np.concatenate([box[1], rows[1]])

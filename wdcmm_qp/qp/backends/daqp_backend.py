@@ -49,7 +49,7 @@ import numpy as np
 
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
+from ._common import InfeasibleBounds, Kind, check_setting_types, problem_bounds, stacked_bounds
 from .base import Backend, QPSolution
 
 #: DAQP's infinity: bounds at or beyond it are never activated.
@@ -178,23 +178,14 @@ class DaqpBackend(Backend):
         n, C = problem.n, problem.C
         m = 0 if C is None else C.shape[0]
         try:
-            box = box_bounds(problem.lb, problem.ub, n, DAQP_INF)
-            rows = row_bounds(problem.lc, problem.uc, m, DAQP_INF) if m else None
+            box, rows = problem_bounds(problem, DAQP_INF)
         except InfeasibleBounds as exc:
             return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         # own copies: DAQP keeps pointers into the arrays it is given
         H = np.array(problem.H, dtype=np.float64, order="C")
         f = np.array(problem.f, dtype=np.float64)
         A = np.array(C, dtype=np.float64, order="C") if m else np.zeros((0, n))
-        parts_u, parts_l = [], []
-        if box is not None:
-            parts_l.append(box[0])
-            parts_u.append(box[1])
-        if rows is not None:
-            parts_l.append(rows[0])
-            parts_u.append(rows[1])
-        bl = np.concatenate(parts_l) if parts_l else np.zeros(0)
-        bu = np.concatenate(parts_u) if parts_u else np.zeros(0)
+        bl, bu = stacked_bounds(box, rows) or (np.zeros(0), np.zeros(0))
         key = (n, box is not None, m, None if rows is None else rows[2].tobytes())
         if self._model is None or key != self._key:
             self.reset()

@@ -49,7 +49,7 @@ import scipy.sparse as sp
 from ...budget import SOLVER_TIME_LIMIT_S
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
+from ._common import InfeasibleBounds, Kind, check_setting_types, problem_bounds, stacked_bounds
 from .base import Backend, QPSolution
 
 #: OSQP's infinity (``osqp.constant("OSQP_INFTY")``): bounds beyond it are treated as absent.
@@ -195,19 +195,12 @@ class OsqpBackend(Backend):
         n, C = problem.n, problem.C
         m = 0 if C is None else C.shape[0]
         try:
-            box = box_bounds(problem.lb, problem.ub, n, OSQP_INFTY)
-            rows = row_bounds(problem.lc, problem.uc, m, OSQP_INFTY) if m else None
+            box, rows = problem_bounds(problem, OSQP_INFTY)
         except InfeasibleBounds as exc:
             return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         bounded = box is not None
-        lo = up = Ax = None
-        if rows is None:
-            if box is not None:
-                lo, up = box
-        elif box is None:
-            lo, up = rows[0], rows[1]
-        else:
-            lo, up = np.concatenate([box[0], rows[0]]), np.concatenate([box[1], rows[1]])
+        Ax = None
+        lo, up = stacked_bounds(box, rows) or (None, None)
         if bounded or m:
             Ax = stacked_data(np.asarray(C, dtype=np.float64) if m else None, n, bounded)
         if self._pattern[1].shape[0] != n + 1:

@@ -42,7 +42,7 @@ from proxsuite import proxqp
 from ...budget import PROXQP_MAX_ITER, PROXQP_MAX_ITER_IN
 from ...errors import ConfigError
 from ..problem import QPProblem
-from ._common import InfeasibleBounds, Kind, box_bounds, check_setting_types, row_bounds
+from ._common import InfeasibleBounds, Kind, check_setting_types, problem_bounds
 from .base import BIG, Backend, QPSolution
 
 _KINDS: dict[str, Kind] = {
@@ -131,8 +131,7 @@ class ProxqpBackend(Backend):
         n, Cm = problem.n, problem.C
         m = 0 if Cm is None else Cm.shape[0]
         try:
-            box = box_bounds(problem.lb, problem.ub, n, BIG)
-            rows = row_bounds(problem.lc, problem.uc, m, BIG) if m else None
+            box, rows = problem_bounds(problem, BIG)
         except InfeasibleBounds as exc:
             return QPSolution(None, False, str(exc), None, time.perf_counter() - t0, 0.0)
         bounded = box is not None

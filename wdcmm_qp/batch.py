@@ -19,21 +19,21 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, SimulationError
-from ..formulation import Formulation, load_formulation
-from ..kinematics import Kinematics
-from ..result import SimulationResult
-from ..robot import Robot, load_robot
-from ..trajectories import Trajectory
-from .closed_form import structure
-from .functions import rk4_kernel
-from .run import CLOSED_FORM_LAWS, finish
-from .trajectory import run_loop, schedule
+from .errors import ConfigError, SimulationError
+from .formulation import Formulation, load_formulation
+from .kernels.closed_form import structure
+from .kernels.functions import rk4_kernel
+from .kernels.run import CLOSED_FORM_LAWS, finish
+from .kernels.trajectory import run_loop, schedule
+from .kinematics import Kinematics
+from .result import SimulationResult
+from .robot import Robot, load_robot
+from .trajectories import Trajectory
 
 
 def _params(robot: Robot, form: Formulation, task: Trajectory, h: float, dt: float) -> dict[str, Any]:
     """The run parameters exactly as :func:`~wdcmm_qp.simulator.simulate` records them."""
-    from .. import __version__
+    from .version import __version__
 
     return {
         "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
@@ -54,7 +54,7 @@ def simulate_batch(robot: Robot | str, formulation: Formulation | str, task: Tra
     Raises:
         ConfigError: a formulation that is not closed-form, or bad parameters (as simulate).
     """
-    from ..simulator import _anchored, _grid, simulate
+    from .simulator import _anchored, _grid, simulate
 
     robot = load_robot(robot) if isinstance(robot, str) else robot
     form = load_formulation(formulation)

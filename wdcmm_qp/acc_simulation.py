@@ -28,17 +28,18 @@ from typing import Any
 
 import numpy as np
 
-from ..config import RunConfig, make_run_config, refuse_with
-from ..errors import ConfigError, SimulationError, SolverError
-from ..formulation import ACCELERATION_LAWS, Formulation
-from ..kinematics import Kinematics
-from ..result import SimulationResult
-from ..robot import Robot
-from ..simulator import _grid, _NonFinite, _Recorder, _rk4_step
-from ..trajectories import Reference, Trajectory
-from .kinematics_term import AccelerationKinematics
-from .law import AccelerationLaw, commanded_acceleration, make_acceleration_law
-from .start import check_start_velocity
+from .acceleration.kinematics_term import AccelerationKinematics
+from .acceleration.law import AccelerationLaw, commanded_acceleration
+from .acceleration.make import make_acceleration_law
+from .acceleration.start import check_start_velocity
+from .config import RunConfig, make_run_config, refuse_with
+from .errors import ConfigError, SimulationError, SolverError
+from .formulation import ACCELERATION_LAWS, Formulation
+from .kinematics import Kinematics
+from .result import SimulationResult
+from .robot import Robot
+from .simulator import _grid, _NonFinite, _Recorder, _rk4_step
+from .trajectories import Reference, Trajectory
 
 CONTROLS = ("continuous", "sampled")
 
@@ -86,7 +87,7 @@ def simulate_acceleration(
             integrator, continuous control of a limited law.
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
-    from .. import __version__
+    from .version import __version__
 
     if isinstance(robot, RunConfig):
         refuse_with("RunConfig", formulation=(formulation, "acc_wdcmm"), task=(task, None), dt=(dt, 0.01),
