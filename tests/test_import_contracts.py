@@ -82,3 +82,19 @@ def test_a_new_top_level_module_must_be_placed_in_a_layer(setup: tuple[Any, dict
     g = copy.deepcopy(graph)
     g.add_module("wdcmm_qp.unplaced")
     assert not _check("layers", g, s)
+
+
+def test_the_moved_names_keep_working() -> None:
+    import wdcmm_qp as w
+    import wdcmm_qp.acceleration as acc
+    from wdcmm_qp.acc_simulation import simulate_acceleration
+    from wdcmm_qp.acc_spec import check_formulation as moved
+    from wdcmm_qp.acceleration.spec import check_formulation
+    from wdcmm_qp.simulator import simulate_adaptive
+
+    with pytest.warns(DeprecationWarning, match="acc_simulation"):
+        assert acc.simulate_acceleration is simulate_acceleration
+    assert w.simulate_acceleration is simulate_acceleration and w.simulate_adaptive is simulate_adaptive
+    assert check_formulation is moved
+    with pytest.raises(AttributeError):
+        acc.no_such_name  # noqa: B018
