@@ -50,7 +50,7 @@ def part_plan(tasks: list[str], control_dt: float) -> bool:
         viol = _violation(res.qdot)
         build = res.params["plan"]["build"]
         bt = f"{build.get('compile_time_s', 0.0):.1f}" + (" (cached)" if build.get("cached") else "")
-        print(_row([task, f"{m['max_position_error_m']:.3g}", f"{ratio:.4g}", f"{viol:.3g}", m["plan_status"],
+        print(_row([task, f"{m['max_position_error_m']:.3g}", f"{ratio:.3g}", f"{viol:.3g}", m["plan_status"],
                     str(m["plan_iterations"]), f"{m['plan_solve_time_s']:.1f}", bt,
                     f"{m['max_abs_theta_dot_rad_s']:.3g}", f"{m['max_abs_phi_dot_rad_s']:.3g}"]))
         ok &= m["max_position_error_m"] <= 1e-4 and ratio >= 0.5 * (1 - 1e-9) and viol <= 1e-9 \
@@ -73,7 +73,7 @@ def part_capacity(tasks: list[str]) -> bool:
             m = res.metrics
             ratio = float(np.min(res.w_arm / res.w_arm[0]))
             print(_row([task, form, f"{res.params['formulation']['eta']:g}", f"{m['max_position_error_m']:.3g}",
-                        f"{ratio:.4g}", f"{m['max_abs_theta_dot_rad_s']:.3g}", f"{m['max_abs_phi_dot_rad_s']:.3g}",
+                        f"{ratio:.3g}", f"{m['max_abs_theta_dot_rad_s']:.3g}", f"{m['max_abs_phi_dot_rad_s']:.3g}",
                         f"{m['saltus_rad_s2']:.3g}", f"{_violation(res.qdot):.3g}", f"{wall:.1f}"]))
             if task == "circle" and form == "wdcmm_qp_capacity_limits":
                 ok = m["max_position_error_m"] <= 1e-4 and ratio >= 0.5
