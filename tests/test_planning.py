@@ -128,3 +128,25 @@ def test_full_length_plan_tracks_on_time_under_the_paper_box(task: str) -> None:
     assert res.metrics["max_position_error_m"] <= 1e-4
     assert np.min(res.w_arm / res.w_arm[0]) >= 0.5 * (1 - 1e-9)
     assert np.max(np.abs(res.qdot) - np.r_[4.0, 4.0, np.full(6, 0.3)]) <= 1e-9
+
+
+def test_cli_plan_under_acceleration_and_joint_window_limits(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """Every limit of [limits] holds at the re-simulated samples: velocity, acceleration (per recorded
+    step, from rest), joint window."""
+    theta0 = np.array([np.pi / 12, 5 * np.pi / 12, np.pi / 3, np.pi / 2, np.pi / 2, 0.0])
+    lo, hi = theta0 - 0.05, theta0 + 0.05
+    f = tmp_path / "acc.toml"
+    f.write_text('name = "acc"\nlaw = "qp"\n[limits]\nwheel_velocity = 4.0\njoint_velocity = 0.3\nacceleration = 3.0\n'
+                 f"joint_position = {{ gain = 5.0, lower = {lo.tolist()}, upper = {hi.tolist()} }}\n")
+    out = tmp_path / "out"
+    assert main(["plan", "--formulation", str(f), "--task-param", "duration=2", "--task-param", "radius=0.05",
+                 "--control-dt", "0.05", "--out", str(out), "--name", "p"]) == 0
+    assert "plan_status" in capsys.readouterr().out
+    res = SimulationResult.load(out / "p.npz")
+    steps = np.abs(np.diff(np.vstack((np.zeros(8), res.qdot)), axis=0))
+    assert steps.max() <= 3.0 * 0.01 + 1e-9  # |qdot_k - qdot_{k-1}| <= a_max dt, qdot_{-1} = 0
+    assert np.max(np.abs(res.qdot) - np.r_[4.0, 4.0, np.full(6, 0.3)]) <= 1e-9
+    th = res.q[:, 2:]
+    assert np.all(th >= lo - 1e-9) and np.all(th <= hi + 1e-9)
+    assert res.metrics["max_bound_violation"] <= 1e-9
+    assert res.params["plan"]["acceleration_step_s"] == pytest.approx(0.01)
