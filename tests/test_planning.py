@@ -150,3 +150,18 @@ def test_cli_plan_under_acceleration_and_joint_window_limits(tmp_path: Path, cap
     assert np.all(th >= lo - 1e-9) and np.all(th <= hi + 1e-9)
     assert res.metrics["max_bound_violation"] <= 1e-9
     assert res.params["plan"]["acceleration_step_s"] == pytest.approx(0.01)
+
+
+def test_compiled_without_a_compiler_solves_on_the_graph(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A failing C compiler: one notice, the same problem solved on CasADi's graph, the same plan."""
+    from wdcmm_qp.kernels.cache import KernelNotice
+
+    monkeypatch.setenv("CC", "false")  # exits 1 at once
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "cache"))
+    kw = {"control_dt": 0.5, "dt": 0.1}
+    with pytest.warns(KernelNotice, match="could not be compiled"):
+        a = plan("wmsdm", "wdcmm_qp_limits", TASK, compiled=True, **kw)
+    b = plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)
+    assert a.params["plan"]["build"]["compiled"] is False
+    assert np.array_equal(a.qdot, b.qdot)
+    assert not list((tmp_path / "cache").glob("*.so"))
