@@ -193,7 +193,6 @@ def plan(
     if limits.pos_gain is not None:
         jpv = float(max(0.0, np.max(th - np.asarray(limits.pos_upper)), np.max(np.asarray(limits.pos_lower) - th)))
     res.params["plan"] = {**problem.meta, **solve}
-    res.params["law"] = {"kind": "plan_replay", "control_dt_s": H, "n_controls": N}
     res.events.update(plan_status=sol.status, plan_iterations=sol.iterations, plan_solve_time_s=sol.solve_time,
                       plan_objective=sol.objective, plan_resimulation_gap_m=gap,
                       max_joint_position_violation_rad=jpv)
