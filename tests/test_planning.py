@@ -165,3 +165,26 @@ def test_compiled_without_a_compiler_solves_on_the_graph(tmp_path: Path, monkeyp
     assert a.params["plan"]["build"]["compiled"] is False
     assert np.array_equal(a.qdot, b.qdot)
     assert not list((tmp_path / "cache").glob("*.so"))
+
+
+def test_experiment_plan_rows_reuse_only_the_same_plan(short_plan: SimulationResult, tmp_path: Path) -> None:
+    """qp-experiment's plan rows: a saved plan run is reused only for the same task, formulation, dt,
+    control interval and floor."""
+    from wdcmm_qp.experiments.constrained.plan_rows import cached_plan, plan_control_dt
+
+    short_plan.save(tmp_path, "p")
+    task = TASK.to_dict()
+    got = cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR)
+    assert got is not None and np.array_equal(got.qdot, short_plan.qdot)
+    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR),
+                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR), (task, "wdcmm_qp_limits", 0.02, H, FLOOR),
+                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR), (task, "wdcmm_qp_limits", 0.01, H, 0.6)):
+        assert cached_plan(tmp_path, "p", *args) is None  # type: ignore[arg-type]
+    assert cached_plan(tmp_path, "missing", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    (tmp_path / "p.json").write_text("{not json")
+    assert cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    assert plan_control_dt(0.01) == pytest.approx(0.05) and plan_control_dt(0.1) == pytest.approx(0.1)
+    from wdcmm_qp.experiments.constrained.runs import VARIANTS, experiment_specs
+
+    spec = experiment_specs(["v"], ["wdcmm"], ["qp", "plan"], "daqp")
+    assert "plan" in VARIANTS and [s.name for s in spec] == ["v_wdcmm_qp_limits", "v_wdcmm_qp_limits_plan"]

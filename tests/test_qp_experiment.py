@@ -13,7 +13,7 @@ from wdcmm_qp.cli import main
 from wdcmm_qp.errors import ConfigError
 from wdcmm_qp.experiments.constrained import run_constrained_experiment, run_damper_sweep, run_tolerance_sweep
 from wdcmm_qp.experiments.constrained.metrics import SampledPath, speed_violation
-from wdcmm_qp.experiments.constrained.runs import JOINT_VMAX, WHEEL_VMAX
+from wdcmm_qp.experiments.constrained.runs import JOINT_VMAX, VARIANTS, WHEEL_VMAX
 from wdcmm_qp.result import SimulationResult
 from wdcmm_qp.trajectories import CircleTrajectory, VTrajectory
 
@@ -66,7 +66,8 @@ def test_speed_violation_edges() -> None:
 def test_qp_experiment_command(tmp_path) -> None:
     """A coarse (dt = 0.1 s) run of Scheme 2 on circle and V, every variant."""
     out = tmp_path / "qpx"
-    assert main(["qp-experiment", "--out", str(out), "--dt", "0.1", "--schemes", "wdcmm", "--workers", "2"]) == 0
+    assert main(["qp-experiment", "--out", str(out), "--dt", "0.1", "--schemes", "wdcmm", "--workers", "2",
+                 "--no-plan"]) == 0  # the plan rows: test_planning.py (a plan solve takes minutes)
     doc = json.loads((out / "experiment.json").read_text())
     rows = doc["rows"]
     assert [(r["task_key"], r["variant_key"]) for r in rows] == [
@@ -175,7 +176,7 @@ def test_cli_sweep_rejects_variants(tmp_path, capsys) -> None:
 @pytest.mark.slow
 def test_full_experiment_at_the_default_step(tmp_path) -> None:
     """All 20 runs at dt = 0.01 s: every limited run keeps its bounds, every run completes."""
-    exp = run_constrained_experiment(tmp_path, figures=False)
+    exp = run_constrained_experiment(tmp_path, figures=False, variants=[v for v in VARIANTS if v != "plan"])
     assert len(exp.rows) == 20
     for r in exp.rows:
         assert r["error"] is None and r["complete"]

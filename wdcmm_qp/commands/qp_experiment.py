@@ -34,6 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated subset of {list(SCHEMES)} (default all; the damper sweep: wdcmm)")
     p.add_argument("--variants", type=_names, default=None,
                    help=f"comma-separated subset of {list(VARIANTS)} (default all)")
+    p.add_argument("--no-plan", action="store_true",
+                   help="skip the whole-task plan rows (wdcmm_qp.planning; cached in --out, minutes when not)")
     p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
@@ -84,6 +86,9 @@ def run(args: argparse.Namespace) -> int:
             sweep = run_damper_sweep(args.out, floors=tuple(args.floors), gains=tuple(args.gains), **common)
             print((sweep.out_dir / "damper_sweep.md").read_text())
             return 0
-        exp = run_constrained_experiment(args.out, variants=args.variants, **common)
+        variants = args.variants
+        if args.no_plan:
+            variants = [v for v in (variants or list(VARIANTS)) if v != "plan"]
+        exp = run_constrained_experiment(args.out, variants=variants, **common)
     print((exp.out_dir / "report.md").read_text())
     return 0

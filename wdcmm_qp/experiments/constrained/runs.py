@@ -31,6 +31,7 @@ VARIANTS = {
     "qp": ("weighted QP", "{s}_qp_limits", True),
     "priority": ("tracking-first QP", "{s}_qp_priority_limits", True),
     "timescaled": ("time-scaled QP", "{s}_qp_timescaled_limits", True),
+    "plan": ("whole-task plan", "{s}_qp_limits", False),  # wdcmm_qp.planning; its run cached (.plan_rows)
 }
 EVENTS = ("solver_failures", "fallbacks", "secondary_failures", "path_left_steps", "infeasible_steps")
 
@@ -76,7 +77,8 @@ def experiment_specs(tasks: list[str], schemes: list[str], variants: list[str], 
             for v in variants:
                 label, pattern, uses_qp = VARIANTS[v]
                 form = pattern.format(s=s)
-                specs.append(RunSpec(t, s, v, form, f"{t}_{form}", solver if uses_qp else None,
+                name = f"{t}_{form}_plan" if v == "plan" else f"{t}_{form}"
+                specs.append(RunSpec(t, s, v, form, name, solver if uses_qp else None,
                                      {"task": TASKS[t], "scheme": SCHEMES[s], "variant": label, "task_key": t,
                                       "scheme_key": s, "variant_key": v}))
     return specs
@@ -105,14 +107,21 @@ def run_one(spec: RunSpec, out: str, dt: float) -> dict[str, Any]:
     opts = {"solver": spec.solver} if spec.solver else None
     t0 = time.perf_counter()
     res: SimulationResult | None
-    try:
-        res, err = simulate("wmsdm", spec.formulation, task, dt=dt, law_options=opts), None
-    except Exception as exc:  # noqa: BLE001 - recorded: the table says which run failed and why
-        res, err = getattr(exc, "result", None), f"{type(exc).__name__}: {exc}"
+    extra: dict[str, Any] = {}
+    if spec.variant == "plan":
+        from .plan_rows import plan_row
+
+        res, err, extra = plan_row(spec.task, spec.formulation_name, spec.name, out, dt)
+    else:
+        try:
+            res, err = simulate("wmsdm", spec.formulation, task, dt=dt, law_options=opts), None
+        except Exception as exc:  # noqa: BLE001 - recorded: the table says which run failed and why
+            res, err = getattr(exc, "result", None), f"{type(exc).__name__}: {exc}"
     row: dict[str, Any] = {**spec.labels, "run": spec.name, "formulation": spec.formulation_name,
-                           "solver": spec.solver or "-", "error": err, "wall_s": time.perf_counter() - t0}
+                           "solver": spec.solver or "-", "error": err, "wall_s": time.perf_counter() - t0, **extra}
     if res is not None and len(res.t) > 1:
-        res.save(out, spec.name)
+        if spec.variant != "plan":  # a plan's run is saved (or reused) by plan_row
+            res.save(out, spec.name)
         row.update(measure(res, task))
     return row
 
