@@ -2,7 +2,8 @@
 
 Coordinates (docs/model.md):
 
-* ``q = [phi_l, phi_r, theta_1 .. theta_n]`` (2 + n): wheel angles [rad] and arm joints [rad].
+* ``q = [phi_l, phi_r, theta_1 .. theta_n]`` (2 + n): wheel angles [rad] and arm coordinates
+  ([rad] for revolute joints, [m] for prismatic ones; :attr:`Robot.coordinates` names them).
 * ``p = [x_C, y_C, phi, theta]`` (3 + n): platform mount point C [m], heading phi [rad], arm [rad].
 * ``vartheta = [phi, theta]``: what the Jacobian depends on (paper eq. (1)).
 
@@ -56,17 +57,33 @@ def _rot_axis(axis: tuple[float, float, float], q: ca.SX) -> ca.SX:
 
 
 def _arm_fk(chain: tuple[JointSpec, ...], theta: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
-    """Arm forward kinematics in the base (C) frame: end-effector position and the joint origins."""
+    """Arm forward kinematics in the platform (C) frame: end-effector position and the joint origins.
+
+    A coordinate takes the next entry of theta; a frozen joint its value; a mimic joint
+    ``multiplier * leader + offset``. A revolute / continuous joint rotates about its axis by the
+    value [rad], a prismatic one translates along it by the value [m].
+    """
     R = ca.SX.eye(3)
     t = ca.SX.zeros(3)
     points = [t]
+    value: dict[str, Any] = {}
     k = 0
     for j in chain:
         t = t + R @ ca.SX(np.array(j.xyz))
         R = R @ _rot_rpy(*j.rpy)
         if j.actuated:
-            R = R @ _rot_axis(j.axis, theta[k])
-            k += 1
+            if j.frozen is not None:
+                q: Any = j.frozen
+            elif j.mimic is not None:
+                q = j.mimic[1] * value[j.mimic[0]] + j.mimic[2]
+            else:
+                q = theta[k]
+                k += 1
+            value[j.name] = q
+            if j.kind == "prismatic":
+                t = t + R @ ca.SX(np.array(j.axis)) * q
+            else:
+                R = R @ _rot_axis(j.axis, q)
         points.append(t)
     return t, points
 

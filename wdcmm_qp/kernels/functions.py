@@ -27,9 +27,10 @@ from .closed_form import law_expr
 
 
 def robot_description(robot: Robot) -> dict[str, Any]:
-    """Everything of a robot that the generated code depends on (chain geometry, platform)."""
+    """Everything of a robot that the generated code depends on (chain geometry with the mount,
+    frozen values and mimic relations; platform)."""
     pl = robot.platform
-    return {"chain": [(j.kind, j.xyz, j.rpy, j.axis) for j in robot.chain],
+    return {"chain": [(j.name, j.kind, j.xyz, j.rpy, j.axis, j.frozen, j.mimic) for j in robot.chain],
             "platform": (pl.wheel_radius, pl.half_axle, pl.offset)}
 
 
