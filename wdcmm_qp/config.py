@@ -90,6 +90,8 @@ class RunConfig(BaseModel):
         solver: the QP layer's options (QP formulations only).
         overrides: the formulation parameters given over the file's (kept for the record).
         max_steps: the cap on the run's steps, duration / dt (``None``: none; :mod:`wdcmm_qp.budget`).
+        allow_outside_limits: accept initial arm coordinates outside the URDF's position limits
+            (refused by default, naming the joint).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
@@ -104,6 +106,7 @@ class RunConfig(BaseModel):
     solver: SolverOptions = Field(default_factory=SolverOptions)
     overrides: dict[str, Any] = Field(default_factory=dict)
     max_steps: int | None = MAX_STEPS
+    allow_outside_limits: bool = False
 
     @field_validator("dt", "rtol", "atol", mode="before")
     @classmethod
@@ -126,6 +129,8 @@ class RunConfig(BaseModel):
                               f"has law {self.formulation.law!r}", name=sorted(given)[0], value=given)
         self.formulation.Lambda_diag(self.robot.n_q)
         self.task.initial_p(self.robot.n_arm)
+        if not self.allow_outside_limits:
+            self.robot.check_state(self.task.theta0)
         check_step_count(self.task.duration, self.dt, self.max_steps)
         return self
 
@@ -138,7 +143,8 @@ class RunConfig(BaseModel):
         """A copy with formulation parameters replaced (``nu=``, ``eta=``, ...), validated again."""
         return _validated(robot=self.robot, formulation=_with_params(self.formulation, params, "params"),
                           task=self.task, dt=self.dt, integrator=self.integrator, rtol=self.rtol, atol=self.atol,
-                          solver=self.solver, overrides={**self.overrides, **params}, max_steps=self.max_steps)
+                          solver=self.solver, overrides={**self.overrides, **params}, max_steps=self.max_steps,
+                          allow_outside_limits=self.allow_outside_limits)
 
     def make_law(self) -> Any:
         """The law of this run, its options checked (solver names, settings, limits; :meth:`check_law`)."""
@@ -250,6 +256,7 @@ def make_run_config(
     atol: float = 1e-12,
     law_options: Mapping[str, Any] | SolverOptions | None = None,
     max_steps: int | None = MAX_STEPS,
+    allow_outside_limits: bool = False,
 ) -> RunConfig:
     """Build and validate a run configuration (the one function that does).
 
@@ -259,14 +266,17 @@ def make_run_config(
         task: a trajectory specification for :func:`~wdcmm_qp.trajectories.make_trajectory`
             (``"circle"``, ``"v"``, ``file.csv``, ``module:function``) or a Trajectory.
         params: formulation parameters over the file's (names of :data:`~wdcmm_qp.formulation.PARAMETERS`).
-        task_params: trajectory parameters (for a task given as text).
+        task_params: trajectory parameters (for a task given as text); without ``theta0``, a robot
+            with a home pose (:attr:`Robot.home`) starts there.
         dt: step [s]. integrator: one of :data:`INTEGRATORS`. rtol, atol: adaptive tolerances.
         law_options: the QP layer's options (:class:`SolverOptions` fields: ``solver``, ``settings``,
             ``warm_start``, ``fallback``).
         max_steps: refuse a run of more steps (duration / dt) than this; ``None`` (CLI 0) lifts the cap.
+        allow_outside_limits: accept an initial state outside the URDF's position limits.
 
     Raises:
-        ConfigError: any bad name or value, before anything runs.
+        ConfigError: any bad name or value (an initial joint outside its URDF limits, naming it),
+            before anything runs.
     """
     rob = robot if isinstance(robot, Robot) else load_robot(robot)
     form = _with_params(load_formulation(formulation), params or {}, "params")
@@ -276,7 +286,10 @@ def make_run_config(
                               name="task_params", value=dict(task_params))
         traj = task
     elif isinstance(task, str):
-        traj = make_trajectory(task, **dict(task_params or {}))
+        tp = dict(task_params or {})
+        if rob.home is not None and "theta0" not in tp:
+            tp["theta0"] = list(rob.home)
+        traj = make_trajectory(task, **tp)
     else:
         hint = " (wrap a function with wdcmm_qp.from_callable(f, duration=...))" if callable(task) else ""
         raise ConfigError(f"task must be a Trajectory or a trajectory name, got {task!r}{hint}", name="task",
@@ -293,7 +306,8 @@ def make_run_config(
         except ValidationError as exc:
             raise _config_error(exc, "law option") from None
     return _validated(robot=rob, formulation=form, task=traj, dt=dt, integrator=integrator, rtol=rtol, atol=atol,
-                      solver=opts, overrides=dict(params or {}), max_steps=check_cap(max_steps, "max_steps"))
+                      solver=opts, overrides=dict(params or {}), max_steps=check_cap(max_steps, "max_steps"),
+                      allow_outside_limits=allow_outside_limits)
 
 
 __all__ = ["INTEGRATORS", "LAW_OPTIONS", "RunConfig", "SolverOptions", "make_run_config", "refuse_with"]

@@ -68,10 +68,11 @@ class _Limit:
 
 @dataclass(frozen=True)
 class VelocityLimit(_Limit):
-    """``|phidot| <= wheel``, ``|thetadot| <= joint`` [rad/s] (scalars or per-coordinate lists;
-    joint may be ``"urdf"``); None leaves that side free."""
+    """``|phidot| <= wheel`` [rad/s], ``|thetadot| <= joint`` [rad/s] ([m/s] for a prismatic joint)
+    (scalars or per-coordinate lists; either may be ``"urdf"``, the robot's own URDF limits); None
+    leaves that side free."""
 
-    wheel: float | list[float] | None = None
+    wheel: float | list[float] | str | None = None
     joint: float | list[float] | str | None = None
 
     def table(self) -> dict[str, Any]:
@@ -80,8 +81,8 @@ class VelocityLimit(_Limit):
 
 @dataclass(frozen=True)
 class JointPositionLimit(_Limit):
-    """Joint angles as velocity bounds ``gain (limit - theta)`` [1/s * rad], clamped into the
-    velocity limits; lower/upper [rad] lists of n or ``"urdf"``."""
+    """Joint positions as velocity bounds ``gain (limit - theta)`` [1/s * rad] (or [1/s * m]), clamped
+    into the velocity limits; lower/upper [rad] or [m] lists of n, or ``"urdf"`` (the URDF's limits)."""
 
     gain: float = 5.0
     lower: list[float] | str = "urdf"

@@ -39,6 +39,7 @@ from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot
+from .robot_record import robot_record
 from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
@@ -180,10 +181,7 @@ def simulate(
     n_p = 3 + n
     rec = _Recorder(robot.n_q)
     params = {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
-                  "base_frame": robot.base_frame, "n_arm": n,
-                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
-                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "robot": robot_record(robot),
         "formulation": form.to_dict(), "task": task.to_dict(),
         "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
         "law_options": law_options or {},

@@ -34,6 +34,7 @@ from ..formulation import ACCELERATION_LAWS, Formulation
 from ..kinematics import Kinematics
 from ..result import SimulationResult
 from ..robot import Robot
+from ..robot_record import robot_record
 from ..simulator import _grid, _NonFinite, _Recorder, _rk4_step
 from ..trajectories import Reference, Trajectory
 from .kinematics_term import AccelerationKinematics
@@ -131,7 +132,7 @@ def simulate_acceleration(
     rec = _Recorder(nq)
     qddots: list[np.ndarray] = []
     params = {
-        "robot": {"name": rob.name, "urdf": str(rob.urdf_path), "n_arm": n},
+        "robot": robot_record(rob),
         "formulation": {k: v for k, v in form.to_dict().items() if k != "lambda_p"}, "task": task.to_dict(),
         "level": "acceleration", "gains": gains.to_dict(), "control": mode, "qdot0": v0.tolist(),
         "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,

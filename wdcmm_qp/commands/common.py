@@ -45,7 +45,8 @@ def add_flags(p: argparse.ArgumentParser, flags: dict[str, str]) -> None:
 
 
 def add_model_args(p: argparse.ArgumentParser) -> None:
-    """--robot, --task, --task-param, --formulation, --param, --dt, --integrator, --max-steps."""
+    """--robot, --task, --task-param, --formulation, --param, --dt, --integrator, --allow-outside-limits,
+    --max-steps."""
     p.add_argument("--robot", default="wmsdm", help="shipped robot name or robot .toml path (default: wmsdm)")
     p.add_argument("--task", default="circle", metavar="NAME|FILE.csv|MODULE:FUNCTION",
                    help="the trajectory: circle, v, waypoints, a CSV of t,x,y,z samples, or module:function "
@@ -58,6 +59,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                    help="override a formulation parameter, e.g. nu=3, eta=0.05")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
+    p.add_argument("--allow-outside-limits", action="store_true",
+                   help="accept initial arm joints outside the URDF's position limits (refused by default)")
     add_max_steps_arg(p)
 
 
@@ -105,5 +108,6 @@ def build_config(args: argparse.Namespace) -> tuple[RunConfig, Any]:
     cfg = make_run_config(args.robot, args.formulation, args.task, params=parse_assignments(args.param, "--param"),
                           task_params=parse_assignments(args.task_param, "--task-param"), dt=args.dt,
                           integrator=args.integrator, law_options=law_options(args),
-                          max_steps=getattr(args, "max_steps", 0) or None)
+                          max_steps=getattr(args, "max_steps", 0) or None,
+                          allow_outside_limits=bool(getattr(args, "allow_outside_limits", False)))
     return cfg, cfg.check_start()

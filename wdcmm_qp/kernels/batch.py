@@ -24,6 +24,7 @@ from ..formulation import Formulation, load_formulation
 from ..kinematics import Kinematics
 from ..result import SimulationResult
 from ..robot import Robot, load_robot
+from ..robot_record import robot_record
 from ..trajectories import Trajectory
 from .closed_form import structure
 from .functions import rk4_kernel
@@ -36,10 +37,7 @@ def _params(robot: Robot, form: Formulation, task: Trajectory, h: float, dt: flo
     from .. import __version__
 
     return {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
-                  "base_frame": robot.base_frame, "n_arm": robot.n_arm,
-                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
-                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "robot": robot_record(robot),
         "formulation": form.to_dict(), "task": task.to_dict(),
         "dt_s": h, "dt_requested_s": dt, "integrator": "rk4", "version": __version__,
         "law_options": {},

@@ -4,13 +4,17 @@ Declared in a formulation's ``[limits]`` table; every entry is independent and o
 ``false``::
 
     [limits]
-    wheel_velocity = 4.0          # |phidot_l|, |phidot_r| <= 4 [rad/s]   (scalar or list of 2)
+    wheel_velocity = 4.0          # |phidot_l|, |phidot_r| <= 4 [rad/s]   (scalar, list of 2, or "urdf")
     joint_velocity = 0.3          # |thetadot_i| <= 0.3 [rad/s]            (scalar, list of n, or "urdf")
     joint_position = { gain = 5.0, lower = "urdf", upper = "urdf" }
                                   # gain [1/s] * (limit - theta) as velocity bounds, capped by the
                                   # joint velocity bound (lower/upper: "urdf" or lists of n [rad])
     acceleration = 2.0            # |qdot_k - qdot_{k-1}| <= a_max dt [rad/s^2] (scalar or list of 2+n)
     initial_velocity = "zero"     # qdot_{-1} for the acceleration bound: "zero" (start at rest) or "free"
+
+``"urdf"`` takes the robot's own limits: the velocity limits of its URDF's wheel joints (a robot
+whose platform is read from them, ``[platform] wheels``), of its arm coordinates ([rad/s], a
+prismatic joint's [m/s]), and its position limits ([rad] or [m]).
 
 A limit gives ``(lb, ub)`` on qdot; :class:`LimitSet` intersects them. The velocity limits are
 hard: the joint-position bounds are clamped into them, and the acceleration bound always meets
@@ -178,8 +182,16 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
         if robot is None:
             raise ConfigError(f"limit {what} = 'urdf' needs the robot model", name=what, value="urdf")
         arr = np.asarray(getattr(robot, attr), dtype=float)
-        if arr.shape != (n,):
-            raise ConfigError(f"robot gives {arr.size} {what} values, expected {n}", name=what, value=arr)
+        size = 2 if attr == "wheel_velocity_limit" else n
+        if arr.shape != (size,):
+            raise ConfigError(f"robot gives {arr.size} {what} values, expected {size}", name=what, value=arr)
+        if attr.endswith("velocity_limit") and not np.all(np.isfinite(arr)):
+            names = robot.coordinates[:2] if size == 2 else robot.coordinates[2:]
+            bad = [nm for nm, v in zip(names, arr, strict=True) if not np.isfinite(v)]
+            hint = (" (the platform is not read from URDF wheel joints: [platform] wheels)"
+                    if size == 2 and robot.wheel_joints is None else "")
+            raise ConfigError(f"limit {what} = 'urdf': robot {robot.name!r} has no URDF velocity limit for "
+                              f"{bad}{hint}", name=what, value="urdf")
         return arr
 
     def on(key: str) -> bool:
@@ -187,7 +199,9 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
         return v is not None and v is not False
 
     if on("wheel_velocity"):
-        ls.wheel_vmax = _vector("wheel_velocity", table["wheel_velocity"], 2)
+        v = table["wheel_velocity"]
+        ls.wheel_vmax = urdf("wheel_velocity_limit", "wheel_velocity") if v == "urdf" else _vector(
+            "wheel_velocity", v, 2)
     if on("joint_velocity"):
         v = table["joint_velocity"]
         ls.joint_vmax = urdf("joint_velocity_limit", "joint_velocity") if v == "urdf" else _vector(

@@ -14,6 +14,7 @@ from ..infra.files import check_out_dir
 from ..infra.manifest import check_target
 from ..result import SimulationResult
 from ..robot import ROBOTS_DIR, Platform, Robot, load_robot
+from ..robot_record import robot_from_record
 
 #: The output kinds, by file suffix.
 FORMATS = {".html": "html", ".gif": "gif", ".mp4": "mp4"}
@@ -73,15 +74,19 @@ def _check_shapes(res: SimulationResult, label: str) -> None:
 def robot_of_run(res: SimulationResult, default: str | Path = "wmsdm") -> Robot:
     """The robot a run was made with, rebuilt from its parameters (``params["robot"]``).
 
-    A run without robot parameters (no ``.json`` beside it) uses ``default``. A URDF that is no
-    longer where the run says is taken from the shipped robot of the same name.
+    A run whose record carries its robot's ``source`` is rebuilt from it, from any directory
+    (:func:`~wdcmm_qp.robot_record.robot_from_record`). A run without robot parameters (no
+    ``.json`` beside it) uses ``default``. An older record's URDF that is no longer where the run
+    says is taken from the shipped robot of the same name.
 
     Raises:
         ModelError: the robot cannot be rebuilt, or its number of arm joints differs from the run's.
         ConfigError: ``default`` is not a known robot.
     """
     spec: Any = res.params.get("robot") if isinstance(res.params, dict) else None
-    if isinstance(spec, dict) and spec.get("urdf") and spec.get("base_frame") and spec.get("ee_frame"):
+    if isinstance(spec, dict) and isinstance(spec.get("source"), dict):
+        robot = robot_from_record(spec)
+    elif isinstance(spec, dict) and spec.get("urdf") and spec.get("base_frame") and spec.get("ee_frame"):
         urdf = Path(str(spec["urdf"]))
         shipped = ROBOTS_DIR / f"{spec.get('name')}.toml"
         pl = spec.get("platform") or {}
