@@ -163,3 +163,27 @@ def test_kernel_cache_key_follows_the_description() -> None:
     assert robot_description(rob) != robot_description(moved)
     frozen = replace(rob, chain=(*rob.chain[:-2], replace(rob.chain[-2], frozen=0.1), rob.chain[-1]))
     assert robot_description(rob) != robot_description(frozen)
+
+
+def test_suite_judges_each_robot_against_its_own_limits() -> None:
+    from wdcmm_qp.suite.definition import load_suite
+    from wdcmm_qp.suite.worker import bound_violation
+
+    crit = load_suite().success
+    wheel, joint = crit.velocity_bounds(load_robot("tiago"))
+    assert wheel.tolist() == [10.152284264] * 2 and joint[0] == 0.07 and joint[1] == 2.7
+    wheel, joint = crit.velocity_bounds(load_robot("ur5_on_base"))  # the WMSDM platform: the suite's wheel bound
+    assert wheel.tolist() == [4.0, 4.0] and joint.tolist() == [3.15, 3.15, 3.15, 3.2, 3.2, 3.2]
+    wheel, joint = crit.velocity_bounds(load_robot("wmsdm"))  # placeholder URDF limits: the suite's numbers
+    assert wheel.tolist() == [4.0, 4.0] and joint.tolist() == [0.3] * 6
+    qdot = np.zeros((2, 10))
+    qdot[1, 2] = 0.1  # the torso at 0.1 m/s: 0.03 m/s over its limit
+    assert bound_violation(qdot, *crit.velocity_bounds(load_robot("tiago"))) == pytest.approx(0.03)
+
+
+def test_suite_uses_the_robots_home_pose() -> None:
+    from wdcmm_qp.suite.spec import make_suite_spec
+
+    spec = make_suite_spec(robots=["tiago"], formulations=["wdcmm"], trajectories=["circle"])
+    cfg = next(iter(spec.configs.values()))
+    assert cfg.task.theta0 == load_robot("tiago").home

@@ -69,6 +69,8 @@ class Robot:
         wheel_joints: the URDF's (left, right) wheel joints, when the platform was read from them.
         wheel_velocity: |phidot_l|, |phidot_r| limits of the URDF's wheel joints [rad/s] (+inf: none).
         home: the arm coordinates of the robot's home pose [rad] or [m] (None: none given).
+        own_limits: the URDF's velocity limits are the robot's real ones (robot file
+            ``limits = "urdf"``): the suite judges its runs against them.
         source: where the description came from, for a run's record (see :func:`robot_record`).
     """
 
@@ -81,6 +83,7 @@ class Robot:
     wheel_joints: tuple[str, str] | None = None
     wheel_velocity: tuple[float, float] = (math.inf, math.inf)
     home: tuple[float, ...] | None = None
+    own_limits: bool = False
     source: dict[str, Any] | None = field(default=None, compare=False, repr=False)
 
     @property
@@ -262,7 +265,8 @@ def wheel_platform(tree: UrdfTree, base_frame: str, wheels: Any, *, radius: floa
 
 
 #: The keys of a robot TOML file, and of its ``[platform]`` table.
-ROBOT_KEYS = ("name", "description", "urdf", "base_frame", "ee_frame", "platform", "mount", "freeze", "home")
+ROBOT_KEYS = ("name", "description", "urdf", "base_frame", "ee_frame", "platform", "mount", "freeze", "home",
+              "limits")
 PLATFORM_KEYS = ("wheel_radius", "half_axle", "offset", "wheels")
 
 #: What to install for a robot whose URDF comes from a package.
@@ -295,6 +299,9 @@ def _check_spec(spec: dict[str, Any], path: Path) -> None:
             isinstance(u, dict) and set(u) == {"package", "path"} and all(isinstance(v, str) for v in u.values())):
         raise ModelError(f"robot file {str(path)!r}: urdf must be a path (a string) or a table "
                          f"{{package = \"...\", path = \"...\"}}, got {u!r}")
+    if "limits" in spec and spec["limits"] != "urdf":
+        raise ModelError(f"robot file {str(path)!r}: limits must be \"urdf\" (the URDF's velocity limits are the "
+                         f"robot's own), got {spec['limits']!r}")
     for key in ("freeze", "home"):
         if key in spec and not isinstance(spec[key], dict):
             raise ModelError(f"robot file {str(path)!r}: {key} must be a table {{joint = value}}, got {spec[key]!r}")
@@ -383,7 +390,8 @@ def build_robot(spec: dict[str, Any], *, label: str, spec_path: Path, urdf_path:
             except TypeError as exc:
                 raise ModelError(f"bad [platform] table {pl!r}: {exc}") from exc
     home = _home(spec["home"], chain, spec_path) if "home" in spec else None
-    rob = Robot(label, Path(urdf_path), str(base), str(ee), chain, platform, wheels, wheel_vel, home, source)
+    rob = Robot(label, Path(urdf_path), str(base), str(ee), chain, platform, wheels, wheel_vel, home,
+                spec.get("limits") == "urdf", source)
     if home is not None:
         try:
             rob.check_state(home)

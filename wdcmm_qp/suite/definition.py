@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..errors import ConfigError
@@ -48,6 +49,20 @@ class Success(BaseModel):
     wheel_velocity_rad_s: float = Field(gt=0, allow_inf_nan=False)
     joint_velocity_rad_s: float = Field(gt=0, allow_inf_nan=False)
     velocity_tolerance_rad_s: float = Field(ge=0, allow_inf_nan=False)
+
+    def velocity_bounds(self, robot: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The wheel (2,) and joint (n,) velocity bounds a run of ``robot`` is judged against [rad/s]:
+        the criterion's, except where a robot whose file says ``limits = "urdf"`` has a URDF limit
+        (its wheel joints' [rad/s], its arm coordinates' [rad/s] or, prismatic, [m/s])."""
+        if robot is None:
+            return np.full(2, self.wheel_velocity_rad_s), np.array([self.joint_velocity_rad_s])
+        wheel = np.full(2, self.wheel_velocity_rad_s)
+        joint = np.full(robot.n_arm, self.joint_velocity_rad_s)
+        if getattr(robot, "own_limits", False):
+            wv, jv = robot.wheel_velocity_limit, robot.joint_velocity_limit
+            wheel = np.where(np.isfinite(wv), wv, wheel)
+            joint = np.where(np.isfinite(jv), jv, joint)
+        return wheel, joint
 
 
 class Home(BaseModel):

@@ -127,8 +127,9 @@ def report_md(spec: SuiteSpec, records: dict[str, dict[str, Any]], *, elapsed_s:
              f"**Success**: the run completes, max |r_d - r| <= {fmt(crit.max_position_error_m)} m, "
              f"w_arm(t) / w_arm(0) >= {fmt(crit.min_w_arm_ratio)} throughout, and |phi-dot| <= "
              f"{fmt(crit.wheel_velocity_rad_s)} rad/s, |theta-dot| <= {fmt(crit.joint_velocity_rad_s)} rad/s "
-             f"(to {fmt(crit.velocity_tolerance_rad_s)} rad/s), for every formulation. Bound violation is "
-             "max(|qdot| - bound, 0) against these bounds.", ""]
+             f"(to {fmt(crit.velocity_tolerance_rad_s)} rad/s), for every formulation; a robot whose file says "
+             "limits = \"urdf\" is judged against its URDF's velocity limits instead (a prismatic joint's in m/s). "
+             "Bound violation is max(|qdot| - bound, 0) against these bounds.", ""]
     for robot in spec.robots:
         lines += [f"## Leaderboard: {robot}", "", *_board_md(rows, robot), ""]
     lines += ["## Trajectories", "", "| id | kind | duration [s] | what | why it stresses the scheme |",

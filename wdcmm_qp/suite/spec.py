@@ -15,7 +15,7 @@ from ..errors import ConfigError
 from ..formulation import load_formulation
 from ..infra.files import json_text, to_jsonable
 from ..robot import Robot, load_robot
-from .definition import Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
+from .definition import Home, Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
 from .reaching import build_trajectory
 
 DEFAULT_FORMULATIONS = ("scheme1", "wdcmm", "scheme1_qp", "wdcmm_qp", "scheme1_qp_limits", "wdcmm_qp_limits")
@@ -168,8 +168,9 @@ def make_suite_spec(
     configs: dict[str, RunConfig] = {}
     for rob in robs:
         kin = Kinematics(rob)
+        homes = home if rob.name in home or rob.home is None else {**home, rob.name: Home(theta0=rob.home)}
         for e in entries:
-            traj = build_trajectory(e, rob.name, rob.n_arm, home, duration=q.duration if quick else None)
+            traj = build_trajectory(e, rob.name, rob.n_arm, homes, duration=q.duration if quick else None)
             try:
                 traj.reference(kin.evaluate(traj.initial_p(rob.n_arm)).position)
             except ConfigError as exc:

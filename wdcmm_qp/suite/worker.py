@@ -7,7 +7,8 @@ The leaderboard's metrics of a run (all over the recorded steps):
 * ``saltus_rad_s2``: the largest step-to-step change of qdot per unit time [rad/s^2] (:mod:`wdcmm_qp.metrics`);
 * ``min_w_arm``, ``min_w_arm_ratio``: the smallest arm manipulability, absolute and over w_arm(0);
 * ``bound_violation_rad_s``: ``max(|qdot| - bound, 0)`` against the criterion's wheel and joint
-  bounds [rad/s], for every formulation (with or without limits of its own);
+  bounds [rad/s] (a robot whose file says ``limits = "urdf"``: its URDF's, a prismatic joint's in
+  [m/s]), for every formulation (with or without limits of its own);
 * ``time_per_step_ms``: the run's wall time over its steps [ms] (the machine's load included; the
   record's ``cpu_time_s`` is the worker's CPU time for the run, which the load affects less).
 """
@@ -28,8 +29,9 @@ SERIES_POINTS = 200
 """Samples of the error and w_arm(t) / w_arm(0) kept per run for the figure grid."""
 
 
-def bound_violation(qdot: np.ndarray, wheel: float, joint: float) -> float:
-    """``max(|qdot| - bound, 0)`` [rad/s] over all steps: wheels (first two entries) and joints."""
+def bound_violation(qdot: np.ndarray, wheel: float | np.ndarray, joint: float | np.ndarray) -> float:
+    """``max(|qdot| - bound, 0)`` [rad/s] over all steps: wheels (first two entries) and joints
+    (scalars or per-coordinate bounds; a prismatic joint's in [m/s])."""
     q = np.asarray(qdot, dtype=float)
     if q.size == 0:
         return 0.0
@@ -49,15 +51,16 @@ def judge(metrics: dict[str, Any], complete: bool, crit: Success) -> list[str]:
     return missed
 
 
-def suite_metrics(res: Any, crit: Success, wall_s: float) -> dict[str, Any]:
-    """The leaderboard's metrics of a :class:`~wdcmm_qp.result.SimulationResult` (module docstring)."""
+def suite_metrics(res: Any, crit: Success, wall_s: float, robot: Any = None) -> dict[str, Any]:
+    """The leaderboard's metrics of a :class:`~wdcmm_qp.result.SimulationResult` (module docstring);
+    the velocity bounds are the criterion's for ``robot`` (:meth:`Success.velocity_bounds`)."""
     m = res.metrics
     out: dict[str, Any] = {k: m[k] for k in ("steps", "max_position_error_m", "rms_position_error_m",
                                               "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s", "saltus_rad_s2",
                                               "min_w_arm", "initial_w_arm") if k in m}
     if len(res.w_arm):
         out["min_w_arm_ratio"] = float(np.min(res.w_arm) / res.w_arm[0]) if res.w_arm[0] > 0 else math.nan
-    out["bound_violation_rad_s"] = bound_violation(res.qdot, crit.wheel_velocity_rad_s, crit.joint_velocity_rad_s)
+    out["bound_violation_rad_s"] = bound_violation(res.qdot, *crit.velocity_bounds(robot))
     out["time_per_step_ms"] = 1e3 * wall_s / max(1, len(res.t))
     out["complete"] = bool(res.complete)
     return {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in out.items()}
@@ -95,7 +98,7 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
                            failed_at_s=None if exc.time is None else float(exc.time))
                 res = exc.result
             if res is not None:
-                m = suite_metrics(res, crit, time.perf_counter() - t0)
+                m = suite_metrics(res, crit, time.perf_counter() - t0, config.robot)
                 rec["metrics"] = {k: v for k, v in m.items() if not (isinstance(v, float) and not math.isfinite(v))}
                 rec["series"] = _series(res)
                 rec["missed"] = judge(m, rec["status"] == "ok" and m["complete"], crit)
