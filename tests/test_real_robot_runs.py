@@ -187,3 +187,13 @@ def test_suite_uses_the_robots_home_pose() -> None:
     spec = make_suite_spec(robots=["tiago"], formulations=["wdcmm"], trajectories=["circle"])
     cfg = next(iter(spec.configs.values()))
     assert cfg.task.theta0 == load_robot("tiago").home
+
+
+@pytest.mark.slow
+def test_tiago_compiled_kernels_match_the_python_loop(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The generated C (torso prismatic, mimic-free chain) gives the Python loop's run."""
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "kernels"))
+    a = run(tmp_path, "--task-param", "duration=2", name="py")
+    b = run(tmp_path, "--task-param", "duration=2", "--compiled", name="c")
+    assert float(np.abs(a.r - b.r).max()) <= 1e-12
+    assert float(np.abs(a.q - b.q).max()) <= 1e-10
