@@ -119,10 +119,12 @@ def test_user_robot_replays_after_its_files_moved(tmp_path: Path, monkeypatch: p
 
 
 def test_shipped_robot_with_another_description_is_refused() -> None:
+    from wdcmm_qp import Platform
     from wdcmm_qp.robot_record import robot_from_record, robot_record
 
-    rec = robot_record(load_robot("panda_on_base"))
-    assert robot_from_record(rec).name == "panda_on_base"
+    rec = robot_record(load_robot("panda_on_base").with_platform(Platform(0.2, 0.3, 0.05)))
+    back = robot_from_record(rec)
+    assert back.name == "panda_on_base" and back.platform == Platform(0.2, 0.3, 0.05)
     rec["source"]["sha256"] = "0" * 64
     with pytest.raises(ModelError, match="describes it differently"):
         robot_from_record(rec)

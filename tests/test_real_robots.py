@@ -71,34 +71,45 @@ def random_states(robot, rng: np.random.Generator, k: int) -> np.ndarray:
                             rng.uniform(lo, hi, (k, robot.n_arm))])
 
 
+class Reference:
+    """g(p) and the integrated Jacobian J(p) of a case, from Pinocchio's whole-robot model."""
+
+    def __init__(self, case: Case) -> None:
+        self.rob = rob = load_robot(case.name)
+        assert tuple(j.name for j in rob.arm_joints) == case.joints
+        pl = rob.platform
+        assert pl.offset == case.d
+        self.model, self.fid = reference_model(case)
+        model = self.model
+        self.data = model.createData()
+        self.idx_q = [model.joints[model.getJointId(n)].idx_q for n in case.joints]
+        root = model.joints[model.getJointId("platform" if case.mount is not None else "root_joint")]
+        self.pq, pv = root.idx_q, root.idx_v
+        c = pl.wheel_radius / (2 * pl.half_axle)
+        M = np.zeros((model.nv, rob.n_q))  # v = M qdot: C's velocity (v, d omega) in the platform frame, omega
+        M[pv, :2] = pl.wheel_radius / 2
+        M[pv + 1, :2] = (-case.d * c, case.d * c)
+        M[pv + 2, :2] = (-c, c)
+        for k, n in enumerate(case.joints):
+            M[model.joints[model.getJointId(n)].idx_v, 2 + k] = 1.0
+        self.M, self.c = M, c
+
+    def __call__(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = pin.neutral(self.model)
+        q[self.pq:self.pq + 4] = (p[0], p[1], math.cos(p[2]), math.sin(p[2]))
+        q[self.idx_q] = p[3:]
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        J = pin.getFrameJacobian(self.model, self.data, self.fid, pin.LOCAL_WORLD_ALIGNED)[:3] @ self.M
+        return self.data.oMf[self.fid].translation.copy(), J
+
+
 def compare(case: Case, states: int, seed: int) -> tuple[float, float]:
-    rob = load_robot(case.name)
-    assert tuple(j.name for j in rob.arm_joints) == case.joints
-    pl = rob.platform
-    kin = Kinematics(rob)
-    model, fid = reference_model(case)
-    data = model.createData()
-    idx_q = [model.joints[model.getJointId(n)].idx_q for n in case.joints]
-    idx_v = [model.joints[model.getJointId(n)].idx_v for n in case.joints]
-    pv = model.joints[model.getJointId("platform" if case.mount is not None else "root_joint")].idx_v
-    pq = model.joints[model.getJointId("platform" if case.mount is not None else "root_joint")].idx_q
-    c = pl.wheel_radius / (2 * pl.half_axle)
-    M = np.zeros((model.nv, rob.n_q))  # v = M qdot: C's velocity (v, d omega) in the platform frame, omega
-    M[pv, :2] = pl.wheel_radius / 2
-    M[pv + 1, :2] = (-case.d * c, case.d * c)
-    M[pv + 2, :2] = (-c, c)
-    for k, iv in enumerate(idx_v):
-        M[iv, 2 + k] = 1.0
-    assert pl.offset == case.d
+    ref = Reference(case)
+    kin = Kinematics(ref.rob)
     worst_g = worst_J = 0.0
-    for p in random_states(rob, np.random.default_rng(seed), states):
-        q = pin.neutral(model)
-        q[pq:pq + 4] = (p[0], p[1], math.cos(p[2]), math.sin(p[2]))
-        q[idx_q] = p[3:]
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        g_ref = data.oMf[fid].translation
-        J_ref = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3] @ M
+    for p in random_states(ref.rob, np.random.default_rng(seed), states):
+        g_ref, J_ref = ref(p)
         worst_g = max(worst_g, float(np.abs(kin.position(p) - g_ref).max()))
         worst_J = max(worst_J, float(np.abs(kin.jacobian(p) - J_ref).max()))
     return worst_g, worst_J
@@ -110,3 +121,27 @@ def test_position_and_jacobian_match_pinocchio(case: Case) -> None:
     worst_g, worst_J = compare(case, 1000, seed=21)
     assert worst_g <= 1e-12, worst_g
     assert worst_J <= 1e-12, worst_J
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_xi_is_the_gradient_of_pinocchios_w(case: Case) -> None:
+    """xi = dw/dq (torso and arm entries, and the wheels through phi) against 4th-order central
+    differences of w = det(J J^T) with Pinocchio's J."""
+    ref = Reference(case)
+    kin = Kinematics(ref.rob)
+
+    def w(p: np.ndarray) -> float:
+        J = ref(p)[1]
+        return float(np.linalg.det(J @ J.T))
+
+    h = 1e-4
+    for p in random_states(ref.rob, np.random.default_rng(5), 5):
+        grad = np.empty(len(p))
+        for k in range(len(p)):
+            e = np.zeros(len(p))
+            e[k] = h
+            grad[k] = (-w(p + 2 * e) + 8 * w(p + e) - 8 * w(p - e) + w(p - 2 * e)) / (12 * h)
+        xi_ref = np.r_[-ref.c * grad[2], ref.c * grad[2], grad[3:]]
+        ks = kin.evaluate(p)
+        assert abs(ks.w - w(p)) <= 1e-12 * max(1.0, abs(ks.w))
+        assert np.abs(ks.xi - xi_ref).max() <= 1e-8 * max(1.0, np.abs(xi_ref).max()), (ks.xi, xi_ref)

@@ -60,6 +60,13 @@ def robot_from_record(rec: dict[str, Any]) -> Robot:
             raise ModelError(f"the run's robot {name!r} came from {src.get('package')} {src.get('version')}; the "
                              f"installed {here.get('package')} {here.get('version')} describes it differently "
                              "(content hash); install the run's version to replay it")
+        pl = rec.get("platform")
+        if robot.wheel_joints is None and isinstance(pl, dict):  # the platform in use (with_platform)
+            try:
+                platform = Platform(pl["wheel_radius_m"], pl["half_axle_m"], pl["offset_m"])
+            except (KeyError, TypeError, ConfigError) as exc:
+                raise ModelError(f"the run's platform {pl!r} cannot be used: {exc}") from None
+            robot = robot.with_platform(platform)
         return robot
     spec, text = src.get("spec"), src.get("urdf_text")
     if not isinstance(spec, dict) or not isinstance(text, str):
