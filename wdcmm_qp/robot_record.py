@@ -63,10 +63,10 @@ def robot_from_record(rec: dict[str, Any]) -> Robot:
         pl = rec.get("platform")
         if robot.wheel_joints is None and isinstance(pl, dict):  # the platform in use (with_platform)
             try:
-                platform = Platform(pl["wheel_radius_m"], pl["half_axle_m"], pl["offset_m"])
+                used = Platform(pl["wheel_radius_m"], pl["half_axle_m"], pl["offset_m"])
             except (KeyError, TypeError, ConfigError) as exc:
                 raise ModelError(f"the run's platform {pl!r} cannot be used: {exc}") from None
-            robot = robot.with_platform(platform)
+            robot = robot.with_platform(used)
         return robot
     spec, text = src.get("spec"), src.get("urdf_text")
     if not isinstance(spec, dict) or not isinstance(text, str):
@@ -75,13 +75,13 @@ def robot_from_record(rec: dict[str, Any]) -> Robot:
 
     label = Path("<the run's robot record>")
     _check_spec(spec, label)
-    pl = spec.get("platform")
-    platform = None
-    if isinstance(pl, dict) and "wheels" not in pl and pl:
+    spl = spec.get("platform")
+    platform: Platform | None = None
+    if isinstance(spl, dict) and "wheels" not in spl and spl:
         try:
-            platform = Platform(**pl)
+            platform = Platform(**spl)
         except (TypeError, ConfigError) as exc:
-            raise ModelError(f"the run's platform {pl!r} cannot be used: {exc}") from None
+            raise ModelError(f"the run's platform {spl!r} cannot be used: {exc}") from None
     return build_robot(spec, label=str(spec.get("name", rec.get("name", "robot"))), spec_path=label,
                        urdf_path=Path(str(rec.get("urdf", "robot.urdf"))), urdf_text=text, platform=platform,
                        source=src)
