@@ -140,7 +140,10 @@ def test_without_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
             raise metadata.PackageNotFoundError(name)
         return real(name)
 
+    import wdcmm_qp.robot as robot_module
+
     monkeypatch.setattr(metadata, "distribution", missing)
+    monkeypatch.setattr(robot_module, "_PACKAGE_FILES", {})  # nothing found earlier in this process
     with pytest.raises(ModelError, match=r"not installed: pip install 'wdcmm-qp\[robots\]'"):
         load_robot("tiago")
 

@@ -307,6 +307,9 @@ def _check_spec(spec: dict[str, Any], path: Path) -> None:
             raise ModelError(f"robot file {str(path)!r}: {key} must be a table {{joint = value}}, got {spec[key]!r}")
 
 
+_PACKAGE_FILES: dict[tuple[str, str], tuple[Path, str]] = {}
+
+
 def package_urdf(package: str, rel: str) -> tuple[Path, str]:
     """The installed file ``rel`` of the distribution ``package`` (read from its file list, never
     imported), and the distribution's version.
@@ -316,6 +319,8 @@ def package_urdf(package: str, rel: str) -> tuple[Path, str]:
     """
     from importlib import metadata
 
+    if (package, rel) in _PACKAGE_FILES:
+        return _PACKAGE_FILES[package, rel]
     try:
         dist = metadata.distribution(package)
     except metadata.PackageNotFoundError:
@@ -323,7 +328,10 @@ def package_urdf(package: str, rel: str) -> tuple[Path, str]:
                          f"{EXTRA_HINT}") from None
     for f in dist.files or ():
         if str(f).replace("\\", "/").endswith("/" + rel.lstrip("/")):
-            return Path(str(dist.locate_file(f))), str(dist.version)
+            found = Path(str(dist.locate_file(f))), str(dist.version)
+            if found[0].is_file():
+                _PACKAGE_FILES[package, rel] = found
+            return found
     raise ModelError(f"the package {package!r} {dist.version} has no file {rel!r}")
 
 
