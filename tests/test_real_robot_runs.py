@@ -202,3 +202,19 @@ def test_tiago_compiled_kernels_match_the_python_loop(tmp_path: Path, monkeypatc
     b = run(tmp_path, "--task-param", "duration=2", "--compiled", name="c")
     assert float(np.abs(a.r - b.r).max()) <= 1e-12
     assert float(np.abs(a.q - b.q).max()) <= 1e-10
+
+
+def test_numeric_limits_files_say_whose_numbers_they_are() -> None:
+    import tomllib
+
+    from wdcmm_qp.formulation import formulations_dir
+
+    checked = 0
+    for f in sorted(formulations_dir().glob("*.toml")):
+        limits = tomllib.loads(f.read_text()).get("limits", {})
+        numeric = [k for k, v in limits.items() if isinstance(v, (int, float, list)) and not isinstance(v, bool)]
+        if numeric:
+            line = next(ln for ln in f.read_text().splitlines() if ln.startswith("[limits]"))
+            assert "WMSDM" in line, f.name
+            checked += 1
+    assert checked >= 10
