@@ -218,3 +218,12 @@ def test_numeric_limits_files_say_whose_numbers_they_are() -> None:
             assert "WMSDM" in line, f.name
             checked += 1
     assert checked >= 10
+
+
+def test_the_robot_option_replaces_the_runs_robot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run(tmp_path, "--task-param", "duration=0.2", name="t")
+    assert main(["animate", str(tmp_path / "t.npz"), "--robot", "tiago", "--out", str(tmp_path / "a.html")]) == 0
+    capsys.readouterr()
+    assert main(["animate", str(tmp_path / "t.npz"), "--robot", "wmsdm", "--out", str(tmp_path / "b.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "has 6 arm joints, the run has 8" in err

@@ -12,8 +12,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output file; its suffix picks the kind (default: RUN.html beside the run)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="at most N shown instants (default: 200 for .html and .mp4, 100 for .gif)")
-    p.add_argument("--robot", default="wmsdm",
-                   help="robot of a run whose .json names none: shipped name or robot .toml (default: wmsdm)")
+    p.add_argument("--robot", default=None,
+                   help="the run's robot: shipped name or robot .toml; given, it replaces the one the run's .json "
+                        "names (default: that one, else wmsdm)")
     p.set_defaults(func=run)
 
 
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     _, kind = check_output(out)  # every input checked before anything is created
     check_frames(args.frames, kind)
     res = load_run(args.run)
-    rob = robot_of_run(res, args.robot)
+    rob = robot_of_run(res, args.robot or "wmsdm", override=args.robot is not None)
     with OutputLock(out.parent, command="wdcmm-qp animate"):
         path = write_replay(res, out, robot=rob, max_frames=args.frames, name=Path(args.run).stem)
     size = path.stat().st_size / 1e6

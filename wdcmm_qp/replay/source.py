@@ -71,20 +71,23 @@ def _check_shapes(res: SimulationResult, label: str) -> None:
             raise ConfigError(f"run {label!r}: array {key} is not finite", name="RUN", value=label)
 
 
-def robot_of_run(res: SimulationResult, default: str | Path = "wmsdm") -> Robot:
+def robot_of_run(res: SimulationResult, default: str | Path = "wmsdm", *, override: bool = False) -> Robot:
     """The robot a run was made with, rebuilt from its parameters (``params["robot"]``).
 
     A run whose record carries its robot's ``source`` is rebuilt from it, from any directory
     (:func:`~wdcmm_qp.robot_record.robot_from_record`). A run without robot parameters (no
     ``.json`` beside it) uses ``default``. An older record's URDF that is no longer where the run
-    says is taken from the shipped robot of the same name.
+    says is taken from the shipped robot of the same name. With ``override``, ``default`` is used
+    whatever the run's record says.
 
     Raises:
         ModelError: the robot cannot be rebuilt, or its number of arm joints differs from the run's.
         ConfigError: ``default`` is not a known robot.
     """
     spec: Any = res.params.get("robot") if isinstance(res.params, dict) else None
-    if isinstance(spec, dict) and isinstance(spec.get("source"), dict):
+    if override:
+        robot = load_robot(default)
+    elif isinstance(spec, dict) and isinstance(spec.get("source"), dict):
         robot = robot_from_record(spec)
     elif isinstance(spec, dict) and spec.get("urdf") and spec.get("base_frame") and spec.get("ee_frame"):
         urdf = Path(str(spec["urdf"]))
