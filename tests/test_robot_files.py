@@ -139,3 +139,20 @@ def test_check_state_names_the_joint() -> None:
     with pytest.raises(ConfigError, match=r"'arm_1_joint' = -0.5 rad is outside its URDF limits \[0, 2.74889\]"):
         rob.check_state(home)
     assert math.isinf(load_robot("wmsdm").wheel_velocity[0])
+
+
+def test_a_mimic_joint_before_its_leader(tmp_path: Path) -> None:
+    """j1 follows j2, which comes after it on the chain."""
+    urdf = ARM.replace("MIMIC", "").replace(
+        '<limit lower="-2" upper="2" velocity="1.5" effort="1"/></joint>',
+        '<limit lower="-2" upper="2" velocity="1.5" effort="1"/><mimic joint="j2" multiplier="0.5"/></joint>')
+    rob = load_robot(write(tmp_path, urdf, 'base_frame = "floor"\nee_frame = "tool"\n'))
+    assert rob.coordinates[2:] == ("slide", "j2", "j3")
+    plain = tmp_path / "plain.urdf"
+    plain.write_text(ARM.replace("MIMIC", ""))
+    f, cols = pin_arm(plain, {"slide": 0.2, "j1": 0.5 * 0.8, "j2": 0.8, "j3": -0.4})
+    p = np.r_[0.0, 0.0, 0.0, 0.2, 0.8, -0.4]
+    kin = Kinematics(rob)
+    assert np.abs(kin.position(p) - f).max() <= 1e-12
+    J = np.column_stack([cols["slide"], 0.5 * cols["j1"] + cols["j2"], cols["j3"]])
+    assert np.abs(kin.arm_jacobian(p) - J).max() <= 1e-12

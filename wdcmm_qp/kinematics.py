@@ -66,8 +66,7 @@ def _arm_fk(chain: tuple[JointSpec, ...], theta: ca.SX) -> tuple[ca.SX, list[ca.
     R = ca.SX.eye(3)
     t = ca.SX.zeros(3)
     points = [t]
-    value: dict[str, Any] = {}
-    k = 0
+    index = {j.name: k for k, j in enumerate(jj for jj in chain if jj.coordinate)}  # a leader may come later
     for j in chain:
         t = t + R @ ca.SX(np.array(j.xyz))
         R = R @ _rot_rpy(*j.rpy)
@@ -75,11 +74,9 @@ def _arm_fk(chain: tuple[JointSpec, ...], theta: ca.SX) -> tuple[ca.SX, list[ca.
             if j.frozen is not None:
                 q: Any = j.frozen
             elif j.mimic is not None:
-                q = j.mimic[1] * value[j.mimic[0]] + j.mimic[2]
+                q = j.mimic[1] * theta[index[j.mimic[0]]] + j.mimic[2]
             else:
-                q = theta[k]
-                k += 1
-            value[j.name] = q
+                q = theta[index[j.name]]
             if j.kind == "prismatic":
                 t = t + R @ ca.SX(np.array(j.axis)) * q
             else:
