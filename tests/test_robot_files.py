@@ -156,3 +156,13 @@ def test_a_mimic_joint_before_its_leader(tmp_path: Path) -> None:
     assert np.abs(kin.position(p) - f).max() <= 1e-12
     J = np.column_stack([cols["slide"], 0.5 * cols["j1"] + cols["j2"], cols["j3"]])
     assert np.abs(kin.arm_jacobian(p) - J).max() <= 1e-12
+
+
+def test_a_joint_cycle_is_refused(tmp_path: Path) -> None:
+    urdf = """<robot name="c"><link name="a"/><link name="b"/><link name="e"/>
+      <joint name="ab" type="revolute"><parent link="a"/><child link="b"/>
+        <limit lower="-1" upper="1" velocity="1"/></joint>
+      <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint>
+      <joint name="be" type="fixed"><parent link="b"/><child link="e"/></joint></robot>"""
+    with pytest.raises(ModelError, match="form a cycle"):
+        load_robot(write(tmp_path, urdf, 'base_frame = "a"\nee_frame = "e"\n'))
