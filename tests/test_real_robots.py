@@ -19,8 +19,6 @@ import pytest
 from wdcmm_qp import Kinematics, load_robot
 from wdcmm_qp.robot import package_urdf
 
-pytest.importorskip("importlib.metadata")
-
 ERD = "example-robot-data"
 
 

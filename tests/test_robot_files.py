@@ -125,7 +125,6 @@ def test_mimic_of_a_joint_off_the_chain(tmp_path: Path) -> None:
 
 def test_rep103_base_frame_climbs_fixed_joints() -> None:
     """UR5's base is a child of base_link (turned by pi): the chain climbs that fixed joint."""
-    pytest.importorskip("pinocchio")
     rob = load_robot("ur5_on_base")
     assert rob.chain[0].name == "mount" and rob.chain[1].name == "base_link-base_fixed_joint (inverted)"
     assert rob.base_frame == "base" and rob.ee_frame == "tool0" and rob.n_arm == 6
