@@ -188,3 +188,20 @@ def test_experiment_plan_rows_reuse_only_the_same_plan(short_plan: SimulationRes
 
     spec = experiment_specs(["v"], ["wdcmm"], ["qp", "plan"], "daqp")
     assert "plan" in VARIANTS and [s.name for s in spec] == ["v_wdcmm_qp_limits", "v_wdcmm_qp_limits_plan"]
+
+
+def test_a_closed_form_start_below_the_floor_is_replaced_by_rest(kin: w.Kinematics) -> None:
+    import sys
+
+    from wdcmm_qp.config import make_run_config
+
+    plan_mod = sys.modules["wdcmm_qp.planning.plan"]
+    cfg = make_run_config("wmsdm", "scheme1_qp_limits", TASK)
+    free = w.simulate("wmsdm", "scheme1", TASK, kinematics=kin)  # what the closed-form start integrates
+    ratio = float(np.min(free.w_arm) / free.w_arm[0])
+    assert 0 < ratio < 1  # Scheme 1 lowers w_arm here
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", 1.0)
+    assert how.startswith("rest") and f"{ratio:.3g}" in how
+    assert np.array_equal(X, np.tile(X[:, :1], 21)) and not U.any()
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", ratio / 2)
+    assert how.startswith("closed_form") and U.any()

@@ -65,9 +65,11 @@ def check_floor(floor: Any) -> float:
 WARM_STARTS = ("closed_form", "law", "rest")
 
 
-def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str) -> tuple[np.ndarray, np.ndarray, str]:
+def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str, floor: float
+                ) -> tuple[np.ndarray, np.ndarray, str]:
     """States at the nodes and interval-mean controls of a per-step run (its partial record when it
-    stops early, the last state held after it), or the start at rest."""
+    stops early, the last state held after it), or the start at rest. A closed-form run whose w_arm
+    falls below the floor (Scheme 1's arm collapses) is no start: the start at rest is used."""
     from ..simulator import simulate
 
     n = cfg.robot.n_arm
@@ -85,10 +87,15 @@ def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str) -> tuple[np.
             res = exc.result
             how = f"{how}: per-step run of {cfg.formulation.name!r}, stopped early ({exc})"
     nx, nu = 5 + n, 2 + n
+    if how.startswith("closed_form") and res is not None and len(res.t) and \
+            float(np.min(res.w_arm)) < floor * float(res.w_arm[0]):
+        ratio = float(np.min(res.w_arm) / res.w_arm[0])
+        res, how = None, f"rest: the closed form's w_arm fell to {ratio:.3g} w_arm(0), below the floor"
     rows = len(res.t) if res is not None else 0
     if rows == 0:
         p0 = cfg.task.initial_p(n)
-        return np.tile(np.r_[p0, 0.0, 0.0][:, None], N + 1), np.zeros((nu, N)), "rest: the start held"
+        return (np.tile(np.r_[p0, 0.0, 0.0][:, None], N + 1), np.zeros((nu, N)),
+                how if how.startswith("rest") else "rest: the start held")
     assert res is not None
     xs = np.hstack((res.pose, res.q[:, 2:], res.q[:, :2]))
     idx = np.minimum(np.arange(N + 1) * M, rows - 1)
@@ -127,8 +134,9 @@ def plan(
         ipopt_options: ipopt options over the planner's (``max_iter``, ``tol``, ``print_level``, ...).
         warm_start: where ipopt starts (:data:`WARM_STARTS`): ``"closed_form"`` (default), the per-step
             eq. (4) with the formulation's parameters and no limits (on the path; its controls are
-            clipped into the box), ``"law"``, the formulation's own per-step run (under the limits it
-            leaves the path, and ipopt starts far from the optimum), or ``"rest"``.
+            clipped into the box; the start at rest where its w_arm falls below the floor),
+            ``"law"``, the formulation's own per-step run (under the limits it leaves the path, and
+            ipopt starts far from the optimum), or ``"rest"``.
         compiled: solve on generated C, compiled once per problem and cached (:mod:`.compiled`).
 
     Returns:
@@ -171,7 +179,7 @@ def plan(
     problem = build_problem(model, x0, r_d, limits, duration=cfg.task.duration, control_dt=H, samples=M, dt=h,
                             lambda_p=form.lambda_p, eta=form.eta, Lambda=form.Lambda_diag(rob.n_q), floor=fl,
                             ipopt_options=ipopt_options, compiled=compiled)
-    Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start)
+    Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start, fl)
     sol = solve_problem(problem, Xg, Ug)
     solve = {"status": sol.status, "iterations": sol.iterations, "solve_time_s": sol.solve_time,
              "objective": sol.objective, "warm_start": how}
