@@ -103,6 +103,9 @@ def simulate(
     law_options: dict[str, Any] | None = None,
     compiled: bool = False,
     max_steps: int | None = MAX_STEPS,
+    plant: str | None = None,
+    control_dt: float | None = None,
+    plant_settings: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -130,6 +133,12 @@ def simulate(
             kinematics, eq. (4) and metric, in one compiled call).
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
+        plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with
+            ``"mujoco"`` or a ``control_dt`` the run is the sampled loop of :mod:`wdcmm_qp.sampled`
+            (the law at the control rate, zero-order hold, the state measured from the plant).
+        control_dt: control period [s] of the sampled loop (default ``dt``); ``None`` with the
+            kinematic plant: the law evaluated continuously inside the integrator.
+        plant_settings: the MuJoCo plant's ``[plant]`` table (:mod:`wdcmm_qp.physics.settings`).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -149,6 +158,14 @@ def simulate(
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
                               integrator=integrator, rtol=rtol, atol=atol, law_options=law_options,
                               max_steps=max_steps)
+    if plant not in (None, "kinematic") or control_dt is not None or plant_settings is not None:
+        from .sampled import simulate_sampled
+
+        if compiled or law is not None:
+            raise ConfigError("the sampled loop (plant / control_dt) runs the formulation's law itself; compiled= and "
+                              "law= do not apply", name="plant", value=plant)
+        return simulate_sampled(cfg, plant=plant or "kinematic", control_dt=control_dt, plant_settings=plant_settings,
+                                kinematics=kinematics)
     robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
     rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm

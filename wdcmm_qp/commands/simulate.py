@@ -7,12 +7,14 @@ import json
 from typing import Any
 
 from .common import add_model_args, add_solver_args, build_config
+from .plant_args import add_plant_args, plant_options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate one task under one formulation")
     add_model_args(p)
     add_solver_args(p)
+    add_plant_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
@@ -28,6 +30,10 @@ def run(args: argparse.Namespace) -> int:
 
     cfg, kin = build_config(args)
     cfg.make_law()  # solver names and settings checked before anything is created
+    sampled = plant_options(args)
+    if sampled and (args.compiled or cfg.formulation.law in ACCELERATION_LAWS):
+        raise ConfigError("--plant mujoco / --control-dt run a velocity-level law in the sampled loop, without "
+                          "--compiled", name="--plant", value=args.plant)
     if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
         raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
     name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
@@ -36,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
             res = _simulate_acceleration(cfg, kin)
         else:
-            res = simulate(cfg, kinematics=kin, compiled=args.compiled)
+            res = simulate(cfg, kinematics=kin, compiled=args.compiled, **sampled)
     except SimulationError as exc:
         if exc.result is not None:
             with OutputLock(out, command="wdcmm-qp simulate"):
@@ -49,7 +55,9 @@ def run(args: argparse.Namespace) -> int:
     keys = ("max_position_error_m", "rms_position_error_m", "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s",
             "saltus_rad_s2", "min_w_arm", "final_w", "w_rises", "max_bound_violation", "solver_success_rate",
             "solve_time_median_us", "solve_time_p95_us", "fallbacks", "solver_failures", "infeasible_steps",
-            "max_abs_theta_ddot_rad_s2", "max_abs_phi_ddot_rad_s2")
+            "max_abs_theta_ddot_rad_s2", "max_abs_phi_ddot_rad_s2", "max_command_jump_wheel_rad_s",
+            "max_command_jump_arm_rad_s", "max_wheel_slip_m_s", "max_axle_lateral_speed_m_s", "max_tilt_rad",
+            "path_completed", "lag_at_nominal_end_s")
     print(json.dumps({k: m[k] for k in keys if k in m}, indent=1))
     print(f"wrote {npz} and {js}")
     return 0

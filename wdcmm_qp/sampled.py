@@ -1,0 +1,273 @@
+"""The sampled control loop: a velocity-level law at a fixed control rate on a plant, zero-order hold.
+
+At every control instant t_k = k dt_c the loop measures the plant (:mod:`wdcmm_qp.plants`: the pose
+of C, the heading, the joints), evaluates the kinematics there, asks the law for one step through
+the public per-step API (:class:`StepLaw`: :class:`~wdcmm_qp.controller.Controller` for QP laws, the
+closed form's per-step call for the others) at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq.
+(4)), records, and holds the command on the plant until t_{k+1}. A time-scaled law's progress tau
+is held too (``tau += sigma dt_c``); its reference, and so its error, is the path's point at its own
+progress tau (as in docs/constrained.md).
+
+The run is an ordinary :class:`~wdcmm_qp.result.SimulationResult`: ``qdot`` holds the commands,
+``r`` the plant's own end effector, and the extra arrays the plant's own velocities
+(``qdot_measured``), the wheels' longitudinal slip (``wheel_slip`` (N, 2) [m/s]), the axle
+midpoint's lateral speed (``axle_lateral_speed`` [m/s]), the chassis tilt [rad] and height
+(``platform_z`` [m]), and the largest change of a wheel and of a joint command from the previous
+step (``command_jump_wheel``, ``command_jump_arm`` [rad/s]; NaN at the first step). Their maxima
+are in the run's events (so in its metrics).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from .budget import check_step_count
+from .config import RunConfig
+from .errors import ConfigError, SimulationError, SolverError
+from .kinematics import Kinematics, KinematicState
+from .plants import Plant, check_plant, make_plant
+from .result import SimulationResult
+
+#: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
+MAX_TIME_FACTOR = 3
+
+
+class StepLaw:
+    """One control step of the run's law from a measured state (the laws' public per-step APIs).
+
+    QP formulations run through a :class:`~wdcmm_qp.controller.Controller` built from the
+    formulation's tables (limits, damper, objective, solver, fallback); the other velocity-level
+    laws through their per-step call ``law(ks, r', q=, qdot_prev=)``.
+
+    Raises:
+        ConfigError: an acceleration-level formulation, or a QP table the Controller does not take.
+    """
+
+    def __init__(self, cfg: RunConfig, dt: float) -> None:
+        form = cfg.formulation
+        if form.law.startswith("acc_"):
+            raise ConfigError(f"formulation {form.name!r} is acceleration-level; the sampled loop runs "
+                              "velocity-level laws", name="formulation", value=form.name)
+        self.controller: Any = None
+        self.law: Any = None
+        if form.law == "qp":
+            self.controller = _controller(cfg, dt)
+            self.time_scaled = bool(getattr(self.controller.law, "time_scaled", False))
+        else:
+            self.law = cfg.make_law()
+            if hasattr(self.law, "bind"):
+                self.law.bind(dt=dt)
+            self.time_scaled = bool(getattr(self.law, "time_scaled", False))
+        self.qdot_prev: np.ndarray | None = None
+        self.info: dict[str, Any] = {}
+
+    @property
+    def _inner(self) -> Any:
+        return self.controller.law if self.controller is not None else self.law
+
+    @property
+    def events(self) -> dict[str, Any]:
+        """The law's event counters (fallbacks, infeasible steps, ...)."""
+        return dict(getattr(self._inner, "events", {}) or {})
+
+    def describe(self) -> dict[str, Any]:
+        """The law's description, and which per-step API ran it."""
+        inner = self._inner
+        d = dict(inner.describe()) if hasattr(inner, "describe") else {}
+        d["per_step_api"] = "Controller" if self.controller is not None else type(inner).__name__
+        return d
+
+    def step(self, p: np.ndarray, q: np.ndarray, ks: KinematicState, r_prime: np.ndarray) -> np.ndarray:
+        """qdot [rad/s] for the commanded task velocity r' [m/s] at the measured state."""
+        if self.controller is not None:
+            st = self.controller.step(p, q, r_prime)
+            qdot, self.info = st.qdot, st.info
+        else:
+            qdot = self.law(ks, r_prime, q=q, qdot_prev=self.qdot_prev)
+            self.info = dict(getattr(self.law, "last_info", {}) or {})
+        self.qdot_prev = np.asarray(qdot, dtype=float)
+        return self.qdot_prev
+
+    def step_scaled(self, p: np.ndarray, q: np.ndarray, tangent: np.ndarray, feedback: np.ndarray
+                    ) -> tuple[np.ndarray, float]:
+        """A time-scaled step: qdot [rad/s] and the progress rate sigma in [0, 1]."""
+        st, sigma = self.controller.step_scaled(p, q, tangent, feedback)
+        self.info = st.info
+        self.qdot_prev = np.asarray(st.qdot, dtype=float)
+        return self.qdot_prev, float(sigma)
+
+
+def _controller(cfg: RunConfig, dt: float) -> Any:
+    """A :class:`~wdcmm_qp.controller.Controller` equal to the QP formulation's law."""
+    from .controller import AccelerationLimit, Controller, JointPositionLimit, Parameters, VelocityLimit
+    from .qp.damper import parse_damper
+
+    form = cfg.formulation
+    t = form.tables
+    extra = sorted(set(t) - {"limits", "damper", "qp", "solver", "fallback"})
+    if extra:
+        raise ConfigError(f"formulation {form.name!r}: tables {extra} are not taken by the per-step Controller",
+                          name="formulation", value=extra)
+    lim = dict(t.get("limits", {}) or {})
+    limits: list[Any] = []
+    if "wheel_velocity" in lim or "joint_velocity" in lim:
+        limits.append(VelocityLimit(wheel=lim.get("wheel_velocity"), joint=lim.get("joint_velocity")))
+    if "joint_position" in lim:
+        limits.append(JointPositionLimit(**lim["joint_position"]))
+    if "acceleration" in lim:
+        limits.append(AccelerationLimit(lim["acceleration"], initial_velocity=lim.get("initial_velocity", "zero")))
+    qp = dict(t.get("qp", {}) or {})
+    st = dict(t.get("solver", {}) or {})
+    opts = cfg.law_options
+    solver = opts.get("solver", st.get("name"))
+    if not solver:
+        raise ConfigError(f"formulation {form.name!r} names no solver: give one (CLI --solver)", name="solver",
+                          value=None)
+    prm = Parameters(nu=form.nu, eta=form.eta, lambda_p=form.lambda_p, Lambda=form.Lambda)
+    return Controller(cfg.robot, prm, solver=str(solver), objective=qp.get("objective", "weighted"), limits=limits,
+                      damper=parse_damper(t.get("damper")), tracking_tolerance=qp.get("tracking_tolerance", 0.0),
+                      dt=dt, settings={**dict(st.get("settings", {})), **dict(opts.get("settings", {}))},
+                      warm_start=bool(opts.get("warm_start", st.get("warm_start", False))),
+                      fallback=str(opts.get("fallback", (t.get("fallback") or {}).get("policy", "raise"))))
+
+
+def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", control_dt: float | None = None,
+                     plant_settings: Any = None, kinematics: Kinematics | None = None) -> SimulationResult:
+    """Run ``cfg``'s law at the control rate on ``plant`` (module docstring).
+
+    Args:
+        cfg: the run (robot, formulation, trajectory; its ``dt`` is the control period unless
+            ``control_dt`` is given).
+        plant: a name of :data:`wdcmm_qp.plants.PLANTS`, or a plant object.
+        control_dt: control period [s] (zero-order hold); default ``cfg.dt``.
+        plant_settings: the MuJoCo plant's ``[plant]`` table (:mod:`wdcmm_qp.physics.settings`).
+        kinematics: reuse the robot's :class:`Kinematics`.
+
+    Raises:
+        ConfigError: bad plant, period or settings, MuJoCo missing (before any step).
+        SimulationError: the run stopped early; ``err.result`` holds what was recorded.
+    """
+    from . import __version__
+
+    h = cfg.dt if control_dt is None else control_dt
+    if isinstance(h, bool) or not isinstance(h, (int, float)) or not np.isfinite(h) or h <= 0:
+        raise ConfigError(f"control_dt must be a finite positive period [s], got {h!r}", name="control_dt", value=h)
+    h = float(h)
+    if cfg.integrator != "rk4":
+        raise ConfigError(f"the sampled loop holds each command over the control period; integrator "
+                          f"{cfg.integrator!r} does not apply (leave rk4)", name="integrator", value=cfg.integrator)
+    robot, task = cfg.robot, cfg.task
+    kin = kinematics if kinematics is not None else Kinematics(robot)
+    check_step_count(task.duration, h, cfg.max_steps)
+    n_steps = max(1, int(round(task.duration / h)))
+    law = StepLaw(cfg, h)
+    if law.time_scaled and not task.has_path:
+        raise ConfigError(f"formulation {cfg.formulation.name!r} is time-scaled but the trajectory {task.name!r} has "
+                          "no geometric path", name="task", value=task.name)
+    the_plant = make_plant(check_plant(plant), robot, settings=plant_settings, kinematics=kin) \
+        if isinstance(plant, str) else plant
+    p0 = task.initial_p(robot.n_arm)
+    ref = task.reference(kin.evaluate(p0).position)
+    the_plant.reset(p0)
+    lam = cfg.formulation.lambda_p
+    params: dict[str, Any] = {
+        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
+                  "base_frame": robot.base_frame, "n_arm": robot.n_arm,
+                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
+                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "formulation": cfg.formulation.to_dict(), "task": task.to_dict(), "dt_s": h, "dt_requested_s": h,
+        "control_dt_s": h, "integrator": "zero-order hold", "version": __version__, "law_options": cfg.law_options,
+        "plant": the_plant.describe(), "law": law.describe(),
+    }
+    rows: dict[str, list[Any]] = {k: [] for k in ("t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm",
+                                                  "compute_time")}
+    info_rows: list[dict[str, Any]] = []
+    tau = 0.0
+    k = 0
+    t = 0.0
+    prev: np.ndarray | None = None
+
+    def result(events: dict[str, Any]) -> SimulationResult:
+        return _result(rows, info_rows, robot.n_q, params, events)
+
+    try:
+        for k in range(MAX_TIME_FACTOR * n_steps + 1 if law.time_scaled else n_steps + 1):
+            t = k * h if k < n_steps or law.time_scaled else task.duration
+            meas = the_plant.measure()
+            t0 = time.perf_counter()
+            ks = kin.evaluate(meas.p)
+            sigma = 0.0
+            if law.time_scaled:
+                r_d, tangent = ref.path(tau)
+                qdot, sigma = law.step_scaled(meas.p, meas.q, tangent, lam * (r_d - ks.position))
+            else:
+                r_d, v_d = ref(t)
+                qdot = law.step(meas.p, meas.q, ks, v_d + lam * (r_d - ks.position))
+            ct = time.perf_counter() - t0
+            if not np.all(np.isfinite(qdot)):
+                raise SimulationError(f"non-finite velocity at t = {t:.6g} s (step {k}): {qdot}")
+            jump = np.abs(qdot - prev) if prev is not None else np.full(qdot.shape, np.nan)
+            prev = qdot
+            for key, v in zip(("t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"),
+                              (t, meas.q, meas.p[:3], qdot, meas.ee, r_d, ks.w, ks.w_arm, ct), strict=True):
+                rows[key].append(v)
+            info = dict(law.info)
+            info.update(meas.extra, qdot_measured=meas.qdot, command_jump_wheel=float(np.max(jump[:2])),
+                        command_jump_arm=float(np.max(jump[2:])))
+            if law.time_scaled:
+                info.update(progress_tau=tau, progress_rate=sigma)
+            info_rows.append(info)
+            if law.time_scaled:
+                if k >= n_steps and tau >= task.duration - 1e-9 * h:
+                    break
+            elif k == n_steps:
+                break
+            the_plant.apply(qdot, h)
+            tau = min(tau + sigma * h, task.duration)
+    except SolverError as exc:
+        msg = f"QP solve failed at t = {t:.6g} s (step {k}): {exc}"
+        raise SimulationError(msg, result=result({"error": msg}), step=k, time=t) from exc
+    except SimulationError as exc:
+        msg = str(exc)
+        raise SimulationError(msg, result=result({"error": msg}), step=k, time=t) from None
+    events = law.events
+    events.update(_plant_events(info_rows))
+    if law.time_scaled:
+        events.update(path_completed=bool(tau >= task.duration - 1e-9 * h),
+                      lag_at_nominal_end_s=float(task.duration - info_rows[min(n_steps, len(info_rows) - 1)]
+                                                 ["progress_tau"]),
+                      extra_time_s=float(rows["t"][-1] - task.duration))
+    return result(events)
+
+
+def _plant_events(info: list[dict[str, Any]]) -> dict[str, Any]:
+    """The maxima of the plant's facts and of the command jumps (the first step's jump excluded)."""
+    def peak(key: str) -> float:
+        vals = np.array([np.max(np.abs(d[key])) for d in info[1:]] or [np.nan], dtype=float)
+        return float(np.nanmax(vals)) if np.isfinite(vals).any() else float("nan")
+
+    return {"max_command_jump_wheel_rad_s": peak("command_jump_wheel"),
+            "max_command_jump_arm_rad_s": peak("command_jump_arm"),
+            "max_wheel_slip_m_s": peak("wheel_slip"), "max_axle_lateral_speed_m_s": peak("axle_lateral_speed"),
+            "max_tilt_rad": peak("tilt"), "max_abs_platform_z_m": peak("platform_z")}
+
+
+def _result(rows: dict[str, list[Any]], info: list[dict[str, Any]], n_q: int, params: dict[str, Any],
+            events: dict[str, Any]) -> SimulationResult:
+    shapes = {"q": (0, n_q), "pose": (0, 3), "qdot": (0, n_q), "r": (0, 3), "r_d": (0, 3)}
+    arr = {k: (np.array(v, dtype=float) if v else np.zeros(shapes.get(k, (0,)))) for k, v in rows.items()}
+    extra: dict[str, np.ndarray] = {}
+    for key in sorted({k for d in info for k in d}):
+        vals = [d.get(key) for d in info]
+        if all(isinstance(v, str) or v is None for v in vals):
+            extra[key] = np.array(["" if v is None else v for v in vals])
+        else:
+            extra[key] = np.array([np.nan if v is None else v for v in vals], dtype=float)
+    return SimulationResult(arr["t"], arr["q"], arr["pose"], arr["qdot"], arr["r"], arr["r_d"], arr["w"],
+                            arr["w_arm"], arr["compute_time"], extra=extra, params=params, events=events)
+
+
+__all__ = ["MAX_TIME_FACTOR", "StepLaw", "simulate_sampled"]
