@@ -1,0 +1,223 @@
+"""The MuJoCo plant and the sampled control loop: the generated model against the forward kinematics,
+the kinematic plant against an independent integration, short closed-loop runs, the [plant] table's
+checks, and the typed error without MuJoCo."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import wdcmm_qp as w
+from wdcmm_qp.config import make_run_config
+from wdcmm_qp.errors import ConfigError
+from wdcmm_qp.plants import KinematicPlant, make_plant
+from wdcmm_qp.sampled import StepLaw, simulate_sampled
+
+mujoco = pytest.importorskip("mujoco")
+
+from wdcmm_qp.physics.mjcf import EE_CHECK_TOLERANCE, mjcf  # noqa: E402
+from wdcmm_qp.physics.plant import MujocoPlant  # noqa: E402
+from wdcmm_qp.physics.settings import plant_settings  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("name", ["wmsdm", "iiwa7_like"])
+def test_model_end_effector_equals_forward_kinematics(name: str) -> None:
+    """At the paper's start and at random states (free pose, any joints), before any physics step."""
+    robot = w.load_robot(name)
+    kin = w.Kinematics(robot)
+    plant = MujocoPlant(robot, kinematics=kin)
+    rng = np.random.default_rng(7)
+    states = [np.r_[0.0, 0.0, 7 * np.pi / 8, np.zeros(robot.n_arm)]]
+    states += [np.r_[rng.uniform(-3, 3, 2), rng.uniform(-4, 4), rng.uniform(-np.pi, np.pi, robot.n_arm)]
+               for _ in range(20)]
+    for p0 in states:
+        plant.reset(p0)
+        assert plant.ee_check_m <= EE_CHECK_TOLERANCE
+        assert np.linalg.norm(plant.data.site_xpos[plant._ee] - kin.position(p0)) <= 1e-12
+        m = plant.measure()  # the measurement reads the state back
+        assert np.allclose(m.p, p0, rtol=0, atol=1e-12) and np.allclose(m.q, np.r_[0.0, 0.0, p0[3:]], atol=0)
+
+
+def test_model_geometry_comes_from_the_robot_file() -> None:
+    robot = w.load_robot("iiwa7_like")  # r = 0.08, b = 0.25, d = 0.15
+    model = mujoco.MjModel.from_xml_string(mjcf(robot, plant_settings()))
+    for side, y in (("left", 0.25), ("right", -0.25)):
+        assert np.allclose(model.body(f"wheel_{side}").pos, [-0.15, y, 0.08], atol=1e-15)
+        assert np.allclose(model.jnt_axis[model.joint(f"wheel_{side}").id], [0, 1, 0])
+    assert model.nu == 2 + robot.n_arm and model.opt.timestep == 0.001
+    arm_mass = sum(model.body(f"l{i}").mass[0] for i in range(1, 8))
+    assert arm_mass == pytest.approx(7 * 2.0)  # no URDF inertials: the stated default link mass
+
+
+def test_urdf_inertials_are_used_where_given(tmp_path: Path) -> None:
+    src = (ROOT / "wdcmm_qp" / "robots" / "wmsdm_arm.urdf").read_text()
+    src = src.replace('<link name="link2"/>', '<link name="link2"><inertial><origin xyz="0 0.2 0" rpy="0 0 0"/>'
+                      '<mass value="3.5"/><inertia ixx="0.1" iyy="0.02" izz="0.1" ixy="0" ixz="0" iyz="0"/>'
+                      '</inertial></link>')
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(src)
+    robot = w.load_robot(urdf, base_frame="base_link", ee_frame="ee_link")
+    model = mujoco.MjModel.from_xml_string(mjcf(robot, plant_settings()))
+    b = model.body("link2")
+    assert b.mass[0] == pytest.approx(3.5) and np.allclose(b.ipos, [0, 0.2, 0])
+    assert sorted(b.inertia) == pytest.approx([0.02, 0.1, 0.1])
+    assert model.body("link3").mass[0] == pytest.approx(2.0)
+
+
+def test_kinematic_plant_is_exact_under_a_held_command() -> None:
+    """Against an independent adaptive integration of the model's rates (docs/model.md)."""
+    robot = w.load_robot()
+    kin = w.Kinematics(robot)
+    plant = KinematicPlant(robot, kinematics=kin)
+    p0 = w.CircleTask().initial_p(6)
+    for qdot in (np.r_[1.3, -0.4, np.linspace(-0.3, 0.3, 6)], np.r_[2.0, 2.0, np.zeros(6)],
+                 np.r_[0.7, 0.7 + 1e-12, np.ones(6)]):
+        plant.reset(p0)
+        plant.apply(qdot, 0.5)
+        sol = solve_ivp(lambda t, p, u=qdot: kin.platform_rates(p[2], u), (0, 0.5), p0, rtol=1e-12, atol=1e-13)
+        assert np.allclose(plant.measure().p, sol.y[:, -1], rtol=0, atol=1e-10)
+        assert np.allclose(plant.measure().q[:2], qdot[:2] * 0.5)
+
+
+def test_sampled_kinematic_loop_converges_to_the_continuous_run() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 2.0})
+    cont = w.simulate(cfg)
+    fine = w.simulate(cfg, control_dt=0.001)
+    coarse = w.simulate(cfg, control_dt=0.01)
+    d_fine = np.abs(fine.r[::10] - cont.r).max()
+    d_coarse = np.abs(coarse.r - cont.r).max()
+    assert d_fine < d_coarse / 5  # zero-order hold: the gap shrinks with the period (first order)
+    assert fine.complete and coarse.complete
+    assert coarse.params["plant"]["name"] == "kinematic" and coarse.params["control_dt_s"] == 0.01
+
+
+def test_short_mujoco_closed_loop(tmp_path: Path) -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.5, "radius": 0.02})
+    res = w.simulate(cfg, plant="mujoco")
+    held = w.simulate(cfg, control_dt=0.01)  # the same hold on the kinematic plant
+    n = len(res.t)
+    assert n == 151 and res.complete
+    assert held.position_error.max() < res.position_error.max() < 2e-3  # measured 2.0e-4 and 8.0e-4
+    assert res.extra["qdot_measured"].shape == (n, 8) and res.extra["wheel_slip"].shape == (n, 2)
+    lag = np.abs(res.extra["qdot_measured"][1:] - res.qdot[:-1]).max()  # actuators follow the held command
+    assert 0 < lag < 0.1
+    jump = np.abs(np.diff(res.qdot[:, :2], axis=0)).max()
+    assert res.events["max_command_jump_wheel_rad_s"] == pytest.approx(jump, rel=1e-12)
+    assert res.params["plant"]["ee_check_m"] <= EE_CHECK_TOLERANCE
+    npz, _ = res.save(tmp_path, "run")
+    back = w.SimulationResult.load(npz)
+    assert np.array_equal(back.extra["tilt"], res.extra["tilt"]) and back.metrics["max_tilt_rad"] >= 0
+
+
+def test_soft_actuators_lag_more() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0, "radius": 0.1})
+    stiff = simulate_sampled(cfg, plant="mujoco")
+    soft = simulate_sampled(cfg, plant="mujoco", plant_settings={"wheel_kv": 2.0, "arm_kv": 5.0})
+    gap = [np.abs(r.extra["qdot_measured"][1:] - r.qdot[:-1]).max() for r in (stiff, soft)]
+    assert gap[1] > 3 * gap[0]
+
+
+def test_time_scaled_error_is_against_its_own_progress() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm_qp_timescaled_limits", "circle", task_params={"duration": 2.0, "radius": 0.2})
+    res = simulate_sampled(cfg, plant="kinematic", control_dt=0.01)
+    ref = cfg.task.reference(res.r[0])
+    for k in range(0, len(res.t), 9):
+        assert np.array_equal(res.r_d[k], ref.path(res.extra["progress_tau"][k])[0])
+    assert res.events["path_completed"] and np.all(np.diff(res.extra["progress_tau"]) >= 0)
+
+
+@pytest.mark.parametrize("form", ["wdcmm_qp_limits", "wdcmm_qp_priority_limits", "wdcmm"])
+def test_step_adapter_equals_the_formulations_law(form: str) -> None:
+    cfg = make_run_config("wmsdm", form, "circle")
+    kin = w.Kinematics(cfg.robot)
+    adapter = StepLaw(cfg, 0.01)
+    law = cfg.make_law()
+    if hasattr(law, "bind"):
+        law.bind(dt=0.01)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        p = np.r_[rng.uniform(-1, 1, 3), w.CircleTask().initial_p(6)[3:] + rng.uniform(-0.2, 0.2, 6)]
+        q = np.r_[0.0, 0.0, p[3:]]
+        ks = kin.evaluate(p)
+        rp = rng.uniform(-0.3, 0.3, 3)
+        prev = adapter.qdot_prev
+        assert np.allclose(adapter.step(p, q, ks, rp), law(ks, rp, q=q, qdot_prev=prev), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("table, fragment", [
+    ({"wheel_kvv": 3}, "did you mean 'wheel_kv'"),
+    ({"arm_kv": -1}, "arm_kv must be positive"),
+    ({"wheel_friction": float("nan")}, "finite"),
+    ({"timestep": 0.01}, "contact_timeconst"),
+    ({"integrator": "rk45"}, "integrator"),
+    ({"gravity_compensation": 1}, "true or false"),
+    ({"wheel_contact": "tyre"}, "wheel_contact"),
+    ({"link_mass": True}, "link_mass"),
+])
+def test_bad_plant_table(table: dict, fragment: str) -> None:
+    with pytest.raises(ConfigError, match=fragment):
+        plant_settings(table)
+
+
+def test_bad_loop_arguments() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0})
+    with pytest.raises(ConfigError, match="unknown plant"):
+        simulate_sampled(cfg, plant="gazebo")
+    with pytest.raises(ConfigError, match="control_dt"):
+        simulate_sampled(cfg, control_dt=0.0)
+    with pytest.raises(ConfigError, match="whole number of physics timesteps"):
+        simulate_sampled(cfg, plant="mujoco", control_dt=0.0105)
+    with pytest.raises(ConfigError, match="kinematic one"):
+        make_plant("kinematic", cfg.robot, settings={"wheel_kv": 1.0})
+    with pytest.raises(ConfigError, match="compiled"):
+        w.simulate(cfg, plant="mujoco", compiled=True)
+
+
+def test_without_mujoco_the_error_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` raises ImportError
+    monkeypatch.delitem(sys.modules, "wdcmm_qp.physics.plant", raising=False)
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0})
+    with pytest.raises(ConfigError, match=r"pip install 'wdcmm-qp\[physics\]'"):
+        w.simulate(cfg, plant="mujoco")
+
+
+def test_cli_without_mujoco_exits_2_with_one_line(tmp_path: Path) -> None:
+    code = ("import sys; sys.modules['mujoco'] = None; from wdcmm_qp.cli import main; "
+            f"sys.exit(main(['simulate', '--plant', 'mujoco', '--task-param', 'duration=1', '--out', "
+            f"{str(tmp_path / 'out')!r}]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "wdcmm-qp[physics]" in lines[0] and not (tmp_path / "out").exists()
+
+
+def test_cli_bad_plant_param_exits_2(tmp_path: Path) -> None:
+    from wdcmm_qp.cli import main
+
+    assert main(["simulate", "--plant", "mujoco", "--plant-param", "arm_kv=-3", "--out", str(tmp_path / "o")]) == 2
+    assert main(["simulate", "--plant-param", "arm_kv=3", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()
+
+
+def test_only_the_plant_selection_imports_the_physics_package() -> None:
+    """The core imports wdcmm_qp.physics only inside wdcmm_qp.plants.make_plant (lazily)."""
+    pkg = ROOT / "wdcmm_qp"
+    skip = {"physics", "commands", "experiments", "paper", "sweep", "suite", "bench"}
+    for path in pkg.rglob("*.py"):
+        rel = path.relative_to(pkg)
+        if rel.parts[0] in skip:
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and "physics" in node.module:
+                assert rel.as_posix() == "plants.py", rel
+        top = [n for n in tree.body if isinstance(n, ast.ImportFrom) and n.module and "physics" in n.module]
+        assert not top, rel
