@@ -221,3 +221,37 @@ def test_only_the_plant_selection_imports_the_physics_package() -> None:
                 assert rel.as_posix() == "plants.py", rel
         top = [n for n in tree.body if isinstance(n, ast.ImportFrom) and n.module and "physics" in n.module]
         assert not top, rel
+
+
+def test_a_platform_that_tips_over_stops_the_run() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.5})  # 1.2 m in 1.5 s
+    with pytest.raises(w.SimulationError, match="tipped over") as info:
+        w.simulate(cfg, plant="mujoco")
+    part = info.value.result
+    assert part is not None and not part.complete and 1 < len(part.t) < 151
+    assert part.extra["tilt"].max() <= np.pi / 4  # the states recorded before the stop
+
+
+def test_physics_experiment_refuses_a_bad_selection(tmp_path: Path) -> None:
+    from wdcmm_qp.experiments.physics import default_laws, run_physics_experiment
+
+    assert default_laws()[:3] == ["wdcmm", "wdcmm_qp_limits", "wdcmm_qp_timescaled_limits"]
+    for kw, fragment in (({"laws": ["wdcmm_typo"]}, "laws"), ({"frictions": [0.7]}, "frictions"),
+                         ({"actuators": ["stiff", "stiff"]}, "actuators"), ({"control_dt": 0.0015}, "control_dt")):
+        with pytest.raises(ConfigError, match=fragment):
+            run_physics_experiment(tmp_path / "exp", progress=False, **kw)
+    assert not (tmp_path / "exp").exists()
+
+
+@pytest.mark.slow
+def test_physics_experiment_one_cell(tmp_path: Path) -> None:
+    from wdcmm_qp.experiments.physics import run_physics_experiment
+
+    exp = run_physics_experiment(tmp_path, laws=["wdcmm"], tasks=["circle"], actuators=["stiff"], frictions=[1.0],
+                                 progress=False)
+    (row,) = exp.rows
+    assert row["complete"] and row["max_error_m"] <= 1e-3  # the acceptance of the default plant
+    assert row["kinematic_max_error_m"] < row["kinematic_held_max_error_m"] < row["max_error_m"]
+    back = w.SimulationResult.load(tmp_path / "runs" / f"{row['run']}.npz")
+    assert back.position_error.max() == pytest.approx(row["max_error_m"], rel=1e-12)
+    assert "| `wdcmm` | circle | stiff | 1 |" in (tmp_path / "report.md").read_text()

@@ -23,7 +23,8 @@ from typing import NoReturn
 from . import __version__
 from .errors import SimulationError, WdcmmError
 
-COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate")
+COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate",
+            "physics_experiment")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -99,17 +99,25 @@ class MujocoPlant:
 
         Raises:
             ConfigError: ``duration`` is not a whole number of physics timesteps.
-            SimulationError: the physics state became non-finite.
+            SimulationError: the physics became unstable, or the chassis tilted past ``max_tilt``.
         """
         ts = self.settings.timestep
         k = int(round(duration / ts))
         if k < 1 or abs(k * ts - duration) > 1e-9 * duration:
             raise ConfigError(f"control period {duration} s is not a whole number of physics timesteps "
                               f"({ts} s)", name="control_dt", value=duration)
-        self.data.ctrl[:] = qdot
-        mujoco.mj_step(self.model, self.data, nstep=k)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
-            raise SimulationError(f"MuJoCo state became non-finite at t = {self.data.time:.6g} s")
+        d = self.data
+        bad = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        d.ctrl[:] = qdot
+        mujoco.mj_step(self.model, d, nstep=k)
+        if int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) != bad or not (
+                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise SimulationError(f"the MuJoCo simulation became unstable (non-finite accelerations) at "
+                                  f"t = {d.time:.6g} s")
+        tilt = math.acos(min(1.0, max(-1.0, float(d.xmat[self._chassis][8]))))
+        if tilt > self.settings.max_tilt:
+            raise SimulationError(f"the platform tipped over at t = {d.time:.6g} s: tilt {math.degrees(tilt):.1f} deg "
+                                  f"> max_tilt {math.degrees(self.settings.max_tilt):.1f} deg")
 
     def measure(self) -> Measurement:
         """The plant's state now: the pose of C and heading (unwrapped), joints, velocities, end effector."""

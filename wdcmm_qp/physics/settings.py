@@ -53,6 +53,7 @@ class PlantSettings(BaseModel):
             heading [m] (None: the chassis half-length minus the caster radius).
         link_mass: mass of an arm link whose URDF has no ``<inertial>`` [kg].
         armature: rotor inertia added to every actuated joint [kg m^2].
+        max_tilt: the run stops (the platform tipped over) when the chassis tilts more than this [rad].
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
@@ -78,6 +79,7 @@ class PlantSettings(BaseModel):
     caster_offset: float | None = None
     link_mass: float = 2.0
     armature: float = 0.01
+    max_tilt: float = 0.7853981633974483
 
     @field_validator("*", mode="before")
     @classmethod

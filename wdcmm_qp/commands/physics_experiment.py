@@ -1,0 +1,44 @@
+"""``wdcmm-qp physics-experiment``: the closed form, the limited QP and the time-scaled QP on the MuJoCo
+plant, on the circle and the V, stiff and soft actuators, two floor frictions."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _names(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(s) for s in _names(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from ..experiments.physics import ACTUATORS, FRICTIONS, LAWS, TASKS
+
+    p = sub.add_parser("physics-experiment", help="the velocity-level laws on the MuJoCo plant (needs the extra "
+                       "physics), next to the kinematic runs")
+    p.add_argument("--out", default="results/physics_experiment", help="output directory")
+    p.add_argument("--laws", type=_names, default=None,
+                   help=f"comma-separated subset of {list(LAWS)} (default: those shipped)")
+    p.add_argument("--tasks", type=_names, default=None, help=f"comma-separated subset of {list(TASKS)}")
+    p.add_argument("--actuators", type=_names, default=None, help=f"comma-separated subset of {list(ACTUATORS)}")
+    p.add_argument("--frictions", type=_floats, default=None,
+                   help=f"comma-separated subset of {list(FRICTIONS)} (wheel-floor sliding friction)")
+    p.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default 0.01)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..experiments.physics import run_physics_experiment
+    from ..infra.lock import deferred_lock
+
+    with deferred_lock(args.out, command="wdcmm-qp physics-experiment"):  # taken once the inputs are checked
+        exp = run_physics_experiment(args.out, laws=args.laws, tasks=args.tasks, actuators=args.actuators,
+                                     frictions=args.frictions, control_dt=args.control_dt)
+    print((exp.out_dir / "report.md").read_text())
+    return 0
