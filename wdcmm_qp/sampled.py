@@ -191,7 +191,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
     prev: np.ndarray | None = None
 
     def result(events: dict[str, Any]) -> SimulationResult:
-        return _result(rows, info_rows, robot.n_q, params, events)
+        return _result(rows, info_rows, robot.n_q, params, {**_plant_events(info_rows), **law.events, **events})
 
     try:
         for k in range(MAX_TIME_FACTOR * n_steps + 1 if law.time_scaled else n_steps + 1):
@@ -234,7 +234,6 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
         msg = str(exc)
         raise SimulationError(msg, result=result({"error": msg}), step=k, time=t) from None
     events = law.events
-    events.update(_plant_events(info_rows))
     if law.time_scaled:
         events.update(path_completed=bool(tau >= task.duration - 1e-9 * h),
                       lag_at_nominal_end_s=float(task.duration - info_rows[min(n_steps, len(info_rows) - 1)]

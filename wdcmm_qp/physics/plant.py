@@ -107,13 +107,14 @@ class MujocoPlant:
             raise ConfigError(f"control period {duration} s is not a whole number of physics timesteps "
                               f"({ts} s)", name="control_dt", value=duration)
         d = self.data
+        t0 = float(d.time)  # MuJoCo resets the data (and its time) when it detects an instability
         bad = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         d.ctrl[:] = qdot
         mujoco.mj_step(self.model, d, nstep=k)
         if int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) != bad or not (
                 np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise SimulationError(f"the MuJoCo simulation became unstable (non-finite accelerations) at "
-                                  f"t = {d.time:.6g} s")
+            raise SimulationError(f"the MuJoCo simulation became unstable (non-finite accelerations) between "
+                                  f"t = {t0:.6g} and {t0 + duration:.6g} s")
         tilt = math.acos(min(1.0, max(-1.0, float(d.xmat[self._chassis][8]))))
         if tilt > self.settings.max_tilt:
             raise SimulationError(f"the platform tipped over at t = {d.time:.6g} s: tilt {math.degrees(tilt):.1f} deg "
