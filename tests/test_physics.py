@@ -207,20 +207,23 @@ def test_cli_bad_plant_param_exits_2(tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
 
 
-def test_only_the_plant_selection_imports_the_physics_package() -> None:
-    """The core imports wdcmm_qp.physics only inside wdcmm_qp.plants.make_plant (lazily)."""
+def test_the_core_never_imports_the_physics_package() -> None:
+    """The core reaches the MuJoCo plant only through wdcmm_qp.plants.OPTIONAL_PLANTS (module paths)."""
     pkg = ROOT / "wdcmm_qp"
-    skip = {"physics", "commands", "experiments", "paper", "sweep", "suite", "bench"}
+    skip = {"physics", "commands", "experiments", "paper", "sweep", "suite", "bench", "replay", "cli.py"}
     for path in pkg.rglob("*.py"):
         rel = path.relative_to(pkg)
         if rel.parts[0] in skip:
             continue
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and "physics" in node.module:
-                assert rel.as_posix() == "plants.py", rel
-        top = [n for n in tree.body if isinstance(n, ast.ImportFrom) and n.module and "physics" in n.module]
-        assert not top, rel
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith(("physics", "wdcmm_qp.physics")), rel
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith(("wdcmm_qp.physics", "mujoco")) for a in node.names), rel
+    from wdcmm_qp.plants import OPTIONAL_PLANTS
+
+    module, cls, *_ = OPTIONAL_PLANTS["mujoco"]
+    assert getattr(__import__(module, fromlist=[cls]), cls) is MujocoPlant
 
 
 def test_a_platform_that_tips_over_stops_the_run() -> None:

@@ -15,6 +15,7 @@ never see which plant runs.
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -27,6 +28,10 @@ from .robot import Robot
 
 #: The plants :func:`make_plant` builds.
 PLANTS = ("kinematic", "mujoco")
+
+#: The optional plants: name -> (module, class, settings module, the extra that installs its dependency).
+#: Resolved on demand by module path: the optional plants sit above the core, which never imports them.
+OPTIONAL_PLANTS = {"mujoco": ("wdcmm_qp.physics.plant", "MujocoPlant", "wdcmm_qp.physics.settings", "physics")}
 
 
 @dataclass
@@ -142,15 +147,14 @@ def make_plant(name: str, robot: Robot, *, settings: Any = None, kinematics: Kin
             raise ConfigError("plant settings apply to the mujoco plant, not the kinematic one", name="plant_settings",
                               value=settings)
         return KinematicPlant(robot, kinematics=kinematics)
-    from .physics.settings import plant_settings
-
-    s = plant_settings(settings)  # a bad table is refused with or without MuJoCo
+    module, cls, settings_module, extra = OPTIONAL_PLANTS[name]
+    table = importlib.import_module(settings_module).plant_settings(settings)  # refused with or without MuJoCo
     try:
-        from .physics.plant import MujocoPlant
+        plant_cls = getattr(importlib.import_module(module), cls)
     except ImportError as exc:
-        raise ConfigError(f"the mujoco plant needs MuJoCo ({exc}); install the extra: "
-                          "pip install 'wdcmm-qp[physics]'", name="plant", value=name) from None
-    return MujocoPlant(robot, s, kinematics=kinematics)
+        raise ConfigError(f"the {name} plant needs a dependency that is not installed ({exc}); install the extra: "
+                          f"pip install 'wdcmm-qp[{extra}]'", name="plant", value=name) from None
+    return plant_cls(robot, table, kinematics=kinematics)  # type: ignore[no-any-return]
 
 
-__all__ = ["PLANTS", "KinematicPlant", "Measurement", "Plant", "check_plant", "make_plant"]
+__all__ = ["OPTIONAL_PLANTS", "PLANTS", "KinematicPlant", "Measurement", "Plant", "check_plant", "make_plant"]

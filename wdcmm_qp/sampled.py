@@ -150,7 +150,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
         ConfigError: bad plant, period or settings, MuJoCo missing (before any step).
         SimulationError: the run stopped early; ``err.result`` holds what was recorded.
     """
-    from . import __version__
+    from .version import __version__
 
     h = cfg.dt if control_dt is None else control_dt
     if isinstance(h, bool) or not isinstance(h, (int, float)) or not np.isfinite(h) or h <= 0:
