@@ -5,6 +5,7 @@ checks, and the typed error without MuJoCo."""
 from __future__ import annotations
 
 import ast
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -16,21 +17,22 @@ from scipy.integrate import solve_ivp
 import wdcmm_qp as w
 from wdcmm_qp.config import make_run_config
 from wdcmm_qp.errors import ConfigError
+from wdcmm_qp.physics.mjcf import EE_CHECK_TOLERANCE, mjcf
+from wdcmm_qp.physics.settings import plant_settings
 from wdcmm_qp.plants import KinematicPlant, make_plant
 from wdcmm_qp.sampled import StepLaw, simulate_sampled
 
-mujoco = pytest.importorskip("mujoco")
-
-from wdcmm_qp.physics.mjcf import EE_CHECK_TOLERANCE, mjcf  # noqa: E402
-from wdcmm_qp.physics.plant import MujocoPlant  # noqa: E402
-from wdcmm_qp.physics.settings import plant_settings  # noqa: E402
-
 ROOT = Path(__file__).resolve().parent.parent
+needs_mujoco = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None,
+                                  reason="the physics extra (mujoco) is not installed")
 
 
+@needs_mujoco
 @pytest.mark.parametrize("name", ["wmsdm", "iiwa7_like"])
 def test_model_end_effector_equals_forward_kinematics(name: str) -> None:
     """At the paper's start and at random states (free pose, any joints), before any physics step."""
+    from wdcmm_qp.physics.plant import MujocoPlant
+
     robot = w.load_robot(name)
     kin = w.Kinematics(robot)
     plant = MujocoPlant(robot, kinematics=kin)
@@ -46,7 +48,10 @@ def test_model_end_effector_equals_forward_kinematics(name: str) -> None:
         assert np.allclose(m.p, p0, rtol=0, atol=1e-12) and np.allclose(m.q, np.r_[0.0, 0.0, p0[3:]], atol=0)
 
 
+@needs_mujoco
 def test_model_geometry_comes_from_the_robot_file() -> None:
+    import mujoco
+
     robot = w.load_robot("iiwa7_like")  # r = 0.08, b = 0.25, d = 0.15
     model = mujoco.MjModel.from_xml_string(mjcf(robot, plant_settings()))
     for side, y in (("left", 0.25), ("right", -0.25)):
@@ -57,11 +62,14 @@ def test_model_geometry_comes_from_the_robot_file() -> None:
     assert arm_mass == pytest.approx(7 * 2.0)  # no URDF inertials: the stated default link mass
 
 
+@needs_mujoco
 def test_urdf_inertials_are_used_where_given(tmp_path: Path) -> None:
     src = (ROOT / "wdcmm_qp" / "robots" / "wmsdm_arm.urdf").read_text()
     src = src.replace('<link name="link2"/>', '<link name="link2"><inertial><origin xyz="0 0.2 0" rpy="0 0 0"/>'
                       '<mass value="3.5"/><inertia ixx="0.1" iyy="0.02" izz="0.1" ixy="0" ixz="0" iyz="0"/>'
                       '</inertial></link>')
+    import mujoco
+
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(src)
     robot = w.load_robot(urdf, base_frame="base_link", ee_frame="ee_link")
@@ -99,6 +107,7 @@ def test_sampled_kinematic_loop_converges_to_the_continuous_run() -> None:
     assert coarse.params["plant"]["name"] == "kinematic" and coarse.params["control_dt_s"] == 0.01
 
 
+@needs_mujoco
 def test_short_mujoco_closed_loop(tmp_path: Path) -> None:
     cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.5, "radius": 0.02})
     res = w.simulate(cfg, plant="mujoco")
@@ -117,6 +126,7 @@ def test_short_mujoco_closed_loop(tmp_path: Path) -> None:
     assert np.array_equal(back.extra["tilt"], res.extra["tilt"]) and back.metrics["max_tilt_rad"] >= 0
 
 
+@needs_mujoco
 def test_soft_actuators_lag_more() -> None:
     cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0, "radius": 0.1})
     stiff = simulate_sampled(cfg, plant="mujoco")
@@ -167,6 +177,7 @@ def test_bad_plant_table(table: dict, fragment: str) -> None:
         plant_settings(table)
 
 
+@needs_mujoco
 def test_bad_loop_arguments() -> None:
     cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0})
     with pytest.raises(ConfigError, match="unknown plant"):
@@ -207,6 +218,7 @@ def test_cli_bad_plant_param_exits_2(tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
 
 
+@needs_mujoco
 def test_the_core_never_imports_the_physics_package() -> None:
     """The core reaches the MuJoCo plant only through wdcmm_qp.plants.OPTIONAL_PLANTS (module paths)."""
     pkg = ROOT / "wdcmm_qp"
@@ -220,12 +232,14 @@ def test_the_core_never_imports_the_physics_package() -> None:
                 assert not (node.module or "").startswith(("physics", "wdcmm_qp.physics")), rel
             elif isinstance(node, ast.Import):
                 assert not any(a.name.startswith(("wdcmm_qp.physics", "mujoco")) for a in node.names), rel
+    from wdcmm_qp.physics.plant import MujocoPlant
     from wdcmm_qp.plants import OPTIONAL_PLANTS
 
     module, cls, *_ = OPTIONAL_PLANTS["mujoco"]
     assert getattr(__import__(module, fromlist=[cls]), cls) is MujocoPlant
 
 
+@needs_mujoco
 def test_a_platform_that_tips_over_stops_the_run() -> None:
     cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.5})  # 1.2 m in 1.5 s
     with pytest.raises(w.SimulationError, match="tipped over") as info:
@@ -246,6 +260,7 @@ def test_physics_experiment_refuses_a_bad_selection(tmp_path: Path) -> None:
     assert not (tmp_path / "exp").exists()
 
 
+@needs_mujoco
 @pytest.mark.slow
 def test_physics_experiment_one_cell(tmp_path: Path) -> None:
     from wdcmm_qp.experiments.physics import run_physics_experiment
