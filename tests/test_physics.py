@@ -273,3 +273,20 @@ def test_physics_experiment_one_cell(tmp_path: Path) -> None:
     back = w.SimulationResult.load(tmp_path / "runs" / f"{row['run']}.npz")
     assert back.position_error.max() == pytest.approx(row["max_error_m"], rel=1e-12)
     assert "| `wdcmm` | circle | stiff | 1 |" in (tmp_path / "report.md").read_text()
+
+
+@needs_mujoco
+def test_cli_plant_file_and_params(tmp_path: Path) -> None:
+    from wdcmm_qp.cli import main
+
+    f = tmp_path / "plant.toml"
+    f.write_text("[plant]\nwheel_kv = 50.0\narm_kv = 80.0\n")
+    out = tmp_path / "o"
+    args = ["simulate", "--plant", "mujoco", "--plant-file", str(f), "--plant-param", "arm_kv=90",
+            "--task-param", "duration=0.5", "--task-param", "radius=0.02", "--out", str(out), "--name", "r"]
+    assert main(args) == 0
+    back = w.SimulationResult.load(out / "r.npz")
+    s = back.params["plant"]["settings"]
+    assert (s["wheel_kv"], s["arm_kv"]) == (50.0, 90.0) and len(back.t) == 51
+    f.write_text("[plant]\nwheel_kvv = 50.0\n")
+    assert main([*args[:-2], "--name", "bad"]) == 2 and not (out / "bad.npz").exists()

@@ -161,6 +161,9 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
                           f"{cfg.integrator!r} does not apply (leave rk4)", name="integrator", value=cfg.integrator)
     robot, task = cfg.robot, cfg.task
     kin = kinematics if kinematics is not None else Kinematics(robot)
+    if kin.robot is not robot and kin.robot != robot:
+        raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}, not {robot.name!r}",
+                          name="kinematics", value=kin.robot.name)
     check_step_count(task.duration, h, cfg.max_steps)
     n_steps = max(1, int(round(task.duration / h)))
     law = StepLaw(cfg, h)

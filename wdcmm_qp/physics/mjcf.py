@@ -32,6 +32,7 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Any
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -143,7 +144,7 @@ def mjcf(robot: Robot, settings: PlantSettings) -> str:
     gc = "1" if s.gravity_compensation else "0"
     solref = f"{_num(s.contact_timeconst)} 1"
     lines = [
-        f'<mujoco model="{robot.name}_plant">',
+        f'<mujoco model={quoteattr(robot.name + "_plant")}>',
         '  <compiler angle="radian" autolimits="true"/>',
         f'  <option timestep="{_num(s.timestep)}" integrator="{s.integrator}" gravity="0 0 -9.81"/>',
         '  <worldbody>',
@@ -179,14 +180,15 @@ def mjcf(robot: Robot, settings: PlantSettings) -> str:
                      f' contype="0" conaffinity="1" priority="1" condim="{cdim}" friction="{cfr}" solref="{solref}"/>')
     inertials = dict(link_inertials(robot, settings))
     child_of = _child_links(robot)
-    lines.append(f'      <body name="{robot.base_frame}" pos="0 0 0" gravcomp="{gc}">')
+    lines.append(f'      <body name={quoteattr(robot.base_frame)} pos="0 0 0" gravcomp="{gc}">')
     depth = 0
     for j in robot.chain:
         link = child_of.get(j.name, j.name)
         ind = "  " * (depth + 4)
-        lines.append(f'{ind}<body name="{link}" pos="{_vec(j.xyz)}" quat="{_vec(_quat_rpy(j.rpy))}" gravcomp="{gc}">')
+        lines.append(f'{ind}<body name={quoteattr(link)} pos="{_vec(j.xyz)}" quat="{_vec(_quat_rpy(j.rpy))}"'
+                     f' gravcomp="{gc}">')
         if j.actuated:
-            lines.append(f'{ind}  <joint name="{j.name}" type="hinge" axis="{_vec(j.axis)}"'
+            lines.append(f'{ind}  <joint name={quoteattr(j.name)} type="hinge" axis="{_vec(j.axis)}"'
                          f' armature="{_num(s.armature)}"/>')
             ine = inertials[link]
             lines.append(f'{ind}  <inertial pos="{_vec(ine.pos)}" mass="{_num(ine.mass)}"'
@@ -199,7 +201,7 @@ def mjcf(robot: Robot, settings: PlantSettings) -> str:
     for side in ("left", "right"):
         lines.append(f'    <velocity name="wheel_{side}" joint="wheel_{side}" kv="{_num(s.wheel_kv)}"/>')
     for j in robot.arm_joints:
-        lines.append(f'    <velocity name="{j.name}" joint="{j.name}" kv="{_num(s.arm_kv)}"/>')
+        lines.append(f'    <velocity name={quoteattr(j.name)} joint={quoteattr(j.name)} kv="{_num(s.arm_kv)}"/>')
     lines += ['  </actuator>', '</mujoco>']
     return "\n".join(lines) + "\n"
 
