@@ -124,6 +124,10 @@ def test_short_mujoco_closed_loop(tmp_path: Path) -> None:
     npz, _ = res.save(tmp_path, "run")
     back = w.SimulationResult.load(npz)
     assert np.array_equal(back.extra["tilt"], res.extra["tilt"]) and back.metrics["max_tilt_rad"] >= 0
+    from wdcmm_qp.cli import main
+
+    assert main(["animate", str(npz), "--out", str(tmp_path / "run.html"), "--frames", "5"]) == 0  # replayable
+    assert (tmp_path / "run.html").stat().st_size > 0
 
 
 @needs_mujoco
