@@ -294,3 +294,12 @@ def test_cli_plant_file_and_params(tmp_path: Path) -> None:
     assert (s["wheel_kv"], s["arm_kv"]) == (50.0, 90.0) and len(back.t) == 51
     f.write_text("[plant]\nwheel_kvv = 50.0\n")
     assert main([*args[:-2], "--name", "bad"]) == 2 and not (out / "bad.npz").exists()
+
+
+def test_a_period_that_does_not_divide_the_duration() -> None:
+    """Samples stay k dt_c apart; the last one is the first at or after the duration (the reference at rest there)."""
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0, "radius": 0.02})
+    res = simulate_sampled(cfg, control_dt=0.003)
+    assert len(res.t) == 335 and np.allclose(np.diff(res.t), 0.003, rtol=0, atol=1e-12)
+    assert res.t[-2] < 1.0 <= res.t[-1] and res.complete
+    assert np.array_equal(res.r_d[-1], cfg.task.reference(res.r[0])(1.0)[0])

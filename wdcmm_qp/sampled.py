@@ -19,6 +19,7 @@ are in the run's events (so in its metrics).
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -165,7 +166,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}, not {robot.name!r}",
                           name="kinematics", value=kin.robot.name)
     check_step_count(task.duration, h, cfg.max_steps)
-    n_steps = max(1, int(round(task.duration / h)))
+    n_steps = max(1, math.ceil(task.duration / h - 1e-9))  # the last instant at or after the duration
     law = StepLaw(cfg, h)
     if law.time_scaled and not task.has_path:
         raise ConfigError(f"formulation {cfg.formulation.name!r} is time-scaled but the trajectory {task.name!r} has "
@@ -198,7 +199,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
 
     try:
         for k in range(MAX_TIME_FACTOR * n_steps + 1 if law.time_scaled else n_steps + 1):
-            t = k * h if k < n_steps or law.time_scaled else task.duration
+            t = task.duration if k == n_steps and abs(k * h - task.duration) <= 1e-9 * h else k * h
             meas = the_plant.measure()
             t0 = time.perf_counter()
             ks = kin.evaluate(meas.p)
