@@ -303,3 +303,14 @@ def test_a_period_that_does_not_divide_the_duration() -> None:
     assert len(res.t) == 335 and np.allclose(np.diff(res.t), 0.003, rtol=0, atol=1e-12)
     assert res.t[-2] < 1.0 <= res.t[-1] and res.complete
     assert np.array_equal(res.r_d[-1], cfg.task.reference(res.r[0])(1.0)[0])
+
+
+@needs_mujoco
+def test_an_unstable_physics_step_stops_the_run_without_a_log_file(tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default warning handler would write MUJOCO_LOG.TXT here
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 1.0, "radius": 0.02})
+    with pytest.raises(w.SimulationError, match="unstable between t = 0 and 0.01 s: Nan, Inf") as info:
+        simulate_sampled(cfg, plant="mujoco", plant_settings={"integrator": "Euler", "arm_kv": 1e7, "wheel_kv": 1e7})
+    assert info.value.result is not None and len(info.value.result.t) == 1
+    assert not list(tmp_path.iterdir())

@@ -110,11 +110,18 @@ class MujocoPlant:
         t0 = float(d.time)  # MuJoCo resets the data (and its time) when it detects an instability
         bad = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         d.ctrl[:] = qdot
-        mujoco.mj_step(self.model, d, nstep=k)
-        if int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) != bad or not (
+        said: list[str] = []
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(said.append)  # MuJoCo's own warnings: into the error, not a log file
+        try:
+            mujoco.mj_step(self.model, d, nstep=k)
+        finally:
+            mujoco.set_mju_user_warning(previous)
+        if said or int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) != bad or not (
                 np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise SimulationError(f"the MuJoCo simulation became unstable (non-finite accelerations) between "
-                                  f"t = {t0:.6g} and {t0 + duration:.6g} s")
+            why = f": {' '.join(said[0].split())}" if said else ""
+            raise SimulationError(f"the MuJoCo simulation became unstable between t = {t0:.6g} and "
+                                  f"{t0 + duration:.6g} s{why}")
         tilt = math.acos(min(1.0, max(-1.0, float(d.xmat[self._chassis][8]))))
         if tilt > self.settings.max_tilt:
             raise SimulationError(f"the platform tipped over at t = {d.time:.6g} s: tilt {math.degrees(tilt):.1f} deg "
