@@ -5,6 +5,7 @@ checks, and the typed error without MuJoCo."""
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import importlib.util
 import subprocess
 import sys
@@ -314,3 +315,47 @@ def test_an_unstable_physics_step_stops_the_run_without_a_log_file(tmp_path: Pat
         simulate_sampled(cfg, plant="mujoco", plant_settings={"integrator": "Euler", "arm_kv": 1e7, "wheel_kv": 1e7})
     assert info.value.result is not None and len(info.value.result.t) == 1
     assert not list(tmp_path.iterdir())
+
+
+@needs_mujoco
+@pytest.mark.skipif(importlib.util.find_spec("example_robot_data") is None and not any(
+    d.metadata["Name"] == "example-robot-data" for d in importlib.metadata.distributions()),
+    reason="the robots extra (example-robot-data) is not installed")
+@pytest.mark.parametrize("name", ["tiago", "ur5_on_base", "panda_on_base"])
+def test_real_robots_model_equals_forward_kinematics(name: str) -> None:
+    """The published URDFs (their inertials, a prismatic torso, a mount above C), when installed."""
+    from wdcmm_qp.physics.plant import MujocoPlant
+
+    robot = w.load_robot(name)
+    plant = MujocoPlant(robot)
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        theta = np.array([rng.uniform(max(j.lower, -3.0), min(j.upper, 3.0)) for j in robot.arm_joints])
+        plant.reset(np.r_[rng.uniform(-1, 1, 2), rng.uniform(-3, 3), theta])
+        assert plant.ee_check_m <= EE_CHECK_TOLERANCE
+
+
+@needs_mujoco
+def test_frozen_and_mimic_joints(tmp_path: Path) -> None:
+    from wdcmm_qp.physics.plant import MujocoPlant
+
+    src = (ROOT / "wdcmm_qp" / "robots" / "wmsdm_arm.urdf").read_text()
+    limit = '<limit lower="-3.141592653589793" upper="3.141592653589793" velocity="2.0" effort="100"/>'
+    src = src.replace(f'<axis xyz="0 0 1"/>\n    {limit}\n  </joint>\n  <joint name="joint5"',
+                      '<axis xyz="0 0 1"/>\n    <mimic joint="joint2" multiplier="0.5" offset="0.1"/>\n'
+                      '  </joint>\n  <joint name="joint5"', 1)
+    assert "<mimic" in src
+    (tmp_path / "arm.urdf").write_text(src)
+    (tmp_path / "r.toml").write_text('name = "r"\nurdf = "arm.urdf"\nbase_frame = "base_link"\nee_frame = "ee_link"\n'
+                                     'freeze = { joint1 = 0.4 }\n')
+    robot = w.load_robot(tmp_path / "r.toml")
+    assert robot.n_arm == 4  # joint1 frozen, joint4 follows joint2
+    kin = w.Kinematics(robot)
+    plant = MujocoPlant(robot, kinematics=kin)
+    p0 = np.r_[0.3, -0.2, 1.1, 1.2, 0.9, 0.5, 0.2]
+    plant.reset(p0)
+    assert plant.ee_check_m <= EE_CHECK_TOLERANCE
+    plant.apply(np.r_[0.0, 0.0, 0.2, 0.0, 0.0, 0.0], 0.2)  # joint2 moves; joint4 follows through the constraint
+    m = plant.model
+    j2, j4 = plant.data.qpos[m.joint("joint2").qposadr[0]], plant.data.qpos[m.joint("joint4").qposadr[0]]
+    assert abs(j4 - (0.5 * j2 + 0.1)) < 1e-3 and abs(j2 - 1.2) > 0.02

@@ -94,8 +94,10 @@ def urdf_inertials(robot: Robot) -> dict[str, Inertial]:
                           [float(ia.get("ixz", 0)), float(ia.get("iyz", 0)), float(ia.get("izz", 0))]])
         except ValueError as exc:
             raise ModelError(f"{robot.urdf_path}: link {name!r} <inertial> is not numeric: {exc}") from None
-        if not (math.isfinite(mass) and mass > 0) or len(xyz) != 3 or len(rpy) != 3:
-            raise ModelError(f"{robot.urdf_path}: link {name!r} <inertial> needs a positive mass and 3-vectors")
+        if not math.isfinite(mass) or mass < 0 or len(xyz) != 3 or len(rpy) != 3:
+            raise ModelError(f"{robot.urdf_path}: link {name!r} <inertial> needs a mass >= 0 and 3-vectors")
+        if mass == 0:  # a massless (virtual) link
+            continue
         R = Rotation.from_euler("xyz", rpy).as_matrix()
         Il = R @ I @ R.T
         out[name] = Inertial(mass, (xyz[0], xyz[1], xyz[2]),
@@ -115,20 +117,19 @@ def _default_inertial(segment: tuple[float, float, float], mass: float) -> Inert
 
 
 def link_inertials(robot: Robot, settings: PlantSettings) -> list[tuple[str, Inertial]]:
-    """The inertial of each actuated joint's child link, in chain order (URDF where given, else the default)."""
+    """The inertial of each chain joint's child link, in chain order: the URDF's where given, else for a
+    moving joint's link the default (:func:`_default_inertial`); a fixed joint's link without one is massless."""
     urdf = urdf_inertials(robot)
     chain = robot.chain
-    out: list[tuple[str, Inertial]] = []
     child_of = _child_links(robot)
+    out: list[tuple[str, Inertial]] = []
     for i, j in enumerate(chain):
-        if not j.actuated:
-            continue
-        link = child_of.get(j.name, j.name)
+        link = child_of.get(j.name, "")
         if link in urdf:
             out.append((link, urdf[link]))
-            continue
-        nxt = chain[i + 1].xyz if i + 1 < len(chain) else (0.0, 0.0, 0.0)
-        out.append((link, _default_inertial(nxt, settings.link_mass)))
+        elif j.actuated:
+            nxt = chain[i + 1].xyz if i + 1 < len(chain) else (0.0, 0.0, 0.0)
+            out.append((link or j.name, _default_inertial(nxt, settings.link_mass)))
     return out
 
 
@@ -141,11 +142,10 @@ def mjcf(robot: Robot, settings: PlantSettings) -> str:
     length = s.platform_length if s.platform_length is not None else 2 * (b + abs(d))
     width = s.platform_width if s.platform_width is not None else max(2 * b - 2 * s.wheel_width - 0.02, 0.05)
     caster_x = s.caster_offset if s.caster_offset is not None else length / 2 - s.caster_radius
-    gc = "1" if s.gravity_compensation else "0"
     solref = f"{_num(s.contact_timeconst)} 1"
     lines = [
         f'<mujoco model={quoteattr(robot.name + "_plant")}>',
-        '  <compiler angle="radian" autolimits="true"/>',
+        '  <compiler angle="radian" autolimits="true" balanceinertia="true" boundmass="1e-6" boundinertia="1e-9"/>',
         f'  <option timestep="{_num(s.timestep)}" integrator="{s.integrator}" gravity="0 0 -9.81"/>',
         '  <worldbody>',
         f'    <geom name="floor" type="plane" size="0 0 1" friction="{_num(s.wheel_friction)} 0.005 0.0001"'
@@ -178,32 +178,68 @@ def mjcf(robot: Robot, settings: PlantSettings) -> str:
         lines.append(f'      <geom name="caster_{name}" type="sphere" size="{_num(s.caster_radius)}"'
                      f' pos="{_vec((x - d, 0.0, s.caster_radius))}" mass="{_num(s.caster_mass)}"'
                      f' contype="0" conaffinity="1" priority="1" condim="{cdim}" friction="{cfr}" solref="{solref}"/>')
-    inertials = dict(link_inertials(robot, settings))
+    lines += _arm_bodies(robot, settings)
+    lines += ['    </body>', '  </worldbody>', '  <actuator>']
+    for side in ("left", "right"):
+        lines.append(f'    <velocity name="wheel_{side}" joint="wheel_{side}" kv="{_num(s.wheel_kv)}"/>')
+    for j in robot.arm_joints:
+        lines.append(f'    <velocity name={quoteattr(j.name)} joint={quoteattr(j.name)} kv="{_num(s.arm_kv)}"/>')
+    lines.append('  </actuator>')
+    mimics = [j for j in robot.chain if j.actuated and j.frozen is None and j.mimic is not None]
+    if mimics:  # follower = multiplier * leader + offset, as an equality constraint
+        lines.append('  <equality>')
+        for j in mimics:
+            leader, mult, off = j.mimic  # type: ignore[misc]
+            lines.append(f'    <joint joint1={quoteattr(j.name)} joint2={quoteattr(leader)}'
+                         f' polycoef="{_vec((off, mult, 0.0, 0.0, 0.0))}"/>')
+        lines.append('  </equality>')
+    lines.append('</mujoco>')
+    return "\n".join(lines) + "\n"
+
+
+def _arm_bodies(robot: Robot, s: PlantSettings) -> list[str]:
+    """One body per chain joint (its origin as the pose; a frozen joint's value folded into it), a hinge
+    for a revolute / continuous joint, a slide for a prismatic one, the link's inertial, the ee site."""
+    gc = "1" if s.gravity_compensation else "0"
+    inertials = dict(link_inertials(robot, s))
     child_of = _child_links(robot)
-    lines.append(f'      <body name={quoteattr(robot.base_frame)} pos="0 0 0" gravcomp="{gc}">')
+    used = {"chassis", "wheel_left", "wheel_right", robot.base_frame}
+    lines = [f'      <body name={quoteattr(robot.base_frame)} pos="0 0 0" gravcomp="{gc}">']
     depth = 0
     for j in robot.chain:
-        link = child_of.get(j.name, j.name)
+        link = child_of.get(j.name, "")
+        name = link if link and link not in used else f"{j.name}_frame"
+        used.add(name)
+        pos, quat = np.asarray(j.xyz, dtype=float), _quat_rpy(j.rpy)
+        if j.actuated and j.frozen is not None:  # held at its value: part of the body's pose
+            if j.kind == "prismatic":
+                pos = pos + Rotation.from_euler("xyz", j.rpy).as_matrix() @ np.asarray(j.axis) * j.frozen
+            else:
+                w_, x_, y_, z_ = quat
+                r_ = Rotation.from_quat([x_, y_, z_, w_]) * Rotation.from_rotvec(np.asarray(j.axis) * j.frozen)
+                x_, y_, z_, w_ = r_.as_quat()
+                quat = np.array([w_, x_, y_, z_])
         ind = "  " * (depth + 4)
-        lines.append(f'{ind}<body name={quoteattr(link)} pos="{_vec(j.xyz)}" quat="{_vec(_quat_rpy(j.rpy))}"'
-                     f' gravcomp="{gc}">')
-        if j.actuated:
-            lines.append(f'{ind}  <joint name={quoteattr(j.name)} type="hinge" axis="{_vec(j.axis)}"'
+        lines.append(f'{ind}<body name={quoteattr(name)} pos="{_vec(pos)}" quat="{_vec(quat)}" gravcomp="{gc}">')
+        if j.actuated and j.frozen is None:
+            kind = "slide" if j.kind == "prismatic" else "hinge"
+            lines.append(f'{ind}  <joint name={quoteattr(j.name)} type="{kind}" axis="{_vec(j.axis)}"'
                          f' armature="{_num(s.armature)}"/>')
-            ine = inertials[link]
+        ine = inertials.get(link) if link else inertials.get(j.name)
+        if ine is not None:
             lines.append(f'{ind}  <inertial pos="{_vec(ine.pos)}" mass="{_num(ine.mass)}"'
                          f' fullinertia="{_vec(ine.full)}"/>')
         depth += 1
     lines.append(f'{"  " * (depth + 4)}<site name="ee" pos="0 0 0" size="0.01"/>')
     for k in range(depth, -1, -1):
         lines.append(f'{"  " * (k + 3)}</body>')
-    lines += ['    </body>', '  </worldbody>', '  <actuator>']
-    for side in ("left", "right"):
-        lines.append(f'    <velocity name="wheel_{side}" joint="wheel_{side}" kv="{_num(s.wheel_kv)}"/>')
-    for j in robot.arm_joints:
-        lines.append(f'    <velocity name={quoteattr(j.name)} joint={quoteattr(j.name)} kv="{_num(s.arm_kv)}"/>')
-    lines += ['  </actuator>', '</mujoco>']
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def mimic_joints(robot: Robot) -> list[tuple[str, str, float, float]]:
+    """(follower, leader, multiplier, offset) of every mimic joint of the chain."""
+    return [(j.name, j.mimic[0], j.mimic[1], j.mimic[2]) for j in robot.chain
+            if j.actuated and j.frozen is None and j.mimic is not None]
 
 
 def arm_joint_names(robot: Robot) -> list[str]:

@@ -20,7 +20,7 @@ from ..errors import ConfigError, ModelError, SimulationError
 from ..kinematics import Kinematics
 from ..plants import Measurement
 from ..robot import Robot
-from .mjcf import EE_CHECK_TOLERANCE, arm_joint_names, mjcf
+from .mjcf import EE_CHECK_TOLERANCE, arm_joint_names, mimic_joints, mjcf
 from .settings import PlantSettings, plant_settings
 
 
@@ -54,6 +54,8 @@ class MujocoPlant:
         names = ["wheel_left", "wheel_right", *arm_joint_names(robot)]
         self._qadr = np.array([int(m.joint(nm).qposadr[0]) for nm in names])
         self._vadr = np.array([int(m.joint(nm).dofadr[0]) for nm in names])
+        self._mimic = [(int(m.joint(f).qposadr[0]), int(m.joint(ld).qposadr[0]), mult, off)
+                       for f, ld, mult, off in mimic_joints(robot)]
         self._chassis = m.body("chassis").id
         self._wheels = [m.body("wheel_left").id, m.body("wheel_right").id]
         self._ee = m.site("ee").id
@@ -84,6 +86,8 @@ class MujocoPlant:
         a = self._free
         d.qpos[a:a + 7] = [p0[0], p0[1], 0.0, math.cos(phi / 2), 0.0, 0.0, math.sin(phi / 2)]
         d.qpos[self._qadr] = np.r_[0.0, 0.0, p0[3:]]
+        for follower, leader, mult, off in self._mimic:
+            d.qpos[follower] = mult * d.qpos[leader] + off
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
         self._phi = phi
