@@ -16,21 +16,43 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
 from . import __version__
 from .errors import SimulationError, WdcmmError
+from .infra.suggest import did_you_mean
 
 COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate")
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, like every other error (exit code 2)."""
+    """An argument parser whose errors are one line, like every other error (exit code 2), and
+    suggest the closest option or choice to a misspelt one (:mod:`wdcmm_qp.infra.suggest`)."""
 
     def error(self, message: str) -> NoReturn:
+        bad = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if bad:
+            message += did_you_mean(bad.group(1), re.findall(r"'([^']*)'", bad.group(2)))
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def parse_known_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                         namespace: argparse.Namespace | None = None) -> tuple[argparse.Namespace, list[str]]:
+        ns, extras = super().parse_known_args(args, namespace)
+        if extras and self._subparsers is None and any(a.startswith("-") for a in extras):
+            self.error(f"unrecognized arguments: {' '.join(extras)}{_option_hint(self, extras)}")
+        return ns, extras
+
+
+def _option_hint(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """``"; did you mean --x?"`` for the first unknown option among ``extras``, or ``""``."""
+    options = [o for o in parser._option_string_actions if o.startswith("--")]
+    for arg in extras:
+        if arg.startswith("--"):
+            return did_you_mean(arg.split("=", 1)[0], options, quote=str)
+    return ""
 
 
 def command_name(module: str) -> str:

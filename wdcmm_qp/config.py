@@ -39,6 +39,7 @@ from pydantic import (
 from .budget import MAX_STEPS, check_cap, check_step_count
 from .errors import ConfigError
 from .formulation import ACCELERATION_LAWS, ACCELERATION_PARAMETERS, PARAMETERS, Formulation, load_formulation
+from .infra.suggest import did_you_mean
 from .robot import Robot, load_robot
 from .trajectories import Trajectory, make_trajectory
 
@@ -115,7 +116,8 @@ class RunConfig(BaseModel):
     @classmethod
     def _integrator(cls, v: str) -> str:
         if v not in INTEGRATORS:
-            raise ConfigError(f"unknown integrator {v!r}; known: {list(INTEGRATORS)}", name="integrator", value=v)
+            raise ConfigError(f"unknown integrator {v!r}{did_you_mean(v, INTEGRATORS)}; known: {list(INTEGRATORS)}",
+                              name="integrator", value=v)
         return v
 
     @model_validator(mode="after")
@@ -211,8 +213,8 @@ def _with_params(form: Formulation, params: Mapping[str, Any], what: str) -> For
     known = ACCELERATION_PARAMETERS if form.law in ACCELERATION_LAWS else PARAMETERS
     unknown = sorted(set(params) - set(known))
     if unknown:
-        raise ConfigError(f"unknown formulation parameters {unknown}; known: {list(known)}", name=what,
-                          value=unknown)
+        raise ConfigError(f"unknown formulation parameters {unknown}{did_you_mean(unknown[0], known)}; known: "
+                          f"{list(known)}", name=what, value=unknown)
     over = dict(params)
     if isinstance(over.get("Lambda"), list):
         over["Lambda"] = tuple(over["Lambda"])
@@ -286,8 +288,8 @@ def make_run_config(
     else:
         unknown = sorted(set(law_options or {}) - set(LAW_OPTIONS))
         if unknown:
-            raise ConfigError(f"unknown law options {unknown}; known: {list(LAW_OPTIONS)}", name="law_options",
-                              value=unknown)
+            raise ConfigError(f"unknown law options {unknown}{did_you_mean(unknown[0], LAW_OPTIONS)}; known: "
+                              f"{list(LAW_OPTIONS)}", name="law_options", value=unknown)
         try:
             opts = SolverOptions(**dict(law_options or {}))
         except ValidationError as exc:

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .formulation import Formulation
+from .infra.suggest import checked_keywords
 from .kinematics import Kinematics
 from .qp import make_qp_law, qp_objective
 from .qp.damper import ManipulabilityDamper
@@ -35,6 +36,7 @@ from .qp.limits import parse_limits
 from .robot import Robot
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class Parameters:
     """The scheme's parameters (paper eq. (4), Table I); validated like a formulation file's.
@@ -66,6 +68,7 @@ class _Limit:
         return parse_limits(self.table(), q.size - 2, robot=robot).box(q, qdot_prev, dt)
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class VelocityLimit(_Limit):
     """``|phidot| <= wheel``, ``|thetadot| <= joint`` [rad/s] (scalars or per-coordinate lists;
@@ -78,6 +81,7 @@ class VelocityLimit(_Limit):
         return {k: v for k, v in (("wheel_velocity", self.wheel), ("joint_velocity", self.joint)) if v is not None}
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class JointPositionLimit(_Limit):
     """Joint angles as velocity bounds ``gain (limit - theta)`` [1/s * rad], clamped into the
@@ -91,6 +95,7 @@ class JointPositionLimit(_Limit):
         return {"joint_position": {"gain": self.gain, "lower": self.lower, "upper": self.upper}}
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class AccelerationLimit(_Limit):
     """``|qdot_k - qdot_{k-1}| <= a_max dt`` [rad/s^2]; ``initial_velocity``: ``"zero"`` (start at
@@ -120,6 +125,7 @@ class Step:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+@checked_keywords
 class Controller:
     """Paper eq. (4) as a QP (any objective), one call per control step (module docstring).
 
@@ -132,7 +138,9 @@ class Controller:
         tracking_tolerance: with ``objective="tracking_first"``: each constrained step tracks at most
             (1 + tracking_tolerance) times worse than the best the limits allow [-] (0: strict).
         dt: control period [s], for the acceleration bound.
-        settings, warm_start, fallback: as in the formulation's ``[solver]`` / ``[fallback]`` tables.
+        settings: solver settings, as in the formulation's ``[solver] settings`` table.
+        warm_start: keep the solver workspace warm between steps, as ``[solver] warm_start``.
+        fallback: what a failed step does (``"raise"``, ``"clip"``, ``"zero"``), as ``[fallback] policy``.
 
     Raises:
         ConfigError: any bad value, before the first step.

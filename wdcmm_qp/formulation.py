@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .infra.suggest import closest, did_you_mean, unknown_name
 
 LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
 #: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
@@ -52,16 +53,14 @@ SUBTABLES = {"solver": ("settings",)}
 
 def _check_tables(law: str, tables: Any) -> None:
     """Every table is one the law reads, and a table (closest valid name in the message)."""
-    import difflib
-
     if not isinstance(tables, dict):
         raise ConfigError(f"tables must be a mapping, got {tables!r}", name="tables", value=tables)
     allowed = LAW_TABLES.get(law, ())
     for key, value in tables.items():
         if key not in allowed:
             every = sorted({t for ts in LAW_TABLES.values() for t in ts})
-            close = difflib.get_close_matches(str(key), every, n=1)
-            hint = f" (did you mean [{close[0]}]?)" if close and close[0] in allowed else ""
+            close = closest(key, every)
+            hint = f"; did you mean [{close}]?" if close in allowed else ""
             why = (f"law {law!r} reads {['[' + t + ']' for t in allowed]}" if allowed
                    else f"law {law!r} reads no table")
             raise ConfigError(f"formulation table or key {key!r} is not used: {why}{hint}", name=str(key),
@@ -165,15 +164,11 @@ class Formulation:
         Raises:
             ConfigError: an unknown field (the closest known name suggested) or a bad value.
         """
-        import difflib
-
         fields = set(self.__dataclass_fields__)
         for key in kw:
             if key not in fields:
-                close = difflib.get_close_matches(str(key), sorted(fields), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise ConfigError(f"unknown formulation parameter {key!r}{hint}; known: {list(PARAMETERS)}",
-                                  name=str(key), value=kw[key])
+                raise ConfigError(f"unknown formulation parameter {key!r}{did_you_mean(key, fields)}; known: "
+                                  f"{list(PARAMETERS)}", name=str(key), value=kw[key])
         return replace(self, **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -199,8 +194,8 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not (s.endswith(".toml") or path.is_file()):
         path = formulations_dir() / f"{s}.toml"
         if not path.is_file():
-            raise ConfigError(f"unknown formulation {s!r}; shipped: {available_formulations()}, "
-                              "or give a .toml path", name="formulation", value=s)
+            raise unknown_name("formulation", s, available_formulations(), listed="shipped",
+                               where="wdcmm_qp.available_formulations()", tail=", or give a .toml path")
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:
@@ -219,11 +214,11 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
         if not isinstance(v, str):
             raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
     known = ACCELERATION_PARAMETERS if law in ACCELERATION_LAWS else PARAMETERS
-    unknown = set(params) - set(known)
+    unknown = sorted(set(params) - set(known))
     if unknown:
         hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
-        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {list(known)}{hint}", name="parameters", value=sorted(unknown))
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {unknown}{did_you_mean(unknown[0], known)}; "
+                          f"known: {list(known)}{hint}", name="parameters", value=unknown)
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

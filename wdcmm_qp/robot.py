@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError, ModelError
+from .infra.suggest import did_you_mean, unknown_name
 
 ROBOTS_DIR = Path(str(resources.files("wdcmm_qp") / "robots"))
 
@@ -217,8 +218,6 @@ def _check_spec(spec: dict[str, Any], path: Path) -> None:
     Raises:
         ModelError: naming the file and the bad key or value.
     """
-    import difflib
-
     for keys, table, where in ((ROBOT_KEYS, spec, ""), (PLATFORM_KEYS, spec.get("platform"), "[platform] ")):
         if not isinstance(table, dict):
             if table is not None:
@@ -226,9 +225,8 @@ def _check_spec(spec: dict[str, Any], path: Path) -> None:
             continue
         for key in table:
             if key not in keys:
-                close = difflib.get_close_matches(str(key), keys, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise ModelError(f"robot file {str(path)!r}: unknown {where}key {key!r}{hint}; known: {list(keys)}")
+                raise ModelError(f"robot file {str(path)!r}: unknown {where}key {key!r}{did_you_mean(key, keys)}; "
+                                 f"known: {list(keys)}")
     for key in ("name", "description", "urdf", "base_frame", "ee_frame"):
         if key in spec and not isinstance(spec[key], str):
             raise ModelError(f"robot file {str(path)!r}: {key} must be a string, got {spec[key]!r}")
@@ -265,8 +263,8 @@ def load_robot(
         toml_path = p if p.suffix == ".toml" else ROBOTS_DIR / f"{name_or_path}.toml"
         if not toml_path.is_file():
             known = sorted(f.stem for f in ROBOTS_DIR.glob("*.toml"))
-            raise ConfigError(f"unknown robot {str(name_or_path)!r}; shipped robots: {known}, "
-                              "or give a .toml / .urdf path", name="robot", value=name_or_path)
+            raise unknown_name("robot", name_or_path, known, listed="shipped robots",
+                               tail=", or give a .toml / .urdf path")
         try:
             spec = tomllib.loads(toml_path.read_text())
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:

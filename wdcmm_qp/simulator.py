@@ -117,7 +117,8 @@ def simulate(
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
-        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        rtol: relative tolerance of an adaptive integrator (ignored by RK4).
+        atol: absolute tolerance of an adaptive integrator (ignored by RK4).
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).

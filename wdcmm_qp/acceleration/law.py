@@ -51,9 +51,13 @@ def commanded_acceleration(a_ref: np.ndarray, v_ref: np.ndarray, r_ref: np.ndarr
     """Eq. (A2): ``a_d = r_d'' + K_v (r_d' - r') + K_p (r_d - r)`` [m/s^2].
 
     Args:
-        a_ref, v_ref, r_ref: desired acceleration [m/s^2], velocity [m/s], position [m].
-        r, rdot: end-effector position g(p) [m] and velocity J q' [m/s].
-        kp: K_p [1/s^2]. kv: K_v [1/s].
+        a_ref: desired acceleration r_d'' [m/s^2].
+        v_ref: desired velocity r_d' [m/s].
+        r_ref: desired position r_d [m].
+        r: end-effector position g(p) [m].
+        rdot: end-effector velocity J q' [m/s].
+        kp: K_p [1/s^2].
+        kv: K_v [1/s].
     """
     return a_ref + kv * (v_ref - rdot) + kp * (r_ref - r)
 

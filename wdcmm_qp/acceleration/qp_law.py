@@ -83,8 +83,13 @@ class AccelerationQPLaw(QPLaw):
     """Eq. (A7) with the limits of an ``acc_qp`` formulation (module docstring).
 
     Args:
-        formulation: law ``acc_qp``. n_q: 2 + n. robot: the robot (unused by these limits).
-        solver, settings, warm_start, fallback: as for :class:`~wdcmm_qp.qp.law.QPLaw`.
+        formulation: law ``acc_qp``.
+        n_q: 2 + n.
+        robot: the robot (unused by these limits).
+        solver: the QP solver's name, as for :class:`~wdcmm_qp.qp.law.QPLaw`.
+        settings: the solver's settings, as for :class:`~wdcmm_qp.qp.law.QPLaw`.
+        warm_start: keep the solver workspace warm, as for :class:`~wdcmm_qp.qp.law.QPLaw`.
+        fallback: what a failed step does, as for :class:`~wdcmm_qp.qp.law.QPLaw`.
         form: ``"deviation"`` (default) or ``"textbook"``: what the solver is handed.
     """
 

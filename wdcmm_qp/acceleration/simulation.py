@@ -72,7 +72,8 @@ def simulate_acceleration(
         task: the trajectory with the initial state (default: the paper's circle).
         dt: recording step and RK4 step [s].
         integrator: ``"rk4"`` or a scipy ``solve_ivp`` method (continuous control only).
-        rtol, atol: tolerances of an adaptive integrator.
+        rtol: relative tolerance of an adaptive integrator.
+        atol: absolute tolerance of an adaptive integrator.
         qdot0: initial velocity (2+n,) [rad/s]; None: at rest.
         control: ``"continuous"`` or ``"sampled"``; default: sampled when the law has limits.
         kinematics: reuse a built :class:`Kinematics` of ``robot``.

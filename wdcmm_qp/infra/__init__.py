@@ -5,7 +5,9 @@
 * :mod:`.parallel`: the process pool (one start method, justified there) and an in-process
   stand-in with the same interface;
 * :mod:`.jobs`: jobs handed to worker processes by rank, optionally to a given worker;
-* :mod:`.numbers`: how numbers are written in reports and tables.
+* :mod:`.numbers`: how numbers are written in reports and tables;
+* :mod:`.suggest`: the closest known name to a misspelt one ("did you mean"), and constructors whose
+  unknown keywords are a ConfigError.
 
 Imports only :mod:`wdcmm_qp.errors`, the standard library and numpy; nothing here knows about
 robots, laws or the paper.

@@ -24,9 +24,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..infra.suggest import checked_keywords
 from ..kinematics import KinematicState
 
 
+@checked_keywords
 @dataclass
 class ManipulabilityDamper:
     """Constraint (D) of the module docstring. ``w_arm0`` is taken at the first step of a run."""

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 
 KNOWN = {"wheel_velocity", "joint_velocity", "joint_position", "acceleration", "initial_velocity"}
 
@@ -121,7 +122,7 @@ class LimitSet:
 
     def box(self, q: np.ndarray, qdot_prev: np.ndarray | None, dt: float | None, *,
             with_acceleration: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdot at joint state q = [phi_l, phi_r, theta] [rad]: the intersection of
+        """(lb, ub) on qdot at joint state ``q = [phi_l, phi_r, theta]`` [rad]: the intersection of
         every limit's box; may be empty (lb > ub) when the position and acceleration bounds conflict."""
         lb, ub = self.velocity_box()
         for part in (self.position_box(q), self.acceleration_box(qdot_prev, dt) if with_acceleration else None):
@@ -170,8 +171,8 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
     table = dict(table or {})
     unknown = set(table) - KNOWN
     if unknown:
-        raise ConfigError(f"unknown limits {sorted(unknown)}; known: {sorted(KNOWN)}", name="limits",
-                          value=sorted(unknown))
+        raise ConfigError(f"unknown limits {sorted(unknown)}{did_you_mean(sorted(unknown)[0], KNOWN)}; known: "
+                          f"{sorted(KNOWN)}", name="limits", value=sorted(unknown))
     ls = LimitSet(n)
 
     def urdf(attr: str, what: str) -> np.ndarray:

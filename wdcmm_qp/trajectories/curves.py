@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..infra.suggest import checked_keywords
 from .base import Accelerator, Evaluator, Trajectory, check_number
 from .timing import check_scaling, time_scaling, time_scaling_acceleration
 
@@ -30,6 +31,7 @@ def _phase(scaling: str, t: float, D: float, side: int, cycles: float) -> tuple[
     return k * s, k * sd, k * time_scaling_acceleration(scaling, t, D, side)
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class HelixTrajectory(Trajectory):
     """A helix with a vertical axis: ``turns`` turns of radius R while rising by ``rise`` [m].
@@ -97,6 +99,7 @@ class HelixTrajectory(Trajectory):
         return acc
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class LissajousTrajectory(Trajectory):
     """A Lissajous figure in a tilted plane through r0.

@@ -26,9 +26,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..infra.suggest import checked_keywords
 from .base import AbsoluteTrajectory, Accelerator, Evaluator, check_number
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class CallableTrajectory(AbsoluteTrajectory):
     """The world position (and optionally velocity) given by ``function(t)`` on [0, duration].

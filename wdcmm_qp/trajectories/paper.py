@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..infra.suggest import checked_keywords
 from .base import Accelerator, Evaluator, Trajectory, check_choice, check_number
 from .polyline import TIMINGS, Polyline
 from .timing import check_scaling, time_scaling, time_scaling_acceleration
@@ -21,6 +22,7 @@ SENSES = ("ccw", "cw")
 TILT_AXES = ("radial", "tangent")
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class CircleTrajectory(Trajectory):
     """The paper's circle (section IV-A): radius R, plane tilted by ``tilt``, one turn from r0 in D.
@@ -121,6 +123,7 @@ class CircleTrajectory(Trajectory):
         return acc
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class VTrajectory(Trajectory):
     """The paper's V path (section IV-B): two straight legs of length L in a horizontal plane.

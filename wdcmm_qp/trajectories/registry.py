@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from ..infra.suggest import check_keywords, did_you_mean, keywords_of
 from .base import Trajectory
 from .curves import HelixTrajectory, LissajousTrajectory
 from .function import CallableTrajectory
@@ -23,7 +24,13 @@ NAMED: dict[str, type[Trajectory]] = {"circle": CircleTrajectory, "v": VTrajecto
 """The trajectories known by name (their parameters are the classes' fields)."""
 
 
-def _build(cls: Callable[..., Trajectory], what: str, **params: Any) -> Trajectory:
+def _build(cls: Callable[..., Trajectory], what: str, *, accepted: Sequence[str] | None = None,
+           **params: Any) -> Trajectory:
+    """``cls(**params)``; a parameter ``cls`` does not take (``accepted``, default: its signature's) is
+    refused with the closest valid one suggested and the valid ones listed."""
+    keys = keywords_of(cls) if accepted is None else list(accepted)
+    if keys is not None:
+        check_keywords(f"trajectory {what}", params, keys, field="task")
     try:
         return cls(**params)
     except TypeError as exc:  # unknown or missing parameter
@@ -126,7 +133,8 @@ def make_trajectory(spec: str | Trajectory = "circle", **params: Any) -> Traject
         ConfigError: unknown name, unreadable file or module, unknown parameter, or a bad value.
     """
     if isinstance(spec, Trajectory):
-        return _build(lambda **p: dataclasses.replace(spec, **p), type(spec).__name__, **params)
+        return _build(lambda **p: dataclasses.replace(spec, **p), type(spec).__name__,
+                      accepted=[f.name for f in dataclasses.fields(spec) if f.init], **params)
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"a trajectory is a name, a CSV path or module:function, got {spec!r}",
                           name="task", value=spec)
@@ -146,5 +154,5 @@ def make_trajectory(spec: str | Trajectory = "circle", **params: Any) -> Traject
                                   "(CLI: --task-param duration=...)", name="duration", value=None)
             return from_callable(obj, **params)
         raise ConfigError(f"{spec!r} is neither a function nor a Trajectory: {obj!r}", name="task", value=spec)
-    raise ConfigError(f"unknown trajectory {spec!r}; give one of {sorted(NAMED)}, a .csv file of t,x,y,z samples, "
-                      "or module:function", name="task", value=spec)
+    raise ConfigError(f"unknown trajectory {spec!r}{did_you_mean(spec, NAMED)}; give one of {sorted(NAMED)}, a .csv "
+                      "file of t,x,y,z samples, or module:function", name="task", value=spec)

@@ -22,11 +22,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, OutputError
+from ..infra.suggest import checked_keywords
 from .base import AbsoluteTrajectory, Accelerator, Evaluator
 
 MIN_SAMPLES = 4
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class SampledTrajectory(AbsoluteTrajectory):
     """Through world samples r(t_i) [m] at times t_i [s] (t_0 = 0, strictly increasing).

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..infra.suggest import checked_keywords
 from .base import AbsoluteTrajectory, Accelerator, Evaluator, check_choice, check_number
 from .polyline import Polyline
 from .timing import check_scaling
@@ -46,6 +47,7 @@ def as_points(points: Any, name: str = "points", *, minimum: int = 2) -> np.ndar
     return np.array(rows, dtype=float).reshape(len(rows), 3)
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class WaypointTrajectory(AbsoluteTrajectory):
     """Through the given world points [m] (the first one is the start; see ``start``).

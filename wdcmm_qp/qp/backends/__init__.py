@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ...errors import ConfigError
+from ...infra.suggest import unknown_name
 from .base import Backend, QPSolution, sanitize_bounds
 
 _DIRECT = {  # name -> (module, class); each registered only if its module imports
@@ -77,8 +78,7 @@ def _resolve(name: str) -> tuple[str, Callable[..., Backend] | None, str | None]
     bare = name.removeprefix("qpsolvers:")
     if bare in _qpsolvers_names() and (name.startswith("qpsolvers:") or name not in direct):
         return f"qpsolvers:{bare}", None, bare
-    raise ConfigError(f"unknown or uninstalled solver {name!r}; installed: {available_solvers()}",
-                      name="solver", value=name)
+    raise unknown_name("or uninstalled solver", name, available_solvers(), listed="installed", field="solver")
 
 
 def capabilities(name: str) -> dict[str, bool]:
