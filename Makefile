@@ -7,7 +7,7 @@ OUT ?= results/paper
 # pytest-xdist workers for `make test` (each takes whole test files).
 TEST_JOBS ?= 2
 
-.PHONY: reproduce test lint
+.PHONY: reproduce test lint docs
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,3 +29,9 @@ lint: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
 	$(BIN)/ruff check wdcmm_qp tests benchmarks examples
 	$(BIN)/mypy
+
+# Install with the docs extras and build the documentation site into site/ (mkdocs.yml): the pages
+# of docs/, the derivations and the API reference from the docstrings; any warning is an error.
+docs: $(BIN)/python
+	$(BIN)/python -m pip install --quiet ".[docs]"
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site

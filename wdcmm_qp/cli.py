@@ -25,7 +25,7 @@ from . import __version__
 from .errors import SimulationError, WdcmmError
 from .infra.suggest import did_you_mean
 
-COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate")
+COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate", "docs")
 
 
 class _Parser(argparse.ArgumentParser):
