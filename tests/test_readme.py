@@ -1,4 +1,5 @@
-"""The README's Python example runs as written."""
+"""The README is a front page (at most 200 lines, its links resolve), and its Python examples, and those
+of the library's page (docs/usage.md), run as written."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import pytest
 
 README = Path(__file__).resolve().parent.parent / "README.md"
+USAGE = README.parent / "docs" / "usage.md"
 
 
 def test_readme_python_example_runs(tmp_path, monkeypatch) -> None:
@@ -17,6 +19,25 @@ def test_readme_python_example_runs(tmp_path, monkeypatch) -> None:
     for code in blocks:
         exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
     assert (tmp_path / "out" / "circle_scheme2.npz").is_file()
+
+
+def test_usage_page_python_examples_run(tmp_path, monkeypatch) -> None:
+    blocks = re.findall(r"```python\n(.*?)```", USAGE.read_text(), flags=re.S)
+    assert len(blocks) >= 3, "docs/usage.md lost its examples"
+    monkeypatch.chdir(tmp_path)
+    for code in blocks:
+        exec(compile(code, "docs/usage.md", "exec"), {"__name__": "usage"})
+    assert (tmp_path / "out" / "circle_scheme2.npz").is_file()
+
+
+def test_readme_is_a_front_page() -> None:
+    lines = README.read_text().splitlines()
+    assert len(lines) <= 200, f"README.md has {len(lines)} lines; move the rest into a page of docs/"
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", "\n".join(lines))
+    local = [t for t in links if "://" not in t and not t.startswith("mailto:")]
+    assert local, "README links to no page"
+    assert [t for t in local if not (README.parent / t).exists()] == []
+    assert (README.parent / "docs" / "index.md").is_file()
 
 
 def test_readme_names_the_test_command() -> None:
