@@ -63,6 +63,7 @@ nav:
       - Formulations: formulations.md
       - Trajectories: trajectories.md
       - Extending: extending.md
+      - Architecture: architecture.md
   - The model and the paper:
       - Model: model.md
       - Reproduction: reproduction.md

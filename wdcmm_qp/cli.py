@@ -21,9 +21,9 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from . import __version__
 from .errors import SimulationError, WdcmmError
 from .infra.suggest import did_you_mean
+from .version import __version__
 
 COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate", "docs")
 
