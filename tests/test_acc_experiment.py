@@ -16,7 +16,9 @@ def test_command_end_to_end(tmp_path, capsys):
     code = main(["acc-experiment", "--out", str(out), "--tasks", "circle", "--variants", "vel,acc_qp_limits",
                  "--dt", "0.05", "--workers", "1"])
     assert code == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
+    assert "acc-experiment:" in captured.err and "2/2" in captured.err  # the progress bar, on stderr
     assert "| circle | acceleration level, QP, limits |" in text and "K_p = 400 1/s^2" in text
     doc = json.loads((out / "experiment.json").read_text())
     rows = {r["variant"]: r for r in doc["rows"]}

@@ -63,10 +63,12 @@ def test_speed_violation_edges() -> None:
     assert speed_violation(qd, 5.0, 0.3) == pytest.approx(0.05)
 
 
-def test_qp_experiment_command(tmp_path) -> None:
+def test_qp_experiment_command(tmp_path, capsys) -> None:
     """A coarse (dt = 0.1 s) run of Scheme 2 on circle and V, every variant."""
     out = tmp_path / "qpx"
     assert main(["qp-experiment", "--out", str(out), "--dt", "0.1", "--schemes", "wdcmm", "--workers", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "qp-experiment:" in err and "0/10" in err and "10/10" in err  # the progress bar, on stderr
     doc = json.loads((out / "experiment.json").read_text())
     rows = doc["rows"]
     assert [(r["task_key"], r["variant_key"]) for r in rows] == [

@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     p.set_defaults(func=run)
 
 
@@ -58,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     _check_steps(args.tasks, args.dt)
     with deferred_lock(args.out, command="wdcmm-qp acc-experiment"):  # taken once the inputs are checked
         exp = run_acceleration_experiment(args.out, tasks=args.tasks, variants=args.variants, solver=args.solver,
-                                          dt=args.dt, workers=args.workers, figures=not args.no_figures)
+                                          dt=args.dt, workers=args.workers, figures=not args.no_figures,
+                                          progress=not args.no_progress)
     print((exp.out_dir / "report.md").read_text())
     return 0

@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     p.add_argument("--damper-sweep", action="store_true",
                    help="run the tracking-first QP over damper floor x gain instead of the experiment")
     p.add_argument("--floors", type=_numbers, default=list(FLOORS),
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
                         law_options={"solver": args.solver}, max_steps=args.max_steps or None).make_law()
 
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
-              "workers": args.workers, "figures": not args.no_figures}
+              "workers": args.workers, "figures": not args.no_figures, "progress": not args.no_progress}
     if args.damper_sweep and args.tolerance_sweep:
         raise ConfigError("give --damper-sweep or --tolerance-sweep, not both", name="tolerance_sweep", value=True)
     with deferred_lock(args.out, command="wdcmm-qp qp-experiment"):  # taken once the inputs are checked

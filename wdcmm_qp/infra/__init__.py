@@ -6,9 +6,10 @@
   stand-in with the same interface;
 * :mod:`.jobs`: jobs handed to worker processes by rank, optionally to a given worker;
 * :mod:`.numbers`: how numbers are written in reports and tables;
+* :mod:`.progress`: a progress bar (tqdm, on stderr) over a batch of jobs on a pool;
 * :mod:`.suggest`: the closest known name to a misspelt one ("did you mean"), and constructors whose
   unknown keywords are a ConfigError.
 
-Imports only :mod:`wdcmm_qp.errors`, the standard library and numpy; nothing here knows about
+Imports only :mod:`wdcmm_qp.errors`, the standard library, numpy and tqdm; nothing here knows about
 robots, laws or the paper.
 """

@@ -15,6 +15,8 @@ The library ``<name>_<key>.so`` sits beside ``<name>_<key>.json`` (key and the l
   cached), with a one-line notice.
 * No C compiler, or a failing one: the CasADi graph is used (same results, slower), with a
   one-line notice carrying the compiler's message, shown once per reason.
+* A compile (tens of seconds for a QP step on a loaded machine) says so on stderr: one line when it
+  starts (which kernel, where it goes) and one when it ends (the library, how long it took).
 
 Cache directory: the ``cache_dir`` argument, else ``$WDCMM_QP_KERNEL_CACHE``, else
 ``$XDG_CACHE_HOME/wdcmm_qp/kernels`` (``~/.cache/wdcmm_qp/kernels``). Compiler: ``$CC`` or ``cc``.
@@ -30,6 +32,7 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -55,6 +58,25 @@ def notice(message: str, once: str | None = None) -> None:
     if key not in _NOTICES:
         _NOTICES.add(key)
         warnings.warn(message, KernelNotice, stacklevel=3)
+
+
+def _say(line: str) -> None:
+    """One line on stderr (the start and end of a compile)."""
+    print(f"wdcmm-qp: {line}", file=sys.stderr, flush=True)
+
+
+def _compile_reported(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, lib: Path,
+                      flags: tuple[str, ...], graph_s: float) -> Path:
+    """:func:`_compile`, with a line on stderr when it starts and one when it ends (or fails)."""
+    _say(f"compiling kernel {name} to C into {str(out_dir)!r} (once; later runs load it from there) ...")
+    t0 = time.perf_counter()
+    try:
+        path = _compile(name, key, f, extra_c, out_dir, lib, flags)
+    except (_CompileError, OSError):
+        _say(f"compiling kernel {name} failed after {time.perf_counter() - t0:.1f} s")
+        raise
+    _say(f"compiled kernel {name} in {time.perf_counter() - t0:.1f} s (its CasADi graph {graph_s:.1f} s): {path}")
+    return path
 
 
 def cache_dir(path: str | Path | None = None) -> Path:
@@ -200,6 +222,7 @@ def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], c
         return Kernel(name, key, ca.external(name, str(lib)), lib, True, cached=True)
     t0 = time.perf_counter()
     f = build(name)
+    graph_s = time.perf_counter() - t0
     if shutil.which(compiler()[0]) is None:
         notice(f"wdcmm-qp: no C compiler ({' '.join(compiler())!r} not found); kernels run on the CasADi "
                "graph (same results, slower)", once="no-compiler")
@@ -210,13 +233,14 @@ def load_kernel(base: str, description: dict[str, Any], build: Callable[[str], c
             notice(f"wdcmm-qp: kernel cache {str(d)!r} is not writable ({reason}); compiling into a "
                    "temporary directory (not cached)", once=f"unwritable:{d}")
             tmpd = Path(tempfile.mkdtemp(prefix="wdcmm_kernels_"))
-            lib = _compile(name, key, f, extra_c(name) if extra_c else "", tmpd, tmpd / lib.name, flags)
+            lib = _compile_reported(name, key, f, extra_c(name) if extra_c else "", tmpd, tmpd / lib.name, flags,
+                                    graph_s)
         else:
             with (d / f"{base}_{key}.lock").open("a") as lock:
                 fcntl.flock(lock, fcntl.LOCK_EX)
                 if _valid(lib, meta, key):  # built by another process meanwhile
                     return Kernel(name, key, ca.external(name, str(lib)), lib, True, cached=True)
-                lib = _compile(name, key, f, extra_c(name) if extra_c else "", d, lib, flags)
+                lib = _compile_reported(name, key, f, extra_c(name) if extra_c else "", d, lib, flags, graph_s)
     except (_CompileError, OSError) as exc:
         msg = " / ".join(exc.args[0]) if isinstance(exc, _CompileError) else str(exc)
         notice(f"wdcmm-qp: the C compiler failed ({msg}); kernels run on the CasADi graph (same results, "

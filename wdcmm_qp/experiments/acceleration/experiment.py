@@ -16,6 +16,7 @@ from typing import Any
 from ...errors import ConfigError
 from ...infra.files import atomic_write_text, ensure_out_dir, write_json
 from ...infra.parallel import available_cores, process_pool
+from ...infra.progress import run_with_progress
 from .runs import ACC_MAX, DEFAULT_TASKS, DEFAULT_VARIANTS, JOINT_VMAX, TASKS, VARIANTS, WHEEL_VMAX, AccRunSpec, run_one
 
 
@@ -53,7 +54,8 @@ def gains_of(variants: list[str]) -> dict[str, dict[str, float]]:
 
 def run_acceleration_experiment(out_dir: str | Path = "results/acc_experiment", *, tasks: list[str] | None = None,
                                 variants: list[str] | None = None, solver: str = "daqp", dt: float = 0.01,
-                                workers: int | None = None, figures: bool = True) -> AccelerationExperiment:
+                                workers: int | None = None, figures: bool = True,
+                                progress: bool = True) -> AccelerationExperiment:
     """Run tasks x variants (default: circle and V x the four variants of :data:`~.runs.DEFAULT_VARIANTS`).
 
     Args:
@@ -63,6 +65,7 @@ def run_acceleration_experiment(out_dir: str | Path = "results/acc_experiment", 
         solver: the QP solver of the QP variants.
         dt: step [s]. workers: processes (default: the available cores).
         figures: write the PNG figures.
+        progress: a progress bar of the runs on stderr.
 
     Raises:
         ConfigError: unknown task, variant or solver; bad dt or workers (before any run).
@@ -81,8 +84,8 @@ def run_acceleration_experiment(out_dir: str | Path = "results/acc_experiment", 
     out = ensure_out_dir(out_dir)
     t0 = time.perf_counter()
     with process_pool(min(workers, len(specs))) as pool:
-        futures = [pool.submit(run_one, s, str(out), dt) for s in specs]
-        rows = [f.result() for f in futures]
+        rows = run_with_progress(pool, run_one, [(s, str(out), dt) for s in specs], desc="acc-experiment",
+                                 enabled=progress)
     wall = time.perf_counter() - t0
     doc: dict[str, Any] = {
         "rows": rows, "wall_time_s": wall, "workers": workers, "solver": solver, "dt_s": dt,

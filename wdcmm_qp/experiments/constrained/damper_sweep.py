@@ -78,12 +78,13 @@ def sweep_specs(task: str, scheme: str, floors: tuple[float, ...], gains: tuple[
 def run_damper_sweep(out_dir: str | Path = "results/qp_experiment", *, tasks: list[str] | None = None,
                      schemes: list[str] | None = None, floors: tuple[float, ...] = FLOORS,
                      gains: tuple[float, ...] = GAINS, solver: str = "daqp", dt: float = 0.01,
-                     workers: int | None = None, figures: bool = True) -> DamperSweep:
+                     workers: int | None = None, figures: bool = True, progress: bool = True) -> DamperSweep:
     """Tracking-first runs over ``floors`` x ``gains`` on each selected task and scheme (default:
     the circle, Scheme 2), with the references; writes the sweep's JSON, table and scatter.
 
     Args:
         floors: damper floors, fractions of w_arm(0) in [0, 1) [-]. gains: damper gains > 0 [1/s].
+        progress: a progress bar of the runs on stderr.
 
     Raises:
         ConfigError: unknown task, scheme or solver; a bad floor, gain, dt or worker count.
@@ -97,7 +98,7 @@ def run_damper_sweep(out_dir: str | Path = "results/qp_experiment", *, tasks: li
              for s in sweep_specs(t, sc, floors, gains, solver)]
     out = ensure_out_dir(out_dir)
     t0 = time.perf_counter()
-    rows = run_specs(specs, out, dt, workers)
+    rows = run_specs(specs, out, dt, workers, progress=progress, desc="damper sweep")
     wall = time.perf_counter() - t0
     sweep = DamperSweep(rows, out, wall)
     doc = {"rows": rows, "wall_time_s": wall, "workers": workers, "solver": solver, "dt_s": dt,

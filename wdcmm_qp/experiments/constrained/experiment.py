@@ -42,7 +42,7 @@ def check_common(solver: str, dt: float, workers: int) -> None:
 def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *, tasks: list[str] | None = None,
                                schemes: list[str] | None = None, variants: list[str] | None = None,
                                solver: str = "daqp", dt: float = 0.01, workers: int | None = None,
-                               figures: bool = True) -> ConstrainedExperiment:
+                               figures: bool = True, progress: bool = True) -> ConstrainedExperiment:
     """Run tasks x schemes x variants (default all: 2 x 2 x 5 = 20 runs) and write the results.
 
     Args:
@@ -53,6 +53,7 @@ def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *,
         solver: QP solver of the QP variants.
         dt: step [s]. workers: processes (default: the available cores).
         figures: write the PNG figures.
+        progress: a progress bar of the runs on stderr.
 
     Raises:
         ConfigError: unknown task, scheme, variant or solver; bad dt or workers.
@@ -64,7 +65,7 @@ def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *,
                              select(variants, VARIANTS, "variants"), solver)
     out = ensure_out_dir(out_dir)
     t0 = time.perf_counter()
-    rows = run_specs(specs, out, dt, workers)
+    rows = run_specs(specs, out, dt, workers, progress=progress)
     wall = time.perf_counter() - t0
     checks = acceptance(rows)
     doc: dict[str, Any] = {

@@ -16,6 +16,7 @@ from typing import Any
 from ...errors import ConfigError
 from ...formulation import Formulation, load_formulation
 from ...infra.parallel import process_pool
+from ...infra.progress import run_with_progress
 from ...result import SimulationResult
 from .metrics import speed_violation, task_path, w_arm_ratio
 
@@ -140,13 +141,14 @@ def measure(res: SimulationResult, task: Any) -> dict[str, Any]:
     return out
 
 
-def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int) -> list[dict[str, Any]]:
-    """Every run of ``specs`` on the process pool; the rows in the order of ``specs``."""
+def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int, *, progress: bool = True,
+              desc: str = "qp-experiment") -> list[dict[str, Any]]:
+    """Every run of ``specs`` on the process pool (a progress bar ``desc`` on stderr unless ``progress``
+    is False); the rows in the order of ``specs``."""
     for s in specs:
         check_limits(s)
     with process_pool(min(workers, len(specs))) as pool:
-        futures = [pool.submit(run_one, s, str(out), dt) for s in specs]
-        return [f.result() for f in futures]
+        return run_with_progress(pool, run_one, [(s, str(out), dt) for s in specs], desc=desc, enabled=progress)
 
 
 def load_run(out: Path, name: str) -> SimulationResult | None:

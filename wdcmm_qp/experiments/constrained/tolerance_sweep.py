@@ -68,12 +68,13 @@ def sweep_specs(task: str, scheme: str, kappas: tuple[float, ...], solver: str) 
 
 def run_tolerance_sweep(out_dir: str | Path = "results/tolerance_sweep", *, tasks: list[str] | None = None,
                         schemes: list[str] | None = None, kappas: tuple[float, ...] = KAPPAS, solver: str = "daqp",
-                        dt: float = 0.01, workers: int | None = None) -> ToleranceSweep:
+                        dt: float = 0.01, workers: int | None = None, progress: bool = True) -> ToleranceSweep:
     """Tracking-first runs over ``kappas`` on each selected task and scheme (default: all four
     runs), with the references; writes the sweep's JSON and table.
 
     Args:
         kappas: tracking tolerances, finite numbers >= 0 [-].
+        progress: a progress bar of the runs on stderr.
 
     Raises:
         ConfigError: unknown task, scheme or solver; a bad kappa, dt or worker count.
@@ -85,7 +86,7 @@ def run_tolerance_sweep(out_dir: str | Path = "results/tolerance_sweep", *, task
              for s in sweep_specs(t, sc, kappas, solver)]
     out = ensure_out_dir(out_dir)
     t0 = time.perf_counter()
-    rows = run_specs(specs, out, dt, workers)
+    rows = run_specs(specs, out, dt, workers, progress=progress, desc="tolerance sweep")
     wall = time.perf_counter() - t0
     refs = {(r["task_key"], r["scheme_key"]): r.get("max_position_error_m") for r in rows if r["variant_key"] == "qp"}
     for r in rows:
