@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="worker processes (default: the cores available, at most 4); 1 = no worker processes")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-replays", action="store_true", help="skip the runs' replay pages <run>.html")
-    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.add_argument("--quiet", action="store_true", help="print only the summary (no progress lines on stderr)")
     p.set_defaults(func=run)
 
 
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out)  # OutputError before any work, nothing created yet
     rep = reproduce(out, reading=reading, compare=compare, dt=args.dt, integrator=args.integrator,
                     robot=args.robot, figures=not args.no_figures, workers=args.jobs, replays=not args.no_replays,
-                    progress=None if args.quiet else (lambda m: print(m, flush=True)))
+                    progress=None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True)))
     w = max(len(c.id) for c in rep.claims)
     print()
     print(f"{'claim':<{w}}  holds  {'paper':<24}  measured")

@@ -62,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
                     plots=not args.no_plots, connect_timeout=args.connect_timeout, max_steps=args.max_steps or None,
                     log=lambda msg: print(msg, file=sys.stderr, flush=True))
     n_ok = sum(bool(r.get("success")) for r in res.records.values())
-    print(f"{len(res.records)} runs ({n_ok} successes, {len(res.failed)} stopped early): {args.out}/report.md, "
+    what = "a smoke run, successes not scored" if args.quick else f"{n_ok} successes"
+    print(f"{len(res.records)} runs ({what}, {len(res.failed)} stopped early): {args.out}/report.md, "
           "results.json, leaderboard.csv" + ("" if args.no_plots else ", errors.png, w_arm.png"))
     return 0

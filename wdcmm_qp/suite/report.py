@@ -19,7 +19,7 @@ import numpy as np
 from ..infra.numbers import fmt_number as fmt
 from .spec import SuiteSpec
 
-TIMING_KEYS = ("time_per_step_ms", "wall_time_s", "cpu_time_s")
+TIMING_KEYS = ("time_per_step_ms", "wall_time_s", "cpu_time_s", "kernel_load_s")
 """Entries that differ between two runs of the same suite (the machine's speed and load)."""
 
 #: (column, key, how the trajectories' values combine)
@@ -115,15 +115,26 @@ def _cells_md(spec: SuiteSpec, records: dict[str, dict[str, Any]], robot: str) -
     return out
 
 
+def smoke_note(spec: SuiteSpec) -> str:
+    """What a ``--quick`` run is: a smoke run (everything runs end to end), not a measurement of success."""
+    return (f"**A smoke run** (`--quick`): each trajectory is squeezed into {fmt(spec.suite.quick.duration)} s, so "
+            "the speed limits bind and the success criterion is not a fair test; the success counts below only "
+            "show that every run completes and is judged. The full suite (without `--quick`) is the measurement.")
+
+
 def report_md(spec: SuiteSpec, records: dict[str, dict[str, Any]], *, elapsed_s: float, computed: int,
               where: str, figures: bool) -> str:
     s, crit = spec.suite, spec.success
     rows = leaderboard(spec, records)
-    lines = [f"# Trajectory suite: {s.name} v{s.version}" + (" (quick subset)" if spec.quick else ""), "",
+    cpu = [r["cpu_time_s"] for r in records.values() if isinstance(r.get("cpu_time_s"), (int, float))]
+    lines = [f"# Trajectory suite: {s.name} v{s.version}" + (" (quick subset: a smoke run)" if spec.quick else ""), "",
+             *([smoke_note(spec), ""] if spec.quick else []),
              f"{len(spec.entries)} trajectories x {len(spec.formulations)} formulations x {len(spec.robots)} robots "
              f"= {len(spec.cells)} runs (dt = {fmt(s.dt)} s, RK4); {computed} computed now on {where} in "
-             f"{elapsed_s:.1f} s (the runs' CPU time: {sum(r.get('cpu_time_s', 0.0) for r in records.values()):.0f} s; "
-             "timings depend on the machine and its load).", "",
+             f"{elapsed_s:.1f} s ("
+             + (f"CPU time of the {len(cpu)} recorded runs, a kernel's C compile included: {fmt(sum(cpu))} s; "
+                if cpu else "")
+             + "timings depend on the machine and its load).", "",
              f"**Success**: the run completes, max |r_d - r| <= {fmt(crit.max_position_error_m)} m, "
              f"w_arm(t) / w_arm(0) >= {fmt(crit.min_w_arm_ratio)} throughout, and |phi-dot| <= "
              f"{fmt(crit.wheel_velocity_rad_s)} rad/s, |theta-dot| <= {fmt(crit.joint_velocity_rad_s)} rad/s "

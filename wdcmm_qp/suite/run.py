@@ -150,6 +150,11 @@ def _run(spec: SuiteSpec, out: Path | None, store: SuiteStore | None, workers: i
                                                        where=where, figures=plots))
     result = SuiteResult(spec, records, leaderboard(spec, records))
     n_ok = sum(bool(r.get("success")) for r in records.values())
-    log(f"suite: done, {n_ok}/{len(cells)} successes, {len(result.failed)} stopped early"
-        + (f"; wrote {out}" if out is not None else ""))
+    if spec.quick:
+        log(f"suite: smoke run (--quick, every trajectory squeezed into {spec.suite.quick.duration:g} s: successes "
+            f"not scored) done, {len(records) - len(result.failed)}/{len(cells)} runs completed, "
+            f"{len(result.failed)} stopped early" + (f"; wrote {out}" if out is not None else ""))
+    else:
+        log(f"suite: done, {n_ok}/{len(cells)} successes, {len(result.failed)} stopped early"
+            + (f"; wrote {out}" if out is not None else ""))
     return result

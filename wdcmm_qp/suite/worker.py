@@ -8,13 +8,15 @@ The leaderboard's metrics of a run (all over the recorded steps):
 * ``min_w_arm``, ``min_w_arm_ratio``: the smallest arm manipulability, absolute and over w_arm(0);
 * ``bound_violation_rad_s``: ``max(|qdot| - bound, 0)`` against the criterion's wheel and joint
   bounds [rad/s], for every formulation (with or without limits of its own);
-* ``time_per_step_ms``: the run's wall time over its steps [ms] (the machine's load included; the
-  record's ``cpu_time_s`` is the worker's CPU time for the run, which the load affects less).
+* ``time_per_step_ms``: the run's wall time over its steps [ms], without the compiled kernel's load
+  (or first compile, recorded as ``kernel_load_s``); the machine's load included. The record's
+  ``cpu_time_s`` is the CPU time of the run: the worker's and that of the C compiler it ran, if any.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 import traceback
 from typing import Any
@@ -82,7 +84,7 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     from ..simulator import simulate
     from ..version import __version__
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu_s()
     rec: dict[str, Any] = {**cell, "status": "ok", "error_type": None, "error": None, "expected": True,
                            "metrics": {}, "success": False, "missed": [], "version": __version__}
     res = None
@@ -95,7 +97,8 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
                            failed_at_s=None if exc.time is None else float(exc.time))
                 res = exc.result
             if res is not None:
-                m = suite_metrics(res, crit, time.perf_counter() - t0)
+                rec["kernel_load_s"] = float((res.params.get("kernel") or {}).get("load_s") or 0.0)
+                m = suite_metrics(res, crit, time.perf_counter() - t0 - rec["kernel_load_s"])
                 rec["metrics"] = {k: v for k, v in m.items() if not (isinstance(v, float) and not math.isfinite(v))}
                 rec["series"] = _series(res)
                 rec["missed"] = judge(m, rec["status"] == "ok" and m["complete"], crit)
@@ -109,5 +112,11 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     if rec["status"] == "ok" and not rec["metrics"]:
         rec.update(status="failed", error_type="NoMetrics", error="the run recorded no steps", missed=["incomplete"])
     rec["wall_time_s"] = time.perf_counter() - t0
-    rec["cpu_time_s"] = time.process_time() - c0
+    rec["cpu_time_s"] = _cpu_s() - c0
     return rec
+
+
+def _cpu_s() -> float:
+    """CPU time of this process and of its finished children (a kernel's C compiler) [s]."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
