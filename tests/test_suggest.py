@@ -41,6 +41,35 @@ def _exit_code(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
+@pytest.mark.parametrize(("argv", "suggestion"), [
+    (["reproduce", "--reading", "baselin"], "did you mean 'baseline'?"),
+    (["qp-experiment", "--tasks", "circel"], "did you mean 'circle'?"),
+    (["acc-experiment", "--variants", "acc_qp_limit"], "did you mean 'acc_qp_limits'?"),
+    (["simulate", "--task-param", "scaling=sin3"], "did you mean 'sin2'?"),
+    (["simulate", "--task-param", "sense=cww"], "did you mean 'cw'?"),
+    (["suite", "--quick", "--only", "circel"], "did you mean 'circle'?"),
+])
+def test_other_commands_suggest(argv: list[str], suggestion: str, tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    assert _exit_code([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and suggestion in err, err
+    assert not out.exists()
+
+
+def test_formulation_tables_suggest(tmp_path) -> None:
+    from wdcmm_qp.config import make_run_config
+
+    form = tmp_path / "f.toml"
+    form.write_text('law = "qp"\n[qp]\nobjective = "tracking_frist"\n[solver]\nname = "daqp"\n'
+                    '[damper]\nflor = 0.5\n')
+    with pytest.raises(ConfigError, match=r"did you mean 'tracking_first'\?"):
+        make_run_config(formulation=form).make_law()
+    form.write_text('law = "qp"\n[solver]\nname = "daqp"\n[damper]\nflor = 0.5\ngain = 1.0\n')
+    with pytest.raises(ConfigError, match=r"did you mean 'floor'\?"):
+        make_run_config(formulation=form).make_law()
+
+
 def test_task_param_lists_the_valid_keys(capsys) -> None:
     assert main(["simulate", "--task-param", "radiuss=1"]) == 2
     err = capsys.readouterr().err

@@ -35,6 +35,7 @@ from .acceleration.start import check_start_velocity
 from .config import RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import ACCELERATION_LAWS, Formulation
+from .infra.suggest import did_you_mean
 from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot
@@ -115,7 +116,8 @@ def simulate_acceleration(
     the_law = law if law is not None else make_acceleration_law(form, nq, robot=rob, **law_options, **extra)
     mode = control if control is not None else ("sampled" if the_law.has_limits else "continuous")
     if mode not in CONTROLS:
-        raise ConfigError(f"unknown control {mode!r}; known: {list(CONTROLS)}", name="control", value=mode)
+        raise ConfigError(f"unknown control {mode!r}{did_you_mean(mode, CONTROLS)}; known: {list(CONTROLS)}",
+                          name="control", value=mode)
     if the_law.has_limits and mode != "sampled":
         raise ConfigError(f"formulation {form.name!r} has limits: they hold only for sampled control (q'' held "
                           "over each step)", name="control", value=mode)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError
+from .infra.suggest import did_you_mean
 
 if TYPE_CHECKING:
     from .formulation import Formulation
@@ -70,7 +71,8 @@ def parse_gains(table: Any) -> Gains:
                           f"got {table!r}", name="acceleration", value=table)
     unknown = sorted(set(table) - set(GAIN_KEYS))
     if unknown:
-        raise ConfigError(f"unknown [acceleration] keys {unknown}; known: {list(GAIN_KEYS)}", name="acceleration",
+        raise ConfigError(f"unknown [acceleration] keys {unknown}{did_you_mean(unknown[0], GAIN_KEYS)}; known: "
+                          f"{list(GAIN_KEYS)}", name="acceleration",
                           value=unknown)
     missing = [k for k in GAIN_KEYS if k not in table]
     if missing:

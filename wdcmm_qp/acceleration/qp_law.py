@@ -32,6 +32,7 @@ import numpy as np
 from ..acc_spec import check_formulation
 from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 from ..kinematics import KinematicState
 from ..qp.eq4 import metric
 from ..qp.law import QPLaw
@@ -103,7 +104,8 @@ class AccelerationQPLaw(QPLaw):
         super().__init__(formulation, n_q, robot=robot, solver=solver, settings=settings, warm_start=warm_start,
                          fallback=fallback)
         if form not in FORMS:
-            raise ConfigError(f"unknown QP form {form!r}; known: {list(FORMS)}", name="form", value=form)
+            raise ConfigError(f"unknown QP form {form!r}{did_you_mean(form, FORMS)}; known: {list(FORMS)}", name="form",
+                              value=form)
         self.form = form
         ls = self.limits
         self.acc_max = ls.acc_max

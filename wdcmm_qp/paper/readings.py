@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError
+from ..infra.suggest import did_you_mean
 from ..trajectories import CircleTrajectory, Trajectory, VTrajectory
 
 
@@ -116,7 +117,8 @@ def get_reading(name: str) -> Reading:
         ConfigError: no such reading.
     """
     if name not in READINGS:
-        raise ConfigError(f"unknown reading {name!r}; known: {list(READINGS)}", name="reading", value=name)
+        raise ConfigError(f"unknown reading {name!r}{did_you_mean(name, READINGS)}; known: {list(READINGS)}",
+                          name="reading", value=name)
     return READINGS[name]
 
 

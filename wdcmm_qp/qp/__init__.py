@@ -17,6 +17,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 from .eq4 import WdcmmQP, build_wdcmm_qp, build_wdcmm_step, metric, wdcmm_qp_matrices
 from .problem import QPProblem
 
@@ -41,7 +42,8 @@ def qp_objective(formulation: Formulation) -> str:
                           f"{table!r}", name="qp", value=table)
     objective = table.get("objective", "weighted")
     if objective not in OBJECTIVES:
-        raise ConfigError(f"unknown [qp] objective {objective!r}; known: {sorted(OBJECTIVES)}", name="qp.objective",
+        raise ConfigError(f"unknown [qp] objective {objective!r}{did_you_mean(objective, OBJECTIVES)}; known: "
+                          f"{sorted(OBJECTIVES)}", name="qp.objective",
                           value=objective)
     if "tracking_tolerance" in table and objective != "tracking_first":
         raise ConfigError(f"[qp] tracking_tolerance applies to objective = \"tracking_first\" only, not {objective!r}",

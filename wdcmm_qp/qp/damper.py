@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..infra.suggest import checked_keywords
+from ..infra.suggest import checked_keywords, did_you_mean
 from ..kinematics import KinematicState
 
 
@@ -66,7 +66,8 @@ def parse_damper(table: Any) -> ManipulabilityDamper | None:
         raise ConfigError(f"[damper] must be a table {{floor, gain}}, got {table!r}", name="damper", value=table)
     unknown = set(table) - {"floor", "gain"}
     if unknown:
-        raise ConfigError(f"unknown [damper] keys {sorted(unknown)}; known: ['floor', 'gain']", name="damper",
+        raise ConfigError(f"unknown [damper] keys {sorted(unknown)}{did_you_mean(min(unknown), ['floor', 'gain'])}; "
+                          "known: ['floor', 'gain']", name="damper",
                           value=sorted(unknown))
     floor, gain = table.get("floor", 0.5), table.get("gain", 1.0)
     for key, v, ok in (("floor", floor, lambda x: 0.0 <= x < 1.0), ("gain", gain, lambda x: x > 0.0)):

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import ConfigError, SolverError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 from ..kinematics import KinematicState
 from .backends import make_backend
 from .damper import parse_damper
@@ -115,7 +116,8 @@ class QPLaw(BoxLaw):
                               value=fb)
         self.policy = fallback if fallback is not None else fb.get("policy", "raise")
         if self.policy not in POLICIES:
-            raise ConfigError(f"unknown fallback policy {self.policy!r}; known: {list(POLICIES)}",
+            raise ConfigError(f"unknown fallback policy {self.policy!r}{did_you_mean(self.policy, POLICIES)}; known: "
+                              f"{list(POLICIES)}",
                               name="fallback", value=self.policy)
         cert = formulation.tables.get("certificate", {})
         if not isinstance(cert, dict) or set(cert) - _CERT_KEYS:

@@ -14,6 +14,7 @@ from ..config import RunConfig, make_run_config
 from ..errors import ConfigError
 from ..formulation import load_formulation
 from ..infra.files import json_text, to_jsonable
+from ..infra.suggest import did_you_mean
 from ..robot import Robot, load_robot
 from .definition import Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
 from .reaching import build_trajectory
@@ -153,7 +154,8 @@ def make_suite_spec(
         known = [e.id for e in entries]
         bad = [t for t in trajectories if t not in known]
         if bad or not trajectories:
-            raise ConfigError(f"unknown trajectory id {bad[0]!r}; known: {known}" if bad else
+            raise ConfigError(f"unknown trajectory id {bad[0]!r}{did_you_mean(bad[0], known)}; known: {known}"
+                              if bad else
                               "give at least one trajectory id", name="trajectories",
                               value=bad[0] if bad else list(trajectories))
         entries = [e for e in entries if e.id in trajectories]

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..infra.suggest import did_you_mean
 
 Evaluator = Callable[[float, int], tuple[np.ndarray, np.ndarray]]
 """``(t, side) -> (r_d [m], v_d [m/s])`` on [0, D], ``side`` choosing the limit at a breakpoint."""
@@ -64,7 +65,8 @@ def check_number(name: str, value: Any, *, positive: bool = True) -> float:
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     """ConfigError naming ``name`` unless ``value`` is one of ``choices``."""
     if value not in choices:
-        raise ConfigError(f"trajectory parameter {name} must be one of {list(choices)}, got {value!r}",
+        raise ConfigError(f"trajectory parameter {name} must be one of {list(choices)}, got {value!r}"
+                          f"{did_you_mean(value, choices)}",
                           name=name, value=value)
 
 

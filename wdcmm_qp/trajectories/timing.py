@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 from ..errors import ConfigError
+from ..infra.suggest import did_you_mean
 
 TIME_SCALINGS = ("sin2", "quintic", "linear")
 
@@ -24,7 +25,8 @@ TIME_SCALINGS = ("sin2", "quintic", "linear")
 def check_scaling(kind: str) -> None:
     """ConfigError unless ``kind`` is a known timing law."""
     if kind not in TIME_SCALINGS:
-        raise ConfigError(f"unknown time scaling {kind!r}; known: {list(TIME_SCALINGS)}",
+        raise ConfigError(f"unknown time scaling {kind!r}{did_you_mean(kind, TIME_SCALINGS)}; known: "
+                          f"{list(TIME_SCALINGS)}",
                           name="scaling", value=kind)
 
 

@@ -17,6 +17,7 @@ from ...errors import ConfigError
 from ...infra.files import atomic_write_text, ensure_out_dir, write_json
 from ...infra.parallel import available_cores, process_pool
 from ...infra.progress import run_with_progress
+from ...infra.suggest import did_you_mean
 from .runs import ACC_MAX, DEFAULT_TASKS, DEFAULT_VARIANTS, JOINT_VMAX, TASKS, VARIANTS, WHEEL_VMAX, AccRunSpec, run_one
 
 
@@ -35,7 +36,9 @@ def _select(value: list[str] | None, known: dict[str, Any], default: tuple[str, 
         return list(default)
     bad = [v for v in value if v not in known]
     if bad or not value or len(set(value)) != len(value):
-        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}", name=what, value=value)
+        hint = did_you_mean(bad[0], known) if bad else ""
+        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}{hint}", name=what,
+                          value=value)
     return list(value)
 
 

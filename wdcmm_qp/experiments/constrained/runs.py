@@ -17,6 +17,7 @@ from ...errors import ConfigError
 from ...formulation import Formulation, load_formulation
 from ...infra.parallel import process_pool
 from ...infra.progress import run_with_progress
+from ...infra.suggest import did_you_mean
 from ...result import SimulationResult
 from .metrics import speed_violation, task_path, w_arm_ratio
 
@@ -64,7 +65,8 @@ def select(value: list[str] | None, known: dict[str, Any], what: str) -> list[st
         return list(known)
     bad = [v for v in value if v not in known]
     if bad or not value or len(set(value)) != len(value):
-        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}", name=what,
+        hint = did_you_mean(bad[0], known) if bad else ""
+        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}{hint}", name=what,
                           value=value)
     return list(value)
 
