@@ -93,16 +93,17 @@ def checked_keywords(cls: type[T]) -> type[T]:
     """Class decorator: an unknown keyword of the constructor is a :class:`ConfigError` that names it
     and suggests the closest valid one (not Python's bare ``TypeError``)."""
     init = cls.__init__  # type: ignore[misc]
-    accepted = [k for k in keywords_of(init) or [] if k != "self"]
-    if keywords_of(init) is None:
+    keys = keywords_of(init)
+    if keys is None:  # takes **kwargs: anything goes
         return cls
+    accepted = [k for k in keys if k != "self"]
 
     @functools.wraps(init)
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         check_keywords(f"{cls.__name__}()", kwargs, accepted)
         init(self, *args, **kwargs)
 
-    cls.__init__ = __init__  # type: ignore[misc]
+    cls.__init__ = __init__  # type: ignore[method-assign]
     return cls
 
 
