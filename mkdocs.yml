@@ -38,6 +38,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            # the docstrings' Sphinx roles (:class:`...`) as code spans
+            extensions: [docs_ext/sphinx_roles.py]
             docstring_style: google
             show_source: false
             show_root_heading: true

@@ -95,3 +95,15 @@ def test_site_builds_strict(tmp_path: Path) -> None:
                                                                              "PATH": "/usr/bin:/bin"})
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert 'id="wdcmm_qp.controller.Controller"' in (tmp_path / "site" / "api.html").read_text()
+
+
+def test_sphinx_roles_become_code_in_the_api_reference() -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sphinx_roles", ROOT / "docs_ext" / "sphinx_roles.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.plain("a :class:`~wdcmm_qp.errors.ConfigError` or :func:`wdcmm_qp.simulate`; :mod:`.infra`") == (
+        "a `ConfigError` or `wdcmm_qp.simulate`; `.infra`")
+    assert "docs_ext/sphinx_roles.py" in (ROOT / "mkdocs.yml").read_text()
