@@ -31,3 +31,37 @@ def test_a_failed_job_is_raised_after_all_finished(capsys) -> None:
     with pytest.raises(ValueError, match="negative -1"):
         run_with_progress(InlineExecutor(), _square, [(1,), (-1,), (2,)], desc="demo")
     assert "3/3" in capsys.readouterr().err
+
+
+def test_simulated_time_bar_follows_the_run(capsys) -> None:
+    import wdcmm_qp as w
+    from wdcmm_qp.infra.progress import simulated_time_bar, tick
+
+    seen: list[float] = []
+    tick(1.0)  # outside a bar: nothing happens
+    with simulated_time_bar(2.0, desc="demo"):
+        res = w.simulate(task=w.CircleTrajectory(duration=2.0), dt=0.05)
+        seen.append(len(res.t))
+    err = capsys.readouterr().err
+    assert "demo:" in err and "0.0/2.0 s simulated" in err and "2.0/2.0 s simulated" in err
+    assert seen == [41]
+
+
+def test_simulated_time_bar_stops_where_the_run_stopped(capsys) -> None:
+    from wdcmm_qp.infra.progress import simulated_time_bar, tick
+
+    with pytest.raises(RuntimeError), simulated_time_bar(10.0, desc="demo"):
+        tick(2.5)
+        raise RuntimeError("stopped")
+    err = capsys.readouterr().err
+    assert "2.5/10.0 s simulated" in err and "10.0/10.0" not in err
+
+
+def test_simulate_command_draws_the_bar_unless_told_not_to(tmp_path, capsys) -> None:
+    from wdcmm_qp.cli import main
+
+    assert main(["simulate", "--task-param", "duration=1", "--dt", "0.05", "--out", str(tmp_path / "a")]) == 0
+    assert "1.0/1.0 s simulated" in capsys.readouterr().err
+    assert main(["simulate", "--task-param", "duration=1", "--dt", "0.05", "--no-progress",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert capsys.readouterr().err == ""

@@ -35,6 +35,7 @@ from .acceleration.start import check_start_velocity
 from .config import RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import ACCELERATION_LAWS, Formulation
+from .infra.progress import tick
 from .infra.suggest import did_you_mean
 from .kinematics import Kinematics
 from .result import SimulationResult
@@ -169,6 +170,7 @@ def simulate_acceleration(
         rec.add(t, y[:n_p + 2], y[n_p + 2:].copy(), ks.position, r_d, ks.w, ks.w_arm, ct,
                 dict(getattr(the_law, "last_info", {}) or {}))
         qddots.append(qddot)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return qddot
 
     def finish(events: dict[str, Any]) -> SimulationResult:

@@ -35,6 +35,7 @@ from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
+from .infra.progress import tick
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
@@ -248,6 +249,7 @@ def simulate(
         if scaled:
             info["progress_tau"] = float(y[-1])
         rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return ydot
 
     y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]

@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_solver_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar of the simulated time (on stderr)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
 
@@ -24,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from ..formulation import ACCELERATION_LAWS
     from ..infra.files import check_out_dir, plain_name
     from ..infra.lock import OutputLock
+    from ..infra.progress import simulated_time_bar
     from ..simulator import simulate
 
     cfg, kin = build_config(args)
@@ -33,10 +35,11 @@ def run(args: argparse.Namespace) -> int:
     name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
     out = check_out_dir(args.out)  # created only when the run is written
     try:
-        if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
-            res = _simulate_acceleration(cfg, kin)
-        else:
-            res = simulate(cfg, kinematics=kin, compiled=args.compiled)
+        with simulated_time_bar(cfg.task.duration, desc="simulate", enabled=not args.no_progress):
+            if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
+                res = _simulate_acceleration(cfg, kin)
+            else:
+                res = simulate(cfg, kinematics=kin, compiled=args.compiled)
     except SimulationError as exc:
         if exc.result is not None:
             with OutputLock(out, command="wdcmm-qp simulate"):

@@ -1,18 +1,25 @@
-"""Progress of a batch of jobs on a pool: a tqdm bar on stderr, the results in submission order.
+"""Progress bars on stderr (tqdm): over a batch of jobs on a pool, and over the simulated time of a run.
 
-The bar is drawn (at 0 / total) before the first job is submitted, so a command shows it at once,
-and moves as each job finishes, whichever finishes first. It is on unless ``enabled=False`` (the
-commands' ``--no-progress``), on a terminal or not, like the sweep's and the suite's bars.
+* :func:`run_with_progress`: the results in submission order; the bar is drawn (at 0 / total) before
+  the first job is submitted, so a command shows it at once, and moves as each job finishes;
+* :func:`simulated_time_bar`: a block in which the simulator reports each recorded instant
+  (:func:`tick`), so one long run shows its simulated time [s] against its duration.
+
+A bar is on unless ``enabled=False`` (the commands' ``--no-progress``), on a terminal or not, like
+the sweep's and the suite's bars.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import Any, TypeVar
 
 R = TypeVar("R")
+_TICK: ContextVar[Callable[[float], None] | None] = ContextVar("wdcmm_qp_tick", default=None)
 
 
 def run_with_progress(pool: Executor, fn: Callable[..., R], jobs: Sequence[tuple[Any, ...]], *, desc: str,
@@ -35,4 +42,33 @@ def run_with_progress(pool: Executor, fn: Callable[..., R], jobs: Sequence[tuple
     return [f.result() for f in futures]
 
 
-__all__ = ["run_with_progress"]
+def tick(t: float) -> None:
+    """Report the simulated time ``t`` [s] of the run in progress to the enclosing :func:`simulated_time_bar`."""
+    report = _TICK.get()
+    if report is not None:
+        report(t)
+
+
+@contextmanager
+def simulated_time_bar(duration: float, *, desc: str, enabled: bool = True) -> Iterator[None]:
+    """A bar of the simulated time [s] (out of ``duration`` [s]) of the run made inside the block; it ends at
+    ``duration`` when the block ends normally, where the run stopped when it raises."""
+    from tqdm import tqdm
+
+    with tqdm(total=round(duration, 6), desc=desc, unit="s", file=sys.stderr, disable=not enabled,
+              dynamic_ncols=True, mininterval=0.5, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated "
+              "[{elapsed}<{remaining}]") as bar:
+        def report(t: float) -> None:
+            done = min(float(t), bar.total)
+            if done > bar.n:
+                bar.update(done - bar.n)
+
+        token = _TICK.set(report)
+        try:
+            yield
+            report(bar.total)  # done (a compiled run reports no instant of its own); a run that stops early raises
+        finally:
+            _TICK.reset(token)
+
+
+__all__ = ["run_with_progress", "simulated_time_bar", "tick"]
