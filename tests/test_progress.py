@@ -65,3 +65,13 @@ def test_simulate_command_draws_the_bar_unless_told_not_to(tmp_path, capsys) -> 
     assert main(["simulate", "--task-param", "duration=1", "--dt", "0.05", "--no-progress",
                  "--out", str(tmp_path / "b")]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_count_without_total(capsys) -> None:
+    from wdcmm_qp.infra.progress import tick, ticked_bar
+
+    with ticked_bar(None, desc="frames", unit="frame"):
+        for k in range(5):
+            tick(k + 1)
+    err = capsys.readouterr().err
+    assert "frames:5frame" in err.replace(" ", "")

@@ -127,11 +127,12 @@ def test_page_is_self_contained(saved: Path) -> None:
 
 # -- GIF and MP4 ---------------------------------------------------------------------------------
 
-def test_gif_has_the_asked_number_of_frames(saved: Path, tmp_path: Path) -> None:
+def test_gif_has_the_asked_number_of_frames(saved: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from PIL import Image
 
     out = tmp_path / "replay.gif"
     assert main(["animate", str(saved), "--out", str(out), "--frames", "4"]) == 0
+    assert "animate: 4frame" in capsys.readouterr().err.replace(" ", "").replace("animate:", "animate: ")  # progress
     with Image.open(out) as im:
         assert im.format == "GIF" and im.n_frames == 4 and im.size == (768, 432)
         first = np.asarray(im.convert("RGB")).copy()

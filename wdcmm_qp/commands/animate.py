@@ -14,6 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="at most N shown instants (default: 200 for .html and .mp4, 100 for .gif)")
     p.add_argument("--robot", default="wmsdm",
                    help="robot of a run whose .json names none: shipped name or robot .toml (default: wmsdm)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar of a GIF's or MP4's frames (on stderr)")
     p.set_defaults(func=run)
 
 
@@ -22,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..infra.lock import OutputLock
+    from ..infra.progress import ticked_bar
     from ..replay.source import check_output, load_run, robot_of_run
     from ..replay.writer import check_frames, write_replay
 
@@ -31,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
     check_frames(args.frames, kind)
     res = load_run(args.run)
     rob = robot_of_run(res, args.robot)
-    with OutputLock(out.parent, command="wdcmm-qp animate"):
+    with OutputLock(out.parent, command="wdcmm-qp animate"), \
+            ticked_bar(None, desc="animate", unit="frame", enabled=kind != "html" and not args.no_progress):
         path = write_replay(res, out, robot=rob, max_frames=args.frames, name=Path(args.run).stem)
     size = path.stat().st_size / 1e6
     print(f"wrote {path} ({size:.1f} MB, {time.perf_counter() - t0:.1f} s)")

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import OutputError
 from ..infra.files import atomic_path
+from ..infra.progress import tick
 from .html import COLOURS
 from .scene import Scene
 from .source import ffmpeg_exe
@@ -100,8 +101,10 @@ def _write_gif(frames: _Frames, tmp: Path, fps: float) -> None:
     from PIL import Image
 
     first = Image.fromarray(frames.rgb(0)).quantize(colors=255, dither=Image.Dither.NONE)
-    rest = [Image.fromarray(frames.rgb(k)).quantize(palette=first, dither=Image.Dither.NONE)
-            for k in range(1, frames.s.n_frames)]
+    rest = []
+    for k in range(1, frames.s.n_frames):
+        rest.append(Image.fromarray(frames.rgb(k)).quantize(palette=first, dither=Image.Dither.NONE))
+        tick(k + 1)  # frames drawn, for a command's progress bar
     first.save(tmp, format="GIF", save_all=True, append_images=rest, duration=int(round(1000 / fps)), loop=0)
 
 
@@ -115,6 +118,7 @@ def _write_mp4(frames: _Frames, tmp: Path, fps: float, exe: str) -> None:
     try:
         for k in range(frames.s.n_frames):
             proc.stdin.write(frames.rgb(k).tobytes())
+            tick(k + 1)  # frames drawn, for a command's progress bar
         proc.stdin.close()
     except BrokenPipeError:
         pass
