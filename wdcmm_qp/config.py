@@ -262,7 +262,10 @@ def make_run_config(
             (``"circle"``, ``"v"``, ``file.csv``, ``module:function``) or a Trajectory.
         params: formulation parameters over the file's (names of :data:`~wdcmm_qp.formulation.PARAMETERS`).
         task_params: trajectory parameters (for a task given as text).
-        dt: step [s]. integrator: one of :data:`INTEGRATORS`. rtol, atol: adaptive tolerances.
+        dt: step [s].
+        integrator: one of :data:`INTEGRATORS`.
+        rtol: relative tolerance of an adaptive integrator.
+        atol: absolute tolerance of an adaptive integrator.
         law_options: the QP layer's options (:class:`SolverOptions` fields: ``solver``, ``settings``,
             ``warm_start``, ``fallback``).
         max_steps: refuse a run of more steps (duration / dt) than this; ``None`` (CLI 0) lifts the cap.

@@ -130,7 +130,8 @@ class Controller:
     """Paper eq. (4) as a QP (any objective), one call per control step (module docstring).
 
     Args:
-        robot: the robot. parameters: :class:`Parameters`.
+        robot: the robot.
+        parameters: the scheme's :class:`Parameters` (paper eq. (4), Table I; None: the defaults).
         solver: QP solver name (explicit; see ``wdcmm_qp.qp.backends.available_solvers()``).
         objective: ``"weighted"``, ``"tracking_first"`` or ``"time_scaled"`` (then use :meth:`step_scaled`).
         limits: limit objects (any number; the same kind twice is refused).

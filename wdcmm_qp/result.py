@@ -28,7 +28,8 @@ class SimulationResult:
         qdot: (N, 2+n) the law's output at the recorded state [rad/s].
         r: (N, 3) end-effector position g(p) [m].
         r_d: (N, 3) desired position [m].
-        w: (N,) det(J J^T). w_arm: (N,) det(J_arm J_arm^T).
+        w: (N,) det(J J^T).
+        w_arm: (N,) det(J_arm J_arm^T).
         compute_time: (N,) wall time of the law (kinematics + resolution) at the recorded state [s].
         extra: further per-step arrays (solver status, timings, ...; ``qddot`` (N, 2+n) [rad/s^2] for
             acceleration-level runs), same first dimension.

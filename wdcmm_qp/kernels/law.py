@@ -27,7 +27,8 @@ class CompiledClosedForm:
     """A closed-form formulation's control step through its compiled kernel (see module docstring).
 
     Args:
-        robot: robot or shipped name. formulation: formulation, shipped name or path.
+        robot: robot or shipped name.
+        formulation: formulation, shipped name or path.
         cache: kernel cache directory (default: :func:`wdcmm_qp.kernels.cache.cache_dir`).
 
     Raises:

@@ -33,7 +33,8 @@ class CompiledQPStep:
     """A QP formulation's control step through its compiled kernel (see module docstring).
 
     Args:
-        robot: robot or shipped name. formulation: QP formulation, shipped name or path.
+        robot: robot or shipped name.
+        formulation: QP formulation, shipped name or path.
         dt: the control step [s] (the acceleration bound's ``a_max dt``).
         cache: kernel cache directory (default: :func:`wdcmm_qp.kernels.cache.cache_dir`).
 

@@ -62,9 +62,13 @@ class LimitSet:
     """The switched-on limits of a formulation, for a robot with n arm joints.
 
     Attributes (None = off):
-        wheel_vmax: (2,) [rad/s]. joint_vmax: (n,) [rad/s].
-        pos_gain: [1/s]; pos_lower, pos_upper: (n,) [rad].
-        acc_max: (2+n,) [rad/s^2]. initial_velocity: "zero" or "free".
+        wheel_vmax: (2,) [rad/s].
+        joint_vmax: (n,) [rad/s].
+        pos_gain: [1/s].
+        pos_lower: (n,) [rad].
+        pos_upper: (n,) [rad].
+        acc_max: (2+n,) [rad/s^2].
+        initial_velocity: "zero" or "free".
     """
 
     n: int
