@@ -64,6 +64,7 @@ nav:
       - Commands: commands.md
       - Formulations: formulations.md
       - Trajectories: trajectories.md
+      - Robots: robots.md
       - Extending: extending.md
       - Architecture: architecture.md
   - The model and the paper:
