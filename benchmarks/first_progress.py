@@ -51,8 +51,9 @@ def main() -> None:
     ap.add_argument("--commands", default="qp-experiment,acc-experiment")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(f"# first stderr line; {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
-    print("| command | seconds to the first stderr line (each try) | that line |")
+    print(f"# time to the first output on stderr; {platform.node()}, {os.cpu_count()} cores, "
+          f"load {os.getloadavg()[0]:.1f}")
+    print("| command | seconds to the first stderr output (each try) | its first line |")
     print("|---|---|---|")
     for command in [c.strip() for c in args.commands.split(",") if c.strip()]:
         times, line = [], ""
