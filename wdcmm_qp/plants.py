@@ -147,6 +147,19 @@ def make_plant(name: str, robot: Robot, *, settings: Any = None, kinematics: Kin
             raise ConfigError("plant settings apply to the mujoco plant, not the kinematic one", name="plant_settings",
                               value=settings)
         return KinematicPlant(robot, kinematics=kinematics)
+    plant_cls, table = resolve_plant(name, settings)
+    return plant_cls(robot, table, kinematics=kinematics)  # type: ignore[no-any-return]
+
+
+def resolve_plant(name: str, settings: Any = None) -> tuple[Any, Any]:
+    """The class of the optional plant ``name`` and its validated settings, imported by module path.
+
+    Raises:
+        ConfigError: unknown plant, bad settings, or its dependency not installed (the message says
+            what to install).
+    """
+    if check_plant(name) not in OPTIONAL_PLANTS:
+        raise ConfigError(f"plant {name!r} is not an optional plant", name="plant", value=name)
     module, cls, settings_module, extra = OPTIONAL_PLANTS[name]
     table = importlib.import_module(settings_module).plant_settings(settings)  # refused with or without MuJoCo
     try:
@@ -154,7 +167,8 @@ def make_plant(name: str, robot: Robot, *, settings: Any = None, kinematics: Kin
     except ImportError as exc:
         raise ConfigError(f"the {name} plant needs a dependency that is not installed ({exc}); install the extra: "
                           f"pip install 'wdcmm-qp[{extra}]'", name="plant", value=name) from None
-    return plant_cls(robot, table, kinematics=kinematics)  # type: ignore[no-any-return]
+    return plant_cls, table
 
 
-__all__ = ["OPTIONAL_PLANTS", "PLANTS", "KinematicPlant", "Measurement", "Plant", "check_plant", "make_plant"]
+__all__ = ["OPTIONAL_PLANTS", "PLANTS", "KinematicPlant", "Measurement", "Plant", "check_plant", "make_plant",
+           "resolve_plant"]

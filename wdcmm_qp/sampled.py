@@ -28,6 +28,7 @@ import numpy as np
 from .budget import check_step_count
 from .config import RunConfig
 from .errors import ConfigError, SimulationError, SolverError
+from .infra.progress import tick
 from .kinematics import Kinematics, KinematicState
 from .plants import Plant, check_plant, make_plant
 from .result import SimulationResult
@@ -224,6 +225,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
             if law.time_scaled:
                 info.update(progress_tau=tau, progress_rate=sigma)
             info_rows.append(info)
+            tick(t)  # a command's progress bar, if one is drawn (infra.progress)
             if law.time_scaled:
                 if k >= n_steps and tau >= task.duration - 1e-9 * h:
                     break

@@ -37,6 +37,10 @@ def plant_options(args: argparse.Namespace) -> dict[str, Any]:
                           value=sorted(table))
     if table:
         plant_settings(table)
+    if args.plant != "kinematic":
+        from ..plants import resolve_plant
+
+        resolve_plant(args.plant, table)  # MuJoCo missing: refused here, before any output (a progress bar too)
     opts: dict[str, Any] = {}
     if args.plant != "kinematic":
         opts["plant"] = args.plant

@@ -16,6 +16,8 @@ from typing import Any
 from ...errors import ConfigError
 from ...formulation import Formulation, load_formulation
 from ...infra.parallel import process_pool
+from ...infra.progress import run_with_progress
+from ...infra.suggest import did_you_mean
 from ...result import SimulationResult
 from .metrics import speed_violation, task_path, w_arm_ratio
 
@@ -63,7 +65,8 @@ def select(value: list[str] | None, known: dict[str, Any], what: str) -> list[st
         return list(known)
     bad = [v for v in value if v not in known]
     if bad or not value or len(set(value)) != len(value):
-        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}", name=what,
+        hint = did_you_mean(bad[0], known) if bad else ""
+        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}{hint}", name=what,
                           value=value)
     return list(value)
 
@@ -140,13 +143,14 @@ def measure(res: SimulationResult, task: Any) -> dict[str, Any]:
     return out
 
 
-def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int) -> list[dict[str, Any]]:
-    """Every run of ``specs`` on the process pool; the rows in the order of ``specs``."""
+def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int, *, progress: bool = True,
+              desc: str = "qp-experiment") -> list[dict[str, Any]]:
+    """Every run of ``specs`` on the process pool (a progress bar ``desc`` on stderr unless ``progress``
+    is False); the rows in the order of ``specs``."""
     for s in specs:
         check_limits(s)
     with process_pool(min(workers, len(specs))) as pool:
-        futures = [pool.submit(run_one, s, str(out), dt) for s in specs]
-        return [f.result() for f in futures]
+        return run_with_progress(pool, run_one, [(s, str(out), dt) for s in specs], desc=desc, enabled=progress)
 
 
 def load_run(out: Path, name: str) -> SimulationResult | None:
