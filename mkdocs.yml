@@ -74,6 +74,7 @@ nav:
   - Measured:
       - Velocity limits: constrained.md
       - Acceleration level: acceleration.md
+      - Physics plant (MuJoCo): physics.md
       - Sweeps: sweeps.md
       - Trajectory suite: suite.md
       - Solver benchmark: benchmark.md

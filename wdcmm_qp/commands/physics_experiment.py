@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frictions", type=_floats, default=None,
                    help=f"comma-separated subset of {list(FRICTIONS)} (wheel-floor sliding friction)")
     p.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default 0.01)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     p.set_defaults(func=run)
 
 
@@ -39,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     with deferred_lock(args.out, command="wdcmm-qp physics-experiment"):  # taken once the inputs are checked
         exp = run_physics_experiment(args.out, laws=args.laws, tasks=args.tasks, actuators=args.actuators,
-                                     frictions=args.frictions, control_dt=args.control_dt)
+                                     frictions=args.frictions, control_dt=args.control_dt,
+                                     progress=not args.no_progress)
     print((exp.out_dir / "report.md").read_text())
     return 0
