@@ -35,6 +35,7 @@ from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
+from .infra.progress import tick
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
@@ -104,6 +105,9 @@ def simulate(
     law_options: dict[str, Any] | None = None,
     compiled: bool = False,
     max_steps: int | None = MAX_STEPS,
+    plant: str | None = None,
+    control_dt: float | None = None,
+    plant_settings: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -118,7 +122,8 @@ def simulate(
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
-        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        rtol: relative tolerance of an adaptive integrator (ignored by RK4).
+        atol: absolute tolerance of an adaptive integrator (ignored by RK4).
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
@@ -131,6 +136,12 @@ def simulate(
             kinematics, eq. (4) and metric, in one compiled call).
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
+        plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with
+            ``"mujoco"`` or a ``control_dt`` the run is the sampled loop of :mod:`wdcmm_qp.sampled`
+            (the law at the control rate, zero-order hold, the state measured from the plant).
+        control_dt: control period [s] of the sampled loop (default ``dt``); ``None`` with the
+            kinematic plant: the law evaluated continuously inside the integrator.
+        plant_settings: the MuJoCo plant's ``[plant]`` table (:mod:`wdcmm_qp.physics.settings`).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -150,6 +161,14 @@ def simulate(
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
                               integrator=integrator, rtol=rtol, atol=atol, law_options=law_options,
                               max_steps=max_steps)
+    if plant not in (None, "kinematic") or control_dt is not None or plant_settings is not None:
+        from .sampled import simulate_sampled
+
+        if compiled or law is not None:
+            raise ConfigError("the sampled loop (plant / control_dt) runs the formulation's law itself; compiled= and "
+                              "law= do not apply", name="plant", value=plant)
+        return simulate_sampled(cfg, plant=plant or "kinematic", control_dt=control_dt, plant_settings=plant_settings,
+                                kinematics=kinematics)
     robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
     rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm
@@ -247,6 +266,7 @@ def simulate(
         if scaled:
             info["progress_tau"] = float(y[-1])
         rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return ydot
 
     y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]

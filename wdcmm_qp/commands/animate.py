@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default=None,
                    help="the run's robot: shipped name or robot .toml; given, it replaces the one the run's .json "
                         "names (default: that one, else wmsdm)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar of a GIF's or MP4's frames (on stderr)")
     p.set_defaults(func=run)
 
 
@@ -23,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..infra.lock import OutputLock
+    from ..infra.progress import ticked_bar
     from ..replay.source import check_output, load_run, robot_of_run
     from ..replay.writer import check_frames, write_replay
 
@@ -32,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     check_frames(args.frames, kind)
     res = load_run(args.run)
     rob = robot_of_run(res, args.robot or "wmsdm", override=args.robot is not None)
-    with OutputLock(out.parent, command="wdcmm-qp animate"):
+    with OutputLock(out.parent, command="wdcmm-qp animate"), \
+            ticked_bar(None, desc="animate", unit="frame", enabled=kind != "html" and not args.no_progress):
         path = write_replay(res, out, robot=rob, max_frames=args.frames, name=Path(args.run).stem)
     size = path.stat().st_size / 1e6
     print(f"wrote {path} ({size:.1f} MB, {time.perf_counter() - t0:.1f} s)")
