@@ -5,8 +5,9 @@ the Lagrangian's Hessian: ``Function.generate_dependencies``); the source's SHA-
 library in the kernel cache (:func:`wdcmm_qp.kernels.cache.cache_dir`), so the same problem (robot,
 task samples, weights, limits) is compiled once and loaded afterwards, and a changed problem never
 meets a stale library. The library is built under a temporary name and renamed into place.
-Without a working C compiler the problem is solved on CasADi's graph (same problem, slower), with
-a one-line :class:`~wdcmm_qp.kernels.cache.KernelNotice`.
+A compile says so on stderr (a line when it starts, one when it ends). Without a working C compiler
+the problem is solved on CasADi's graph (same problem, slower), with a one-line
+:class:`~wdcmm_qp.kernels.cache.KernelNotice`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,7 +25,14 @@ import casadi as ca
 
 from ..kernels.cache import COMPILE_TIMEOUT_S, cache_dir, compiler, notice
 
-#: Optimisation level of the planner's libraries (-O1: most of -O2's speed for a fraction of its compile time).
+
+def _say(line: str) -> None:
+    """One line on stderr (the start and end of a compile, as the kernels say theirs)."""
+    print(f"wdcmm-qp: {line}", file=sys.stderr, flush=True)
+
+
+#: Compiler flags of the planner's libraries. -O1: on the V (load 8-10), a 184 s compile and about 0.3 s an
+#: ipopt iteration, against -O0's 79 s and about 1.5 s; -O2 was not tried.
 PLAN_CFLAGS = ("-O1", "-fPIC", "-shared")
 
 
@@ -56,6 +65,7 @@ def compiled_solver(name: str, nlp: dict[str, Any], opts: dict[str, Any], *,
         cached = lib.is_file()
         if not cached:
             so = tmp / f"{name}.so"
+            _say(f"compiling the plan's NLP to C into {str(d)!r} (once per problem; later runs load it) ...")
             try:
                 proc = subprocess.run([*compiler(), *PLAN_CFLAGS, str(src), "-o", str(so), "-lm"], capture_output=True,
                                       text=True, timeout=COMPILE_TIMEOUT_S)
@@ -64,9 +74,11 @@ def compiled_solver(name: str, nlp: dict[str, Any], opts: dict[str, Any], *,
             except (OSError, subprocess.TimeoutExpired) as exc:
                 failed, why = True, [str(exc)]
             if failed:
+                _say(f"compiling the plan's NLP failed after {time.perf_counter() - t0:.1f} s")
                 notice(f"planner: the NLP could not be compiled ({' '.join(why)}); solving on CasADi's graph")
                 return graph, {"compiled": False, "cached": False, "compile_time_s": 0.0, "library": ""}
             os.replace(so, lib)
+            _say(f"compiled the plan's NLP in {time.perf_counter() - t0:.1f} s: {lib}")
         solver = ca.nlpsol(name, "ipopt", str(lib), opts)
         return solver, {"compiled": True, "cached": cached, "compile_time_s": time.perf_counter() - t0,
                         "library": str(lib)}
