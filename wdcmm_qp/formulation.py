@@ -6,7 +6,7 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 
     name = "wdcmm"
     description = "Scheme 2 of the paper (Table I)"
-    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp | mpc
     [parameters]
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
@@ -17,7 +17,8 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
 :attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
 laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
-their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`).
+their tables are validated on loading (:mod:`wdcmm_qp.acceleration.spec`). The predictive law
+(``mpc``) reads ``[mpc]`` and ``[limits]`` (:mod:`wdcmm_qp.mpc.spec`).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp", "mpc")
 #: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
 ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
 #: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
@@ -45,6 +46,7 @@ LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
     "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
     "acc_wdcmm": ("acceleration",), "acc_qp": ("acceleration", "solver", "limits", "fallback", "certificate"),
+    "mpc": ("mpc", "limits"),
 }
 
 #: Keys of a table that must be tables themselves.
@@ -137,7 +139,8 @@ class Formulation:
         name: label.
         law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
             ``qp`` (eq. (4) as a QP, with optional limits), ``clipped`` (eq. (4) clipped to the limits),
-            or the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md).
+            the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md), or
+            the predictive ``mpc`` (formulations/mpc_derivation.md).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
@@ -184,6 +187,10 @@ class Formulation:
             from .acceleration.spec import check_formulation
 
             check_formulation(self)
+        elif self.law == "mpc":
+            from .mpc.spec import check_formulation as check_mpc
+
+            check_mpc(self)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.

@@ -158,7 +158,7 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
-    if compiled:
+    if compiled and form.law != "mpc":  # the predictive law always runs its compiled kernel
         from .kernels.run import check_compilable
 
         check_compilable(form, integrator, law)
@@ -191,6 +191,10 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if form.law == "mpc":  # sampled: each command held over its step (wdcmm_qp.mpc.simulation)
+        from .mpc.simulation import simulate_mpc
+
+        return simulate_mpc(cfg, kinematics=kin, law=the_law, params=params)  # type: ignore[arg-type]
     if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
         from .kernels.run import run_compiled
 

@@ -1,0 +1,17 @@
+"""The predictive WDCMM (``law = "mpc"``): a receding-horizon QP over the exact discrete model.
+
+* :mod:`.spec`: the ``[mpc]`` table, validated (pydantic).
+* :mod:`.data`: the horizon kernel (CasADi, compiled and cached): the linearisation at every node.
+* :mod:`.qp`: the structured QP's fixed sparsity and its assembly.
+* :mod:`.solver`: PIQP / OSQP with their workspaces kept, and the project's certificate.
+* :mod:`.law`: the real-time-iteration law with its fallbacks.
+* :mod:`.simulation`: the sampled run (each command held over its step).
+* :mod:`.controller`: :class:`PredictiveController`, the per-step API.
+
+The QP and its relation to paper eq. (4): formulations/mpc_derivation.md; design and measurements:
+docs/mpc.md.
+"""
+
+from .spec import MpcSpec, parse_mpc
+
+__all__ = ["MpcSpec", "parse_mpc"]
