@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from .formulation import Formulation, available_formulations, load_formulation
     from .kinematics import Kinematics, KinematicState
     from .laws import ClosedFormLaw, make_law, wdcmm_velocity
+    from .mpc.controller import PredictiveController
     from .qp.damper import ManipulabilityDamper
     from .result import SimulationResult
     from .robot import Platform, Robot, load_robot
@@ -58,6 +59,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ".kinematics": ("Kinematics", "KinematicState"),
     ".laws": ("ClosedFormLaw", "make_law", "wdcmm_velocity"),
     ".qp.damper": ("ManipulabilityDamper",),
+    ".mpc.controller": ("PredictiveController",),
     ".result": ("SimulationResult",),
     ".robot": ("Platform", "Robot", "load_robot"),
     ".simulator": ("simulate",),
@@ -92,5 +94,5 @@ __all__ = [
     "WaypointTrajectory", "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable",
     "from_waypoints", "from_samples", "from_csv", "CircleTask", "VTask", "Task", "make_task",
     "Controller", "Parameters", "Step", "VelocityLimit", "JointPositionLimit", "AccelerationLimit",
-    "ManipulabilityDamper", "RunConfig", "SolverOptions", "make_run_config",
+    "ManipulabilityDamper", "PredictiveController", "RunConfig", "SolverOptions", "make_run_config",
 ]

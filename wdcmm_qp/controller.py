@@ -105,6 +105,21 @@ class AccelerationLimit(_Limit):
         return {"acceleration": self.a_max, "initial_velocity": self.initial_velocity}
 
 
+def limits_table(limits: list[_Limit] | tuple[_Limit, ...]) -> dict[str, Any]:
+    """The ``[limits]`` table of limit objects (the same kind twice refused)."""
+    table: dict[str, Any] = {}
+    for lim in limits:
+        if not isinstance(lim, _Limit):
+            raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
+                              value=lim)
+        part = lim.table()
+        clash = set(part) & set(table) - {"initial_velocity"}
+        if clash:
+            raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
+        table.update(part)
+    return table
+
+
 def _task_vector(v: Any, name: str) -> np.ndarray:
     """``v`` as 3 finite numbers [m/s] (a task-space velocity), else a ConfigError naming it."""
     a = np.asarray(v, dtype=float)
@@ -146,16 +161,7 @@ class Controller:
                  dt: float | None = None,
                  settings: dict[str, Any] | None = None, warm_start: bool = False, fallback: str = "raise") -> None:
         prm = parameters if parameters is not None else Parameters()
-        table: dict[str, Any] = {}
-        for lim in limits:
-            if not isinstance(lim, _Limit):
-                raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
-                                  value=lim)
-            part = lim.table()
-            clash = set(part) & set(table) - {"initial_velocity"}
-            if clash:
-                raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
-            table.update(part)
+        table = limits_table(limits)
         if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt)
                                or dt <= 0):
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)

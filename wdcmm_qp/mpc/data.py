@@ -78,6 +78,14 @@ def horizon_function(name: str, robot: Robot, nodes: int, kinematics: Kinematics
     return ca.Function(name, [X, U, prm], list(outs), ["X", "U", "prm"], node.name_out())
 
 
+def _steps_function(name: str, step: ca.Function, m: int) -> ca.Function:
+    """``step`` at m states at once, named ``name``: (X (nx + 2, m), U (nu, m), h (m,)) -> X+ (the plan's shift)."""
+    X = ca.MX.sym("X", step.size1_in(0), m)
+    U = ca.MX.sym("U", step.size1_in(1), m)
+    h = ca.MX.sym("h", m)
+    return ca.Function(name, [X, U, h], [step.map(m)(X, U, h.T)], ["X", "U", "h"], ["X_next"])
+
+
 @dataclass
 class NodeData:
     """One evaluation of the horizon kernel, as arrays with the node last (views into the kernel's buffers).
@@ -120,7 +128,10 @@ class HorizonKernel:
                              o[4].reshape(3, nx, m, order="F"), o[5], o[6].reshape(nx, m, order="F"),
                              o[7].reshape(nu, m, order="F"))
         self._step = discrete_model(robot, kinematics=kinematics).step
-        self._steps = self._step.map(nodes + 1)
+        self.shift_kernel: Kernel = load_kernel("wdcmm_mpc_shift", {**description, "kind": "mpc_shift"},
+                                                lambda name: _steps_function(name, self._step, m), cache=cache)
+        self._shift = Buffered(self.shift_kernel.function)
+        self._xw = np.zeros((nx + 2, m))
         self._prm = np.zeros((2, m))
 
     def node_step(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
@@ -129,8 +140,9 @@ class HorizonKernel:
 
     def steps(self, X: np.ndarray, U: np.ndarray, h: np.ndarray) -> np.ndarray:
         """``node_step`` at N + 1 states at once: X (nx, N+1), U (nu, N+1), h (N+1,) -> (nx, N+1)."""
-        Xw = np.vstack((X, np.zeros((2, X.shape[1]))))
-        return np.asarray(self._steps(Xw, U, h[None, :]))[:self.nx]
+        self._xw[:self.nx] = X
+        out = self._shift(self._xw, U, h)[0]
+        return out.reshape(self.nx + 2, -1, order="F")[:self.nx].copy()
 
     def __call__(self, X: np.ndarray, U: np.ndarray, h: np.ndarray, nu_gain: float) -> NodeData:
         """Evaluate at the linearisation point (X (nx, N+1), U (nu, N+1)), node intervals h (N+1,) [s];

@@ -83,7 +83,7 @@ class PredictiveLaw:
         self.damping = weight
         self.kernel = HorizonKernel(robot, self.N, kinematics=self.kin, cache=cache)
         self.qp = StructuredQP(self.nx, self.nu, self.N, h=self.hs, tracking=sp.tracking, damping=weight,
-                               regularization=sp.regularization)
+                               regularization=sp.regularization, floor=sp.floor > 0)
         self.solver = make_solver(sp.solver, max_iter=sp.max_iter, settings=solver_settings)
         self._per_step: Any = None
         self.reference: Any = None

@@ -53,11 +53,11 @@ class StructuredQP:
 
     Args:
         nx, nu, nodes: sizes. h: the N intervals [s]. tracking: w_r [1/s^2]. damping: diag weight per control
-            (eta Lambda, or eta / limit) [-]. regularization: rho [-].
+            (max(eta, eta_floor) Lambda) [-]. regularization: rho [-]. floor: with the floor rows (else none).
     """
 
     def __init__(self, nx: int, nu: int, nodes: int, *, h: np.ndarray, tracking: float, damping: np.ndarray,
-                 regularization: float) -> None:
+                 regularization: float, floor: bool = True) -> None:
         self.nx, self.nu, self.N = nx, nu, nodes
         self.stage = nx + nu
         self.nz = nodes * self.stage
@@ -86,11 +86,13 @@ class StructuredQP:
         self.Aeq, self._aperm = _csc_perm(np.r_[r_id, r_a, r_b], np.r_[c_id, c_a, c_b], (N * nx, self.nz))
         self._n_id, self._n_a = r_id.size, r_a.size
         # Ain: the floor row of node k = 1..N on dx_k
-        r_f = np.repeat(np.arange(N), nx)
-        self.Ain, self._fperm = _csc_perm(r_f, xi.ravel(), (N, self.nz))
+        self.floor = floor
+        nf = N if floor else 0
+        r_f = np.repeat(np.arange(nf), nx)
+        self.Ain, self._fperm = _csc_perm(r_f, xi[:nf].ravel(), (nf, self.nz))
         self.q = np.zeros(self.nz)
         self.beq = np.zeros(N * nx)
-        self.lin = np.zeros(N)
+        self.lin = np.zeros(nf)
         self.lb = np.full(self.nz, -np.inf)
         self.ub = np.full(self.nz, np.inf)
 
@@ -118,8 +120,9 @@ class StructuredQP:
         vals[self._n_id + self._n_a:] = -d.B[:, :, :N].reshape(self.nx * self.nu, N, order="F").T.ravel()
         self.Aeq.data[:] = vals[self._aperm]
         self.beq[:] = (d.F[:, :N] - X[:, 1:]).T.ravel()
-        self.Ain.data[:] = d.dw_arm[:, 1:].T.ravel()[self._fperm]
-        self.lin[:] = w_min - d.w_arm[1:]
+        if self.floor:
+            self.Ain.data[:] = d.dw_arm[:, 1:].T.ravel()[self._fperm]
+            self.lin[:] = w_min - d.w_arm[1:]
         lo, hi = box
         self.lb[self.u_cols] = lo[None, :] - uN.T
         self.ub[self.u_cols] = hi[None, :] - uN.T

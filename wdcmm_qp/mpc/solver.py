@@ -69,7 +69,7 @@ class PiqpSolver:
 
         self._piqp = piqp
         self.max_iter = max_iter
-        self.settings = {"eps_abs": 1e-10, "eps_rel": 1e-10, **(settings or {})}
+        self.settings = {"eps_abs": 1e-10, "eps_rel": 1e-10, "preconditioner_iter": 0, **(settings or {})}
         self._solver: Any = None
 
     def _new(self, data: QPData) -> Any:
@@ -85,16 +85,19 @@ class PiqpSolver:
                                       f"{list(self._piqp.KKTSolver.__members__)}", name="settings.kkt_solver",
                                       value=self.settings[k])
             setattr(s.settings, k, v)
-        s.setup(data.P, data.q, data.Aeq, data.beq, data.Ain, data.lin, np.full(data.lin.size, np.inf), data.lb,
-                data.ub)
+        if data.lin.size:
+            s.setup(data.P, data.q, data.Aeq, data.beq, data.Ain, data.lin, np.full(data.lin.size, np.inf), data.lb,
+                    data.ub)
+        else:
+            s.setup(data.P, data.q, data.Aeq, data.beq, x_l=data.lb, x_u=data.ub)
         return s
 
     def solve(self, data: QPData) -> Solution:
         if self._solver is None:
             self._solver = self._new(data)
         else:
-            self._solver.update(P=data.P, c=data.q, A=data.Aeq, b=data.beq, G=data.Ain, h_l=data.lin, x_l=data.lb,
-                                x_u=data.ub)
+            rows = {"G": data.Ain, "h_l": data.lin} if data.lin.size else {}
+            self._solver.update(P=data.P, c=data.q, A=data.Aeq, b=data.beq, x_l=data.lb, x_u=data.ub, **rows)
         status = self._solver.solve()
         info = self._solver.result.info
         return certify(data, np.array(self._solver.result.x), status == self._piqp.PIQP_SOLVED,
