@@ -47,7 +47,7 @@ def test_shipped_formulations_load() -> None:
         assert form.law == "mpc"
         assert form.tables["limits"] == {"wheel_velocity": 4.0, "joint_velocity": 0.3}
     s = check_formulation(BASE)
-    assert s.intervals() == [0.05] * 10 + [0.25] * 14
+    assert s.intervals() == [0.05] * 5 + [0.25] * 15
     assert abs(sum(s.intervals()) - s.horizon) < 1e-12
 
 

@@ -10,6 +10,9 @@
 
 The QP and its relation to paper eq. (4): formulations/mpc_derivation.md; design and measurements:
 docs/mpc.md.
+
+Part of the library core: imports the core (kinematics, kernels, the QP layer's limits, the
+planner's discrete model) and PIQP / OSQP, never the applications.
 """
 
 from .spec import MpcSpec, parse_mpc

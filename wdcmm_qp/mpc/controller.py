@@ -6,7 +6,7 @@
     ctrl = w.PredictiveController(robot, w.Parameters(nu=6.0, eta=0.01, Lambda="limits"),
                                   limits=[w.VelocityLimit(wheel=4.0, joint=0.3)],
                                   horizon=4.0, control_interval=0.05, replan_period=0.05,
-                                  fine_horizon=0.5, coarse_interval=0.25)
+                                  fine_horizon=0.25, coarse_interval=0.25)
     ctrl.start(reference, p0)                # reference(t) -> (r_d [m], v_d [m/s]), e.g. a Reference
     step = ctrl.step(t, p, q)                # hold step.qdot [rad/s] until the next call
     step.qdot, step.certified, step.info

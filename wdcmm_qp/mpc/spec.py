@@ -9,7 +9,7 @@ Layout (``formulations/*_mpc_limits.toml``; the QP it builds: formulations/mpc_d
     horizon = 4.0                # prediction horizon T [s]
     control_interval = 0.05      # hold h of each planned control (zero-order hold) [s]
     replan_period = 0.05         # time between replans [s], a multiple of control_interval
-    fine_horizon = 0.5           # the first part of the horizon, on control_interval [s] (default: all of it)
+    fine_horizon = 0.25          # the first part of the horizon, on control_interval [s] (default: all of it)
     coarse_interval = 0.25       # the intervals after it [s] (default: control_interval)
     tracking = 1.0e4             # weight w_r of the end-effector position error at the nodes [1/s^2]
     eta_floor = 1.0e-3           # the damping weight is max(eta, eta_floor) Lambda [-] (Scheme 1: eta = 0)
