@@ -14,12 +14,12 @@ import scipy.sparse as sp
 
 import wdcmm_qp as w
 from wdcmm_qp.cli import main
+from wdcmm_qp.discrete import discrete_model
 from wdcmm_qp.errors import ConfigError
 from wdcmm_qp.formulation import Formulation, load_formulation
 from wdcmm_qp.mpc.law import PredictiveLaw
 from wdcmm_qp.mpc.solver import Solution
-from wdcmm_qp.mpc.spec import check_formulation
-from wdcmm_qp.planning.model import discrete_model
+from wdcmm_qp.mpc_spec import check_formulation
 from wdcmm_qp.resolution import null_space_term
 from wdcmm_qp.simulator import _anchored
 

@@ -146,6 +146,13 @@ class RunConfig(BaseModel):
 
         if self.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
             from .acceleration.make import make_acceleration_law as make_law  # type: ignore[assignment]
+        if self.formulation.law == "mpc":  # the predictive law: its kernel built, its grid checked against dt
+            from .mpc.law import PredictiveLaw
+            from .mpc.simulation import check_run
+
+            law = PredictiveLaw(self.formulation, self.robot)
+            check_run(self, law)
+            return law
         try:
             law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
         except ImportError as exc:

@@ -188,7 +188,7 @@ class Formulation:
 
             check_formulation(self)
         elif self.law == "mpc":
-            from .mpc.spec import check_formulation as check_mpc
+            from .mpc_spec import check_formulation as check_mpc
 
             check_mpc(self)
 

@@ -100,11 +100,8 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
 
         return make_qp_law(formulation, n_q, robot=robot, **kw)
     if formulation.law == "mpc":
-        from .mpc.law import PredictiveLaw  # the predictive law (its kernel is built here)
-
-        if robot is None:
-            raise ConfigError("the predictive law needs the robot model (robot=)", name="robot", value=None)
-        return PredictiveLaw(formulation, robot, **kw)  # type: ignore[return-value]
+        raise ConfigError(f"formulation {formulation.name!r} is predictive (law 'mpc'): run it with wdcmm_qp.simulate "
+                          "or wdcmm_qp.PredictiveController", name="law", value=formulation.law)
     if formulation.law == "clipped":
         if kw:
             raise ConfigError(f"options {sorted(kw)} apply only to QP formulations", name="options",

@@ -166,6 +166,10 @@ def simulate(
         from .kernels.run import compiled_qp_law
 
         the_law = compiled_qp_law(robot, form, law_options or {})
+    elif form.law == "mpc" and law is None:  # the predictive law (wdcmm_qp.mpc), on the run's kinematics
+        from .mpc.law import PredictiveLaw
+
+        the_law = PredictiveLaw(form, robot, kinematics=kin)
     else:
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
@@ -194,7 +198,7 @@ def simulate(
     if form.law == "mpc":  # sampled: each command held over its step (wdcmm_qp.mpc.simulation)
         from .mpc.simulation import simulate_mpc
 
-        return simulate_mpc(cfg, kinematics=kin, law=the_law, params=params)  # type: ignore[arg-type]
+        return simulate_mpc(cfg, the_law, kin, ref, times, inner, rec, params)  # type: ignore[arg-type]
     if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
         from .kernels.run import run_compiled
 

@@ -15,6 +15,6 @@ Part of the library core: imports the core (kinematics, kernels, the QP layer's 
 planner's discrete model) and PIQP / OSQP, never the applications.
 """
 
-from .spec import MpcSpec, parse_mpc
+from ..mpc_spec import MpcSpec, parse_mpc
 
 __all__ = ["MpcSpec", "parse_mpc"]

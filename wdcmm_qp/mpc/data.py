@@ -28,11 +28,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..discrete import discrete_model
 from ..kernels.buffer import Buffered
 from ..kernels.cache import Kernel, load_kernel
 from ..kernels.functions import robot_description
 from ..kinematics import Kinematics, symbolic
-from ..planning.model import discrete_model
 from ..robot import Robot
 
 
@@ -40,7 +40,7 @@ from ..robot import Robot
 def _source_digest() -> str:
     """SHA-256 of this module and the discrete model (the cache key's own part: the kernel cache
     hashes only :mod:`wdcmm_qp.kernels`)."""
-    from ..planning import model
+    from .. import discrete as model
 
     h = hashlib.sha256(Path(__file__).read_bytes())
     h.update(Path(model.__file__).read_bytes())

@@ -30,12 +30,12 @@ import numpy as np
 from ..errors import ConfigError
 from ..formulation import Formulation
 from ..kinematics import Kinematics
+from ..mpc_spec import MpcSpec, check_formulation
 from ..qp.limits import parse_limits
 from ..robot import Robot
 from .data import HorizonKernel
 from .qp import StructuredQP
 from .solver import make_solver
-from .spec import MpcSpec, check_formulation
 
 #: SQP iterations of the first replan (from rest, far from the solution).
 START_ITERATIONS = 20
@@ -58,7 +58,7 @@ class PredictiveLaw:
     """
 
     time_scaled = False
-    stateful = True
+    stateful = False  # its state is the plan, run by wdcmm_qp.mpc.simulation (rk4 only)
     sampled = True
 
     def __init__(self, formulation: Formulation, robot: Robot, *, kinematics: Kinematics | None = None,
@@ -207,12 +207,12 @@ class PredictiveLaw:
     def _per_step_command(self, t: float, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Eq. (4) as the per-step QP under the same box, at state p (the fallback)."""
         if self._per_step is None:
-            from ..laws import make_law
+            from ..qp import make_qp_law
 
             f = self.formulation
             form = Formulation(f"{f.name} (per-step fallback)", law="qp", nu=f.nu, eta=f.eta, lambda_p=f.lambda_p,
                                Lambda=f.Lambda, tables={"solver": {"name": "daqp"}, "limits": f.tables["limits"]})
-            self._per_step = make_law(form, self.robot.n_q, robot=self.robot)
+            self._per_step = make_qp_law(form, self.robot.n_q, robot=self.robot)
         ks = self.kin.evaluate(p)
         r_d, v_d = self.reference(t)
         self.events["qp_steps"] += 1

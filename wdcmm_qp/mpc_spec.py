@@ -33,10 +33,10 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..errors import ConfigError
+from .errors import ConfigError
 
 if TYPE_CHECKING:
-    from ..formulation import Formulation
+    from .formulation import Formulation
 
 #: The ``[limits]`` keys the predictive law takes (a velocity box, the same for every node).
 LIMIT_KEYS = ("wheel_velocity", "joint_velocity")
