@@ -9,10 +9,11 @@ Parts (``--only`` a comma-separated subset; default all):
   acceptance (error <= 1e-4 m, w_arm >= 0.5 (1 - 1e-6) w_arm(0), violation <= 1e-9 rad/s, median
   <= 10 ms, p99 <= 30 ms, the circle <= 15 s).
 * ``solvers``: the QP of 40 replans along the V (every 0.25 s from 3 s), each solved by PIQP (its
-  default and multistage KKT), OSQP (warm-started, eps 1e-9, polished) and Clarabel (through
-  qpsolvers): median solve time [ms], mean iterations, certified (the project's residual and box
-  check, :func:`wdcmm_qp.mpc.solver.certify`), max deviation from the PIQP step and the worst
-  relative cost above PIQP's (negative: lower).
+  multistage and sparse LDL^T KKT, with and without its equilibration), OSQP (warm-started, eps
+  1e-9, polished) and Clarabel (through qpsolvers): median solve time [ms] (interleaved, three
+  passes), mean iterations, certified (the project's residual and box check,
+  :func:`wdcmm_qp.mpc.solver.certify`), max deviation from the default's step and the worst
+  relative cost above the default's (negative: lower).
 
 The kernel is compiled (or loaded from the cache) before anything is timed. The machine's load
 is printed beside the times: the replan times are wall-clock.
@@ -103,24 +104,34 @@ def solvers() -> None:
     def gap(d: object, x: np.ndarray, b: np.ndarray) -> float:
         return (cost(d, x) - cost(d, b)) / max(abs(cost(d, b)), 1e-300)
 
-    def row(name: str, make) -> None:
-        s = make()
-        ts, its, ok, dev, worst = [], [], 0, 0.0, -np.inf
+    makers = {
+        "PIQP multistage KKT, no equilibration (the default)": lambda: PiqpSolver(max_iter=100),
+        "PIQP multistage KKT, equilibrated": lambda: PiqpSolver(max_iter=100, settings={"preconditioner_iter": 10}),
+        "PIQP sparse LDL^T, no equilibration": lambda: PiqpSolver(max_iter=100, settings={"kkt_solver": "sparse_ldlt"}),
+        "PIQP sparse LDL^T, equilibrated": lambda: PiqpSolver(max_iter=100, settings={"kkt_solver": "sparse_ldlt",
+                                                                                       "preconditioner_iter": 10}),
+        "OSQP (warm start, eps 1e-9, polished)": lambda: OsqpSolver(max_iter=20000),
+    }
+    # interleaved (each problem through every solver in turn, the whole set three times), so a change
+    # of the machine's load falls on all solvers alike
+    made = {name: make() for name, make in makers.items()}
+    stats: dict[str, dict[str, list[float]]] = {name: {"t": [], "it": [], "ok": [], "dev": [], "gap": []}
+                                                for name in makers}
+    for rep in range(3):
         for d, b in zip(problems, base, strict=True):
-            t0 = time.perf_counter()
-            sol = s.solve(d)
-            ts.append(time.perf_counter() - t0)
-            its.append(sol.iterations)
-            ok += sol.certified
-            dev = max(dev, float(np.max(np.abs(sol.d - b))))
-            worst = max(worst, gap(d, sol.d, b))
-        print(f"| {name} | {np.median(ts) * 1e3:.2f} | {np.mean(its):.1f} | {ok}/{len(problems)} | {dev:.1e} "
-              f"| {worst:.1e} |")
-
-    row("PIQP (sparse LDL^T, no equilibration: the default)", lambda: PiqpSolver(max_iter=100))
-    row("PIQP with its equilibration", lambda: PiqpSolver(max_iter=100, settings={"preconditioner_iter": 10}))
-    row("PIQP multistage KKT", lambda: PiqpSolver(max_iter=100, settings={"kkt_solver": "sparse_multistage"}))
-    row("OSQP (warm start, eps 1e-9, polished)", lambda: OsqpSolver(max_iter=20000))
+            for name, solver in made.items():
+                t0 = time.perf_counter()
+                sol = solver.solve(d)
+                st = stats[name]
+                st["t"].append(time.perf_counter() - t0)
+                if rep == 0:
+                    st["it"].append(sol.iterations)
+                    st["ok"].append(float(sol.certified))
+                    st["dev"].append(float(np.max(np.abs(sol.d - b))))
+                    st["gap"].append(gap(d, sol.d, b))
+    for name, st in stats.items():
+        print(f"| {name} | {np.median(st['t']) * 1e3:.2f} | {np.mean(st['it']):.1f} | {int(sum(st['ok']))}/"
+              f"{len(problems)} | {max(st['dev']):.1e} | {max(st['gap']):.1e} |")
     from wdcmm_qp.mpc.solver import certify
 
     ts, dev, ok, found, worst = [], 0.0, 0, 0, -np.inf

@@ -150,9 +150,9 @@ class RunConfig(BaseModel):
             from .mpc.law import PredictiveLaw
             from .mpc.simulation import check_run
 
-            law = PredictiveLaw(self.formulation, self.robot)
-            check_run(self, law)
-            return law
+            predictive = PredictiveLaw(self.formulation, self.robot)
+            check_run(self, predictive)
+            return predictive
         try:
             law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
         except ImportError as exc:

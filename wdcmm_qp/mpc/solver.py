@@ -1,10 +1,11 @@
 """Solvers of the structured predictive QP (:mod:`.qp`), each keeping its workspace between replans,
 and the project's own certificate of what they return.
 
-* ``piqp``: PIQP's proximal interior-point method on the sparse KKT system (its sparse LDL^T; the
-  banded pattern of the shooting QP keeps the factor small), set up once on the fixed pattern and
-  updated with the new numbers at each replan. ``settings = {"kkt_solver": "sparse_multistage"}``
-  selects its block-tridiagonal factorisation instead (measured: no faster at N = 24).
+* ``piqp``: PIQP's proximal interior-point method with its multistage KKT factorisation
+  (``kkt_solver = "sparse_multistage"``: the block-tridiagonal structure of the shooting QP) and
+  without its Ruiz equilibration (``preconditioner_iter = 0``), set up once on the fixed pattern
+  and updated with the new numbers at each replan (docs/mpc.md: measured against its sparse
+  LDL^T, OSQP and Clarabel).
 * ``osqp``: OSQP (ADMM) on the stacked rows ``[Aeq; Ain; I_u]``, warm-started from the previous
   solution, its pattern fixed (``update(Px=, Ax=)``).
 
@@ -69,7 +70,8 @@ class PiqpSolver:
 
         self._piqp = piqp
         self.max_iter = max_iter
-        self.settings = {"eps_abs": 1e-10, "eps_rel": 1e-10, "preconditioner_iter": 0, **(settings or {})}
+        self.settings = {"eps_abs": 1e-10, "eps_rel": 1e-10, "preconditioner_iter": 0,
+                         "kkt_solver": "sparse_multistage", **(settings or {})}
         self._solver: Any = None
 
     def _new(self, data: QPData) -> Any:
