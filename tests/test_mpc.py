@@ -297,3 +297,12 @@ def test_paper_tasks_are_tracked_on_time(task: str) -> None:
     assert res.w_arm.min() >= 0.5 * (1 - 1e-6) * res.w_arm[0]
     assert res.extra["bound_violation"].max() <= 1e-9
     assert res.events["fallback_plan"] == res.events["fallback_qp"] == 0
+
+
+def test_the_law_is_built_by_the_run_configuration_not_by_make_law() -> None:
+    cfg = w.make_run_config("wmsdm", "wdcmm_mpc_limits", "circle", task_params=SHORT)
+    assert isinstance(cfg.make_law(), PredictiveLaw)
+    with pytest.raises(ConfigError, match="predictive"):
+        w.make_law(BASE, 8, robot=cfg.robot)
+    with pytest.raises(ConfigError, match="PredictiveController"):
+        PredictiveLaw(BASE, cfg.robot)(None, np.zeros(3), q=np.zeros(8), qdot_prev=None)
