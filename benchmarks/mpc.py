@@ -15,10 +15,15 @@ Parts (``--only`` a comma-separated subset; default all):
   :func:`wdcmm_qp.mpc.solver.certify`), max deviation from the default's step and the worst
   relative cost above the default's (negative: lower).
 
+* ``rows``: both schemes on the circle and the V as rows of docs/constrained.md's tables (the same
+  columns, measured the same way: the distance to the path through
+  :func:`wdcmm_qp.experiments.constrained.metrics.task_path`, the bound violation from the recorded
+  velocities).
+
 The kernel is compiled (or loaded from the cache) before anything is timed. The machine's load
 is printed beside the times: the replan times are wall-clock.
 
-Usage: ``python benchmarks/mpc.py [--only runs,solvers] [--formulation NAME]``
+Usage: ``python benchmarks/mpc.py [--only runs,solvers,rows] [--formulation NAME]``
 """
 
 from __future__ import annotations
@@ -154,9 +159,33 @@ def solvers() -> None:
     print(f"\n(PIQP {piqp.__version__}; {_load()})")
 
 
+def rows() -> None:
+    from wdcmm_qp.experiments.constrained.metrics import speed_violation, task_path, w_arm_ratio
+
+    robot = w.load_robot("wmsdm")
+    print(f"\n## Rows of docs/constrained.md ({_load()})\n")
+    for task in ("circle", "v"):
+        for scheme, name in (("Scheme 1", "scheme1_mpc_limits"), ("Scheme 2", "wdcmm_mpc_limits")):
+            PredictiveLaw(w.load_formulation(name), robot)  # the kernel, before timing
+            cfg = w.make_run_config(robot, name, task)
+            t0 = time.perf_counter()
+            res = w.simulate(cfg)
+            wall = time.perf_counter() - t0
+            err = np.linalg.norm(res.r - res.r_d, axis=1)
+            path, _ = task_path(cfg.task, res.r[0])
+            m = res.metrics
+            ev = res.events
+            print(f"{task}: | {scheme} | predictive (receding-horizon QP) | {err.max():.3g} | "
+                  f"{np.sqrt(np.mean(err ** 2)):.3g} | {path.distance(res.r).max():.3g} | n/a | n/a | "
+                  f"{np.abs(res.qdot[:, 2:]).max():.3g} | {m['saltus_rad_s2']:.3g} | {res.w_arm.min():.3g} | "
+                  f"{w_arm_ratio(res.w_arm).min():.4g} | {speed_violation(res.qdot, 4.0, 0.3):.3g} | "
+                  f"0 / {ev['fallback_plan'] + ev['fallback_qp']} | n/a / n/a | {wall:.1f} |")
+    print(f"\n({_load()})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default="runs,solvers")
+    ap.add_argument("--only", default="runs,solvers,rows")
     ap.add_argument("--formulation", default="wdcmm_mpc_limits")
     args = ap.parse_args()
     print(f"# benchmarks/mpc.py on {platform.node()} ({os.cpu_count()} cores, {platform.python_version()})")
@@ -165,6 +194,8 @@ def main() -> None:
         runs(args.formulation)
     if "solvers" in parts:
         solvers()
+    if "rows" in parts:
+        rows()
 
 
 if __name__ == "__main__":
