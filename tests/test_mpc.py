@@ -306,3 +306,35 @@ def test_the_law_is_built_by_the_run_configuration_not_by_make_law() -> None:
         w.make_law(BASE, 8, robot=cfg.robot)
     with pytest.raises(ConfigError, match="PredictiveController"):
         PredictiveLaw(BASE, cfg.robot)(None, np.zeros(3), q=np.zeros(8), qdot_prev=None)
+
+
+def test_osqp_is_selectable_and_every_uncertified_replan_is_counted() -> None:
+    res = w.simulate(w.make_run_config("wmsdm", variant(solver="osqp", max_iter=4000), "circle",
+                                       task_params={"duration": 1.0, "radius": 0.04}))
+    ev = res.events
+    replanned = res.extra["replanned"] == 1.0
+    assert int(replanned.sum()) == ev["replans"] == 21
+    assert int(np.sum(res.extra["certified"][replanned] == 0.0)) == ev["fallback_plan"] + ev["fallback_qp"]
+    assert res.extra["bound_violation"].max() <= 1e-9
+    assert res.params["law"]["solver"] == "osqp"
+
+
+def test_the_shift_of_an_unchanged_plan_is_exact(law: PredictiveLaw) -> None:
+    """Shifting by one control interval moves every node along the old plan: the new node k is the
+    old plan's state at t_k (propagated exactly), so the defects stay those of the old plan."""
+    rng = np.random.default_rng(5)
+    p0 = np.r_[0.3, -0.2, 0.7, 0.1, 0.8, -0.9, 0.4, 1.1, -0.3]
+    law.start(lambda t: (np.zeros(3), np.zeros(3)), p0)
+    law.t_plan, law.mode = 0.0, "plan"
+    law.U[:, :law.N] = rng.uniform(-1, 1, (law.nu, law.N)) * np.r_[4, 4, np.full(law.nu - 2, 0.3)][:, None]
+    for k in range(law.N):  # a consistent plan: no defects
+        law.X[:, k + 1] = law.kernel.node_step(law.X[:, k], law.U[:, k], law.hs[k])
+    old_X, old_U = law.X.copy(), law.U.copy()
+    law._shift(0.05, old_X[:, 1])
+    assert np.array_equal(law.U[:, :4], old_U[:, 1:5])  # the fine controls move by one
+    assert np.allclose(law.X[:, :5], old_X[:, 1:6], atol=1e-12)
+    # a coarse node falls inside an old coarse interval: the old control held from the old node
+    s = 0.05 + law.S[7]
+    i = int(np.searchsorted(law.S, s, side="right")) - 1
+    assert np.allclose(law.X[:, 7], law.kernel.node_step(old_X[:, i], old_U[:, i], s - law.S[i]), atol=1e-12)
+    assert np.array_equal(law.U[:, 7], old_U[:, i])

@@ -141,7 +141,7 @@ class OsqpSolver:
             self._solver = s
         else:
             self._solver.update(Px=data.P.data, q=data.q, Ax=A.data, l=lo, u=hi)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         status = str(res.info.status)
         return certify(data, np.array(res.x, dtype=float), status == "solved", status, int(res.info.iter))
 
