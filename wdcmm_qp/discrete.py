@@ -1,4 +1,5 @@
-"""The exact discrete model of the robot over one control interval, as CasADi functions.
+"""The exact discrete model of the robot over one control interval, as CasADi functions (used by
+the offline planner, :mod:`wdcmm_qp.planning`, and the predictive law, :mod:`wdcmm_qp.mpc`).
 
 State ``x = [x_C, y_C, phi, theta_1 .. theta_n, phi_l, phi_r]`` (5 + n; the simulator's layout:
 ``p`` then the wheel angles) [m, m, rad, rad, rad]; control ``u = qdot = [phidot_l, phidot_r,

@@ -1,6 +1,6 @@
 """The predictive WDCMM (``law = "mpc"``): a receding-horizon QP over the exact discrete model.
 
-* :mod:`.spec`: the ``[mpc]`` table, validated (pydantic).
+* :mod:`wdcmm_qp.mpc_spec` (below :mod:`wdcmm_qp.formulation`): the ``[mpc]`` table, validated (pydantic).
 * :mod:`.data`: the horizon kernel (CasADi, compiled and cached): the linearisation at every node.
 * :mod:`.qp`: the structured QP's fixed sparsity and its assembly.
 * :mod:`.solver`: PIQP / OSQP with their workspaces kept, and the project's certificate.
@@ -12,7 +12,7 @@ The QP and its relation to paper eq. (4): formulations/mpc_derivation.md; design
 docs/mpc.md.
 
 Part of the library core: imports the core (kinematics, kernels, the QP layer's limits, the
-planner's discrete model) and PIQP / OSQP, never the applications.
+exact discrete model of :mod:`wdcmm_qp.discrete`) and PIQP / OSQP, never the applications.
 """
 
 from ..mpc_spec import MpcSpec, parse_mpc

@@ -38,7 +38,7 @@ class PredictiveController:
         robot: the robot. parameters: :class:`Parameters` (nu, eta, Lambda: the secondary
             objective; lambda_p: the per-step fallback's feedback gain).
         limits: limit objects; a :class:`~wdcmm_qp.controller.VelocityLimit` with both bounds.
-        horizon, control_interval, replan_period, ...: the ``[mpc]`` keys (:mod:`wdcmm_qp.mpc.spec`),
+        horizon, control_interval, replan_period, ...: the ``[mpc]`` keys (:mod:`wdcmm_qp.mpc_spec`),
             keyword-only, validated like a formulation file's.
         settings: extra settings of the QP solver.
 

@@ -5,7 +5,7 @@ N + 1 nodes of the linearisation point at once (``node.map(N + 1)``, generated C
 :func:`wdcmm_qp.kernels.cache.load_kernel`, called through the buffer API):
 
 * ``F = f(x_k, u_k, h)``: the exact platform transition over one hold of ``h`` [s]
-  (:func:`wdcmm_qp.planning.model.discrete_model`, wheel angles dropped: nothing depends on them);
+  (:func:`wdcmm_qp.discrete.discrete_model`, wheel angles dropped: nothing depends on them);
   ``A = dF/dx``, ``B = dF/du``: the Jacobians of the shooting defects;
 * ``g(x_k)`` [m] and ``G = dg/dx``: the end-effector position and its Jacobian (tracking residuals);
 * ``w_arm(x_k)`` and its gradient: the linearised manipulability floor;
@@ -135,7 +135,7 @@ class HorizonKernel:
         self._prm = np.zeros((2, m))
 
     def node_step(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
-        """The exact transition of one state x over h [s] with u held (:mod:`wdcmm_qp.planning.model`)."""
+        """The exact transition of one state x over h [s] with u held (:mod:`wdcmm_qp.discrete`)."""
         return np.asarray(self._step(np.r_[x, 0.0, 0.0], u, h)).ravel()[:self.nx]
 
     def steps(self, X: np.ndarray, U: np.ndarray, h: np.ndarray) -> np.ndarray:
