@@ -97,6 +97,7 @@ class PredictiveLaw:
         self.X = np.zeros((self.nx, self.N + 1))
         self.U = np.zeros((self.nu, self.N + 1))
         self.t_plan: float | None = None
+        self._ref_cache: dict[int, np.ndarray] = {}
         self.mode = "none"  # "plan", "stale" (previous plan kept), "qp" (per-step QP)
         self.w_min = 0.0
         self.replan_s = []
@@ -166,7 +167,7 @@ class PredictiveLaw:
         self._shift(t, p)
         self.t_plan = t
         ev["replans"] += 1
-        r_d = np.array([self.reference(t + s)[0] for s in self.S[1:]]).T
+        r_d = self._references(t)
         cap = START_ITERATIONS if first else sp.sqp_iterations
         iters = qp_iters = 0
         ok = False
@@ -203,6 +204,22 @@ class PredictiveLaw:
         self.replan_s.append(wall)
         return {"replanned": 1.0, "sqp_iterations": float(iters), "qp_iterations": float(qp_iters),
                 "certified": float(ok), "sqp_step": step, "replan_s": wall}
+
+    def _references(self, t: float) -> np.ndarray:
+        """r_d at the nodes t + s_1 .. t + s_N, (3, N) [m]. The node times of successive replans
+        repeat (they lie on the grid of the intervals), so each is evaluated once, the first time
+        it is a node, and kept under its time rounded to 1 us until the plan has passed it."""
+        times = t + self.S[1:]
+        keys = [round(tk * 1e6) for tk in times]
+        cache = self._ref_cache
+        for key, tk in zip(keys, times, strict=True):
+            if key not in cache:
+                cache[key] = self.reference(float(tk))[0]
+        if len(cache) > 4 * self.N:
+            lo = round(t * 1e6)
+            for key in [k for k in cache if k < lo]:
+                del cache[key]
+        return np.array([cache[key] for key in keys]).T
 
     def _per_step_command(self, t: float, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Eq. (4) as the per-step QP under the same box, at state p (the fallback)."""
