@@ -18,7 +18,7 @@ from wdcmm_qp.discrete import discrete_model
 from wdcmm_qp.errors import ConfigError
 from wdcmm_qp.formulation import Formulation, load_formulation
 from wdcmm_qp.mpc.law import PredictiveLaw
-from wdcmm_qp.mpc.solver import Solution
+from wdcmm_qp.mpc.solver import Solution, certify
 from wdcmm_qp.mpc_spec import check_formulation
 from wdcmm_qp.resolution import null_space_term
 from wdcmm_qp.simulator import _anchored
@@ -184,8 +184,14 @@ def test_qp_solution_matches_an_independent_solver(law: PredictiveLaw, solver: s
 
     active = int(np.sum((mine.d <= data.lb + 1e-9) | (mine.d >= data.ub - 1e-9)))
     assert active > 0  # the comparison includes active bounds
-    assert abs(cost(mine.d) - cost(ref)) <= 1e-9 * max(1.0, abs(cost(ref)))
-    assert np.max(np.abs(mine.d - ref)) <= 1e-5  # strictly convex (rho > 0): one minimiser
+    assert certify(data, np.asarray(ref), True, solver, 0).certified  # the reference is feasible by our check too
+    scale = max(abs(cost(ref)), 1e-12)  # relative to the optimal cost (-0.021 here; 0 at d = 0)
+    assert abs(cost(mine.d) - cost(ref)) <= 1e-9 * scale
+    # P > 0 (rho > 0): for the minimiser d*, cost(d) - cost(d*) >= 1/2 |d - d*|_P^2 at every feasible d,
+    # so two near-optimal points are close in the QP's own metric (the flat directions, curvature
+    # 2 rho = 2e-5, let them differ by ~1e-5 rad/s in the plain norm)
+    diff = mine.d - ref
+    assert 0.5 * diff @ P @ diff <= 2e-9 * scale
 
 
 # -- runs --------------------------------------------------------------------------------------
