@@ -35,6 +35,7 @@ from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
+from .infra.progress import tick
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
@@ -118,7 +119,8 @@ def simulate(
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
-        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        rtol: relative tolerance of an adaptive integrator (ignored by RK4).
+        atol: absolute tolerance of an adaptive integrator (ignored by RK4).
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
@@ -255,6 +257,7 @@ def simulate(
         if scaled:
             info["progress_tau"] = float(y[-1])
         rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return ydot
 
     y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]

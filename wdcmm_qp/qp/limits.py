@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 
 KNOWN = {"wheel_velocity", "joint_velocity", "joint_position", "acceleration", "initial_velocity"}
 
@@ -65,9 +66,13 @@ class LimitSet:
     """The switched-on limits of a formulation, for a robot with n arm joints.
 
     Attributes (None = off):
-        wheel_vmax: (2,) [rad/s]. joint_vmax: (n,) [rad/s].
-        pos_gain: [1/s]; pos_lower, pos_upper: (n,) [rad].
-        acc_max: (2+n,) [rad/s^2]. initial_velocity: "zero" or "free".
+        wheel_vmax: (2,) [rad/s].
+        joint_vmax: (n,) [rad/s].
+        pos_gain: [1/s].
+        pos_lower: (n,) [rad].
+        pos_upper: (n,) [rad].
+        acc_max: (2+n,) [rad/s^2].
+        initial_velocity: "zero" or "free".
     """
 
     n: int
@@ -125,7 +130,7 @@ class LimitSet:
 
     def box(self, q: np.ndarray, qdot_prev: np.ndarray | None, dt: float | None, *,
             with_acceleration: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdot at joint state q = [phi_l, phi_r, theta] [rad]: the intersection of
+        """(lb, ub) on qdot at joint state ``q = [phi_l, phi_r, theta]`` [rad]: the intersection of
         every limit's box; may be empty (lb > ub) when the position and acceleration bounds conflict."""
         lb, ub = self.velocity_box()
         for part in (self.position_box(q), self.acceleration_box(qdot_prev, dt) if with_acceleration else None):
@@ -174,8 +179,8 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
     table = dict(table or {})
     unknown = set(table) - KNOWN
     if unknown:
-        raise ConfigError(f"unknown limits {sorted(unknown)}; known: {sorted(KNOWN)}", name="limits",
-                          value=sorted(unknown))
+        raise ConfigError(f"unknown limits {sorted(unknown)}{did_you_mean(sorted(unknown)[0], KNOWN)}; known: "
+                          f"{sorted(KNOWN)}", name="limits", value=sorted(unknown))
     ls = LimitSet(n)
 
     def urdf(attr: str, what: str) -> np.ndarray:
