@@ -25,8 +25,8 @@ from .errors import SimulationError, WdcmmError
 from .infra.suggest import did_you_mean
 from .version import __version__
 
-COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate", "docs",
-            "physics_experiment")
+COMMANDS = ("simulate", "reproduce", "qp_experiment", "acc_experiment", "bench", "sweep", "suite", "animate", "plan",
+            "docs", "physics_experiment")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -43,7 +43,8 @@ class Parameters:
 
     Attributes:
         nu: null-space gain [-]. eta: damping coefficient [-] (0: Scheme 1).
-        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1) or 2+n numbers.
+        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1), ``"limits"`` =
+            1 / each coordinate's velocity limit (the controller's VelocityLimit, in numbers), or 2+n numbers.
     """
 
     nu: float = 6.0
@@ -52,7 +53,8 @@ class Parameters:
     Lambda: str | tuple[float, ...] = "arm"
 
     def __post_init__(self) -> None:
-        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=self.Lambda)
+        lam = "arm" if self.Lambda == "limits" else self.Lambda  # "limits" is resolved against the controller's
+        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=lam)
 
 
 class _Limit:
@@ -109,6 +111,21 @@ class AccelerationLimit(_Limit):
         return {"acceleration": self.a_max, "initial_velocity": self.initial_velocity}
 
 
+def limits_table(limits: list[_Limit] | tuple[_Limit, ...]) -> dict[str, Any]:
+    """The ``[limits]`` table of limit objects (the same kind twice refused)."""
+    table: dict[str, Any] = {}
+    for lim in limits:
+        if not isinstance(lim, _Limit):
+            raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
+                              value=lim)
+        part = lim.table()
+        clash = set(part) & set(table) - {"initial_velocity"}
+        if clash:
+            raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
+        table.update(part)
+    return table
+
+
 def _task_vector(v: Any, name: str) -> np.ndarray:
     """``v`` as 3 finite numbers [m/s] (a task-space velocity), else a ConfigError naming it."""
     a = np.asarray(v, dtype=float)
@@ -154,16 +171,7 @@ class Controller:
                  dt: float | None = None,
                  settings: dict[str, Any] | None = None, warm_start: bool = False, fallback: str = "raise") -> None:
         prm = parameters if parameters is not None else Parameters()
-        table: dict[str, Any] = {}
-        for lim in limits:
-            if not isinstance(lim, _Limit):
-                raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
-                                  value=lim)
-            part = lim.table()
-            clash = set(part) & set(table) - {"initial_velocity"}
-            if clash:
-                raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
-            table.update(part)
+        table = limits_table(limits)
         if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt)
                                or dt <= 0):
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)

@@ -178,7 +178,7 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
-    if compiled:
+    if compiled and form.law != "mpc":  # the predictive law always runs its compiled kernel
         from .kernels.run import check_compilable
 
         check_compilable(form, integrator, law)
@@ -186,10 +186,15 @@ def simulate(
         from .kernels.run import compiled_qp_law
 
         the_law = compiled_qp_law(robot, form, law_options or {})
+    elif form.law == "mpc" and law is None:  # the predictive law (wdcmm_qp.mpc), on the run's kinematics
+        from .mpc.law import PredictiveLaw
+
+        the_law = PredictiveLaw(form, robot, kinematics=kin)
     else:
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
+    timed = bool(getattr(the_law, "timed", False))  # a law of time (a replayed plan) is also given t and side
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
@@ -207,6 +212,10 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if form.law == "mpc":  # sampled: each command held over its step (wdcmm_qp.mpc.simulation)
+        from .mpc.simulation import simulate_mpc
+
+        return simulate_mpc(cfg, the_law, kin, ref, times, inner, rec, params)  # type: ignore[arg-type]
     if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
         from .kernels.run import run_compiled
 
@@ -248,7 +257,8 @@ def simulate(
                                        qdot_prev=state["qdot_prev"])
         else:
             r_d, v_d = ref(t, side)
-            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
+            kw = {"t": t, "side": side} if timed else {}
+            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"], **kw)
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
         ydot = np.concatenate((kin.platform_rates(p[2], qdot), qdot[:2]))
