@@ -74,6 +74,7 @@ nav:
   - Measured:
       - Velocity limits: constrained.md
       - Planning and capacity damping: planning.md
+      - Predictive WDCMM (MPC): mpc.md
       - Acceleration level: acceleration.md
       - Physics plant (MuJoCo): physics.md
       - Sweeps: sweeps.md
