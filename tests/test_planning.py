@@ -12,7 +12,7 @@ import wdcmm_qp as w
 from wdcmm_qp.cli import main
 from wdcmm_qp.commands import plan as plan_cmd
 from wdcmm_qp.errors import ConfigError, PlanError
-from wdcmm_qp.planning import CONTROL_DT, FLOOR, WARM_STARTS, ControlReplay, plan
+from wdcmm_qp.planning import CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS, ControlReplay, plan
 from wdcmm_qp.qp.limits import LimitSet
 from wdcmm_qp.result import SimulationResult
 
@@ -86,6 +86,8 @@ def test_an_infeasible_plan_is_a_typed_error(tmp_path: Path) -> None:
     (["--control-dt", "3"], "control_dt"),  # longer than the 2 s task
     (["--control-dt", "0.015"], "whole number"),
     (["--floor", "1.5"], "floor"),
+    (["--regularisation", "-0.001"], "regularisation"),
+    (["--regularisation", "inf"], "regularisation"),
     (["--max-iter", "0"], "max-iter"),
     (["--formulation", "acc_wdcmm_qp_limits"], "velocity-level"),
     (["--task", "nowhere"], "nowhere"),
@@ -101,7 +103,8 @@ def test_bad_input_exits_2_in_one_line(argv: list[str], fragment: str, tmp_path:
 
 def test_bad_library_arguments_are_config_errors() -> None:
     for kw in ({"control_dt": True}, {"control_dt": 0.0}, {"floor": -0.1}, {"floor": float("nan")},
-               {"ipopt_options": ["max_iter"]}, {"warm_start": "somewhere"}):
+               {"ipopt_options": ["max_iter"]}, {"warm_start": "somewhere"}, {"regularisation": -1.0},
+               {"regularisation": float("nan")}, {"regularisation": True}):
         with pytest.raises(ConfigError):
             plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)  # type: ignore[arg-type]
 
@@ -116,7 +119,7 @@ def test_replay_holds_each_control_on_its_interval() -> None:
 
 
 def test_command_defaults_are_the_librarys() -> None:
-    assert (plan_cmd.CONTROL_DT, plan_cmd.FLOOR) == (CONTROL_DT, FLOOR)
+    assert (plan_cmd.CONTROL_DT, plan_cmd.FLOOR, plan_cmd.REGULARISATION) == (CONTROL_DT, FLOOR, REGULARISATION)
     assert plan_cmd.WARM_STARTS == WARM_STARTS
 
 
@@ -169,25 +172,57 @@ def test_compiled_without_a_compiler_solves_on_the_graph(tmp_path: Path, monkeyp
 
 def test_experiment_plan_rows_reuse_only_the_same_plan(short_plan: SimulationResult, tmp_path: Path) -> None:
     """qp-experiment's plan rows: a saved plan run is reused only for the same task, formulation, dt,
-    control interval and floor."""
-    from wdcmm_qp.experiments.constrained.plan_rows import cached_plan, plan_control_dt
+    control interval, floor and regulariser."""
+    from wdcmm_qp.experiments.constrained.plan_rows import cached_plan, plan_control_dt, plan_key
 
     short_plan.save(tmp_path, "p")
     task = TASK.to_dict()
-    got = cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR)
+    rho = short_plan.params["plan"]["regularisation_m2"]
+    assert rho == REGULARISATION
+    got = cached_plan(tmp_path, "p", plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho))
     assert got is not None and np.array_equal(got.qdot, short_plan.qdot)
-    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR),
-                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR), (task, "wdcmm_qp_limits", 0.02, H, FLOOR),
-                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR), (task, "wdcmm_qp_limits", 0.01, H, 0.6)):
-        assert cached_plan(tmp_path, "p", *args) is None  # type: ignore[arg-type]
-    assert cached_plan(tmp_path, "missing", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR, rho),
+                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR, rho),
+                 (task, "wdcmm_qp_limits", 0.02, H, FLOOR, rho),
+                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR, rho), (task, "wdcmm_qp_limits", 0.01, H, 0.6, rho),
+                 (task, "wdcmm_qp_limits", 0.01, H, FLOOR, 0.0)):
+        assert cached_plan(tmp_path, "p", plan_key(*args)) is None  # type: ignore[arg-type]
+    key = plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho)
+    assert cached_plan(tmp_path, "missing", key) is None
     (tmp_path / "p.json").write_text("{not json")
-    assert cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    assert cached_plan(tmp_path, "p", key) is None
     assert plan_control_dt(0.01) == pytest.approx(0.05) and plan_control_dt(0.1) == pytest.approx(0.1)
     from wdcmm_qp.experiments.constrained.runs import VARIANTS, experiment_specs
 
     spec = experiment_specs(["v"], ["wdcmm"], ["qp", "plan"], "daqp")
     assert "plan" in VARIANTS and [s.name for s in spec] == ["v_wdcmm_qp_limits", "v_wdcmm_qp_limits_plan"]
+
+
+def test_a_failed_plan_row_is_cached_and_not_solved_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A plan row whose plan fails records ipopt's status, caches the outcome under the row's key, and a
+    rerun reports it without calling the planner; another key solves again."""
+    import wdcmm_qp.planning as planning
+    from wdcmm_qp.experiments.constrained import plan_rows
+
+    calls: list[str] = []
+
+    def failing(*args: object, **kw: object) -> SimulationResult:
+        calls.append(str(args[2]))
+        raise PlanError("plan failed: ipopt Maximum_Iterations_Exceeded", status="Maximum_Iterations_Exceeded",
+                        iterations=7, solve_time=1.5)
+
+    monkeypatch.setattr(planning, "plan", failing)
+    out = str(tmp_path)
+    for _ in range(2):
+        res, err, extra = plan_rows.plan_row("circle", "scheme1_qp_limits", "c", out, 0.01)
+        assert res is None and err is not None and "Maximum_Iterations_Exceeded" in err
+        assert extra["plan_status"] == "Maximum_Iterations_Exceeded" and extra["plan_iterations"] == 7
+    assert calls == ["circle"]  # solved once; the rerun read the cached outcome
+    assert extra["plan_cached"] is True and "cached" in err
+    doc = json.loads((tmp_path / "c.failed.json").read_text())
+    assert doc["status"] == "Maximum_Iterations_Exceeded" and doc["key"]["formulation"] == "scheme1_qp_limits"
+    plan_rows.plan_row("circle", "scheme1_qp_limits", "c", out, 0.02)  # another step: another key
+    assert calls == ["circle", "circle"]
 
 
 def test_a_closed_form_start_below_the_floor_is_replaced_by_rest(kin: w.Kinematics) -> None:

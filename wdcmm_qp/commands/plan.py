@@ -7,8 +7,9 @@ import json
 
 from .common import parse_assignments
 
-#: wdcmm_qp.planning's CONTROL_DT [s], FLOOR and WARM_STARTS, repeated so that building the parser imports no CasADi.
-CONTROL_DT, FLOOR = 0.05, 0.5
+#: wdcmm_qp.planning's CONTROL_DT [s], FLOOR, REGULARISATION [m^2] and WARM_STARTS, repeated so that building the
+#: parser imports no CasADi.
+CONTROL_DT, FLOOR, REGULARISATION = 0.05, 0.5, 1e-6
 WARM_STARTS = ("closed_form", "law", "rest")
 
 
@@ -27,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"control interval [s], a whole number of steps (default {CONTROL_DT})")
     p.add_argument("--floor", type=float, default=FLOOR,
                    help=f"manipulability floor w_arm >= FLOOR w_arm(0) at every sample (default {FLOOR}; 0: none)")
+    p.add_argument("--regularisation", type=float, default=REGULARISATION, metavar="RHO",
+                   help="rho [m^2] of the regulariser lambda_p^2 rho mean((qdot/limit)^2) (default "
+                        f"{REGULARISATION:g}; 0: none)")
     p.add_argument("--max-iter", type=int, default=1000, help="ipopt's iteration cap (default 1000)")
     p.add_argument("--warm-start", choices=WARM_STARTS, default="closed_form",
                    help="where ipopt starts: the per-step eq. (4) without limits (default), the formulation's own "
@@ -53,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     res = plan(args.robot, args.formulation, args.task, control_dt=args.control_dt, dt=args.dt, floor=args.floor,
                params=parse_assignments(args.param, "--param"),
                task_params=parse_assignments(args.task_param, "--task-param"),
-               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=args.warm_start, compiled=args.compiled)
+               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=args.warm_start, compiled=args.compiled,
+               regularisation=args.regularisation)
     with OutputLock(out, command="wdcmm-qp plan"):
         npz, js = res.save(out, name)
     m = res.metrics

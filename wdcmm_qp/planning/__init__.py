@@ -7,8 +7,8 @@ the applications."""
 
 from .model import DiscreteModel, discrete_model, sinc
 from .nlp import PlanProblem, PlanSolution, build_problem, solve_problem
-from .plan import CONTROL_DT, FLOOR, WARM_STARTS, plan
+from .plan import CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS, plan
 from .replay import ControlReplay
 
-__all__ = ["CONTROL_DT", "FLOOR", "WARM_STARTS", "ControlReplay", "DiscreteModel", "PlanProblem", "PlanSolution",
-           "build_problem", "discrete_model", "plan", "sinc", "solve_problem"]
+__all__ = ["CONTROL_DT", "FLOOR", "REGULARISATION", "WARM_STARTS", "ControlReplay", "DiscreteModel", "PlanProblem",
+           "PlanSolution", "build_problem", "discrete_model", "plan", "sinc", "solve_problem"]

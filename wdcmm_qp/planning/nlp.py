@@ -10,7 +10,14 @@ Objective, eq. (4)'s ingredients integrated over the task (divided by the durati
     (1/D) [ sum_samples lambda_p^2 |r_d(t) - r(x(t))|^2 (H/M)  +  sum_k eta^2 |Lambda U_k|^2 H ]
 
 the position error [m] weighted by the feedback gain lambda_p [1/s] (eq. (4)'s task term with the
-feed-forward met) and the Lambda-weighted damping [rad/s]. Constraints::
+feed-forward met) and the Lambda-weighted damping [rad/s]; plus a capacity-weighted regulariser::
+
+    lambda_p^2 rho mean_{k, i} (U_{k,i} / limit_i)^2        (rho [m^2]; mean over intervals and coordinates)
+
+tiny beside the tracking (rho = 1e-6 m^2 weighs a control at its limit like a 1 mm error), it gives
+the objective curvature in the redundant directions the tracking does not fix (with eta = 0 the
+problem is otherwise flat there; a coordinate without a velocity limit is weighted 1 s/rad).
+Constraints::
 
     X_{k+1} = step(X_k, U_k, H)                     continuity (exact unicycle)
     lb <= U_k <= ub                                  velocity limits [rad/s] (variable bounds)
@@ -98,6 +105,12 @@ class PlanSolution:
     solve_time: float
 
 
+def capacity_weights(limits: LimitSet, nu: int) -> np.ndarray:
+    """(nu,) 1 / velocity limit per coordinate [s/rad] (1 s/rad where a coordinate has none)."""
+    ub = limits.velocity_box()[1][:nu]
+    return np.where(np.isfinite(ub), 1.0 / np.where(np.isfinite(ub), ub, 1.0), 1.0)
+
+
 def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
     """(X_k, U_k, r_d of the interval's M samples) -> (X_{k+1}, sum of squared errors [m^2], w_arm at the samples)."""
     x = ca.SX.sym("x", model.nx)
@@ -115,7 +128,7 @@ def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
 def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits: LimitSet, *,
                   duration: float, control_dt: float, samples: int, dt: float, lambda_p: float, eta: float,
                   Lambda: np.ndarray, floor: float, ipopt_options: dict[str, Any] | None = None,
-                  compiled: bool = False) -> PlanProblem:
+                  compiled: bool = False, regularisation: float = 0.0) -> PlanProblem:
     """Build the NLP of the module docstring.
 
     Args:
@@ -128,6 +141,7 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
             also at an acceptable point, ``max_iter`` 1000, bounds neither relaxed nor left, quiet).
         compiled: solve on generated C, compiled once and cached (:mod:`.compiled`; needs cc): the
             same problem, each iteration about 10 times faster than on CasADi's graph.
+        regularisation: rho [m^2] of the capacity-weighted regulariser (module docstring; 0: none).
     """
     N = int(round(duration / control_dt))
     M = int(samples)
@@ -145,6 +159,9 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
     lam2 = ca.DM(np.asarray(Lambda, dtype=float) ** 2)
     damping = ca.sum2(ca.mtimes(lam2.T, U ** 2))
     J = (lambda_p ** 2 * (ca.sum2(err) + err_end) * control_dt / M + eta ** 2 * damping * control_dt) / duration
+    if regularisation > 0:
+        weighted = ca.mtimes(ca.diag(ca.DM(capacity_weights(limits, nu))), U)
+        J += lambda_p ** 2 * regularisation * ca.sumsqr(weighted) / (N * nu)
     g = [ca.vec(X[:, 1:] - Xn)]
     lbg = [np.zeros(nx * N)]
     ubg = [np.zeros(nx * N)]
@@ -186,7 +203,8 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         solver = ca.nlpsol("wdcmm_plan", "ipopt", nlp, opts)
     meta = {"n_intervals": N, "samples_per_interval": M, "control_dt_s": control_dt, "floor": floor,
             "lambda_p": lambda_p, "eta": eta, "Lambda": [float(v) for v in Lambda], "w_arm_0": w0,
-            "acceleration_step_s": dt if limits.acc_max is not None else None, "ipopt": opts["ipopt"],
+            "acceleration_step_s": dt if limits.acc_max is not None else None, "regularisation_m2": regularisation,
+            "ipopt": opts["ipopt"],
             "build": build}
     return PlanProblem(solver, N, M, control_dt, nx, nu, np.asarray(x0, dtype=float), r_d, lbx, ubx,
                        np.concatenate(lbg), np.concatenate(ubg), w0, floor, meta)

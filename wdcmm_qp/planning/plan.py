@@ -29,6 +29,8 @@ from .replay import ControlReplay
 #: Default control interval H [s] and manipulability floor (fraction of w_arm(0)).
 CONTROL_DT = 0.05
 FLOOR = 0.5
+#: Default rho [m^2] of the capacity-weighted regulariser lambda_p^2 rho mean((qdot / limit)^2) (:mod:`.nlp`).
+REGULARISATION = 1e-6
 
 
 def check_control_dt(control_dt: Any, duration: float, dt: float) -> tuple[int, int]:
@@ -58,6 +60,14 @@ def check_floor(floor: Any) -> float:
         raise ConfigError(f"floor must be a number in [0, 1] (a fraction of w_arm(0)), got {floor!r}",
                           name="floor", value=floor)
     return float(floor)
+
+
+def check_regularisation(value: Any) -> float:
+    """The regulariser's rho: a finite number >= 0 [m^2]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ConfigError(f"regularisation must be a finite number >= 0 [m^2], got {value!r}", name="regularisation",
+                          value=value)
+    return float(value)
 
 
 #: Where ipopt starts: the per-step eq. (4) without the limits (closed form, the formulation's nu,
@@ -121,6 +131,7 @@ def plan(
     ipopt_options: dict[str, Any] | None = None,
     warm_start: str = "closed_form",
     compiled: bool = False,
+    regularisation: float = REGULARISATION,
 ) -> SimulationResult:
     """Plan ``task`` under ``formulation``'s limits over the whole task, and re-simulate the plan.
 
@@ -138,6 +149,10 @@ def plan(
             ``"law"``, the formulation's own per-step run (under the limits it leaves the path, and
             ipopt starts far from the optimum), or ``"rest"``.
         compiled: solve on generated C, compiled once per problem and cached (:mod:`.compiled`).
+        regularisation: rho [m^2] of the capacity-weighted regulariser ``lambda_p^2 rho mean((qdot /
+            limit)^2)`` (:mod:`.nlp`; default 1e-6: a control at its limit weighs like a 1 mm error; 0:
+            none). It makes the objective curved in the redundant directions, where with eta = 0
+            (Scheme 1) it is flat and ipopt does not converge.
 
     Returns:
         The re-simulated run; ``params["plan"]`` holds the NLP's settings and the solve, the events
@@ -156,6 +171,7 @@ def plan(
                           name="formulation", value=form.name)
     N, M = check_control_dt(control_dt, cfg.task.duration, cfg.dt)
     fl = check_floor(floor)
+    rho = check_regularisation(regularisation)
     if ipopt_options is not None and not isinstance(ipopt_options, dict):
         raise ConfigError(f"ipopt_options must be a dict, got {ipopt_options!r}", name="ipopt_options",
                           value=ipopt_options)
@@ -178,7 +194,7 @@ def plan(
     r_d = np.column_stack([ref(float(t), -1 if k == N * M else 1)[0] for k, t in enumerate(times)])
     problem = build_problem(model, x0, r_d, limits, duration=cfg.task.duration, control_dt=H, samples=M, dt=h,
                             lambda_p=form.lambda_p, eta=form.eta, Lambda=form.Lambda_diag(rob.n_q), floor=fl,
-                            ipopt_options=ipopt_options, compiled=compiled)
+                            ipopt_options=ipopt_options, compiled=compiled, regularisation=rho)
     Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start, fl)
     sol = solve_problem(problem, Xg, Ug)
     solve = {"status": sol.status, "iterations": sol.iterations, "solve_time_s": sol.solve_time,
