@@ -15,6 +15,14 @@ Parts (``--only`` a comma-separated subset; default all):
   :func:`wdcmm_qp.mpc.solver.certify`), max deviation from the default's step and the worst
   relative cost above the default's (negative: lower).
 
+* ``profile``: where a replan's time goes, along the V (Scheme 2): the horizon kernel's call, the QP
+  assembly (scatter), the solver (PIQP's own solve time and the wrapper around it: update, the
+  certificate), the shift and references, and the rest (Python in :meth:`PredictiveLaw._replan`);
+  median per replan [ms] and share of the total.
+* ``samples``: the on-time error re-computed independently at every recorded sample (dt) from the
+  recorded state through :class:`wdcmm_qp.Kinematics` and the anchored reference, and between the
+  samples: the recorded commands replayed (each held over its step) at dt / 10.
+
 * ``rows``: both schemes on the circle and the V as rows of docs/constrained.md's tables (the same
   columns, measured the same way: the distance to the path through
   :func:`wdcmm_qp.experiments.constrained.metrics.task_path`, the bound violation from the recorded
@@ -23,7 +31,7 @@ Parts (``--only`` a comma-separated subset; default all):
 The kernel is compiled (or loaded from the cache) before anything is timed. The machine's load
 is printed beside the times: the replan times are wall-clock.
 
-Usage: ``python benchmarks/mpc.py [--only runs,solvers,rows] [--formulation NAME]``
+Usage: ``python benchmarks/mpc.py [--only runs,solvers,rows,profile,samples] [--formulation NAME]``
 """
 
 from __future__ import annotations
@@ -183,6 +191,103 @@ def rows() -> None:
     print(f"\n({_load()})")
 
 
+class _Timed:
+    """A proxy of ``obj`` that adds the wall time of its call and of the methods ``names`` to ``acc``."""
+
+    def __init__(self, obj: object, acc: dict[str, float], key: str, names: tuple[str, ...] = ()) -> None:
+        self._obj, self._acc, self._key, self._names = obj, acc, key, names
+
+    def __call__(self, *a: object, **k: object) -> object:
+        t0 = time.perf_counter()
+        try:
+            return self._obj(*a, **k)  # type: ignore[operator]
+        finally:
+            self._acc[self._key] += time.perf_counter() - t0
+
+    def __getattr__(self, name: str) -> object:
+        attr = getattr(self._obj, name)
+        if name in self._names:
+            return _Timed(attr, self._acc, f"{self._key}.{name}")
+        return attr
+
+
+def profile(formulation: str) -> None:
+    robot = w.load_robot("wmsdm")
+    law = PredictiveLaw(w.load_formulation(formulation), robot)
+    traj = w.make_trajectory("v")
+    p = traj.initial_p(robot.n_arm)
+    ref = _anchored(traj, law.kin.evaluate(p).position)
+    law.start(ref, p)
+    keys = ("kernel", "kernel.steps", "assemble", "solve", "piqp", "piqp_update", "references")
+    acc = dict.fromkeys(keys, 0.0)
+    law.kernel = _Timed(law.kernel, acc, "kernel", ("steps",))  # type: ignore[assignment]
+    law.qp.assemble = _Timed(law.qp.assemble, acc, "assemble")  # type: ignore[method-assign]
+    law.solver.solve = _Timed(law.solver.solve, acc, "solve")  # type: ignore[method-assign]
+    law._references = _Timed(law._references, acc, "references")  # type: ignore[method-assign]
+    rows: list[dict[str, float]] = []
+    for k in range(int(traj.duration / 0.01)):
+        before = dict(acc)
+        n0 = len(law.replan_s)
+        c0 = time.thread_time()
+        u = law.command(0.01 * k, p, np.zeros(law.nu))
+        cpu = time.thread_time() - c0
+        if len(law.replan_s) > n0 and n0 > 0:  # a replan (not the first: 20 SQP iterations from rest)
+            row = {key: acc[key] - before[key] for key in keys}
+            info = law.solver._solver.result.info  # type: ignore[attr-defined]
+            row["piqp"], row["piqp_update"] = float(info.solve_time), float(info.update_time)
+            row["wrapper"] = row["solve"] - row["piqp"] - row["piqp_update"]
+            row["total"] = law.replan_s[-1]
+            row["rest"] = row["total"] - sum(row[key] for key in ("kernel", "kernel.steps", "assemble", "solve",
+                                                                  "references"))
+            row["cpu"] = cpu
+            rows.append(row)
+        if law.solver._solver is not None:  # type: ignore[attr-defined]
+            law.solver._solver.settings.compute_timings = True  # type: ignore[attr-defined]
+        p = law.kernel.node_step(p, u, 0.01)
+    print(f"\n## One replan of {formulation} along the V, over {len(rows)} replans ({_load()})\n")
+    print("| part | median [ms] | mean [ms] | share of the mean replan |")
+    print("|---|---|---|---|")
+    parts = {"horizon kernel call (compiled C)": "kernel", "shift (kernel.steps)": "kernel.steps",
+             "QP assembly (scatter into the fixed pattern)": "assemble", "PIQP update (its own timing)": "piqp_update",
+             "PIQP solve (its own timing)": "piqp", "solver wrapper (Python: result, certificate)": "wrapper",
+             "references": "references", "rest of _replan (Python)": "rest", "total (wall)": "total",
+             "total (CPU time of the thread)": "cpu"}
+    mean_total = float(np.mean([r["total"] for r in rows]))
+    for name, key in parts.items():
+        vals = np.array([r[key] for r in rows])
+        print(f"| {name} | {np.median(vals) * 1e3:.3f} | {vals.mean() * 1e3:.3f} | {vals.mean() / mean_total:.0%} |")
+    print(f"\n({_load()})")
+
+
+def samples(formulation: str) -> None:
+    from wdcmm_qp.planning import ControlReplay
+    from wdcmm_qp.qp.limits import LimitSet
+
+    robot = w.load_robot("wmsdm")
+    kin = w.Kinematics(robot)
+    PredictiveLaw(w.load_formulation(formulation), robot)
+    print(f"\n## {formulation}: the on-time error at every recorded sample and between them ({_load()})\n")
+    print("| task | recorded samples | max error, recorded [m] | max error, recomputed here [m] | "
+          "max error at dt/10, replayed [m] | replay gap at the samples [m] | margin to 1e-4 m |")
+    print("|---|---|---|---|---|---|---|")
+    for task in ("circle", "v"):
+        cfg = w.make_run_config(robot, formulation, task)
+        res = w.simulate(cfg)
+        r = np.array([kin.position(np.r_[pose, q[2:]]) for pose, q in zip(res.pose, res.q, strict=True)])
+        reference = cfg.task.reference(r[0])
+        err = np.linalg.norm(r - np.array([reference(float(t))[0] for t in res.t]), axis=1)
+        fine_cfg = w.make_run_config(robot, "wdcmm_qp_limits", task, dt=cfg.dt / 10)
+        law = ControlReplay(res.qdot[:-1], cfg.dt, LimitSet(robot.n_arm))
+        fine = w.simulate(fine_cfg, kinematics=kin, law=law)
+        fine_err = float(fine.metrics["max_position_error_m"])
+        gap = float(np.max(np.linalg.norm(fine.r[::10] - res.r, axis=1))) if len(fine.r[::10]) == len(res.r) \
+            else float("nan")
+        worst = max(float(err.max()), fine_err)
+        print(f"| {task} | {len(res.t)} | {res.metrics['max_position_error_m']:.3e} | {err.max():.3e} | "
+              f"{fine_err:.3e} | {gap:.1e} | {1e-4 / worst:.2f}x |")
+    print(f"\n({_load()})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="runs,solvers,rows")
@@ -196,6 +301,10 @@ def main() -> None:
         solvers()
     if "rows" in parts:
         rows()
+    if "profile" in parts:
+        profile(args.formulation)
+    if "samples" in parts:
+        samples(args.formulation)
 
 
 if __name__ == "__main__":

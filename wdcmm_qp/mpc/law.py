@@ -209,12 +209,12 @@ class PredictiveLaw:
         """r_d at the nodes t + s_1 .. t + s_N, (3, N) [m]. The node times of successive replans
         repeat (they lie on the grid of the intervals), so each is evaluated once, the first time
         it is a node, and kept under its time rounded to 1 us until the plan has passed it."""
-        times = t + self.S[1:]
-        keys = [round(tk * 1e6) for tk in times]
+        times = (t + self.S[1:]).tolist()
+        keys = np.rint(np.multiply(times, 1e6)).astype(np.int64).tolist()  # one vector op: round() a key costs ~10 us
         cache = self._ref_cache
         for key, tk in zip(keys, times, strict=True):
             if key not in cache:
-                cache[key] = self.reference(float(tk))[0]
+                cache[key] = self.reference(tk)[0]
         if len(cache) > 4 * self.N:
             lo = round(t * 1e6)
             for key in [k for k in cache if k < lo]:

@@ -101,9 +101,9 @@ class PiqpSolver:
             rows = {"G": data.Ain, "h_l": data.lin} if data.lin.size else {}
             self._solver.update(P=data.P, c=data.q, A=data.Aeq, b=data.beq, x_l=data.lb, x_u=data.ub, **rows)
         status = self._solver.solve()
-        info = self._solver.result.info
-        return certify(data, np.array(self._solver.result.x), status == self._piqp.PIQP_SOLVED,
-                       str(status).rsplit(".", 1)[-1], int(info.iter))
+        result = self._solver.result  # fetched once: each access crosses into PIQP
+        return certify(data, np.array(result.x), status == self._piqp.PIQP_SOLVED,
+                       str(status).rsplit(".", 1)[-1], int(result.info.iter))
 
 
 class OsqpSolver:

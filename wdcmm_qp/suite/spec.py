@@ -19,8 +19,10 @@ from ..robot import Robot, load_robot
 from .definition import Home, Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
 from .reaching import build_trajectory
 
-DEFAULT_FORMULATIONS = ("scheme1", "wdcmm", "scheme1_qp", "wdcmm_qp", "scheme1_qp_limits", "wdcmm_qp_limits")
-"""The paper's two schemes in closed form (eq. (4)), as QPs, and as QPs with velocity limits."""
+DEFAULT_FORMULATIONS = ("scheme1", "wdcmm", "scheme1_qp", "wdcmm_qp", "scheme1_qp_limits", "wdcmm_qp_limits",
+                        "wdcmm_qp_timescaled_limits", "wdcmm_qp_capacity_limits", "wdcmm_mpc_limits")
+"""The paper's two schemes in closed form (eq. (4)), as QPs, and as QPs with velocity limits; Scheme 2
+under the same limits time-scaled, damped by capacity (Lambda = 1 / limit) and predictive (:mod:`wdcmm_qp.mpc`)."""
 DEFAULT_ROBOTS = ("wmsdm", "iiwa7_like")
 
 

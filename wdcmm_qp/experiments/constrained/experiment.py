@@ -43,14 +43,15 @@ def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *,
                                schemes: list[str] | None = None, variants: list[str] | None = None,
                                solver: str = "daqp", dt: float = 0.01, workers: int | None = None,
                                figures: bool = True, progress: bool = True) -> ConstrainedExperiment:
-    """Run tasks x schemes x variants (default all: 2 x 2 x 6 = 24 runs) and write the results.
+    """Run tasks x schemes x variants (default all: 2 x 2 x 7 = 28 runs) and write the results.
 
     Args:
         out_dir: output folder (runs, ``experiment.json``, ``report.md``, figures).
         tasks: among :data:`~.runs.TASKS` (``circle``, ``v``). schemes: among :data:`~.runs.SCHEMES`
             (``scheme1``, ``wdcmm``). variants: among :data:`~.runs.VARIANTS` (``closed``,
-            ``clipped``, ``qp``, ``priority``, ``timescaled``, ``plan``: the whole-task plan, its run
-            cached in ``out_dir``, :mod:`.plan_rows`).
+            ``clipped``, ``qp``, ``priority``, ``timescaled``, ``mpc``: the predictive law
+            :mod:`wdcmm_qp.mpc` under the same box, ``plan``: the whole-task plan, its outcome cached in
+            ``out_dir``, :mod:`.plan_rows`).
         solver: QP solver of the QP variants.
         dt: step [s]. workers: processes (default: the available cores).
         figures: write the PNG figures.

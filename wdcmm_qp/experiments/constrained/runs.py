@@ -33,6 +33,7 @@ VARIANTS = {
     "qp": ("weighted QP", "{s}_qp_limits", True),
     "priority": ("tracking-first QP", "{s}_qp_priority_limits", True),
     "timescaled": ("time-scaled QP", "{s}_qp_timescaled_limits", True),
+    "mpc": ("predictive law (receding horizon)", "{s}_mpc_limits", False),  # wdcmm_qp.mpc, its own QP solver
     "plan": ("whole-task plan", "{s}_qp_limits", False),  # wdcmm_qp.planning; its run cached (.plan_rows)
 }
 EVENTS = ("solver_failures", "fallbacks", "secondary_failures", "path_left_steps", "infeasible_steps")
