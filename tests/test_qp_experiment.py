@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import wdcmm_qp as w
 from wdcmm_qp.cli import main
 from wdcmm_qp.errors import ConfigError
 from wdcmm_qp.experiments.constrained import run_constrained_experiment, run_damper_sweep, run_tolerance_sweep
@@ -67,7 +68,9 @@ def test_qp_experiment_command(tmp_path, capsys) -> None:
     """A coarse (dt = 0.1 s) run of Scheme 2 on circle and V, every variant."""
     out = tmp_path / "qpx"
     assert main(["qp-experiment", "--out", str(out), "--dt", "0.1", "--schemes", "wdcmm", "--workers", "2",
-                 "--no-plan"]) == 0  # the plan rows: test_planning.py (a plan solve takes minutes)
+                 "--variants", "closed,clipped,qp,priority,timescaled"]) == 0
+    # the plan rows: test_planning.py (a plan solve takes minutes); the mpc rows need a dt dividing their
+    # 0.05 s control interval: test_mpc_rows_... and the full experiment
     err = capsys.readouterr().err
     assert "qp-experiment:" in err and "0/10" in err and "10/10" in err  # the progress bar, on stderr
     doc = json.loads((out / "experiment.json").read_text())
@@ -177,15 +180,26 @@ def test_cli_sweep_rejects_variants(tmp_path, capsys) -> None:
 
 @pytest.mark.slow
 def test_full_experiment_at_the_default_step(tmp_path) -> None:
-    """All 20 runs at dt = 0.01 s: every limited run keeps its bounds, every run completes."""
+    """All 24 runs at dt = 0.01 s: every limited run keeps its bounds, every run completes."""
     exp = run_constrained_experiment(tmp_path, figures=False, variants=[v for v in VARIANTS if v != "plan"])
-    assert len(exp.rows) == 20
+    assert len(exp.rows) == 24
     for r in exp.rows:
         assert r["error"] is None and r["complete"]
         if r["variant_key"] != "closed":
             assert r["max_bound_violation_rad_s"] <= 1e-9
         if r["variant_key"] == "timescaled":
             assert r["path_completed"] and r["lag_at_nominal_end_s"] is not None
+
+
+def test_mpc_rows_run_the_predictive_formulations_under_the_experiments_box() -> None:
+    from wdcmm_qp.experiments.constrained.runs import check_limits, experiment_specs
+
+    specs = experiment_specs(["circle", "v"], ["scheme1", "wdcmm"], ["mpc"], "daqp")
+    assert [s.formulation_name for s in specs] == ["scheme1_mpc_limits", "wdcmm_mpc_limits"] * 2
+    assert all(s.solver is None for s in specs)  # the predictive law has its own QP solver
+    for s in specs:
+        check_limits(s)  # raises unless the formulation declares exactly the experiment's limits
+        assert w.load_formulation(s.formulation_name).law == "mpc"
 
 
 def test_output_dir_check_is_safe_for_concurrent_writers(tmp_path) -> None:

@@ -19,7 +19,8 @@ from .runs import JOINT_VMAX, SCHEMES, TASKS, VARIANTS, WHEEL_VMAX, experiment_s
 @dataclass
 class ConstrainedExperiment:
     """The rows (one per run, in table order), the acceptance checks, the output folder, the
-    wall time [s] and the files written."""
+    wall time [s] (the per-step and predictive rows, then the plans: ``experiment.json`` holds both)
+    and the files written."""
 
     rows: list[dict[str, Any]]
     checks: list[dict[str, Any]]
@@ -66,12 +67,24 @@ def run_constrained_experiment(out_dir: str | Path = "results/qp_experiment", *,
     specs = experiment_specs(select(tasks, TASKS, "tasks"), select(schemes, SCHEMES, "schemes"),
                              select(variants, VARIANTS, "variants"), solver)
     out = ensure_out_dir(out_dir)
+    # the per-step and predictive rows first, then the plans (minutes each unless cached): two progress bars,
+    # two wall times
+    steps = [s for s in specs if s.variant != "plan"]
+    plans = [s for s in specs if s.variant == "plan"]
     t0 = time.perf_counter()
-    rows = run_specs(specs, out, dt, workers, progress=progress)
+    done = {id(s): r for s, r in zip(steps, run_specs(steps, out, dt, workers, progress=progress), strict=True)} \
+        if steps else {}
     wall = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    if plans:
+        done.update(zip(map(id, plans), run_specs(plans, out, dt, workers, progress=progress,
+                                                  desc="qp-experiment plans"), strict=True))
+    plan_wall = time.perf_counter() - t1
+    rows = [done[id(s)] for s in specs]
     checks = acceptance(rows)
     doc: dict[str, Any] = {
-        "rows": rows, "acceptance": checks, "wall_time_s": wall, "workers": workers, "solver": solver, "dt_s": dt,
+        "rows": rows, "acceptance": checks, "wall_time_s": wall + plan_wall, "steps_wall_time_s": wall,
+        "plan_wall_time_s": plan_wall, "workers": workers, "solver": solver, "dt_s": dt,
         "limits": {"wheel_velocity_rad_s": WHEEL_VMAX, "joint_velocity_rad_s": JOINT_VMAX},
         "path_distance": {"samples": PATH_SAMPLES, "neighbours": NEIGHBOURS},
         "path_sampling_error_m": {r["task_key"]: r["path_sampling_error_m"] for r in rows

@@ -98,7 +98,10 @@ def report(doc: dict[str, Any]) -> str:
              f"The paper's circle and V paths, dt = {doc['dt_s']} s, RK4; QP solver `{doc['solver']}`. Limits: "
              f"|θ̇ᵢ| ≤ {JOINT_VMAX} rad/s, |φ̇| ≤ {WHEEL_VMAX} rad/s (the closed form declares none; its row "
              "shows by how much it breaks them). Wall time of the experiment: "
-             f"{fmt_number(doc['wall_time_s'], 's')} on {doc['workers']} worker process(es).", "",
+             f"{fmt_number(doc['wall_time_s'], 's')} on {doc['workers']} worker process(es)"
+             + (f" (per-step and predictive rows {fmt_number(doc['steps_wall_time_s'], 's')}, whole-task plans "
+                f"{fmt_number(doc['plan_wall_time_s'], 's')}; a plan is cached in the output folder)"
+                if "plan_wall_time_s" in doc else "") + ".", "",
              "* **Position error**: |r_d − r| at each recorded step, r_d the desired point at the run's time; "
              "for the time-scaled runs r_d is the path's point at the run's own progress τ(t) (they lag "
              "instead of leaving the path).",
