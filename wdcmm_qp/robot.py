@@ -78,13 +78,21 @@ def _vec3(value: Any, what: str, path: Path) -> tuple[float, float, float]:
     return (float(value[0]), float(value[1]), float(value[2]))
 
 
+#: The largest offset of a ``mount`` from C [m]: far beyond it the kinematics lose the arm's
+#: digits, and then overflow (NaN at the first step).
+MOUNT_MAX_M = 1e3
+
+
 def _mount(spec: Any, path: Path) -> JointSpec:
     """The ``mount`` table {xyz [m], rpy [rad]} as the chain's first, fixed, joint."""
     if not isinstance(spec, dict) or set(spec) - {"xyz", "rpy"}:
         raise ModelError(f"robot file {str(path)!r}: mount must be a table {{xyz = [x, y, z], rpy = [r, p, y]}}, "
                          f"got {spec!r}")
-    return JointSpec("mount", "fixed", _vec3(spec.get("xyz", [0, 0, 0]), "mount.xyz", path),
-                     _vec3(spec.get("rpy", [0, 0, 0]), "mount.rpy", path), (1.0, 0.0, 0.0))
+    xyz = _vec3(spec.get("xyz", [0, 0, 0]), "mount.xyz", path)
+    rpy = _vec3(spec.get("rpy", [0, 0, 0]), "mount.rpy", path)
+    if max(abs(v) for v in xyz) > MOUNT_MAX_M:
+        raise ModelError(f"robot file {str(path)!r}: mount.xyz = {list(xyz)!r} is more than {MOUNT_MAX_M:g} m from C")
+    return JointSpec("mount", "fixed", xyz, rpy, (1.0, 0.0, 0.0))
 
 
 #: How far a wheel axle may be from height r above C, or off C's y axis [m] / [-].
@@ -241,7 +249,8 @@ def build_robot(spec: dict[str, Any], *, label: str, spec_path: Path, urdf_path:
     base = base_frame or spec.get("base_frame")
     ee = ee_frame or spec.get("ee_frame")
     if not base or not ee:
-        raise ConfigError("base_frame and ee_frame are required with a bare URDF", name="ee_frame", value=ee)
+        raise ConfigError("base_frame and ee_frame are required with a bare URDF (from the command line: a robot "
+                          "file naming the URDF and both frames, docs/robots.md)", name="ee_frame", value=ee)
     if urdf_text is None:
         if not Path(urdf_path).is_file():
             raise ModelError(f"URDF file {str(urdf_path)!r} does not exist")

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .budget import check_step_count
+from .budget import check_cap, check_step_count
 from .config import RunConfig
 from .errors import ConfigError, SimulationError, SolverError
 from .infra.progress import tick
@@ -167,6 +167,9 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}, not {robot.name!r}",
                           name="kinematics", value=kin.robot.name)
     check_step_count(task.duration, h, cfg.max_steps)
+    if h > task.duration * (1 + 1e-9):
+        raise ConfigError(f"control_dt {h:g} s is longer than the run ({task.duration:g} s): the first command "
+                          "would be held past the end; use a period at most the duration", name="control_dt", value=h)
     n_steps = max(1, math.ceil(task.duration / h - 1e-9))  # the last instant at or after the duration
     law = StepLaw(cfg, h)
     if law.time_scaled and not task.has_path:
@@ -174,6 +177,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
                           "no geometric path", name="task", value=task.name)
     the_plant = make_plant(check_plant(plant), robot, settings=plant_settings, kinematics=kin) \
         if isinstance(plant, str) else plant
+    _check_physics_steps(the_plant, n_steps * h, cfg.max_steps)
     p0 = task.initial_p(robot.n_arm)
     ref = task.reference(kin.evaluate(p0).position)
     the_plant.reset(p0)
@@ -246,6 +250,21 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
                                                  ["progress_tau"]),
                       extra_time_s=float(rows["t"][-1] - task.duration))
     return result(events)
+
+
+def _check_physics_steps(plant: Plant, seconds: float, max_steps: int | None) -> None:
+    """Refuse a run whose plant would take more physics steps (its own ``timestep`` [s]) than ``max_steps``.
+
+    Raises:
+        ConfigError: naming the timestep, the count and how to lift the cap.
+    """
+    ts = (plant.describe().get("settings") or {}).get("timestep")
+    cap = check_cap(max_steps, "max_steps")
+    if cap is None or not isinstance(ts, (int, float)) or not ts > 0 or not seconds / ts > cap:
+        return
+    raise ConfigError(f"a run of {seconds:g} s at the plant's timestep {ts:g} s takes {seconds / ts:.4g} physics "
+                      f"steps, more than the cap of {cap}; use a larger [plant] timestep or a shorter run, or lift "
+                      "the cap (--max-steps N, 0 for none)", name="timestep", value=ts)
 
 
 def _plant_events(info: list[dict[str, Any]]) -> dict[str, Any]:

@@ -23,6 +23,7 @@ from ..config import make_run_config
 from ..errors import ConfigError, SimulationError
 from ..formulation import available_formulations
 from ..infra.files import atomic_write_text, ensure_out_dir, write_json
+from ..infra.suggest import did_you_mean
 from ..result import SimulationResult
 from ..sampled import simulate_sampled
 from ..simulator import simulate
@@ -56,8 +57,13 @@ def _select(value: list[Any] | None, known: tuple[Any, ...] | list[Any], default
     if value is None:
         return list(default)
     bad = [v for v in value if v not in known]
+    hint = ""
+    if bad:
+        hint = did_you_mean(bad[0], known) if bad[0] not in LAWS else "; it is not a shipped formulation yet"
+        hint = f" ({bad[0]!r}{hint})"
     if bad or not value or len(set(value)) != len(value):
-        raise ConfigError(f"{what} must be distinct values among {list(known)}, got {value!r}", name=what, value=value)
+        raise ConfigError(f"{what} must be distinct values among {list(known)}, got {value!r}{hint}", name=what,
+                          value=value)
     return list(value)
 
 
@@ -109,14 +115,18 @@ def run_physics_experiment(out_dir: str | Path = "results/physics_experiment", *
     tasks = _select(tasks, TASKS, list(TASKS), "tasks")
     acts = _select(actuators, tuple(ACTUATORS), list(ACTUATORS), "actuators")
     fr = _select(frictions, FRICTIONS, list(FRICTIONS), "frictions")
+    ts = _defaults()["timestep"]
+    if isinstance(control_dt, bool) or not (isinstance(control_dt, (int, float)) and np.isfinite(control_dt)
+                                            and control_dt >= ts
+                                            and abs(round(control_dt / ts) * ts - control_dt) <= 1e-9 * control_dt):
+        raise ConfigError(f"control_dt must be a whole number of the plant's {ts:g} s timesteps, got {control_dt!r}",
+                          name="control_dt", value=control_dt)
     cfgs = {(law, task): make_run_config("wmsdm", law, task, dt=control_dt) for law in laws for task in tasks}
     for cfg in cfgs.values():
         cfg.make_law()
-    ts = _defaults()["timestep"]
-    if not (isinstance(control_dt, (int, float)) and np.isfinite(control_dt) and control_dt > 0
-            and abs(round(control_dt / ts) * ts - control_dt) <= 1e-9 * control_dt and control_dt >= ts):
-        raise ConfigError(f"control_dt must be a whole number of the plant's {ts:g} s timesteps, got {control_dt!r}",
-                          name="control_dt", value=control_dt)
+        if control_dt > cfg.task.duration:
+            raise ConfigError(f"control_dt {control_dt:g} s is longer than the {cfg.task.name} run "
+                              f"({cfg.task.duration:g} s)", name="control_dt", value=control_dt)
     make_plant("mujoco", cfgs[(laws[0], tasks[0])].robot)  # MuJoCo present, model accepted
     t0 = time.perf_counter()
     out = ensure_out_dir(out_dir)
