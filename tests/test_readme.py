@@ -52,3 +52,14 @@ def test_readme_formulations_exist(name: str) -> None:
     from wdcmm_qp.formulation import available_formulations
 
     assert name in available_formulations() and f"`{name}" in README.read_text()
+
+
+def test_readme_links_every_page_and_names_every_command() -> None:
+    from wdcmm_qp.cli import build_parser
+
+    text = README.read_text()
+    pages = sorted(p.name for p in (README.parent / "docs").glob("*.md") if p.name != "index.md")
+    assert [p for p in pages if f"(docs/{p})" not in text] == []
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert [c for c in sub.choices if f"`{c}`" not in text and f"wdcmm-qp {c}" not in text] == []
