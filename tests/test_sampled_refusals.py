@@ -104,3 +104,12 @@ def test_a_bare_urdf_from_the_command_line_says_to_write_a_robot_file(
     assert main(["simulate", "--robot", str(ROBOTS / "wmsdm_arm.urdf"), "--no-progress", "--out", str(out)]) == 2
     _one_line(capsys, "a robot file naming the URDF and both frames")
     assert not out.exists()
+
+
+def test_a_plant_that_is_no_plant_is_refused_by_name() -> None:
+    cfg = make_run_config("wmsdm", "wdcmm", "circle", task_params={"duration": 0.1})
+    with pytest.raises(ConfigError, match="or an object with the methods") as info:
+        simulate_sampled(cfg, plant=3)  # type: ignore[arg-type]
+    assert info.value.name == "plant"
+    with pytest.raises(ConfigError, match="did you mean 'mujoco'"):
+        simulate_sampled(cfg, plant="mujocoo")

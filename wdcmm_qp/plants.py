@@ -23,6 +23,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from .errors import ConfigError
+from .infra.suggest import unknown_name
 from .kinematics import Kinematics
 from .robot import Robot
 
@@ -130,7 +131,7 @@ def check_plant(name: Any) -> str:
         ConfigError: another value.
     """
     if not isinstance(name, str) or name not in PLANTS:
-        raise ConfigError(f"unknown plant {name!r}; known: {list(PLANTS)}", name="plant", value=name)
+        raise unknown_name("plant", name, PLANTS)
     return name
 
 

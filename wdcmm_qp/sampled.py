@@ -30,11 +30,13 @@ from .config import RunConfig
 from .errors import ConfigError, SimulationError, SolverError
 from .infra.progress import tick
 from .kinematics import Kinematics, KinematicState
-from .plants import Plant, check_plant, make_plant
+from .plants import PLANTS, Plant, check_plant, make_plant
 from .result import SimulationResult
 
 #: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
 MAX_TIME_FACTOR = 3
+#: What a plant object must have (:class:`wdcmm_qp.plants.Plant`).
+PLANT_METHODS = ("reset", "apply", "measure", "describe")
 
 
 class StepLaw:
@@ -175,6 +177,9 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
     if law.time_scaled and not task.has_path:
         raise ConfigError(f"formulation {cfg.formulation.name!r} is time-scaled but the trajectory {task.name!r} has "
                           "no geometric path", name="task", value=task.name)
+    if not isinstance(plant, str) and not all(callable(getattr(plant, m, None)) for m in PLANT_METHODS):
+        raise ConfigError(f"plant must be a name among {list(PLANTS)} or an object with the methods "
+                          f"{list(PLANT_METHODS)}, got {plant!r}", name="plant", value=repr(plant))
     the_plant = make_plant(check_plant(plant), robot, settings=plant_settings, kinematics=kin) \
         if isinstance(plant, str) else plant
     _check_physics_steps(the_plant, n_steps * h, cfg.max_steps)
