@@ -64,7 +64,7 @@ def test_physics_experiment_suggests_and_names_the_period(tmp_path: Path,
     out = tmp_path / "exp"
     for kw, fragment in (({"laws": ["wdcm"]}, "did you mean 'wdcmm'?"),
                          ({"tasks": ["circel"]}, "did you mean 'circle'?"),
-                         ({"laws": ["wdcmm_mpc_limits"]}, "not a shipped formulation"),
+                         ({"laws": ["wdcmm_mpc_limits"]}, "the sampled loop does not run it"),
                          ({"control_dt": 0.0}, "control_dt must be a whole number"),
                          ({"control_dt": math.nan}, "control_dt must be a whole number"),
                          ({"control_dt": 100.0}, "control_dt 100 s is longer than the circle run")):
@@ -113,3 +113,19 @@ def test_a_plant_that_is_no_plant_is_refused_by_name() -> None:
     assert info.value.name == "plant"
     with pytest.raises(ConfigError, match="did you mean 'mujoco'"):
         simulate_sampled(cfg, plant="mujocoo")
+
+
+def test_the_predictive_law_is_refused_by_the_sampled_loop_before_any_step(tmp_path: Path,
+                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from wdcmm_qp.experiments.physics import default_laws
+
+    cfg = make_run_config("wmsdm", "wdcmm_mpc_limits", "circle", task_params={"duration": 0.3})
+    with pytest.raises(ConfigError, match="is the predictive law, which the sampled loop") as info:
+        simulate_sampled(cfg, control_dt=0.01)
+    assert info.value.value == "wdcmm_mpc_limits"
+    assert "wdcmm_mpc_limits" not in default_laws()  # the default experiment runs to its end
+    out = tmp_path / "o"
+    assert main(["simulate", "--control-dt", "0.01", "--formulation", "wdcmm_mpc_limits", "--task-param",
+                 "duration=0.3", "--no-progress", "--out", str(out)]) == 2
+    _one_line(capsys, "without --plant and --control-dt")
+    assert not out.exists()

@@ -39,6 +39,16 @@ MAX_TIME_FACTOR = 3
 PLANT_METHODS = ("reset", "apply", "measure", "describe")
 
 
+def sampled_refusal(law: str) -> str | None:
+    """Why a formulation's ``law`` cannot run in the sampled loop (a phrase), or None if it can."""
+    if law.startswith("acc_"):
+        return "is acceleration-level; the sampled loop runs velocity-level laws"
+    if law == "mpc":
+        return ("is the predictive law, which the sampled loop (--plant mujoco / --control-dt) does not run; "
+                "run it on the kinematic plant, evaluated continuously (without --plant and --control-dt)")
+    return None
+
+
 class StepLaw:
     """One control step of the run's law from a measured state (the laws' public per-step APIs).
 
@@ -52,9 +62,9 @@ class StepLaw:
 
     def __init__(self, cfg: RunConfig, dt: float) -> None:
         form = cfg.formulation
-        if form.law.startswith("acc_"):
-            raise ConfigError(f"formulation {form.name!r} is acceleration-level; the sampled loop runs "
-                              "velocity-level laws", name="formulation", value=form.name)
+        why = sampled_refusal(form.law)
+        if why is not None:
+            raise ConfigError(f"formulation {form.name!r} {why}", name="formulation", value=form.name)
         self.controller: Any = None
         self.law: Any = None
         if form.law == "qp":

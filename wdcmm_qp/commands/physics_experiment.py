@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "physics), next to the kinematic runs")
     p.add_argument("--out", default="results/physics_experiment", help="output directory")
     p.add_argument("--laws", type=_names, default=None,
-                   help=f"comma-separated subset of {list(LAWS)} (default: those shipped)")
+                   help=f"comma-separated subset of {list(LAWS)} (default: those the sampled loop runs)")
     p.add_argument("--tasks", type=_names, default=None, help=f"comma-separated subset of {list(TASKS)}")
     p.add_argument("--actuators", type=_names, default=None, help=f"comma-separated subset of {list(ACTUATORS)}")
     p.add_argument("--frictions", type=_floats, default=None,

@@ -21,14 +21,14 @@ import numpy as np
 
 from ..config import make_run_config
 from ..errors import ConfigError, SimulationError
-from ..formulation import available_formulations
+from ..formulation import available_formulations, load_formulation
 from ..infra.files import atomic_write_text, ensure_out_dir, write_json
 from ..infra.suggest import did_you_mean
 from ..result import SimulationResult
-from ..sampled import simulate_sampled
+from ..sampled import sampled_refusal, simulate_sampled
 from ..simulator import simulate
 
-#: The laws compared (the predictive law joins when its formulation is shipped).
+#: The laws compared (the predictive law joins when the sampled loop runs it).
 LAWS = ("wdcmm", "wdcmm_qp_limits", "wdcmm_qp_timescaled_limits", "wdcmm_mpc_limits")
 TASKS = ("circle", "v")
 #: Velocity-actuator gains [N m s/rad] (wheels, arm).
@@ -48,9 +48,9 @@ class PhysicsExperiment:
 
 
 def default_laws() -> list[str]:
-    """:data:`LAWS` that are shipped formulations here."""
+    """:data:`LAWS` that are shipped formulations here and that the sampled loop runs."""
     shipped = set(available_formulations())
-    return [law for law in LAWS if law in shipped]
+    return [law for law in LAWS if law in shipped and sampled_refusal(load_formulation(law).law) is None]
 
 
 def _select(value: list[Any] | None, known: tuple[Any, ...] | list[Any], default: list[Any], what: str) -> list[Any]:
@@ -59,7 +59,8 @@ def _select(value: list[Any] | None, known: tuple[Any, ...] | list[Any], default
     bad = [v for v in value if v not in known]
     hint = ""
     if bad:
-        hint = did_you_mean(bad[0], known) if bad[0] not in LAWS else "; it is not a shipped formulation yet"
+        hint = did_you_mean(bad[0], known) if bad[0] not in LAWS else \
+            "; it is not a shipped formulation, or the sampled loop does not run it"
         hint = f" ({bad[0]!r}{hint})"
     if bad or not value or len(set(value)) != len(value):
         raise ConfigError(f"{what} must be distinct values among {list(known)}, got {value!r}{hint}", name=what,
