@@ -129,3 +129,23 @@ def test_the_predictive_law_is_refused_by_the_sampled_loop_before_any_step(tmp_p
                  "duration=0.3", "--no-progress", "--out", str(out)]) == 2
     _one_line(capsys, "without --plant and --control-dt")
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("key", "value", "fragment"), [("offset", 1e300, "more than 1000 m from the axle"),
+                                                        ("half_axle", 1e300, "outside"),
+                                                        ("wheel_radius", 1e-300, "outside")])
+def test_a_platform_out_of_range_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], key: str,
+                                            value: float, fragment: str) -> None:
+    from wdcmm_qp import Platform
+
+    with pytest.raises(ConfigError, match=fragment) as info:
+        Platform(**{key: value})
+    assert info.value.name == key
+    f = tmp_path / "r.toml"
+    f.write_text(f'urdf = "{ROBOTS / "wmsdm_arm.urdf"}"\nbase_frame = "base_link"\nee_frame = "ee_link"\n'
+                 f"[platform]\n{key} = {value!r}\n")
+    out = tmp_path / "o"
+    assert main(["simulate", "--robot", str(f), "--no-progress", "--out", str(out)]) == 2
+    _one_line(capsys, fragment)
+    assert not out.exists()
+    Platform(wheel_radius=1e-6, half_axle=1e3, offset=-1e3)  # the range's ends are accepted

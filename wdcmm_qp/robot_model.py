@@ -16,6 +16,10 @@ import numpy as np
 from .errors import ConfigError
 from .urdf_model import JointSpec
 
+#: The range of the platform's lengths r and b, and the largest abs(d) [m]: outside it the wheel
+#: rates or the kinematics overflow (NaN) or lose every digit of the path.
+PLATFORM_LENGTHS_M = (1e-6, 1e3)
+
 
 @dataclass(frozen=True)
 class Platform:
@@ -32,14 +36,20 @@ class Platform:
     offset: float = 0.1
 
     def __post_init__(self) -> None:
+        lo, hi = PLATFORM_LENGTHS_M
         for name in ("wheel_radius", "half_axle"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"platform {name} must be a finite positive length [m], got {v!r}",
                                   name=name, value=v)
+            if not lo <= v <= hi:
+                raise ConfigError(f"platform {name} = {v!r} m is outside [{lo:g}, {hi:g}] m", name=name, value=v)
         if isinstance(self.offset, bool) or not (isinstance(self.offset, (int, float))
                                                  and math.isfinite(self.offset)):
             raise ConfigError(f"platform offset must be a finite length [m], got {self.offset!r}",
+                              name="offset", value=self.offset)
+        if abs(self.offset) > hi:
+            raise ConfigError(f"platform offset = {self.offset!r} m is more than {hi:g} m from the axle",
                               name="offset", value=self.offset)
 
 
