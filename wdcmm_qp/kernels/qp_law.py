@@ -29,7 +29,7 @@ from ..errors import ConfigError
 from ..formulation import Formulation
 from ..kinematics import Kinematics, KinematicState
 from ..qp.eq4 import ETA_FLOOR, WdcmmQP
-from ..qp.law import QPLaw
+from ..qp.law import QPLaw, eq4_info
 from ..qp.problem import QPProblem
 from ..robot import Robot
 from .buffer import Buffered
@@ -160,13 +160,17 @@ class CompiledQPLaw(QPLaw):
             cert = certifier(M, x - x4, lo, hi, x4, stationarity_tol=self.stationarity_tol)  # type: ignore[arg-type]
             if not cert.ok:
                 return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
+        e4 = self.eq4_certificate((ks.J, ks.xi, r_prime), x, lb if limited else None, ub if limited else None,
+                                  ks.M)  # type: ignore[arg-type]
+        if e4.outcome == "wrong":
+            return self._generic(ks, r_prime, x4, q, qdot_prev, t0)
         self.last_info = {
             "solver_status": "inside_box" if sol is None else sol.status, "solver_success": 1.0,
             "solver_iterations": 0.0 if sol is None else float(sol.iterations),  # type: ignore[arg-type]
             "build_time": build_time, "setup_time": 0.0 if sol is None else sol.setup_time,
             "solve_time": 0.0 if sol is None else sol.solve_time, "bound_violation": cert.primal,
             "cert_stationarity": cert.stationarity, "cert_eq4_distance": cert.eq4_distance, "cert_ok": 1.0,
-            "cert_row_violation": 0.0, "fallback_used": 0.0, "box_relaxed": 0.0,
+            "cert_row_violation": 0.0, "fallback_used": 0.0, "box_relaxed": 0.0, **eq4_info(e4),
         }
         return x
 
@@ -184,4 +188,4 @@ class CompiledQPLaw(QPLaw):
                              reference=zeros, meta=info)
             return WdcmmQP(prob, x4, M, lb, ub, meta=info)  # type: ignore[arg-type]
 
-        return self._solve_step(build, q, qdot_prev, t0)
+        return self._solve_step(build, q, qdot_prev, t0, eq4=(ks.J, ks.xi, r_prime))

@@ -149,6 +149,13 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
     res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
     facts = (_clipped_facts if clipped else _facts)(loop.rec[:, 5 + nq:])
+    if not clipped:
+        from .qp_run_eq4 import eq4_facts
+
+        checked, wrong = eq4_facts(robot, form, law, sched.REF[sched.ROW >= 0], loop.Y, loop.rec, set(python.info))
+        if wrong:
+            return None, f"{len(wrong)} compiled step(s) failed the eq. (4) certificate (first at row {wrong[0]})"
+        facts.update(checked)
     res.extra.update(_with_python_rows(facts, python.info))
     res.events.update(dict(getattr(law, "events", {}) or {}))
     if hasattr(law, "describe"):

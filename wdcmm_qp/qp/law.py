@@ -48,6 +48,7 @@ from ..kinematics import KinematicState
 from .backends import make_backend
 from .damper import parse_damper
 from .eq4 import WdcmmQP, build_wdcmm_step
+from .eq4_certificate import Eq4Certificate, check_eq4
 from .limits import BoxLaw
 from .problem import QPProblem
 from .step_certificate import PRIMAL_TOL, StepCertificate, certify
@@ -220,14 +221,30 @@ class QPLaw(BoxLaw):
                 step.problem.uc = np.array([np.inf])
             return step
 
-        return self._solve_step(build, q, qdot_prev, t0)
+        return self._solve_step(build, q, qdot_prev, t0, eq4=(ks.J, ks.xi, r_prime))
 
-    def _solve_step(self, build: Any, q: np.ndarray | None, qdot_prev: np.ndarray | None, t0: float) -> np.ndarray:
-        """The weighted step from ``build(lb, ub) -> WdcmmQP``: box, solve, certify, fallback, record."""
+    def eq4_certificate(self, eq4: tuple[np.ndarray, np.ndarray, np.ndarray], x: np.ndarray, lb: np.ndarray | None,
+                        ub: np.ndarray | None, M: np.ndarray) -> Eq4Certificate:
+        """:func:`~.eq4_certificate.check_eq4` of the step x for ``eq4 = (J, xi, r')``."""
+        J, xi, rp = eq4
+        return check_eq4(J, xi, rp, x, nu=self.nu, eta=self.eta, Lambda=self.Lambda, lb=lb, ub=ub, M=M)
+
+    def _solve_step(self, build: Any, q: np.ndarray | None, qdot_prev: np.ndarray | None, t0: float, *,
+                    eq4: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """The weighted step from ``build(lb, ub) -> WdcmmQP``: box, solve, certify, fallback, record.
+        With ``eq4 = (J, xi, r')`` a solved step is also checked against eq. (4) itself
+        (:mod:`.eq4_certificate`, when no damper row is active): a wrong answer is a failed step, an
+        ill-conditioned or regularised one is taken but not certified."""
         lb, ub, relaxed = self._limits_box(q, qdot_prev, lambda a, b: build(a, b).problem)
         step = build(lb, ub)
         build_time = time.perf_counter() - t0
         x, cert, status, sol = self._solve(self.backend, step.problem, step.x4, box=(lb, ub))
+        e4 = None
+        if x is not None and eq4 is not None and not _row_active(step.problem, x - step.x4):
+            e4 = self.eq4_certificate(eq4, x, lb, ub, step.M)
+            if e4.outcome == "wrong":
+                status = f"{status} (certificate failed: {e4.reason})"
+                x = None
         ok = x is not None
         if x is None:
             self._fail(status, step.problem)
@@ -235,4 +252,26 @@ class QPLaw(BoxLaw):
         if not ok or cert is None:
             cert = certify(step.problem, x - step.x4, x4=step.x4, stationarity_tol=math.inf)
         self.last_info = self._info(sol, status, cert, ok, build_time, relaxed)
+        self.last_info.update(eq4_info(e4 if ok else None))
         return x
+
+
+def _row_active(problem: QPProblem, d: np.ndarray) -> bool:
+    """Whether a constraint row (the damper's) is active at d (then the step is not eq. (4)'s box optimum)."""
+    C = getattr(problem, "C", None)
+    if C is None:
+        return False
+    v = C @ d
+    return bool(np.any(v <= problem.lc + 1e-9 * (1.0 + np.abs(v))))
+
+
+def eq4_info(e4: Eq4Certificate | None) -> dict[str, float]:
+    """The per-step facts of an eq. (4) certificate (NaN where none was computed); ``cert_ok`` 0
+    where it does not certify the step."""
+    if e4 is None:
+        return {"cert_sensitivity": math.nan, "cert_eq4_error": math.nan, "cert_ill_conditioned": 0.0,
+                "cert_regularised": 0.0, "cert_regularised_distance": math.nan}
+    out = e4.info()
+    if not e4.certified:
+        out["cert_ok"] = 0.0
+    return out
