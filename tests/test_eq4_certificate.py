@@ -32,7 +32,7 @@ def axle_state(kin: w.Kinematics, rng: np.random.Generator, dist: float) -> np.n
         th[0] = 0.0
         f = kin.position(np.r_[0.0, 0.0, 0.0, th])
         rho = math.hypot(f[0], f[1])
-        if rho > d + 1e-2:
+        if rho > abs(dist - d) + 1e-2:
             th[0] = math.acos((dist - d) / rho) - math.atan2(f[1], f[0])
             return np.r_[rng.uniform(-1, 1, 2), rng.uniform(-math.pi, math.pi), th]
 
@@ -108,6 +108,32 @@ def test_no_wrong_answer_is_certified(robot, kin, eta):
             assert step.certified == cert_c, (d, eta, step.info, law.last_info)
     if eta > 0.0:
         assert counts["near_certified"] < counts["near"]  # the axle line is not certified for eta > 0
+
+
+@pytest.mark.parametrize("eta", (0.0, 1e-6, 1e-2, 1.0))
+def test_compiled_step_vouches_only_for_eq4(robot, kin, eta):
+    """The compiled step (generated C, its eq. (4) certificate in the kernel) vouches for a step only
+    where eq. (4) is met to 1e-6; where it hands back, the law's numpy certificate decides; every
+    far state ends certified; a step the kernel vouches for the numpy certificate certifies too."""
+    from wdcmm_qp.kernels.qp_control import CompiledQPStep
+
+    cs = CompiledQPStep(robot, w.load_formulation("wdcmm_qp").with_params(eta=eta), dt=0.01)
+    vouched = {"near": 0, "far": 0}
+    for d, p, rp in _states(kin, NEAR, 2, 21) + _states(kin, FAR, 3, 22):
+        ks = kin.evaluate(p)
+        ref = mp_eq4(ks.J, ks.xi, rp, nu=6.0, eta=eta)
+        x = cs.step(p, ks.position, rp)
+        last = cs.last
+        certified = not last["fallback"] or cs.law.last_info["cert_ok"] == 1.0
+        if not last["fallback"]:
+            vouched["far" if d >= 1e-2 else "near"] += 1
+            assert last["sensitivity"] <= SENSITIVITY_TOL and last["eq4_error"] <= ERROR_TOL
+            assert check_eq4(ks.J, ks.xi, rp, x, nu=6.0, eta=eta, Lambda=LAMBDA).certified, (d, eta)
+        if certified:
+            assert _rel(x, ref) <= ERROR_TOL, (d, eta, last)
+        if d >= 1e-2:
+            assert certified, (d, eta, last, cs.law.last_info)
+    assert vouched["far"] > 0
 
 
 def test_outcomes(kin):

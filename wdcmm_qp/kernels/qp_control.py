@@ -9,7 +9,8 @@ step). A step the kernel does not settle (its flag, or a DAQP status other than 
 recomputed by the formulation's QP law in Python (:func:`wdcmm_qp.qp.make_qp_law`, which
 raises or falls back by its policy); :attr:`fallbacks` counts them. :attr:`last` holds the
 step's facts: ``inside`` (eq. (4) in the box), the certificate's ``primal``, ``stationarity``
-and ``eq4_distance``, and ``fallback``.
+and ``eq4_distance``, the eq. (4) certificate's ``sensitivity`` and ``eq4_error`` (its forward-error
+bound; :mod:`.eq4_kernel`), and ``fallback`` (then the law's ``last_info`` holds the step's facts).
 
 Supported: QP formulations of the ``weighted`` objective without ``[damper]``, solver DAQP.
 """
@@ -107,7 +108,8 @@ class CompiledQPStep:
         o = self._out[5 + self.n_q:]
         fb = self._buf.ret() != 0 or o[-1] != 0.0
         return {"inside": bool(o[0] != 0.0), "primal": float(o[1]), "stationarity": float(o[2]),
-                "eq4_distance": float(o[3]), "fallback": bool(fb)}
+                "eq4_distance": float(o[3]), "sensitivity": float(o[4]), "eq4_error": float(o[5]),
+                "fallback": bool(fb)}
 
     @property
     def position(self) -> np.ndarray:

@@ -13,13 +13,16 @@ what the QP law of :mod:`.qp_law` does in Python for the ``weighted`` objective 
    generated C; its exit status other than optimal makes the whole call return nonzero, which
    the caller treats as a failed step), the bounds capped at ``+-DAQP_INF`` as the backend does;
 4. ``qdot = clip(x4 + d, lb, ub)`` and the box certificate of :func:`.qp_step.box_certificate`
-   at ``qdot - x4``, judged as :func:`~wdcmm_qp.qp.step_certificate.judge` judges it.
+   at ``qdot - x4``, judged as :func:`~wdcmm_qp.qp.step_certificate.judge` judges it, and the
+   certificate of eq. (4) itself at qdot (:mod:`.eq4_kernel`).
 
-``info = [inside, primal, stationarity, eq4_distance]``: eq. (4) inside the box (then d = 0
-exactly: DAQP's unconstrained point with f = 0), and the certificate's measures (distance NaN
-when a bound is touched). ``flag`` is 1.0 when the step needs the generic law: the degenerate
-flag of the data, an empty box, a certificate that fails, or a non-finite input or result (C's
-``fmin`` / ``fmax`` would drop a NaN silently).
+``info = [inside, primal, stationarity, eq4_distance, sensitivity, eq4_error]``: eq. (4) inside
+the box (then d = 0 exactly: DAQP's unconstrained point with f = 0), the certificate's measures
+(distance NaN when a bound is touched), and those of eq. (4) itself (:mod:`.eq4_kernel`: the
+sensitivity to rounding of J, the forward-error bound). ``flag`` is 1.0 when the step needs the
+generic law: the degenerate flag of the data, an empty box, a certificate that fails, a step the
+eq. (4) certificate does not settle (ill-conditioned, regularised, not checkable in double), or
+a non-finite input or result (C's ``fmin`` / ``fmax`` would drop a NaN silently).
 
 ``prm = [lambda_p, stationarity_tol, nu, eta, Lambda_D..., eta_floor]``;
 ``lim = [vlb, vub, gain, pos_lower, pos_upper, step]`` (2+n, 2+n, 1, n, n, 2+n): the velocity
@@ -51,6 +54,7 @@ from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
 from ..robot import Robot
 from .cache import Kernel, cache_dir, load_kernel, notice
 from .closed_form import structure
+from .eq4_kernel import eq4_certificate_function, settled
 from .functions import _LOADED, _Parts, robot_description
 from .qp_data import floored_metric_function, qp_data_function
 from .qp_step import certificate_function
@@ -63,7 +67,7 @@ DAQP_INF = 1e30
 DAQP_KEYS = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
              "fval_bound", "rel_subopt", "abs_subopt")
 #: Entries of ``info``.
-N_INFO = 4
+N_INFO = 6
 
 
 def daqp_options(settings: dict[str, Any]) -> dict[str, Any]:
@@ -122,7 +126,7 @@ def clipped_step_function(robot: Robot, free: tuple[int, ...], settings: dict[st
     qdot = ca.fmin(ca.fmax(x4, lb), ub)
     inside = ca.logic_and(ca.mmin(x4 - lb) >= 0, ca.mmin(ub - x4) >= 0)
     flag = ca.fmax(degenerate, _unsettled(ca.mmax(lb - ub) > 0, p, ref, prev, x4))
-    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), 0.0, math.nan, math.nan)
+    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), 0.0, math.nan, math.nan, math.nan, math.nan)
     return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
                        ["p", "ref", "prm", "lim", "prev"], ["out"])
 
@@ -134,6 +138,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     data = qp_data_function(robot, free, f"{name}_data")
     floor = _floor_switch(robot, free, f"{name}_floor")
     cert = certificate_function(nq, f"{name}_cert")
+    cert4 = eq4_certificate_function(nq, free, f"{name}_eq4")
     solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity(0, nq)},
                       {"daqp": daqp_options(settings), "error_on_fail": False})
     p, ref = ca.MX.sym("p", 3 + n), ca.MX.sym("ref", 6)
@@ -160,11 +165,15 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     dist = ca.if_else(touched != 0, math.nan, dmax / ca.fmax(1.0, xmax))
     ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= prm[1]),
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
+    # eq. (4) itself (:mod:`.eq4_kernel`): a step it does not settle goes to the law in Python
+    xi = out[5 + 3 * nq:5 + 4 * nq]
+    e4 = cert4(J, xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), M, prm[2:])
+    ok = ca.logic_and(ok, settled(e4))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
     bad = _unsettled(empty, p, ref, prev, x4, ca.vec(M), qdot)
     flag = ca.fmax(ca.fmax(degenerate, ca.if_else(ok, 0.0, 1.0)), bad)
-    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), primal, stat, dist)
+    info = ca.vertcat(ca.if_else(inside, 1.0, 0.0), primal, stat, dist, e4[0], e4[1] + e4[2])
     return ca.Function(name, [p, ref, prm, lim, prev], [ca.vertcat(g, w, w_arm, qdot, info, flag)],
                        ["p", "ref", "prm", "lim", "prev"], ["out"])
 

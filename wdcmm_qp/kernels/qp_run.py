@@ -9,13 +9,14 @@ stage 1 of a recorded step k the velocity recorded at k - 1 (none at k = 0: zero
 1, the sub-steps after a breakpoint the velocity recorded at k.
 
 Recorded: the arrays of the Python loop, and per step the law's facts as the QP law records
-them (``solver_status`` ``"inside_box"`` or ``"optimal"``, the certificate's measures,
+them (``solver_status`` ``"inside_box"`` or ``"optimal"``, the certificates' measures,
 ``fallback_used`` 0), except what the loop does not measure separately: the build, set-up and
 solve times (NaN; ``compute_time`` is the wall time of the whole RK4 step) and DAQP's
 iteration count (NaN where it solved, 0 inside the box).
 
 A sub-step the loop cannot settle (a degenerate state, an empty box, a solver status other than
-optimal, a certificate that fails, a non-finite value) is handed back: the QP law takes it in
+optimal, a certificate of the QP or of eq. (4) that does not certify it, a non-finite value) is
+handed back: the QP law takes it in
 Python as the simulator's loop would (the lean step on the compiled step data, the numpy step at
 degenerate states, the policy for empty boxes and failures), its row records the law's own facts,
 and the loop resumes after it. Where the law fails there too (its policy raises, a non-finite
@@ -102,7 +103,8 @@ done:
 
 #: Why the loop stopped (the ``status`` of the driver).
 STOPS = {1: "a non-finite velocity", 2: "a non-finite state", 3: "a step the compiled step cannot settle "
-         "(degenerate state, empty box, failed certificate or a non-finite value)",
+         "(degenerate state, empty box, a certificate of the QP or of eq. (4) that does not hold, or a non-finite "
+         "value)",
          4: "a DAQP status other than optimal"}
 
 
@@ -149,13 +151,6 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
     res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
     facts = (_clipped_facts if clipped else _facts)(loop.rec[:, 5 + nq:])
-    if not clipped:
-        from .qp_run_eq4 import eq4_facts
-
-        checked, wrong = eq4_facts(robot, form, law, sched.REF[sched.ROW >= 0], loop.Y, loop.rec, set(python.info))
-        if wrong:
-            return None, f"{len(wrong)} compiled step(s) failed the eq. (4) certificate (first at row {wrong[0]})"
-        facts.update(checked)
     res.extra.update(_with_python_rows(facts, python.info))
     res.events.update(dict(getattr(law, "events", {}) or {}))
     if hasattr(law, "describe"):
@@ -179,7 +174,9 @@ def _facts(info: np.ndarray) -> dict[str, np.ndarray]:
         "solver_iterations": np.where(inside, 0.0, np.nan), "build_time": np.full(n, np.nan),
         "setup_time": np.full(n, np.nan), "solve_time": np.full(n, np.nan), "bound_violation": info[:, 1].copy(),
         "cert_stationarity": info[:, 2].copy(), "cert_eq4_distance": info[:, 3].copy(), "cert_ok": np.ones(n),
-        "cert_row_violation": np.zeros(n), "fallback_used": np.zeros(n), "box_relaxed": np.zeros(n)}
+        "cert_row_violation": np.zeros(n), "fallback_used": np.zeros(n), "box_relaxed": np.zeros(n),
+        "cert_sensitivity": info[:, 4].copy(), "cert_eq4_error": info[:, 5].copy(), "cert_ill_conditioned": np.zeros(n),
+        "cert_regularised": np.zeros(n), "cert_regularised_distance": np.full(n, np.nan)}
 
 
 def _with_python_rows(facts: dict[str, np.ndarray], python: dict[int, dict[str, Any]]) -> dict[str, np.ndarray]:

@@ -7,6 +7,8 @@ each step.
 * :mod:`.problem`: :class:`QPProblem`, the inspectable problem every backend takes.
 * :mod:`.limits`: velocity, joint-position and acceleration limits as box constraints.
 * :mod:`.step_certificate`: the project's own check of a solution (bounds, KKT, distance to eq. (4)).
+* :mod:`.eq4_certificate`: the check of a step against eq. (4) itself (forward error, sensitivity to
+  rounding of J; outcomes certified, ill-conditioned, regularised, wrong).
 * :mod:`.backends`: one module per solver backend behind one signature.
 * :mod:`.law`: the QP law used by the simulator (build, solve, certify, fallback).
 

@@ -15,7 +15,11 @@ where the textbook form ``H = J^T J + eta^2 Lambda^2 (+ N_A)``, ``f = -J^T r' - 
   Cholesky-based solver keeps 8 digits in a constrained step. For eta >= eta_floor and a J that is
   not nearly singular, M is the textbook H, so constrained steps are today's H-metric projection of
   eq. (4); for eta < eta_floor the constrained step is that of eta_floor, which differs from the
-  eta-weighted one by O(eta_floor^2) (both are within O(eta^2) of the eta -> 0+ limit).
+  eta-weighted one by O(eta_floor^2) (both are within O(eta^2) of the eta -> 0+ limit). Where the
+  eigenvalue floor acts (the undamped columns of J nearly dependent: the end effector near the
+  wheel-axle line) a constrained step can differ from eq. (4)'s box optimum by much more (measured:
+  up to several rad/s within 3 cm of that line); :mod:`.eq4_certificate` marks such a step
+  ``regularised`` with its distance, and does not certify it.
 
 :func:`build_wdcmm_qp` also gives the textbook form in x (``f = -M x4``, same minimizer), which
 the solver benchmark uses to stress solvers.

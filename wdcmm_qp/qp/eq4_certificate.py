@@ -29,10 +29,11 @@ Outcomes (:attr:`Eq4Certificate.outcome`): ``"ill-conditioned"`` when ``sensitiv
 or the error cannot be bounded to ``ERROR_TOL`` (eq. (4) is not determined to 1e-6 by a J known to
 rounding, or not checkable in this arithmetic; not certified, not a solver failure); ``"wrong"``
 when ``error`` or ``dual`` exceeds ``ERROR_TOL`` by more than its rounding bound (a solver or
-closed-form failure); ``"regularised"`` when a bound is active and the QP's metric was not eq. (4)'s
-(the floors of :func:`~wdcmm_qp.qp.eq4.metric`): ``distance`` is then ``||x - x_H||_inf`` [rad/s]
-to the unfloored box optimum ``x_H`` (bounded least squares, :func:`scipy.optimize.lsq_linear`),
-certified when the error measures hold; else ``"certified"``.
+closed-form failure); ``"regularised"`` instead of that when a bound is active and the QP's metric
+was not eq. (4)'s (the floors of :func:`~wdcmm_qp.qp.eq4.metric`), i.e. the floor changed the step:
+``distance`` is then ``||x - x_H||_inf`` [rad/s] to the unfloored box optimum ``x_H`` (bounded
+least squares, :func:`scipy.optimize.lsq_linear`; measured whenever the metric was floored under
+an active bound); not certified, not a failure; else ``"certified"``.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ class Eq4Certificate:
     @property
     def certified(self) -> bool:
         """The step is eq. (4)'s answer to ``ERROR_TOL``, and eq. (4) is well determined."""
-        return self.outcome == "certified" or (self.outcome == "regularised" and self.holds)
+        return self.outcome == "certified"
 
     @property
     def reason(self) -> str:
@@ -114,12 +115,14 @@ def classify(mz: Measures, *, regularised: bool = False, distance: float = math.
     holds = bool(mz.error + mz.noise <= ERROR_TOL and mz.dual + mz.dual_noise <= ERROR_TOL)
     if not mz.sensitivity <= SENSITIVITY_TOL:
         outcome = "ill-conditioned"
+    elif holds:
+        outcome = "certified"
+    elif regularised:
+        outcome = "regularised"
     elif mz.error - mz.noise > ERROR_TOL or mz.dual - mz.dual_noise > ERROR_TOL:
-        outcome = "regularised" if regularised else "wrong"
-    elif not holds:
-        outcome = "ill-conditioned"  # x cannot be checked to ERROR_TOL in double precision here
+        outcome = "wrong"
     else:
-        outcome = "regularised" if regularised else "certified"
+        outcome = "ill-conditioned"  # x cannot be checked to ERROR_TOL in this arithmetic here
     return Eq4Certificate(outcome, max(mz.sensitivity, mz.noise), mz.error, mz.dual, distance, holds)
 
 
