@@ -8,7 +8,12 @@ vanishes at a floor (in the spirit of the velocity dampers of NEO, Haviland and 
 with ``xi_arm = d w_arm / dq`` (CasADi, :class:`~wdcmm_qp.kinematics.KinematicState`), ``floor`` a
 fraction of the arm's manipulability at the start of the run and ``gain`` [1/s]. In continuous time
 (D) keeps ``w_arm >= floor w_arm(0)`` (Gronwall); above the floor it only limits how fast w_arm may
-drop. It is one linear inequality row on qdot, added to the QP of any objective::
+drop. Sampled (the row holds at each RK4 stage, w_arm curves between them) it can overshoot the
+floor by the discretisation error (measured: 7.8e-5 w_arm(0) at floor 0.9, gain 1, dt = 0.01 s on
+the 30 s circle), so the row aims at the floor raised by a margin, ``floor + min(MARGIN, (1 -
+floor) / 2)`` times w_arm(0) (a discrete-time barrier with margin); the floor itself then holds at
+every recorded sample while the overshoot stays below the margin (docs/certificates.md). It is
+one linear inequality row on qdot, added to the QP of any objective::
 
     [damper]
     floor = 0.5     # fraction of w_arm(0) [-], in [0, 1)
@@ -26,6 +31,9 @@ import numpy as np
 from ..errors import ConfigError
 from ..kinematics import KinematicState
 
+#: Margin of the barrier above the floor, as a fraction of w_arm(0) [-] (module docstring).
+MARGIN = 1e-3
+
 
 @dataclass
 class ManipulabilityDamper:
@@ -42,7 +50,8 @@ class ManipulabilityDamper:
                               value=None)
         if self.w_arm0 is None:
             self.w_arm0 = ks.w_arm
-        return np.asarray(ks.xi_arm, dtype=float), -self.gain * (ks.w_arm - self.floor * self.w_arm0)
+        target = self.floor + min(MARGIN, (1.0 - self.floor) / 2)
+        return np.asarray(ks.xi_arm, dtype=float), -self.gain * (ks.w_arm - target * self.w_arm0)
 
     def reset(self) -> None:
         """Forget w_arm(0) (a new run starts)."""
