@@ -6,7 +6,10 @@ The law (:class:`wdcmm_qp.qp.law.QPLaw`) never trusts a solver's status alone. F
 2. certifies the projected velocity with the project's step certificate
    (:func:`wdcmm_qp.qp.step_certificate.certify`): bound violation <= 1e-9 rad/s, relative KKT
    stationarity <= the formulation's ``[certificate] stationarity``, and with no bound active the
-   distance to eq. (4) <= 1e-9.
+   distance to eq. (4) <= 1e-9,
+3. and, for the weighted velocity QP, checks it against eq. (4) itself
+   (:func:`wdcmm_qp.qp.eq4_certificate.check_eq4`, from J, xi, r' alone): an ill-conditioned,
+   regularised or wrong answer is not certified.
 
 The benchmark applies exactly these functions to each solver's answer, whichever form the solver
 was given: the textbook form in x (``build_wdcmm_qp``) and the deviation form in d = x - x4
@@ -26,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..qp.eq4 import WdcmmQP
+from ..qp.eq4_certificate import ERROR_TOL, SENSITIVITY_TOL, check_eq4
 from ..qp.problem import bound_violation
 from ..qp.step_certificate import PRIMAL_TOL, certify
 
@@ -61,7 +65,7 @@ class Acceptance:
 
 
 def accept(step: WdcmmQP, x: np.ndarray | None, *, success: bool, stationarity_tol: float,
-           row_tol: float = PRIMAL_TOL) -> Acceptance:
+           row_tol: float = PRIMAL_TOL, eq4: dict[str, Any] | None = None) -> Acceptance:
     """Apply the law's acceptance (module docstring) to a solver's answer ``x`` (in x = qdot).
 
     Args:
@@ -70,6 +74,7 @@ def accept(step: WdcmmQP, x: np.ndarray | None, *, success: bool, stationarity_t
         success: the solver reported success.
         stationarity_tol: the formulation's ``[certificate] stationarity``.
         row_tol: tolerance on constraint rows (the backend's stated tolerance; no rows here).
+        eq4: ``{J, xi, r_prime, nu, eta, Lambda}`` of the step for the eq. (4) check (None: not eq. (4)).
     """
     if x is None or not np.all(np.isfinite(x)):
         return Acceptance(False, None, math.nan, math.nan, math.nan, "no solution")
@@ -78,6 +83,14 @@ def accept(step: WdcmmQP, x: np.ndarray | None, *, success: bool, stationarity_t
     viol = bound_violation(xa, step.lb, step.ub)
     if not success:
         return Acceptance(False, xa, viol, cert.stationarity, cert.eq4_distance, "solver failure")
+    if cert.ok and eq4 is not None:
+        e4 = check_eq4(eq4["J"], eq4["xi"], eq4["r_prime"], xa, nu=eq4["nu"], eta=eq4["eta"], Lambda=eq4["Lambda"],
+                       lb=step.lb, ub=step.ub, M=step.M)
+        if not e4.certified:
+            v, tol = ((e4.sensitivity, SENSITIVITY_TOL) if e4.outcome == "ill-conditioned"
+                      else (max(e4.error, e4.dual), ERROR_TOL))
+            return Acceptance(False, xa, viol, cert.stationarity, cert.eq4_distance,
+                              f"eq. (4) {e4.outcome} {v:.3g} > {tol:g}")
     return Acceptance(cert.ok, xa, viol, cert.stationarity, cert.eq4_distance, cert.reason)
 
 

@@ -235,7 +235,10 @@ def run_record(job: dict[str, Any]) -> dict[str, Any]:
         elif not isinstance(step, WdcmmQP):
             step = step_of(step[0], step[1], lb, ub)
         fin_i = bool(np.all(np.isfinite(X[i])))
-        acc = accept(step, X[i] if fin_i else None, success=bool(ok[i]), stationarity_tol=stat_tol, row_tol=row_tol)
+        e4 = None if acc_steps is not None else {"J": ks.J, "xi": ks.xi, "r_prime": a["r_prime"][i], "nu": nu,
+                                                 "eta": eta, "Lambda": Lam}
+        acc = accept(step, X[i] if fin_i else None, success=bool(ok[i]), stationarity_tol=stat_tol, row_tol=row_tol,
+                     eq4=e4)
         cols["cert"][i] = time.perf_counter() - t0
         certified[i], acc_viol[i] = acc.certified, acc.accepted_violation
         cert_stat[i], cert_eq4[i] = acc.stationarity, acc.eq4_distance
