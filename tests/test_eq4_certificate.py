@@ -168,3 +168,40 @@ def test_sensitivity_estimates_the_rounding_of_J(kin):
                                     eta=eta), ref) for _ in range(3))
             est = measures(ks.J, ks.xi, rp, ref, sides(ref, None, None), nu=6.0, eta=eta, Lambda=LAMBDA).sensitivity
             assert moved / 3 <= est <= 50 * max(moved, 1e-16), (d, eta, moved, est)
+
+
+def test_regularised_steps_measure_their_distance(robot, kin):
+    """Near the axle line under a box the metric's floor changes some steps: they are marked
+    regularised (not certified), and their distance is to the unfloored box optimum, which is
+    checked here by its KKT conditions in 60 digits (free gradient ~ 0, multipliers outward)."""
+    from wdcmm_qp.qp.eq4_certificate import system, unfloored_optimum
+
+    ctrl = w.Controller(robot, w.Parameters(eta=1e-2), solver="daqp", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)],
+                        fallback="zero")
+    rng = np.random.default_rng(8)
+    lb, ub = np.r_[-4.0, -4.0, np.full(6, -0.3)], np.r_[4.0, 4.0, np.full(6, 0.3)]
+    found = 0
+    for _ in range(400):
+        p = axle_state(kin, rng, float(10 ** rng.uniform(-2.7, -1.5)))
+        rp = rng.normal(size=3) * 0.3
+        st = ctrl.step(p, np.r_[0.0, 0.0, p[3:]], rp)
+        ctrl.reset()
+        if not st.info["cert_regularised"]:
+            continue
+        found += 1
+        assert not st.certified
+        ks = kin.evaluate(p)
+        xh = unfloored_optimum(ks.J, ks.xi, rp, lb, ub, nu=6.0, eta=1e-2, Lambda=LAMBDA)
+        assert st.info["cert_regularised_distance"] == pytest.approx(float(np.max(np.abs(st.qdot - xh))), rel=1e-9)
+        assert st.info["cert_regularised_distance"] > ERROR_TOL * max(1.0, float(np.max(np.abs(xh))))
+        A, b, *_ = system(ks.J, ks.xi, rp, nu=6.0, eta=1e-2, Lambda=LAMBDA)
+        with mp.workdps(60):
+            r = mp.matrix(b.tolist()) - mp.matrix(A.tolist()) * mp.matrix(xh.tolist())
+            g = np.array([float(v) for v in mp.matrix(A.T.tolist()) * r])  # minus the gradient
+        scale = float(np.linalg.norm(A, 2) * (np.linalg.norm(A, 2) * np.linalg.norm(xh) + np.linalg.norm(b)))
+        free = (xh > lb + 1e-9) & (xh < ub - 1e-9)
+        assert np.all(np.abs(g[free]) <= 1e-9 * scale)
+        assert np.all(g[xh >= ub - 1e-9] >= -1e-9 * scale) and np.all(g[xh <= lb + 1e-9] <= 1e-9 * scale)
+        if found == 3:
+            break
+    assert found == 3

@@ -14,9 +14,9 @@ free coordinates F (not at a bound), give (derivations: docs/certificates.md)
 * ``error``: the forward error of the free coordinates, ``||A_F^+ (b - A x) - N_{A_F} x1|| / ||x||``
   with ``x1 = x - nu N_J xi`` (exactly ``x* - x`` on F when the active set is right), with the
   rounding bound ``noise`` of its own computation (the residual's rounding carried through
-  ``|A_F^+|``, and ``64 eps (cond + cond^2 ||b - A x|| / (||A|| ||x||))`` of the solve, cond =
-  cond(A_F)); where that cannot decide against ``ERROR_TOL`` in double, the solve is repeated by a
-  Householder QR in numpy's extended precision (longdouble);
+  ``|A_F^+|``, and ``c eps (cond + cond^2 ||b - A x|| / (||A|| ||x||))`` of the solve, cond =
+  cond(A_F), c = 64); where that cannot decide against ``ERROR_TOL`` in double, the solve is
+  repeated by a Householder QR in numpy's extended precision (longdouble, c = 4);
 * ``dual``: the largest wrong-signed multiplier at a bound, as the move the coordinate would make if
   released alone, ``max(-+A_i^T (b - A x), 0) / ||A_i||^2``, relative to ``||x||``;
 * ``sensitivity``: the first-order relative change of x under a relative rounding ``u = 2^-53`` of
@@ -56,8 +56,11 @@ RESIDUAL_GAMMA = 12 * UNIT_ROUNDOFF
 #: Unit roundoff of the extended precision the forward error is solved in (numpy's longdouble:
 #: 2^-64 on x86-64; where longdouble is double the bound is simply larger).
 EXT_ROUNDOFF = float(np.finfo(np.longdouble).eps) / 2
-#: Error constant of the forward-error solve, in units of its roundoff * condition [-].
+#: Error constant of the forward-error solve in double, in units of its roundoff * condition [-].
 SOLVE_GAMMA = 64.0
+#: The same for the extended-precision solve (the worst-case constant of the perturbation theory is
+#: O(m n); what the solves show is below 1, docs/certificates.md) [-].
+EXT_GAMMA = 4.0
 #: Relative slack at which a coordinate counts as at its bound.
 ACTIVE_TOL = 1e-9
 #: Relative difference of the QP's metric from eq. (4)'s above which the step is regularised.
@@ -219,7 +222,7 @@ def measures(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, x: np.ndarray, 
         e = np.zeros(A.shape[1])
         e[fr] = _lstsq_ext(A[:, fr], rf_ext)
         err = float(np.linalg.norm(e - m * (NA @ x1))) / xn
-        noise = resid + SOLVE_GAMMA * EXT_ROUNDOFF * (cond + cond**2 * rn / (s[0] * xn))
+        noise = resid + EXT_GAMMA * EXT_ROUNDOFF * (cond + cond**2 * rn / (s[0] * xn))
     # at a bound: the move the coordinate would make if released alone, when it points inside
     g = A.T @ rf
     col2 = np.sum(A * A, axis=0)
