@@ -35,9 +35,12 @@ from .acceleration.start import check_start_velocity
 from .config import RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import ACCELERATION_LAWS, Formulation
+from .infra.progress import tick
+from .infra.suggest import did_you_mean
 from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot
+from .robot_record import robot_record
 from .simulator import _grid, _NonFinite, _Recorder, _rk4_step
 from .trajectories import Reference, Trajectory
 
@@ -73,7 +76,8 @@ def simulate_acceleration(
         task: the trajectory with the initial state (default: the paper's circle).
         dt: recording step and RK4 step [s].
         integrator: ``"rk4"`` or a scipy ``solve_ivp`` method (continuous control only).
-        rtol, atol: tolerances of an adaptive integrator.
+        rtol: relative tolerance of an adaptive integrator.
+        atol: absolute tolerance of an adaptive integrator.
         qdot0: initial velocity (2+n,) [rad/s]; None: at rest.
         control: ``"continuous"`` or ``"sampled"``; default: sampled when the law has limits.
         kinematics: reuse a built :class:`Kinematics` of ``robot``.
@@ -114,7 +118,8 @@ def simulate_acceleration(
     the_law = law if law is not None else make_acceleration_law(form, nq, robot=rob, **law_options, **extra)
     mode = control if control is not None else ("sampled" if the_law.has_limits else "continuous")
     if mode not in CONTROLS:
-        raise ConfigError(f"unknown control {mode!r}; known: {list(CONTROLS)}", name="control", value=mode)
+        raise ConfigError(f"unknown control {mode!r}{did_you_mean(mode, CONTROLS)}; known: {list(CONTROLS)}",
+                          name="control", value=mode)
     if the_law.has_limits and mode != "sampled":
         raise ConfigError(f"formulation {form.name!r} has limits: they hold only for sampled control (q'' held "
                           "over each step)", name="control", value=mode)
@@ -132,7 +137,7 @@ def simulate_acceleration(
     rec = _Recorder(nq)
     qddots: list[np.ndarray] = []
     params = {
-        "robot": {"name": rob.name, "urdf": str(rob.urdf_path), "n_arm": n},
+        "robot": robot_record(rob),
         "formulation": {k: v for k, v in form.to_dict().items() if k != "lambda_p"}, "task": task.to_dict(),
         "level": "acceleration", "gains": gains.to_dict(), "control": mode, "qdot0": v0.tolist(),
         "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
@@ -166,6 +171,7 @@ def simulate_acceleration(
         rec.add(t, y[:n_p + 2], y[n_p + 2:].copy(), ks.position, r_d, ks.w, ks.w_arm, ct,
                 dict(getattr(the_law, "last_info", {}) or {}))
         qddots.append(qddot)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return qddot
 
     def finish(events: dict[str, Any]) -> SimulationResult:

@@ -28,6 +28,7 @@ from .kernels.trajectory import run_loop, schedule
 from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot, load_robot
+from .robot_record import robot_record
 from .trajectories import Trajectory
 
 
@@ -36,10 +37,7 @@ def _params(robot: Robot, form: Formulation, task: Trajectory, h: float, dt: flo
     from .version import __version__
 
     return {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
-                  "base_frame": robot.base_frame, "n_arm": robot.n_arm,
-                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
-                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "robot": robot_record(robot),
         "formulation": form.to_dict(), "task": task.to_dict(),
         "dt_s": h, "dt_requested_s": dt, "integrator": "rk4", "version": __version__,
         "law_options": {},

@@ -4,13 +4,17 @@ Declared in a formulation's ``[limits]`` table; every entry is independent and o
 ``false``::
 
     [limits]
-    wheel_velocity = 4.0          # |phidot_l|, |phidot_r| <= 4 [rad/s]   (scalar or list of 2)
+    wheel_velocity = 4.0          # |phidot_l|, |phidot_r| <= 4 [rad/s]   (scalar, list of 2, or "urdf")
     joint_velocity = 0.3          # |thetadot_i| <= 0.3 [rad/s]            (scalar, list of n, or "urdf")
     joint_position = { gain = 5.0, lower = "urdf", upper = "urdf" }
                                   # gain [1/s] * (limit - theta) as velocity bounds, capped by the
                                   # joint velocity bound (lower/upper: "urdf" or lists of n [rad])
     acceleration = 2.0            # |qdot_k - qdot_{k-1}| <= a_max dt [rad/s^2] (scalar or list of 2+n)
     initial_velocity = "zero"     # qdot_{-1} for the acceleration bound: "zero" (start at rest) or "free"
+
+``"urdf"`` takes the robot's own limits: the velocity limits of its URDF's wheel joints (a robot
+whose platform is read from them, ``[platform] wheels``), of its arm coordinates ([rad/s], a
+prismatic joint's [m/s]), and its position limits ([rad] or [m]).
 
 A limit gives ``(lb, ub)`` on qdot; :class:`LimitSet` intersects them. The velocity limits are
 hard: the joint-position bounds are clamped into them, and the acceleration bound always meets
@@ -29,6 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..formulation import Formulation
+from ..infra.suggest import did_you_mean
 
 KNOWN = {"wheel_velocity", "joint_velocity", "joint_position", "acceleration", "initial_velocity"}
 
@@ -61,9 +66,13 @@ class LimitSet:
     """The switched-on limits of a formulation, for a robot with n arm joints.
 
     Attributes (None = off):
-        wheel_vmax: (2,) [rad/s]. joint_vmax: (n,) [rad/s].
-        pos_gain: [1/s]; pos_lower, pos_upper: (n,) [rad].
-        acc_max: (2+n,) [rad/s^2]. initial_velocity: "zero" or "free".
+        wheel_vmax: (2,) [rad/s].
+        joint_vmax: (n,) [rad/s].
+        pos_gain: [1/s].
+        pos_lower: (n,) [rad].
+        pos_upper: (n,) [rad].
+        acc_max: (2+n,) [rad/s^2].
+        initial_velocity: "zero" or "free".
     """
 
     n: int
@@ -121,7 +130,7 @@ class LimitSet:
 
     def box(self, q: np.ndarray, qdot_prev: np.ndarray | None, dt: float | None, *,
             with_acceleration: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdot at joint state q = [phi_l, phi_r, theta] [rad]: the intersection of
+        """(lb, ub) on qdot at joint state ``q = [phi_l, phi_r, theta]`` [rad]: the intersection of
         every limit's box; may be empty (lb > ub) when the position and acceleration bounds conflict."""
         lb, ub = self.velocity_box()
         for part in (self.position_box(q), self.acceleration_box(qdot_prev, dt) if with_acceleration else None):
@@ -170,16 +179,24 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
     table = dict(table or {})
     unknown = set(table) - KNOWN
     if unknown:
-        raise ConfigError(f"unknown limits {sorted(unknown)}; known: {sorted(KNOWN)}", name="limits",
-                          value=sorted(unknown))
+        raise ConfigError(f"unknown limits {sorted(unknown)}{did_you_mean(sorted(unknown)[0], KNOWN)}; known: "
+                          f"{sorted(KNOWN)}", name="limits", value=sorted(unknown))
     ls = LimitSet(n)
 
     def urdf(attr: str, what: str) -> np.ndarray:
         if robot is None:
             raise ConfigError(f"limit {what} = 'urdf' needs the robot model", name=what, value="urdf")
         arr = np.asarray(getattr(robot, attr), dtype=float)
-        if arr.shape != (n,):
-            raise ConfigError(f"robot gives {arr.size} {what} values, expected {n}", name=what, value=arr)
+        size = 2 if attr == "wheel_velocity_limit" else n
+        if arr.shape != (size,):
+            raise ConfigError(f"robot gives {arr.size} {what} values, expected {size}", name=what, value=arr)
+        if attr.endswith("velocity_limit") and not np.all(np.isfinite(arr)):
+            names = robot.coordinates[:2] if size == 2 else robot.coordinates[2:]
+            bad = [nm for nm, v in zip(names, arr, strict=True) if not np.isfinite(v)]
+            hint = (" (the platform is not read from URDF wheel joints: [platform] wheels)"
+                    if size == 2 and robot.wheel_joints is None else "")
+            raise ConfigError(f"limit {what} = 'urdf': robot {robot.name!r} has no URDF velocity limit for "
+                              f"{bad}{hint}", name=what, value="urdf")
         return arr
 
     def on(key: str) -> bool:
@@ -187,7 +204,9 @@ def parse_limits(table: dict[str, Any] | None, n: int, *, robot: Any = None) -> 
         return v is not None and v is not False
 
     if on("wheel_velocity"):
-        ls.wheel_vmax = _vector("wheel_velocity", table["wheel_velocity"], 2)
+        v = table["wheel_velocity"]
+        ls.wheel_vmax = urdf("wheel_velocity_limit", "wheel_velocity") if v == "urdf" else _vector(
+            "wheel_velocity", v, 2)
     if on("joint_velocity"):
         v = table["joint_velocity"]
         ls.joint_vmax = urdf("joint_velocity_limit", "joint_velocity") if v == "urdf" else _vector(
