@@ -73,6 +73,7 @@ nav:
       - Readings: readings.md
   - Measured:
       - Velocity limits: constrained.md
+      - Certificates: certificates.md
       - Acceleration level: acceleration.md
       - Physics plant (MuJoCo): physics.md
       - Sweeps: sweeps.md
