@@ -118,13 +118,24 @@ def test_compiled_step_vouches_only_for_eq4(robot, kin, eta):
     from wdcmm_qp.kernels.qp_control import CompiledQPStep
 
     cs = CompiledQPStep(robot, w.load_formulation("wdcmm_qp").with_params(eta=eta), dt=0.01)
+    ctrl = w.Controller(robot, w.Parameters(eta=eta), solver="daqp", fallback="zero")
     vouched = {"near": 0, "far": 0}
     for d, p, rp in _states(kin, NEAR, 2, 21) + _states(kin, FAR, 3, 22):
         ks = kin.evaluate(p)
         ref = mp_eq4(ks.J, ks.xi, rp, nu=6.0, eta=eta)
-        x = cs.step(p, ks.position, rp)
+        st = ctrl.step(p, np.r_[0.0, 0.0, p[3:]], rp)
+        ctrl.reset()
+        try:
+            x = cs.step(p, ks.position, rp)
+        except w.SolverError:  # the formulation's policy "raise": a wrong answer refused
+            assert d < 1e-2 and not st.certified
+            continue
         last = cs.last
         certified = not last["fallback"] or cs.law.last_info["cert_ok"] == 1.0
+        # the same verdict as the numpy Controller outside the band around the thresholds
+        s_, e_ = st.info["cert_sensitivity"], st.info["cert_eq4_error"]
+        if not (SENSITIVITY_TOL / 10 <= s_ <= SENSITIVITY_TOL * 10 or ERROR_TOL / 10 <= e_ <= ERROR_TOL * 10):
+            assert certified == st.certified, (d, eta, last, st.info)
         if not last["fallback"]:
             vouched["far" if d >= 1e-2 else "near"] += 1
             assert last["sensitivity"] <= SENSITIVITY_TOL and last["eq4_error"] <= ERROR_TOL
