@@ -74,6 +74,8 @@ nav:
   - Measured:
       - Velocity limits: constrained.md
       - Certificates: certificates.md
+      - Planning and capacity damping: planning.md
+      - Predictive WDCMM (MPC): mpc.md
       - Acceleration level: acceleration.md
       - Physics plant (MuJoCo): physics.md
       - Sweeps: sweeps.md

@@ -150,3 +150,58 @@ def test_cli_plan_under_acceleration_and_joint_window_limits(tmp_path: Path, cap
     assert np.all(th >= lo - 1e-9) and np.all(th <= hi + 1e-9)
     assert res.metrics["max_bound_violation"] <= 1e-9
     assert res.params["plan"]["acceleration_step_s"] == pytest.approx(0.01)
+
+
+def test_compiled_without_a_compiler_solves_on_the_graph(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A failing C compiler: one notice, the same problem solved on CasADi's graph, the same plan."""
+    from wdcmm_qp.kernels.cache import KernelNotice
+
+    monkeypatch.setenv("CC", "false")  # exits 1 at once
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "cache"))
+    kw = {"control_dt": 0.5, "dt": 0.1}
+    with pytest.warns(KernelNotice, match="could not be compiled"):
+        a = plan("wmsdm", "wdcmm_qp_limits", TASK, compiled=True, **kw)
+    b = plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)
+    assert a.params["plan"]["build"]["compiled"] is False
+    assert np.array_equal(a.qdot, b.qdot)
+    assert not list((tmp_path / "cache").glob("*.so"))
+
+
+def test_experiment_plan_rows_reuse_only_the_same_plan(short_plan: SimulationResult, tmp_path: Path) -> None:
+    """qp-experiment's plan rows: a saved plan run is reused only for the same task, formulation, dt,
+    control interval and floor."""
+    from wdcmm_qp.experiments.constrained.plan_rows import cached_plan, plan_control_dt
+
+    short_plan.save(tmp_path, "p")
+    task = TASK.to_dict()
+    got = cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR)
+    assert got is not None and np.array_equal(got.qdot, short_plan.qdot)
+    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR),
+                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR), (task, "wdcmm_qp_limits", 0.02, H, FLOOR),
+                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR), (task, "wdcmm_qp_limits", 0.01, H, 0.6)):
+        assert cached_plan(tmp_path, "p", *args) is None  # type: ignore[arg-type]
+    assert cached_plan(tmp_path, "missing", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    (tmp_path / "p.json").write_text("{not json")
+    assert cached_plan(tmp_path, "p", task, "wdcmm_qp_limits", 0.01, H, FLOOR) is None
+    assert plan_control_dt(0.01) == pytest.approx(0.05) and plan_control_dt(0.1) == pytest.approx(0.1)
+    from wdcmm_qp.experiments.constrained.runs import VARIANTS, experiment_specs
+
+    spec = experiment_specs(["v"], ["wdcmm"], ["qp", "plan"], "daqp")
+    assert "plan" in VARIANTS and [s.name for s in spec] == ["v_wdcmm_qp_limits", "v_wdcmm_qp_limits_plan"]
+
+
+def test_a_closed_form_start_below_the_floor_is_replaced_by_rest(kin: w.Kinematics) -> None:
+    import sys
+
+    from wdcmm_qp.config import make_run_config
+
+    plan_mod = sys.modules["wdcmm_qp.planning.plan"]
+    cfg = make_run_config("wmsdm", "scheme1_qp_limits", TASK)
+    free = w.simulate("wmsdm", "scheme1", TASK, kinematics=kin)  # what the closed-form start integrates
+    ratio = float(np.min(free.w_arm) / free.w_arm[0])
+    assert 0 < ratio < 1  # Scheme 1 lowers w_arm here
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", 1.0)
+    assert how.startswith("rest") and f"{ratio:.3g}" in how
+    assert np.array_equal(X, np.tile(X[:, :1], 21)) and not U.any()
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", ratio / 2)
+    assert how.startswith("closed_form") and U.any()
