@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import importlib.metadata
 import importlib.util
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -359,3 +360,11 @@ def test_frozen_and_mimic_joints(tmp_path: Path) -> None:
     m = plant.model
     j2, j4 = plant.data.qpos[m.joint("joint2").qposadr[0]], plant.data.qpos[m.joint("joint4").qposadr[0]]
     assert abs(j4 - (0.5 * j2 + 0.1)) < 1e-3 and abs(j2 - 1.2) > 0.02
+
+
+def test_a_tilt_limit_above_pi_is_refused_and_unknown_keys_are_suggested() -> None:
+    assert plant_settings({"max_tilt": math.pi}).max_tilt == math.pi
+    with pytest.raises(ConfigError, match="max_tilt must be at most pi"):
+        plant_settings({"max_tilt": 3.2})
+    with pytest.raises(ConfigError, match="did you mean 'max_tilt'"):
+        plant_settings({"max_tlt": 0.5})

@@ -9,7 +9,6 @@ This module does not import MuJoCo.
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -19,6 +18,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
 from ..errors import ConfigError
+from ..infra.suggest import unknown_name
 
 #: MuJoCo integrators the plant accepts (velocity actuators with large gains want an implicit one).
 INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
@@ -115,6 +115,9 @@ class PlantSettings(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> PlantSettings:
+        if self.max_tilt > math.pi:  # a tilt is at most pi: a larger limit would never stop a run
+            raise ConfigError(f"[plant] max_tilt must be at most pi rad, got {self.max_tilt!r}", name="max_tilt",
+                              value=self.max_tilt)
         if self.contact_timeconst < 2 * self.timestep:
             raise ConfigError(f"[plant] contact_timeconst {self.contact_timeconst} s must be at least twice the "
                               f"timestep {self.timestep} s", name="contact_timeconst", value=self.contact_timeconst)
@@ -142,9 +145,7 @@ def plant_settings(table: Mapping[str, Any] | PlantSettings | None = None) -> Pl
         raise ConfigError(f"[plant] must be a table, got {table!r}", name="plant", value=table)
     for key in table:
         if key not in KEYS:
-            close = difflib.get_close_matches(str(key), KEYS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"unknown [plant] key {key!r}{hint}; known: {list(KEYS)}", name=str(key), value=key)
+            raise unknown_name("[plant] key", key, KEYS, field=str(key))
     values = dict(table)
     for key in ("integrator", "wheel_contact"):
         if key in values and not isinstance(values[key], str):
