@@ -73,6 +73,7 @@ nav:
       - Readings: readings.md
   - Measured:
       - Velocity limits: constrained.md
+      - Certificates: certificates.md
       - Planning and capacity damping: planning.md
       - Predictive WDCMM (MPC): mpc.md
       - Acceleration level: acceleration.md
