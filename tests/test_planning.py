@@ -225,7 +225,7 @@ def test_a_failed_plan_row_is_cached_and_not_solved_again(tmp_path: Path, monkey
     assert calls == ["circle", "circle"]
 
 
-def test_a_closed_form_start_below_the_floor_is_replaced_by_rest(kin: w.Kinematics) -> None:
+def test_a_closed_form_start_below_the_floor_is_damped_then_replaced_by_rest(kin: w.Kinematics) -> None:
     import sys
 
     from wdcmm_qp.config import make_run_config
@@ -235,8 +235,14 @@ def test_a_closed_form_start_below_the_floor_is_replaced_by_rest(kin: w.Kinemati
     free = w.simulate("wmsdm", "scheme1", TASK, kinematics=kin)  # what the closed-form start integrates
     ratio = float(np.min(free.w_arm) / free.w_arm[0])
     assert 0 < ratio < 1  # Scheme 1 lowers w_arm here
-    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", 1.0)
-    assert how.startswith("rest") and f"{ratio:.3g}" in how
+    damped = w.simulate("wmsdm", "wdcmm", TASK, kinematics=kin)  # the same closed form with eta = 0.01
+    d_ratio = float(np.min(damped.w_arm) / damped.w_arm[0])
+    assert plan_mod.DAMPED_ETA == damped.params["formulation"]["eta"] and ratio < d_ratio
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", 1.01 * d_ratio)  # above both: rest
+    assert how.startswith("rest") and f"{ratio:.3g}" in how and "damped" in how
     assert np.array_equal(X, np.tile(X[:, :1], 21)) and not U.any()
+    X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", (ratio + d_ratio) / 2)  # between: damped
+    assert how.startswith("closed_form") and "eta = 0.01" in how and f"{ratio:.3g}" in how and U.any()
+    assert np.allclose(U[:, 0], damped.qdot[:10].mean(axis=0), rtol=0, atol=1e-12)
     X, U, how = plan_mod._warm_start(cfg, kin, 20, 10, "closed_form", ratio / 2)
-    assert how.startswith("closed_form") and U.any()
+    assert how.startswith("closed_form") and "eta = 0.01" not in how and U.any()

@@ -70,6 +70,10 @@ def check_regularisation(value: Any) -> float:
     return float(value)
 
 
+#: eta of the damped closed-form start, where the formulation's own closed form falls below the floor
+#: (Scheme 2's; with eta = 0 the closed form collapses the arm) [-].
+DAMPED_ETA = 0.01
+
 #: Where ipopt starts: the per-step eq. (4) without the limits (closed form, the formulation's nu,
 #: eta, lambda_p, Lambda), the formulation's own per-step run, or the start at rest.
 WARM_STARTS = ("closed_form", "law", "rest")
@@ -79,10 +83,13 @@ def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str, floor: float
                 ) -> tuple[np.ndarray, np.ndarray, str]:
     """States at the nodes and interval-mean controls of a per-step run (its partial record when it
     stops early, the last state held after it), or the start at rest. A closed-form run whose w_arm
-    falls below the floor (Scheme 1's arm collapses) is no start: the start at rest is used."""
+    falls below the floor (Scheme 1's arm collapses) is no start: the closed form damped with
+    eta = :data:`DAMPED_ETA` (Scheme 2's) is tried instead, and the start at rest where it too falls
+    below the floor."""
     from ..simulator import simulate
 
     n = cfg.robot.n_arm
+    given = cfg
     if how == "closed_form":
         f = cfg.formulation
         free = Formulation(f"{f.name}_closed_form", law="wdcmm", nu=f.nu, eta=f.eta, lambda_p=f.lambda_p,
@@ -100,7 +107,13 @@ def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str, floor: float
     if how.startswith("closed_form") and res is not None and len(res.t) and \
             float(np.min(res.w_arm)) < floor * float(res.w_arm[0]):
         ratio = float(np.min(res.w_arm) / res.w_arm[0])
-        res, how = None, f"rest: the closed form's w_arm fell to {ratio:.3g} w_arm(0), below the floor"
+        why = f"the closed form's w_arm fell to {ratio:.3g} w_arm(0), below the floor"
+        if given.formulation.eta < DAMPED_ETA:
+            damped = given.model_copy(update={"formulation": given.formulation.with_params(eta=DAMPED_ETA)})
+            X, U, got = _warm_start(damped, kin, N, M, "closed_form", floor)
+            return X, U, (f"{got} (eta = {DAMPED_ETA:g}: {why})" if got.startswith("closed_form")
+                          else f"rest: {why}, and damped with eta = {DAMPED_ETA:g} too")
+        res, how = None, f"rest: {why}"
     rows = len(res.t) if res is not None else 0
     if rows == 0:
         p0 = cfg.task.initial_p(n)
@@ -145,7 +158,8 @@ def plan(
         ipopt_options: ipopt options over the planner's (``max_iter``, ``tol``, ``print_level``, ...).
         warm_start: where ipopt starts (:data:`WARM_STARTS`): ``"closed_form"`` (default), the per-step
             eq. (4) with the formulation's parameters and no limits (on the path; its controls are
-            clipped into the box; the start at rest where its w_arm falls below the floor),
+            clipped into the box; where its w_arm falls below the floor, the same closed form damped with
+            eta = 0.01, and the start at rest where that falls below it too),
             ``"law"``, the formulation's own per-step run (under the limits it leaves the path, and
             ipopt starts far from the optimum), or ``"rest"``.
         compiled: solve on generated C, compiled once per problem and cached (:mod:`.compiled`).
