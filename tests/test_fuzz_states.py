@@ -20,6 +20,8 @@ from hypothesis import strategies as st
 import wdcmm_qp as w
 from wdcmm_qp.qp.backends.base import Backend, QPSolution
 
+pytestmark = pytest.mark.filterwarnings("ignore:CompiledQPStep is deprecated:DeprecationWarning")
+
 ROBOT = w.load_robot("wmsdm")
 N = ROBOT.n_arm
 KIN = w.Kinematics(ROBOT)

@@ -23,6 +23,8 @@ from wdcmm_qp.qp import make_qp_law
 from wdcmm_qp.qp.eq4 import metric
 from wdcmm_qp.trajectories.paper import VTrajectory
 
+pytestmark = pytest.mark.filterwarnings("ignore:CompiledQPStep is deprecated:DeprecationWarning")
+
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 CIRCLE = CircleTask(duration=8.0)
 EPS = float(np.finfo(float).eps)

@@ -6,29 +6,35 @@ For a user who runs their own loop (a real robot, another simulator) instead of
     import wdcmm_qp as w
 
     robot = w.load_robot("wmsdm")
-    ctrl = w.Controller(robot, w.Parameters(nu=6.0, eta=0.01), solver="daqp", objective="tracking_first",
-                        limits=[w.VelocityLimit(wheel=4.0, joint=0.3), w.AccelerationLimit(1.0)],
-                        damper=w.ManipulabilityDamper(floor=0.5, gain=1.0), dt=0.01)
+    ctrl = w.Controller(robot, w.Parameters(nu=6.0, eta=0.01), solver="daqp",
+                        limits=[w.VelocityLimit(wheel=4.0, joint=0.3)])
     step = ctrl.step(p, q, r_prime)          # p = [x_C, y_C, phi, theta], q = [phi_l, phi_r, theta]
+    step = ctrl.step_to(p, q, r_d, rdot_d)   # the same, r' = rdot_d + lambda_p (r_d - g(p)) formed inside
     step.qdot, step.certified, step.info     # [rad/s], bool, the step's solver facts and certificate
+    w.Controller(robot, law="wdcmm")         # a closed form (paper eq. (4)), the same methods
 
-Each limit object gives its own box on qdot from (q, dt, qdot_prev) with :meth:`box`; the
-controller intersects them (:class:`~wdcmm_qp.qp.limits.LimitSet`, with its rule for conflicting
-limits). The controller is the QP law the simulator uses, built from the same validated tables,
-so the two give identical steps.
+The weighted QP with box limits solved by DAQP, and every closed form, step through one call of a
+compiled kernel (generated C, compiled once and cached); the other objectives, the damper and
+other solvers step in numpy (see :class:`Controller`). Each limit object gives its own box on
+qdot from (q, dt, qdot_prev) with :meth:`box`; the controller intersects them
+(:class:`~wdcmm_qp.qp.limits.LimitSet`, with its rule for conflicting limits). The controller is
+the law the simulator uses, built from the same validated tables, so the two give the same steps.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .compiled_step import law_engine, qp_engine
 from .errors import ConfigError
 from .formulation import Formulation
+from .kernels.cache import notice
 from .kinematics import Kinematics
+from .laws import ClosedFormLaw
 from .qp import make_qp_law, qp_objective
 from .qp.damper import ManipulabilityDamper
 from .qp.limits import parse_limits
@@ -111,21 +117,56 @@ def _task_vector(v: Any, name: str) -> np.ndarray:
     return a
 
 
-@dataclass
 class Step:
-    """One control step's outcome: ``qdot`` [rad/s], whether the project certified it, the facts."""
+    """One control step's outcome: ``qdot`` [rad/s], whether the project certified it, the facts.
 
-    qdot: np.ndarray
-    certified: bool
-    info: dict[str, Any] = field(default_factory=dict)
+    ``info`` (the step's solver facts and certificate, keyed as the QP law's ``last_info``) is formed
+    on first access from the compiled kernel's output row, so a step that is not asked costs no dict.
+    """
+
+    __slots__ = ("_info", "_raw", "certified", "qdot")
+
+    def __init__(self, qdot: np.ndarray, certified: bool, info: dict[str, Any] | None = None, *,
+                 raw: tuple[np.ndarray, int, bool] | None = None) -> None:
+        self.qdot = qdot
+        self.certified = certified
+        self._info = info if info is not None or raw is not None else {}
+        self._raw = raw
+
+    @property
+    def info(self) -> dict[str, Any]:
+        if self._info is None:
+            from .compiled_step import kernel_info
+
+            self._info = kernel_info(*self._raw)  # type: ignore[misc]
+        return self._info
+
+    def __repr__(self) -> str:
+        return f"Step(qdot={self.qdot!r}, certified={self.certified!r})"
+
+
+#: ``law=`` values of a closed-form controller: the formulation law each is.
+CLOSED_FORMS = {"wdcmm": "wdcmm", "scheme1": "wdcmm", "mvn": "mvn", "gradient_projection": "gradient_projection"}
 
 
 class Controller:
-    """Paper eq. (4) as a QP (any objective), one call per control step (module docstring).
+    """Paper eq. (4) as a QP (any objective), or a closed form, one call per control step (module docstring).
+
+    The step is one call of a compiled kernel (generated C, cached; :mod:`wdcmm_qp.compiled_step`)
+    wherever one applies: the ``weighted`` objective without a damper solved by DAQP, and every
+    closed form. Elsewhere (another objective, a damper, another solver, no C compiler, or
+    ``compiled=False``) it is the numpy QP law of the simulator; a one-line
+    :class:`~wdcmm_qp.kernels.KernelNotice` says why when a compiled step was asked. A step the
+    kernel does not settle (a degenerate state, an empty box, a failed certificate, a non-finite
+    input) is taken by the numpy law, which raises or falls back by its policy. :attr:`path` is
+    ``"kernel"``, ``"data"`` (the QP law on the compiled step data: another solver) or ``"numpy"``.
 
     Args:
         robot: the robot. parameters: :class:`Parameters`.
-        solver: QP solver name (explicit; see ``wdcmm_qp.qp.backends.available_solvers()``).
+        solver: QP solver name (explicit for ``law="qp"``; see ``wdcmm_qp.qp.backends.available_solvers()``).
+        law: ``"qp"`` (paper eq. (4) as a QP with limits), or a closed form without limits:
+            ``"wdcmm"`` (paper eq. (4)), ``"scheme1"`` (eq. (4) with eta = 0), ``"mvn"``
+            (``J^+ r'``), ``"gradient_projection"`` (paper eq. (2)).
         objective: ``"weighted"``, ``"tracking_first"`` or ``"time_scaled"`` (then use :meth:`step_scaled`).
         limits: limit objects (any number; the same kind twice is refused).
         damper: a :class:`ManipulabilityDamper`, or None.
@@ -133,17 +174,39 @@ class Controller:
             (1 + tracking_tolerance) times worse than the best the limits allow [-] (0: strict).
         dt: control period [s], for the acceleration bound.
         settings, warm_start, fallback: as in the formulation's ``[solver]`` / ``[fallback]`` tables.
+        compiled: use the compiled step where it applies (default); False: always numpy.
 
     Raises:
         ConfigError: any bad value, before the first step.
     """
 
-    def __init__(self, robot: Robot, parameters: Parameters | None = None, *, solver: str,
-                 objective: str = "weighted", limits: list[_Limit] | tuple[_Limit, ...] = (),
+    def __init__(self, robot: Robot, parameters: Parameters | None = None, *, solver: str | None = None,
+                 law: str = "qp", objective: str = "weighted", limits: list[_Limit] | tuple[_Limit, ...] = (),
                  damper: ManipulabilityDamper | None = None, tracking_tolerance: float = 0.0,
-                 dt: float | None = None,
-                 settings: dict[str, Any] | None = None, warm_start: bool = False, fallback: str = "raise") -> None:
+                 dt: float | None = None, settings: dict[str, Any] | None = None, warm_start: bool = False,
+                 fallback: str = "raise", compiled: bool = True) -> None:
+        if law != "qp" and law not in CLOSED_FORMS:
+            raise ConfigError(f"unknown controller law {law!r}; known: {['qp', *CLOSED_FORMS]}", name="law",
+                              value=law)
+        if not isinstance(compiled, bool):
+            raise ConfigError(f"compiled must be True or False, got {compiled!r}", name="compiled", value=compiled)
+        if law == "scheme1" and parameters is None:
+            parameters = Parameters(eta=0.0)
         prm = parameters if parameters is not None else Parameters()
+        if law == "scheme1" and prm.eta != 0.0:
+            raise ConfigError(f"law 'scheme1' is eq. (4) with eta = 0, got eta = {prm.eta!r}", name="eta",
+                              value=prm.eta)
+        if law != "qp":
+            given = {k: v for k, v in (("solver", solver), ("limits", list(limits) or None), ("damper", damper),
+                                       ("settings", settings)) if v is not None}
+            if objective != "weighted" or tracking_tolerance != 0.0:
+                given["objective"] = objective
+            if given:
+                raise ConfigError(f"a closed-form controller (law {law!r}) takes no {sorted(given)}; use law='qp'",
+                                  name=sorted(given)[0], value=law)
+        elif solver is None:
+            raise ConfigError("a QP controller needs an explicit solver= (e.g. 'daqp'; see "
+                              "wdcmm_qp.qp.backends.available_solvers())", name="solver", value=None)
         table: dict[str, Any] = {}
         for lim in limits:
             if not isinstance(lim, _Limit):
@@ -157,6 +220,22 @@ class Controller:
         if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt)
                                or dt <= 0):
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)
+        self.robot = robot
+        self.parameters = prm
+        self.kinematics = Kinematics(robot)
+        self.qdot_prev: np.ndarray | None = None
+        self.path = "numpy"
+        self._engine: Any = None
+        if law != "qp":
+            self._qp = False
+            form = Formulation("controller", law=CLOSED_FORMS[law], nu=prm.nu, eta=prm.eta, lambda_p=prm.lambda_p,
+                               Lambda=prm.Lambda)
+            self.law: Any = ClosedFormLaw(form, robot.n_q)
+            self.formulation = form
+            if compiled:
+                self._use(*law_engine(robot, form))
+            return
+        self._qp = True
         qp: dict[str, Any] = {"objective": objective}
         if tracking_tolerance != 0.0:
             qp["tracking_tolerance"] = tracking_tolerance
@@ -166,20 +245,49 @@ class Controller:
         form = Formulation("controller", law="qp", nu=prm.nu, eta=prm.eta, lambda_p=prm.lambda_p, Lambda=prm.Lambda,
                            tables=tables)
         qp_objective(form)
-        self.robot = robot
-        self.parameters = prm
-        self.kinematics = Kinematics(robot)
+        self.formulation = form
         self.law = make_qp_law(form, robot.n_q, robot=robot, settings=settings, warm_start=warm_start,
                                fallback=fallback)
         if dt is not None:
             self.law.bind(dt=float(dt))
         elif self.law.limits.stateful:
             raise ConfigError("an acceleration limit needs the control period dt", name="dt", value=None)
-        self.qdot_prev: np.ndarray | None = None
+        if compiled:
+            engine, why = qp_engine(robot, form, self.law)
+            if engine is None and why.startswith("solver"):
+                self._data_path(form, settings, warm_start, fallback, dt, why)
+            else:
+                self._use(engine, why)
+
+    def _use(self, engine: Any, why: str) -> None:
+        if engine is None:
+            notice(f"wdcmm-qp: Controller steps in numpy: {why}", once=f"controller:{why}")
+            return
+        self._engine, self.path = engine, "kernel"
+
+    def _data_path(self, form: Formulation, settings: Any, warm_start: bool, fallback: str, dt: float | None,
+                   why: str) -> None:
+        """The weighted QP law of another solver on the compiled step data (one kernel call for the
+        kinematics, x4 and the metric), with a one-line notice."""
+        from .kernels.qp_law import CompiledKinematics, CompiledQPLaw
+
+        ckin = CompiledKinematics(self.robot, form, kin=self.kinematics)
+        if not ckin.kernel.compiled:
+            notice(f"wdcmm-qp: Controller steps in numpy: {why}, and no C compiler", once=f"controller:{why}")
+            return
+        law = CompiledQPLaw(form, self.robot.n_q, robot=self.robot, settings=settings, warm_start=warm_start,
+                            fallback=fallback)
+        if dt is not None:
+            law.bind(dt=float(dt))
+        notice(f"wdcmm-qp: Controller: {why}; it solves on the compiled step data", once=f"controller:{why}")
+        self.law, self.kinematics, self.path = law, ckin, "data"
 
     def _state(self, p: np.ndarray, q: np.ndarray) -> tuple[Any, np.ndarray]:
-        p = np.asarray(p, dtype=float)
-        q = np.asarray(q, dtype=float)
+        try:
+            p = np.asarray(p, dtype=float)
+            q = np.asarray(q, dtype=float)
+        except (ValueError, TypeError):
+            raise ConfigError(f"p and q must be numbers, got {p!r}, {q!r}", name="state", value=(p, q)) from None
         n = self.robot.n_arm
         if p.shape != (3 + n,) or q.shape != (2 + n,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
             raise ConfigError(f"p must be {3 + n} and q {2 + n} finite numbers, got shapes {p.shape}, {q.shape}",
@@ -188,10 +296,35 @@ class Controller:
 
     def step(self, p: np.ndarray, q: np.ndarray, r_prime: np.ndarray) -> Step:
         """Build and solve one step at platform/arm state p, joint state q, for the commanded task
-        velocity ``r' = rdot_d + lambda_p (r_d - g(p))`` [m/s]; remembers qdot for the next step."""
+        velocity ``r' = rdot_d + lambda_p (r_d - g(p))`` [m/s]; remembers qdot for the next step.
+        The joint limits read the joint angles theta of p (q holds the same angles)."""
+        engine = self._engine
+        if engine is not None:
+            try:
+                raw = engine.step(p, q, r_prime, None, self.qdot_prev)
+            except (ValueError, TypeError):
+                raw = None  # the numpy path names the bad input
+            if raw is not None:
+                return self._kernel_done(raw)
         ks, q = self._state(p, q)
-        qdot = self.law(ks, _task_vector(r_prime, "r_prime"), q=q, qdot_prev=self.qdot_prev)
-        return self._done(qdot)
+        return self._numpy_done(ks, _task_vector(r_prime, "r_prime"), q)
+
+    def step_to(self, p: np.ndarray, q: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray) -> Step:
+        """:meth:`step` toward the desired position r_d [m] moving at rdot_d [m/s]: the controller
+        forms ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)) itself."""
+        engine = self._engine
+        if engine is not None:
+            try:
+                raw = engine.step(p, q, rdot_d, r_d, self.qdot_prev)
+            except (ValueError, TypeError):
+                raw = None
+            if raw is not None:
+                return self._kernel_done(raw)
+        ks, q = self._state(p, q)
+        r_d, rdot_d = _task_vector(r_d, "r_d"), _task_vector(rdot_d, "rdot_d")
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
+            rp = rdot_d + self.parameters.lambda_p * (r_d - ks.position)
+        return self._numpy_done(ks, rp, q)
 
     def step_scaled(self, p: np.ndarray, q: np.ndarray, tangent: np.ndarray, feedback: np.ndarray
                     ) -> tuple[Step, float]:
@@ -204,6 +337,19 @@ class Controller:
                                     qdot_prev=self.qdot_prev)
         return self._done(qdot), sigma
 
+    def _kernel_done(self, raw: np.ndarray) -> Step:
+        nq = self.robot.n_q
+        qdot = raw[5:5 + nq]
+        self.qdot_prev = qdot
+        return Step(qdot, True, raw=(raw, nq, self._qp))
+
+    def _numpy_done(self, ks: Any, rp: np.ndarray, q: np.ndarray) -> Step:
+        qdot = self.law(ks, rp, q=q, qdot_prev=self.qdot_prev)
+        if not self._qp:
+            self.qdot_prev = qdot
+            return Step(qdot, bool(np.all(np.isfinite(qdot))), {"compiled": 0.0, "w": ks.w, "w_arm": ks.w_arm})
+        return self._done(qdot)
+
     def _done(self, qdot: np.ndarray) -> Step:
         self.qdot_prev = qdot
         info = dict(self.law.last_info)
@@ -212,5 +358,5 @@ class Controller:
     def reset(self) -> None:
         """Start a new run: forget the previous velocity and the damper's w_arm(0)."""
         self.qdot_prev = None
-        if self.law.damper is not None:
+        if getattr(self.law, "damper", None) is not None:
             self.law.damper.reset()

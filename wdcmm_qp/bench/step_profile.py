@@ -20,6 +20,7 @@ from __future__ import annotations
 import gc
 import os
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -124,7 +125,9 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     # the same states through the one-call compiled step (kinematics, QP, DAQP, certificate in C)
     from ..kernels.qp_control import CompiledQPStep
 
-    one = CompiledQPStep(robot, form, dt=qrun.params["dt_s"])
+    with warnings.catch_warnings():  # the deprecated class is the step's kernel through the same buffers
+        warnings.simplefilter("ignore", DeprecationWarning)
+        one = CompiledQPStep(robot, form, dt=qrun.params["dt_s"])
     c_step: list[float] = []
     c_call: list[float] = []
     gc.disable()

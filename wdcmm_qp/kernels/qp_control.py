@@ -12,10 +12,14 @@ step's facts: ``inside`` (eq. (4) in the box), the certificate's ``primal``, ``s
 and ``eq4_distance``, and ``fallback``.
 
 Supported: QP formulations of the ``weighted`` objective without ``[damper]``, solver DAQP.
+
+Deprecated: :class:`wdcmm_qp.Controller` is this step with the per-step API (``step_to(p, q,
+r_d, rdot_d)``); constructing a ``CompiledQPStep`` warns (:class:`DeprecationWarning`).
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +51,8 @@ class CompiledQPStep:
         from ..qp import make_qp_law
         from .qp_law import check_qp_compilable
 
+        warnings.warn("CompiledQPStep is deprecated: wdcmm_qp.Controller steps through the same compiled kernel "
+                      "(Controller.step_to(p, q, r_d, rdot_d))", DeprecationWarning, stacklevel=2)
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.formulation = form = load_formulation(formulation)
         if form.law != "qp":

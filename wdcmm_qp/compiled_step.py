@@ -1,0 +1,153 @@
+"""The compiled engine behind :class:`~wdcmm_qp.controller.Controller`: one kernel call a step.
+
+:class:`KernelEngine` feeds a step's state into the preallocated buffers of a compiled kernel and
+calls it in place (:mod:`wdcmm_qp.kernels.buffer`):
+
+* the ``qp_step`` kernel (:mod:`wdcmm_qp.kernels.qp_kernel`): kinematics, the QP data of paper
+  eq. (4), the limits' box, DAQP and the box certificate in one call;
+* the ``law`` kernel (:mod:`wdcmm_qp.kernels.functions`): kinematics and the closed form of paper
+  eq. (4) (or eq. (2), or J^+ r').
+
+Both kernels form ``r' = rdot_d + lambda_p (r_d - g(p))`` themselves. A step given r' directly
+runs with ``lambda_p = 0``, ``r_d = 0`` and ``rdot_d = r'``: then the kernel's r' is r' to the bit
+(``r' + 0 (0 - g) = r'`` for a finite g).
+
+:meth:`KernelEngine.step` returns a copy of the kernel's output row ``[g, w, w_arm, qdot, ...]``,
+or None where the kernel does not settle the step (its flag: a degenerate state, an empty box,
+a failed certificate, a non-finite value; a DAQP status other than optimal; a non-finite q).
+The caller then takes the numpy path, which raises or falls back as the law's policy says.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+from .formulation import Formulation
+from .robot import Robot
+
+
+class KernelEngine:
+    """In-place calls of a compiled ``qp_step`` (``law`` given) or ``law`` kernel (module docstring).
+
+    Args:
+        kernel: the loaded kernel. prm: its parameter vector, ``lambda_p`` first.
+        n_q: 2 + n. qp_law: the bound QP law and its formulation (for the box inputs), or None.
+    """
+
+    def __init__(self, kernel: Any, prm: np.ndarray, n_q: int, *, qp: tuple[Any, Formulation] | None = None) -> None:
+        from .kernels.buffer import Buffered
+
+        call = Buffered(kernel.function)
+        self.kernel = kernel
+        self._p, self._ref, self._prm = call.inputs[:3]
+        self._prm[:] = prm
+        self._lam = float(prm[0])
+        self._direct = False
+        self._nq = n_q
+        self._q = np.zeros(n_q)
+        self._out = call.outputs[0]
+        self._ret = call._buf.ret
+        self._eval = call.eval
+        self._free_start = False
+        if qp is not None:
+            from .kernels.qp_kernel import loop_inputs
+
+            law, form = qp
+            lim, self._prev = call.inputs[3], call.inputs[4]
+            _, lim[:], step, step0 = loop_inputs(law, form, n_q)
+            self._lim_step = lim[-n_q:]
+            self._step, self._step0 = step.copy(), step0
+            self._free_start = not np.array_equal(step0, step)
+        else:
+            self._prev = None
+
+    def step(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: np.ndarray | None) -> np.ndarray | None:
+        """The kernel's output row at (p, q) for ``r' = rdot`` (``r_d`` None) or for the target
+        (r_d [m], rdot_d = ``rdot`` [m/s]); None where the numpy path must take the step.
+
+        Raises:
+            ValueError, TypeError: an input that does not fit its buffer.
+        """
+        ref = self._ref
+        self._p[:] = p
+        self._q[:] = q
+        if r_d is None:
+            if not self._direct:
+                self._prm[0] = 0.0
+                ref[:3] = 0.0
+                self._direct = True
+            ref[3:] = rdot
+        else:
+            if self._direct:
+                self._prm[0] = self._lam
+                self._direct = False
+            ref[:3] = r_d
+            ref[3:] = rdot
+        prev = self._prev
+        if prev is not None:
+            if qdot_prev is None:
+                prev[:] = 0.0
+                if self._free_start:
+                    self._lim_step[:] = self._step0
+                    self._eval()
+                    self._lim_step[:] = self._step
+                else:
+                    self._eval()
+            else:
+                prev[:] = qdot_prev
+                self._eval()
+        else:
+            self._eval()
+        out = self._out
+        if self._ret() != 0 or out[-1] != 0.0 or not math.isfinite(self._q @ self._q):
+            return None
+        return out.copy()
+
+
+def qp_engine(robot: Robot, form: Formulation, law: Any) -> tuple[KernelEngine | None, str]:
+    """The ``qp_step`` engine of the bound QP law ``law``, or None and why it does not apply."""
+    from .kernels.closed_form import structure
+    from .kernels.qp_kernel import loop_inputs, qp_kernel
+    from .qp import qp_objective
+
+    if qp_objective(form) != "weighted" or law.damper is not None:
+        return None, "the compiled QP step covers the weighted objective without a damper"
+    if law.solver_name != "daqp":
+        return None, f"solver {law.solver_name!r} has no compiled step (DAQP has)"
+    free, _ = structure(form, robot.n_q)
+    kernel = qp_kernel("qp_step", robot, free, law.backend.settings)
+    if kernel is None or not kernel.compiled:
+        return None, "no compiled QP kernel (no C compiler, or CasADi ships no DAQP)"
+    prm, *_ = loop_inputs(law, form, robot.n_q)
+    return KernelEngine(kernel, prm, robot.n_q, qp=(law, form)), ""
+
+
+def law_engine(robot: Robot, form: Formulation) -> tuple[KernelEngine | None, str]:
+    """The ``law`` engine of a closed-form formulation, or None and why it does not apply."""
+    from .kernels.closed_form import structure
+    from .kernels.functions import law_kernel
+
+    try:
+        free, law_prm = structure(form, robot.n_q)
+    except ConfigError as exc:
+        return None, str(exc)
+    kernel = law_kernel(robot, free)
+    if not kernel.compiled:
+        return None, "no C compiler: the closed form runs in numpy"
+    return KernelEngine(kernel, np.r_[form.lambda_p, law_prm], robot.n_q), ""
+
+
+def kernel_info(raw: np.ndarray, n_q: int, qp: bool) -> dict[str, Any]:
+    """The step facts of a kernel output row, keyed as the numpy law's ``last_info`` (a ``qp_step``
+    row holds ``[inside, primal, stationarity, eq4_distance]`` after qdot)."""
+    info: dict[str, Any] = {"compiled": 1.0, "fallback_used": 0.0, "w": float(raw[3]), "w_arm": float(raw[4])}
+    if qp:
+        o = raw[5 + n_q:]
+        info.update(solver_status="inside_box" if o[0] != 0.0 else "optimal", solver_success=1.0,
+                    bound_violation=float(o[1]), cert_stationarity=float(o[2]), cert_eq4_distance=float(o[3]),
+                    cert_ok=1.0, cert_row_violation=0.0, box_relaxed=0.0)
+    return info
