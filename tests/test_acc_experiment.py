@@ -48,4 +48,4 @@ def test_simulate_command_runs_acceleration_formulations(tmp_path, capsys):
     assert m["max_abs_theta_ddot_rad_s2"] <= 1.0 + 1e-9 and m["solver_failures"] == 0
     res = SimulationResult.load(tmp_path / "run.npz")
     assert res.extra["qddot"].shape == res.qdot.shape and res.params["level"] == "acceleration"
-    assert main(["simulate", "--formulation", "acc_wdcmm", "--compiled", "--out", str(tmp_path)]) == 2
+    assert main(["simulate", "--formulation", "acc_wdcmm", "--compiled", "--no-compiled", "--out", str(tmp_path)]) == 2

@@ -38,7 +38,7 @@ def test_circle_as_the_python_path(robot, kin, formulation):
     opts = {"integrator": "RK45", "rtol": RTOL, "atol": ATOL}
     res = simulate_adaptive(robot, formulation, task, kinematics=kin, **opts)
     assert res.params["kernel"]["compiled"] and "fallback" not in res.params["kernel"]
-    assert_within_tolerance(res, simulate(robot, formulation, task, kinematics=kin, **opts))
+    assert_within_tolerance(res, simulate(robot, formulation, task, kinematics=kin, compiled=False, **opts))
 
 
 @pytest.mark.parametrize("duration", [4.0, 4.1])  # the corner on a grid point / inside a step
@@ -47,14 +47,15 @@ def test_v_restarted_at_its_corner(robot, kin, duration):
     assert v.breakpoints
     opts = {"integrator": "RK45", "rtol": RTOL, "atol": ATOL, "dt": 0.02}
     assert_within_tolerance(simulate_adaptive(robot, "wdcmm", v, kinematics=kin, **opts),
-                            simulate(robot, "wdcmm", v, kinematics=kin, **opts))
+                            simulate(robot, "wdcmm", v, kinematics=kin, compiled=False, **opts))
 
 
 def test_other_method_and_tight_tolerances(robot, kin):
     task = CircleTask(duration=3.0)
     opts = {"integrator": "DOP853", "rtol": 1e-10, "atol": 1e-12}
     assert_within_tolerance(simulate_adaptive(robot, "wdcmm", task, kinematics=kin, **opts),
-                            simulate(robot, "wdcmm", task, kinematics=kin, **opts), rtol=1e-10, atol=1e-12)
+                            simulate(robot, "wdcmm", task, kinematics=kin, compiled=False, **opts), rtol=1e-10,
+                            atol=1e-12)
 
 
 @pytest.mark.slow
@@ -62,7 +63,7 @@ def test_the_rk45_reading_circle_scheme1(robot, kin):
     rd = get_reading("behind-cw-rk45")
     opts = rd.simulate_options()
     assert_within_tolerance(simulate_adaptive(robot, "scheme1", rd.trajectory("circle"), kinematics=kin, **opts),
-                            simulate(robot, "scheme1", rd.trajectory("circle"), kinematics=kin, **opts))
+                            simulate(robot, "scheme1", rd.trajectory("circle"), kinematics=kin, compiled=False, **opts))
 
 
 def _flagged_past(x_c: float):
@@ -92,7 +93,7 @@ def test_degenerate_flag_gives_the_python_paths_run(robot, kin, monkeypatch, x_c
     task = CircleTask(duration=2.0)
     res = simulate_adaptive(robot, "wdcmm", task, kinematics=kin, integrator="RK45")
     assert "degenerate" in res.params["kernel"]["fallback"]
-    ref = simulate(robot, "wdcmm", task, kinematics=kin, integrator="RK45")
+    ref = simulate(robot, "wdcmm", task, kinematics=kin, integrator="RK45", compiled=False)
     assert ref.pose[0, 0] == 0.0 and ref.pose[:, 0].min() < -0.02  # the flag is raised during the run
     for k in ("t", *ARRAYS):
         assert np.array_equal(getattr(res, k), getattr(ref, k)), k

@@ -24,7 +24,7 @@ def test_batch_equals_unbatched_uncompiled_runs(robot, kin, formulation):
     batch = simulate_batch(robot, form, task, CELLS, dt=0.01)
     assert len(batch) == len(CELLS)
     for (nu, eta), res in zip(CELLS, batch, strict=True):
-        ref = simulate(robot, form.with_params(nu=nu, eta=eta), task, dt=0.01, kinematics=kin)
+        ref = simulate(robot, form.with_params(nu=nu, eta=eta), task, dt=0.01, kinematics=kin, compiled=False)
         for k in ARRAYS:
             assert float(np.max(np.abs(getattr(res, k) - getattr(ref, k)))) <= 1e-10, (nu, eta, k)
         assert res.params == {**ref.params, "kernel": res.params["kernel"]}
@@ -40,7 +40,8 @@ def test_batch_returns_the_error_of_a_cell_that_stops(robot, kin):
     res = simulate_batch(robot, "wdcmm", task, cells, dt=0.01)
     for (nu, eta), r in zip(cells, res, strict=True):
         with pytest.raises(SimulationError) as ei:
-            simulate(robot, load_formulation("wdcmm").with_params(nu=nu, eta=eta), task, dt=0.01, kinematics=kin)
+            simulate(robot, load_formulation("wdcmm").with_params(nu=nu, eta=eta), task, dt=0.01, kinematics=kin,
+                     compiled=False)
         assert isinstance(r, SimulationError) and r.step == ei.value.step
         assert len(r.result.t) == len(ei.value.result.t) and "error" in r.result.events
         assert float(np.max(np.abs(r.result.q - ei.value.result.q))) <= 1e-10
@@ -50,7 +51,7 @@ def test_compiled_sweep_gives_the_same_table(tmp_path):
     kw = dict(task="circle", formulation="wdcmm", nu="0,6,11", eta="0,1e-3,1", task_params={"duration": 3.0},
               progress=False, plots=False, workers=2)
     a = run_sweep(out=tmp_path / "a", compiled=True, **kw)
-    b = run_sweep(out=tmp_path / "b", **kw)
+    b = run_sweep(out=tmp_path / "b", **kw, compiled=False)
     assert len(a) == len(b) == 9 and not a.failed and not b.failed
     ta, tb = a.without_timing(), b.without_timing()
     assert ta.columns == tb.columns

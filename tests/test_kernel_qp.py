@@ -61,7 +61,7 @@ def test_step_data_matches_numpy(robot, kin, eta):
 def test_law_matches_numpy_step_by_step(robot, kin, name):
     """At every recorded state of an uncompiled run, the compiled QP law gives the same qdot."""
     task = CircleTask(duration=8.0)
-    run = simulate(robot, name, task, kinematics=kin)
+    run = simulate(robot, name, task, kinematics=kin, compiled=False)
     form = load_formulation(name)
     ck = CompiledKinematics(robot, form)
     law_c = CompiledQPLaw(form, robot.n_q, robot=robot)
@@ -90,18 +90,11 @@ def test_law_matches_numpy_step_by_step(robot, kin, name):
 def test_whole_runs_agree(robot, kin, name):
     task = CircleTask(duration=8.0)
     a = simulate(robot, name, task, kinematics=kin, compiled=True)
-    b = simulate(robot, name, task, kinematics=kin)
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
     assert np.array_equal(a.t, b.t) and set(a.extra) == set(b.extra) and a.events == b.events
     for k in ARRAYS:
         assert float(np.max(np.abs(getattr(a, k) - getattr(b, k)))) <= 1e-10, k
     assert a.params["law"]["kernel"]["compiled"]
-
-
-@pytest.mark.parametrize("name", ["wdcmm_qp_priority_limits", "wdcmm_qp_timescaled_limits"])
-def test_other_objectives_are_refused(robot, kin, name):
-    with pytest.raises(ConfigError) as ei:
-        simulate(robot, name, CircleTask(duration=0.1), kinematics=kin, compiled=True)
-    assert ei.value.name == "compiled"
 
 
 # --- the lean step (kernels/qp_step.py) against the generic law's pieces ---------------------

@@ -89,7 +89,7 @@ def test_whole_runs_agree_where_the_loop_is_not_sensitive(robot, kin, name, task
     inside a step (the V's corner at t = 10.0025 s: a sub-step after it, not recorded), over whole
     runs."""
     a = simulate(robot, name, task, kinematics=kin, compiled=True)
-    b = simulate(robot, name, task, kinematics=kin)
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
     assert _used_loop(a)
     assert np.array_equal(a.t, b.t) and set(a.extra) == set(b.extra) and a.events == b.events
     for k in ARRAYS:
@@ -104,7 +104,7 @@ def test_floored_metric_steps_stay_in_the_loop(robot, kin):
     a = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin, compiled=True)
     assert _used_loop(a) and a.complete and a.params["kernel"]["python_steps"] == 0
     assert np.all(np.isnan(a.extra["build_time"]))  # no row stepped in Python
-    b = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin)
+    b = simulate(robot, "wdcmm_qp_accel", CIRCLE, kinematics=kin, compiled=False)
     assert a.events == b.events
 
 
@@ -119,7 +119,7 @@ def test_handed_back_steps_follow_the_policy(robot, kin):
     f = f.with_params(tables={**f.tables, "limits": lim, "fallback": {"policy": "clip"}})
     task = CircleTask(duration=4.0)
     a = simulate(robot, f, task, kinematics=kin, compiled=True)
-    b = simulate(robot, f, task, kinematics=kin)
+    b = simulate(robot, f, task, kinematics=kin, compiled=False)
     assert _used_loop(a) and a.params["kernel"]["python_steps"] > 0
     assert a.events == b.events and a.events["infeasible_steps"] > 0
     assert 0 < a.params["kernel"]["python_steps"] < len(a.t)  # the loop resumed in between
@@ -145,7 +145,7 @@ def test_failures_are_the_python_loops(robot, kin):
         with pytest.raises(WdcmmError) as ea:
             simulate(robot, form, task, kinematics=kin, compiled=True)
         with pytest.raises(WdcmmError) as eb:
-            simulate(robot, form, task, kinematics=kin)
+            simulate(robot, form, task, kinematics=kin, compiled=False)
         assert type(ea.value) is type(eb.value) and str(ea.value) == str(eb.value)
         assert type(ea.value.__cause__) is type(eb.value.__cause__)
 
@@ -232,7 +232,7 @@ def test_failing_compiler_leaves_the_python_loop(robot, kin, tmp_path, monkeypat
     with pytest.warns(kc.KernelNotice, match="simulated failure"):
         a = simulate(robot, "scheme1_qp_limits", task, kinematics=kin, compiled=True)
     assert "no compiled library" in a.params["kernel"]["fallback"]
-    b = simulate(robot, "scheme1_qp_limits", task, kinematics=kin)
+    b = simulate(robot, "scheme1_qp_limits", task, kinematics=kin, compiled=False)
     for key in ARRAYS:
         assert float(np.max(np.abs(getattr(a, key) - getattr(b, key)))) <= 1e-10, key
     with pytest.raises(ModelError):
@@ -263,7 +263,7 @@ def test_clipped_baseline_runs_in_the_loop(robot, kin, name, task):
     """The clipped baseline (eq. (4) clipped into the box) as one compiled loop: the same arrays,
     facts and events as the Python loop."""
     a = simulate(robot, name, task, kinematics=kin, compiled=True)
-    b = simulate(robot, name, task, kinematics=kin)
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
     assert a.params["kernel"]["loop"] == "clipped_rk4" and a.params["kernel"]["python_steps"] == 0
     assert set(a.extra) == set(b.extra) and a.events == b.events
     for key in ARRAYS:
@@ -294,7 +294,7 @@ def test_clipped_baseline_at_its_own_states_and_relaxed_boxes(robot, kin):
     assert worst <= 1e-9, worst  # measured 2.8e-12
     f = _conflicting().with_params(law="clipped", tables={"limits": _conflicting().tables["limits"]})
     c = simulate(robot, f, CircleTask(duration=2.0), kinematics=kin, compiled=True)
-    d = simulate(robot, f, CircleTask(duration=2.0), kinematics=kin)
+    d = simulate(robot, f, CircleTask(duration=2.0), kinematics=kin, compiled=False)
     assert c.params["kernel"]["python_steps"] > 0 and c.events == d.events and c.events["relaxed_steps"] > 0
     for key in ARRAYS:
         assert float(np.max(np.abs(getattr(c, key) - getattr(d, key)))) <= 1e-10, key

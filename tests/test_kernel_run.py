@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from fault_tasks import BrokenCircle, parallel_wheels_task
 
-from wdcmm_qp import CircleTask, ConfigError, SimulationError, VTask, simulate
+from wdcmm_qp import CircleTask, SimulationError, VTask, simulate
 from wdcmm_qp.kernels import cache as kc
 from wdcmm_qp.trajectories import VTrajectory
 
@@ -42,7 +42,7 @@ def test_paper_circle_scheme2(robot, kin, circle_scheme2):
 @pytest.mark.parametrize("task", [CircleTask(duration=8.0), VTask(duration=6.0)], ids=["circle", "v"])
 def test_closed_form_laws(robot, kin, formulation, task):
     assert_same_run(simulate(robot, formulation, task, kinematics=kin, compiled=True),
-                    simulate(robot, formulation, task, kinematics=kin))
+                    simulate(robot, formulation, task, kinematics=kin, compiled=False))
 
 
 @pytest.mark.parametrize("duration", [4.0, 4.1])  # the corner on a grid point / inside a step
@@ -50,13 +50,13 @@ def test_breakpoints(robot, kin, duration):
     v = VTrajectory(timing="corners", duration=duration, length=0.7)
     assert v.breakpoints
     assert_same_run(simulate(robot, "wdcmm", v, dt=0.02, kinematics=kin, compiled=True),
-                    simulate(robot, "wdcmm", v, dt=0.02, kinematics=kin))
+                    simulate(robot, "wdcmm", v, dt=0.02, kinematics=kin, compiled=False))
 
 
 def test_second_arm(iiwa, iiwa_kin):
     task = CircleTask(theta0=(0.3, 0.6, 0.2, -1.2, 0.1, 0.8, 0.0), phi0=0.0, duration=5.0, radius=0.3)
     assert_same_run(simulate(iiwa, "wdcmm", task, kinematics=iiwa_kin, compiled=True),
-                    simulate(iiwa, "wdcmm", task, kinematics=iiwa_kin))
+                    simulate(iiwa, "wdcmm", task, kinematics=iiwa_kin, compiled=False))
 
 
 def test_non_unit_dt_and_parameters(robot, kin):
@@ -66,7 +66,7 @@ def test_non_unit_dt_and_parameters(robot, kin):
 
         f = load_formulation(form).with_params(nu=2.5, lambda_p=7.0, Lambda=(0, 0, 1, 2, 1, 0.5, 1, 3))
         assert_same_run(simulate(robot, f, task, dt=0.0137, kinematics=kin, compiled=True),
-                        simulate(robot, f, task, dt=0.0137, kinematics=kin))
+                        simulate(robot, f, task, dt=0.0137, kinematics=kin, compiled=False))
 
 
 def test_non_finite_stops_like_the_python_loop(robot, kin):
@@ -87,7 +87,7 @@ def test_degenerate_start_falls_back_to_the_svd_law(robot, kin):
     task = parallel_wheels_task(kin)
     res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
     assert "fallback" in res.params["kernel"]
-    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin), tol=0.0)
+    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin, compiled=False), tol=0.0)
 
 
 def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, monkeypatch):
@@ -98,16 +98,19 @@ def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, m
     with pytest.warns(kc.KernelNotice, match="no C compiler"):
         res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
     assert not res.params["kernel"]["compiled"]
-    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin))
+    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin, compiled=False))
 
 
-@pytest.mark.parametrize("kw, name", [({"formulation": "wdcmm_qp_priority_limits"}, "compiled"),
-                                      ({"formulation": "wdcmm_qp_limits", "integrator": "RK45"}, "integrator")])
-def test_what_cannot_be_compiled(robot, kin, kw, name):
-    args = {"formulation": "wdcmm", **kw}
-    with pytest.raises(ConfigError) as ei:
-        simulate(robot, args.pop("formulation"), CircleTask(duration=0.1), kinematics=kin, compiled=True, **args)
-    assert ei.value.name == name
+@pytest.mark.parametrize("kw, fragment", [({"formulation": "wdcmm_qp_priority_limits"}, "objective"),
+                                          ({"formulation": "wdcmm_qp_limits", "integrator": "RK45"}, "rk4")])
+def test_what_has_no_compiled_engine_runs_in_python(robot, kin, kw, fragment):
+    """No refusal: the Python loop makes the run, and the run says why."""
+    args = {**kw}
+    form = args.pop("formulation")
+    task = CircleTask(duration=0.1)
+    a = simulate(robot, form, task, kinematics=kin, compiled=True, **args)
+    assert fragment in a.params["kernel"]["fallback"]
+    assert_same_run(a, simulate(robot, form, task, kinematics=kin, compiled=False, **args), tol=0.0)
 
 
 def test_an_adaptive_integrator_evaluates_the_compiled_rate(robot, kin):
@@ -115,7 +118,7 @@ def test_an_adaptive_integrator_evaluates_the_compiled_rate(robot, kin):
     (:mod:`wdcmm_qp.adaptive`), within the integrator's tolerance of the Python path."""
     task = CircleTask(duration=2.0)
     a = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True, integrator="RK45", rtol=1e-9, atol=1e-11)
-    b = simulate(robot, "wdcmm", task, kinematics=kin, integrator="RK45", rtol=1e-9, atol=1e-11)
+    b = simulate(robot, "wdcmm", task, kinematics=kin, integrator="RK45", rtol=1e-9, atol=1e-11, compiled=False)
     assert a.params["kernel"]["name"].startswith("wdcmm_law") and "kernel" not in b.params
     assert np.array_equal(a.t, b.t)
     assert float(np.max(np.abs(a.q - b.q))) <= 1e-9  # the same steps to round-off (measured 8.5e-14)

@@ -16,7 +16,7 @@ SHORT = CircleTask(duration=1.0, radius=0.1)
 
 @pytest.fixture(scope="module")
 def short_run(robot, kin):
-    return simulate(robot, "wdcmm", SHORT, kinematics=kin)
+    return simulate(robot, "wdcmm", SHORT, kinematics=kin, compiled=False)  # the Python loop, as law= runs
 
 
 def test_scheme2_circle_max_error(circle_scheme2, record_property):

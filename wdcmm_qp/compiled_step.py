@@ -53,17 +53,16 @@ class KernelEngine:
         self._ret = call._buf.ret
         self._eval = call.eval
         self._free_start = False
+        self._prev: np.ndarray | None = None
         if qp is not None:
             from .kernels.qp_kernel import loop_inputs
 
             law, form = qp
             lim, self._prev = call.inputs[3], call.inputs[4]
             _, lim[:], step, step0 = loop_inputs(law, form, n_q)
-            self._lim_step = lim[-n_q:]
+            self._lim, self._lim_step = lim, lim[-n_q:]
             self._step, self._step0 = step.copy(), step0
             self._free_start = not np.array_equal(step0, step)
-        else:
-            self._prev = None
 
     def step(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: np.ndarray | None) -> np.ndarray | None:
         """The kernel's output row at (p, q) for ``r' = rdot`` (``r_d`` None) or for the target
@@ -151,3 +150,56 @@ def kernel_info(raw: np.ndarray, n_q: int, qp: bool) -> dict[str, Any]:
                     bound_violation=float(o[1]), cert_stationarity=float(o[2]), cert_eq4_distance=float(o[3]),
                     cert_ok=1.0, cert_row_violation=0.0, box_relaxed=0.0)
     return info
+
+
+def step_batch(ctrl: Any, P: Any, r_d: Any, rdot_d: Any, qdot_prev: Any) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`wdcmm_qp.Controller.step_batch` of the controller ``ctrl`` (see there)."""
+    nq, n_p = ctrl.robot.n_q, 3 + ctrl.robot.n_arm
+    try:
+        P = np.ascontiguousarray(P, dtype=float)
+        n = P.shape[0] if P.ndim == 2 else -1
+        REF = np.ascontiguousarray(np.hstack([np.asarray(r_d, dtype=float), np.asarray(rdot_d, dtype=float)]))
+        PREV = None if qdot_prev is None else np.ascontiguousarray(qdot_prev, dtype=float)
+    except (ValueError, TypeError):
+        raise ConfigError("P, r_d, rdot_d and qdot_prev must be arrays of numbers", name="P", value=None) from None
+    if (P.shape != (n, n_p) or REF.shape != (n, 6) or (PREV is not None and PREV.shape != (n, nq))
+            or not (np.isfinite(P).all() and np.isfinite(REF).all() and (PREV is None or np.isfinite(PREV).all()))):
+        raise ConfigError(f"step_batch takes P (N, {n_p}), r_d and rdot_d (N, 3), qdot_prev (N, {nq}) of finite "
+                          f"numbers, got shapes {P.shape}, {REF.shape}, {None if PREV is None else PREV.shape}",
+                          name="P", value=P.shape)
+    qdot, ok = np.empty((n, nq)), np.ones(n, dtype=bool)
+    todo = np.arange(n)
+    if ctrl._engine is not None:
+        OUT = _batch(ctrl)(P, REF, PREV)
+        qdot[:] = OUT[:, 5:5 + nq]
+        todo = np.flatnonzero(OUT[:, -1] != 0.0)
+    law = ctrl.law
+    for i in todo:  # the numpy path, row by row
+        ks = ctrl.kinematics.evaluate(P[i])
+        rp = REF[i, 3:] + ctrl.parameters.lambda_p * (REF[i, :3] - ks.position)
+        x = law(ks, rp, q=np.r_[0.0, 0.0, P[i, 3:]], qdot_prev=None if PREV is None else PREV[i])
+        qdot[i] = x
+        ok[i] = bool(law.last_info.get("cert_ok", 0.0) == 1.0) if ctrl._qp else bool(np.isfinite(x).all())
+    return qdot, ok
+
+
+def _batch(ctrl: Any) -> Any:
+    """The batch call of the controller's kernel (built on first use, kept on the controller)."""
+    if ctrl._batch_call is None:
+        from .kernels.batch_step import BatchCall, law_batch_kernel, qp_batch_kernel
+        from .kernels.closed_form import structure
+
+        free, _ = structure(ctrl.formulation, ctrl.robot.n_q)
+        eng = ctrl._engine
+        prm = eng._prm.copy()
+        prm[0] = eng._lam
+        if ctrl._qp:
+            call = BatchCall(qp_batch_kernel(ctrl.robot, free, ctrl.law.backend.settings),  # type: ignore[arg-type]
+                             eng._out.size, 3 + ctrl.robot.n_arm)
+            lim, lim0 = eng._lim.copy(), eng._lim.copy()
+            lim0[-ctrl.robot.n_q:] = eng._step0
+            ctrl._batch_call = lambda P, REF, PREV: call(P, REF, prm, lim if PREV is not None else lim0, PREV)
+        else:
+            call = BatchCall(law_batch_kernel(ctrl.robot, free), eng._out.size, 3 + ctrl.robot.n_arm)
+            ctrl._batch_call = lambda P, REF, PREV: call(P, REF, prm)
+    return ctrl._batch_call

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled_step import law_engine, qp_engine
+from .compiled_step import law_engine, qp_engine, step_batch
 from .errors import ConfigError
 from .formulation import Formulation
 from .kernels.cache import notice
@@ -222,10 +222,11 @@ class Controller:
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)
         self.robot = robot
         self.parameters = prm
-        self.kinematics = Kinematics(robot)
+        self.kinematics: Any = Kinematics(robot)
         self.qdot_prev: np.ndarray | None = None
         self.path = "numpy"
         self._engine: Any = None
+        self._batch_call: Any = None  # the kernel's batch call, built on first use
         if law != "qp":
             self._qp = False
             form = Formulation("controller", law=CLOSED_FORMS[law], nu=prm.nu, eta=prm.eta, lambda_p=prm.lambda_p,
@@ -325,6 +326,23 @@ class Controller:
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
             rp = rdot_d + self.parameters.lambda_p * (r_d - ks.position)
         return self._numpy_done(ks, rp, q)
+
+    def step_batch(self, P: np.ndarray, r_d: np.ndarray, rdot_d: np.ndarray, qdot_prev: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """N independent steps in one call (N robots, or N candidate states of a planner): row i is
+        :meth:`step_to` at ``P[i]`` (platform/arm states, (N, 3+n)) toward ``r_d[i]`` [m] moving at
+        ``rdot_d[i]`` [m/s] ((N, 3) each), with the previous velocity ``qdot_prev[i]`` [rad/s]
+        ((N, 2+n); None: the first step of each). Through the kernel's batch driver
+        (:mod:`wdcmm_qp.kernels.batch_step`; the closed forms over all cores) where the controller
+        steps compiled, rows the kernel does not settle in numpy. Does not touch :attr:`qdot_prev`.
+
+        Returns:
+            (qdot (N, 2+n) [rad/s], certified (N,) bool).
+
+        Raises:
+            ConfigError: arrays of the wrong shape or not finite.
+        """
+        return step_batch(self, P, r_d, rdot_d, qdot_prev)
 
     def step_scaled(self, p: np.ndarray, q: np.ndarray, tangent: np.ndarray, feedback: np.ndarray
                     ) -> tuple[Step, float]:

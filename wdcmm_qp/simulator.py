@@ -39,6 +39,7 @@ from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot
+from .run_engines import QPRK4, RunSetup, default_compiled, pick
 from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
@@ -101,7 +102,7 @@ def simulate(
     kinematics: Kinematics | None = None,
     law: Law | None = None,
     law_options: dict[str, Any] | None = None,
-    compiled: bool = False,
+    compiled: bool | None = None,
     max_steps: int | None = MAX_STEPS,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
@@ -121,13 +122,14 @@ def simulate(
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
-        compiled: use generated C (:mod:`wdcmm_qp.kernels`; the same arrays): a closed-form
-            law's whole RK4 trajectory in one compiled loop (``compute_time`` then times the RK4
-            step), or under an adaptive integrator its rate in one compiled call
-            (:mod:`wdcmm_qp.adaptive`); a QP law's (and the clipped baseline's) RK4 trajectory in
-            one loop too, DAQP included
-            (:mod:`wdcmm_qp.kernels.qp_run`; another solver: the Python loop on the step data,
-            kinematics, eq. (4) and metric, in one compiled call).
+        compiled: run on generated C where a compiled engine applies (:mod:`wdcmm_qp.run_engines`;
+            the same arrays): a closed-form law's whole RK4 trajectory in one compiled loop
+            (``compute_time`` then times the RK4 step), or under an adaptive integrator its rate in
+            one compiled call; a QP law of the weighted objective without a damper (and the clipped
+            baseline) as one compiled RK4 loop, DAQP included (another solver: the Python loop on
+            the compiled step data). Elsewhere (other objectives, a damper, ``law=``) the Python
+            loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True unless
+            ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
 
@@ -158,15 +160,10 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
-    if compiled:
-        from .kernels.run import check_compilable
-
-        check_compilable(form, integrator, law)
-    if compiled and form.law == "qp":
-        from .kernels.run import compiled_qp_law
-
-        the_law = compiled_qp_law(robot, form, law_options or {})
-    else:
+    compiled = default_compiled(compiled)
+    engine, why_none = pick(form, integrator, law_given=law is not None) if compiled else (None, "")
+    the_law = engine.law(robot, form, law_options or {}) if engine is not None else None
+    if the_law is None:
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
@@ -190,35 +187,17 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
-    if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
-        from .kernels.run import run_compiled
-
-        res = run_compiled(robot, form, ref, p0, times, inner, params)
-        if res is not None:
-            return res
-        params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
-    elif compiled and form.law not in ("qp", "clipped"):
-        from .adaptive import run_adaptive
-
-        res, why = run_adaptive(robot, form, kin, ref, p0, times, params, integrator=integrator, rtol=rtol, atol=atol)
+    if engine is not None:  # a compiled engine; the Python loop below is the one fallback
+        setup = RunSetup(robot, form, kin, ref, p0, times, inner, params, integrator, rtol, atol, law_options or {})
+        res, why = engine.run(setup, the_law)
         if res is not None:
             return res
         params["kernel"] = {"fallback": why}
-    if compiled and form.law in ("qp", "clipped"):
-        from .kernels.qp_run import run_compiled_qp
-        from .kernels.run import compiled_qp_kinematics
-
-        res, why = run_compiled_qp(robot, form, the_law, ref, p0, times, inner, params)
-        if res is not None:
-            return res
-        if form.law == "qp":  # a new law: no events of the loop's try
-            the_law = compiled_qp_law(robot, form, law_options or {})
-            kin = compiled_qp_kinematics(robot, form, kin, the_law)
-            params["kernel"] = {"fallback": f"compiled QP loop not used: {why}; the step data compiled"}
-        else:
-            the_law = make_law(form, robot.n_q, robot=robot)
-            params["kernel"] = {"fallback": f"compiled loop not used: {why}"}
-        the_law.bind(dt=h)  # type: ignore[attr-defined]
+        if isinstance(engine, QPRK4):
+            the_law, kin = engine.python_law(setup)
+            the_law.bind(dt=h)
+    elif compiled:
+        params["kernel"] = {"fallback": why_none}
     state = {"qdot_prev": None}
 
     def rates(t: float, y: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -227,7 +206,7 @@ def simulate(
         q = np.concatenate((y[n_p:n_p + 2], y[3:n_p]))
         if scaled:  # the state's last entry is the progress tau along the path [s]
             r_d, tangent = ref.path(y[-1])
-            qdot, sigma = the_law.step(ks, tangent, lam * (r_d - ks.position), q=q,  # type: ignore[attr-defined]
+            qdot, sigma = the_law.step(ks, tangent, lam * (r_d - ks.position), q=q,  # type: ignore[attr-defined, union-attr]
                                        qdot_prev=state["qdot_prev"])
         else:
             r_d, v_d = ref(t, side)

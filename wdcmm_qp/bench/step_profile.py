@@ -87,7 +87,7 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     # QP + DAQP with box limits, along its own (uncompiled) run
     name = "wdcmm_qp_limits"
     form = load_formulation(name)
-    qrun = simulate(robot, name, task, kinematics=kin)
+    qrun = simulate(robot, name, task, kinematics=kin, compiled=False)
     ck = CompiledKinematics(robot, form, kin=kin)
     law_c = CompiledQPLaw(form, robot.n_q, robot=robot)
     law_p = make_law(form, robot.n_q, robot=robot)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from ..experiments.acceleration.runs import DEFAULT_TASKS, DEFAULT_VARIANTS, TASKS, VARIANTS
+from .common import add_compiled_args, use_compiled
 
 
 def _names(text: str) -> list[str]:
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_compiled_args(p)
     p.set_defaults(func=run)
 
 
@@ -52,6 +54,7 @@ def _check_steps(tasks: list[str] | None, dt: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    use_compiled(args)  # --no-compiled: every run of the command in the Python loop
     from ..experiments.acceleration import run_acceleration_experiment
     from ..infra.lock import deferred_lock
 

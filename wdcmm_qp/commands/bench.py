@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from .common import add_flags
+from .common import add_compiled_args, add_flags, use_compiled
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                   "--retry-failed": "recompute the records that crashed, timed out or failed (kept on resume)",
                   "--export-qpbenchmark": "also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set "
                                           "of these sets"})
+    add_compiled_args(p)
     p.set_defaults(func=run)
 
 
@@ -43,6 +44,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    use_compiled(args)  # --no-compiled: every run of the command in the Python loop
     from ..bench.runner import BenchConfig, run_benchmark
     from ..infra.lock import deferred_lock
 

@@ -107,3 +107,22 @@ def build_config(args: argparse.Namespace) -> tuple[RunConfig, Any]:
                           integrator=args.integrator, law_options=law_options(args),
                           max_steps=getattr(args, "max_steps", 0) or None)
     return cfg, cfg.check_start()
+
+
+def add_compiled_args(p: argparse.ArgumentParser) -> None:
+    """--no-compiled (run without generated C) and --compiled (the default; accepted for compatibility)."""
+    p.add_argument("--no-compiled", action="store_true",
+                   help="run without generated C (the Python loop; slower, the same results)")
+    p.add_argument("--compiled", action="store_true", help="run with generated C where it applies (the default)")
+
+
+def use_compiled(args: argparse.Namespace) -> bool:
+    """Whether the command runs compiled; ``--no-compiled`` also reaches the worker processes and every
+    ``simulate`` call of the command (``$WDCMM_QP_COMPILED = 0``, :mod:`wdcmm_qp.run_engines`).
+
+    Raises:
+        ConfigError: both --compiled and --no-compiled.
+    """
+    from ..run_engines import opt_out
+
+    return opt_out(bool(getattr(args, "no_compiled", False)), bool(getattr(args, "compiled", False)))

@@ -10,7 +10,7 @@ from ..errors import ConfigError
 from ..experiments.constrained.damper_sweep import FLOORS, GAINS
 from ..experiments.constrained.runs import SCHEMES, TASKS, VARIANTS
 from ..experiments.constrained.tolerance_sweep import KAPPAS
-from .common import add_max_steps_arg
+from .common import add_compiled_args, add_max_steps_arg, use_compiled
 
 
 def _names(text: str) -> list[str]:
@@ -49,10 +49,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kappas", type=_numbers, default=list(KAPPAS),
                    help="tracking tolerances for --tolerance-sweep [-] (default %(default)s)")
     add_max_steps_arg(p)
+    add_compiled_args(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    use_compiled(args)  # --no-compiled: every run of the command in the Python loop
     from ..config import make_run_config
     from ..experiments.constrained import run_constrained_experiment, run_damper_sweep
     from ..infra.lock import deferred_lock

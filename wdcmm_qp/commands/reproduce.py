@@ -22,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-replays", action="store_true", help="skip the runs' replay pages <run>.html")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.add_argument("--no-compiled", action="store_true",
+                   help="run without generated C (the Python loop; slower, the same results)")
+    p.add_argument("--compiled", action="store_true", help="run with generated C where it applies (the default)")
     p.set_defaults(func=run)
 
 
@@ -35,6 +38,10 @@ here: the paper package is not imported yet when the server starts)."""
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.no_compiled:  # every run of the command in the Python loop
+        from ..run_engines import opt_out
+
+        opt_out(args.no_compiled, args.compiled)
     from ..infra.parallel import available_cores, start_workers
 
     # the fork server's imports run while this process imports the library and checks the inputs

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from .common import add_model_args, add_solver_args, build_config
+from .common import add_compiled_args, add_model_args, add_solver_args, build_config, use_compiled
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,29 +14,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_model_args(p)
     add_solver_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
+    add_compiled_args(p)
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import ConfigError, SimulationError
+    from ..errors import SimulationError
     from ..formulation import ACCELERATION_LAWS
     from ..infra.files import check_out_dir, plain_name
     from ..infra.lock import OutputLock
     from ..simulator import simulate
 
+    compiled = use_compiled(args)
     cfg, kin = build_config(args)
     cfg.make_law()  # solver names and settings checked before anything is created
-    if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
-        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
     name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
     out = check_out_dir(args.out)  # created only when the run is written
     try:
         if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
             res = _simulate_acceleration(cfg, kin)
         else:
-            res = simulate(cfg, kinematics=kin, compiled=args.compiled)
+            res = simulate(cfg, kinematics=kin, compiled=compiled)
     except SimulationError as exc:
         if exc.result is not None:
             with OutputLock(out, command="wdcmm-qp simulate"):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_flags, add_max_steps_arg
+from .common import add_compiled_args, add_flags, add_max_steps_arg, use_compiled
 
 
 def _list(text: str) -> list[str]:
@@ -46,8 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(p, {"--quick": "the suite's small [quick] subset (two short trajectories, two formulations)",
                   "--overwrite": "replace a different suite run found in --out (otherwise refused)",
                   "--retry-failed": "recompute the runs that stopped early",
-                  "--no-compiled": "run without generated C (slower; the same results)",
                   "--no-progress": "no progress bar", "--no-plots": "skip the figure grids"})
+    add_compiled_args(p)
     add_max_steps_arg(p)
     p.set_defaults(func=run)
 
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_suite(args.formulations, args.robots, trajectory_files=args.trajectory, trajectories=args.only,
                     suite=args.suite, quick=args.quick, out=args.out, workers=args.workers,
                     scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite,
-                    retry_failed=args.retry_failed, compiled=not args.no_compiled, progress=not args.no_progress,
+                    retry_failed=args.retry_failed, compiled=use_compiled(args), progress=not args.no_progress,
                     plots=not args.no_plots, connect_timeout=args.connect_timeout, max_steps=args.max_steps or None,
                     log=lambda msg: print(msg, file=sys.stderr, flush=True))
     n_ok = sum(bool(r.get("success")) for r in res.records.values())

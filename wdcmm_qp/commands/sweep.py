@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_flags, add_model_args, parse_assignments
+from .common import add_compiled_args, add_flags, add_model_args, parse_assignments, use_compiled
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,8 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds to wait for the dask scheduler (default 5)")
     add_flags(p, {"--overwrite": "replace a different sweep found in --out (otherwise refused)",
                   "--retry-failed": "recompute the failed cells of a resumed sweep",
-                  "--no-progress": "no progress bar", "--no-plots": "skip the heatmaps",
-                  "--compiled": "run the cells with generated C (closed-form cells as batches; same table)"})
+                  "--no-progress": "no progress bar", "--no-plots": "skip the heatmaps"})
+    add_compiled_args(p)
     p.add_argument("--max-cells", type=int, default=MAX_CELLS, metavar="N",
                    help=f"refuse a sweep of more than N cells (default {MAX_CELLS}; 0: no cap)")
     p.set_defaults(func=run)
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
         dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
-        log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
+        log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=use_compiled(args),
         max_cells=args.max_cells or None, max_steps=args.max_steps or None,
     )
     print(f"{len(table)} cells ({len(table.failed)} failed): {out}/table.csv, table.json, summary.md"

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, SimulationError
+from ..errors import SimulationError
 from ..formulation import Formulation
 from ..result import SimulationResult
 from ..robot import Robot
@@ -25,25 +25,6 @@ from .functions import rk4_kernel
 from .trajectory import TrajectoryArrays, run_loop, schedule
 
 CLOSED_FORM_LAWS = ("mvn", "gradient_projection", "wdcmm")
-
-
-def check_compilable(form: Formulation, integrator: str, law: Any) -> None:
-    """Raise ConfigError unless a compiled run applies: a closed-form law (RK4, or an adaptive scipy
-    method through :mod:`wdcmm_qp.adaptive`), or a QP law of the weighted objective without damper
-    (:mod:`.qp_law`, RK4), built from the formulation."""
-    if form.law == "qp":
-        from .qp_law import check_qp_compilable
-
-        check_qp_compilable(form)
-    elif form.law not in (*CLOSED_FORM_LAWS, "clipped"):
-        raise ConfigError(f"compiled runs support the closed-form laws {list(CLOSED_FORM_LAWS)}, the clipped "
-                          f"baseline and QP laws, not law {form.law!r}", name="compiled", value=form.law)
-    if integrator != "rk4" and form.law not in CLOSED_FORM_LAWS:
-        raise ConfigError(f"compiled QP runs use the fixed-step rk4 integrator, not {integrator!r} (closed-form "
-                          "laws take an adaptive one too)", name="integrator", value=integrator)
-    if law is not None:
-        raise ConfigError("compiled runs build the law from the formulation; do not pass law=",
-                          name="law", value=type(law).__name__)
 
 
 def compiled_qp_law(robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:

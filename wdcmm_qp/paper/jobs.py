@@ -71,12 +71,11 @@ def _copy(files: tuple[Path, Path], out_dir: Path) -> tuple[Path, Path]:
 
 
 def _compiled(spec: RunSpec, opts: dict[str, Any]) -> bool:
-    """Whether a run goes through the compiled RK4 loop (closed-form laws under RK4; the same arrays
-    to <= 1e-10 rad, docs/performance.md)."""
-    from ..formulation import load_formulation
-    from ..kernels.run import CLOSED_FORM_LAWS
+    """Whether a run goes through a compiled engine (RK4 runs, unless ``$WDCMM_QP_COMPILED`` is
+    ``0``; :mod:`wdcmm_qp.run_engines`; the same arrays to <= 1e-10 rad, docs/performance.md)."""
+    from ..run_engines import default_compiled
 
-    return opts["integrator"] == "rk4" and load_formulation(spec.formulation).law in CLOSED_FORM_LAWS
+    return opts["integrator"] == "rk4" and default_compiled(None)
 
 
 def adaptive(spec: RunSpec, opts: dict[str, Any]) -> bool:

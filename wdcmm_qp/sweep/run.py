@@ -15,6 +15,7 @@ from ..formulation import Formulation
 from ..infra.files import atomic_write_text, check_out_dir
 from ..infra.lock import OutputLock
 from ..robot import Robot
+from ..run_engines import default_compiled
 from ..trajectories import Trajectory
 from .executors import Progress, check_executor_args, check_scheduler, connect_dask, run_dask, run_pool, run_serial
 from .grid import DEFAULT_ETA, DEFAULT_NU
@@ -50,7 +51,7 @@ def run_sweep(
     log: Callable[[str], None] | None = None,
     max_cells: int | None = MAX_CELLS,
     max_steps: int | None = MAX_STEPS,
-    compiled: bool = False,
+    compiled: bool | None = None,
 ) -> SweepTable:
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
@@ -79,9 +80,10 @@ def run_sweep(
         log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
         max_cells: refuse a sweep of more cells than this; max_steps: a cell's run of more steps
             (``None``: no cap; :mod:`wdcmm_qp.budget`).
-        compiled: run the cells with generated C (``simulate(..., compiled=True)``); cells of a
-            closed-form formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same
-            table (timing columns aside).
+        compiled: run the cells with generated C (``simulate(..., compiled=True)``; None, the
+            default: True unless ``$WDCMM_QP_COMPILED`` is ``0``); cells of a closed-form
+            formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same table (timing
+            columns aside).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
@@ -98,6 +100,7 @@ def run_sweep(
             if progress:
                 print(msg, file=sys.stderr)
     check_executor_args(workers, scheduler, dask, client, connect_timeout)
+    compiled = default_compiled(compiled)
     if isinstance(task, SweepSpec):
         refuse_with("SweepSpec", formulation=(formulation, "wdcmm"), nu=(nu, DEFAULT_NU), eta=(eta, DEFAULT_ETA),
                     solver=(solver, None), dt=(dt, 0.01), task_params=(task_params, None), robot=(robot, "wmsdm"),

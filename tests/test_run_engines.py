@@ -1,0 +1,53 @@
+"""Every shipped formulation runs with ``compiled=True`` (the default) and equals its Python run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wdcmm_qp import CircleTask, load_formulation, simulate
+from wdcmm_qp.formulation import ACCELERATION_LAWS, available_formulations
+from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
+
+ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+VELOCITY = [n for n in available_formulations() if load_formulation(n).law not in ACCELERATION_LAWS]
+
+
+@pytest.mark.parametrize("name", VELOCITY)
+def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
+    """1 s of the circle at the 8 s circle's speed (radius / 8): the compiled run (an engine, or the
+    Python loop where none applies, which then says why) against ``compiled=False``; arrays to 1e-9
+    relative to their size (measured: <= 2.6e-10, wdcmm_qp_accel, whose bound binds), the same events."""
+    task = CircleTask(duration=1.0, radius=CircleTask().radius / 8)
+    a = simulate(robot, name, task, kinematics=kin)  # the default: compiled
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
+    assert "kernel" in a.params and "kernel" not in b.params
+    engine, why = pick(load_formulation(name), "rk4", law_given=False)
+    if engine is None:  # the Python loop, and why
+        assert a.params["kernel"] == {"fallback": why}
+    else:
+        assert a.params["kernel"]["compiled"]
+    assert np.array_equal(a.t, b.t)
+    for k in ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        assert float(np.max(np.abs(x - y))) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))), k
+    assert {k: v for k, v in a.events.items()} == {k: v for k, v in b.events.items()}
+
+
+def test_engines_cover_the_fast_paths():
+    names = {e.name for e in ENGINES}
+    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_rk4"}
+    assert pick(load_formulation("wdcmm"), "rk4", law_given=False)[0].name == "closed_form_rk4"
+    assert pick(load_formulation("wdcmm"), "RK45", law_given=False)[0].name == "closed_form_adaptive"
+    assert pick(load_formulation("wdcmm_qp_limits"), "rk4", law_given=False)[0].name == "qp_rk4"
+    assert pick(load_formulation("wdcmm_clipped"), "rk4", law_given=False)[0].name == "qp_rk4"
+    engine, why = pick(load_formulation("wdcmm_qp_timescaled_limits"), "rk4", law_given=False)
+    assert engine is None and "time_scaled" in why
+    assert pick(load_formulation("wdcmm"), "rk4", law_given=True)[0] is None
+
+
+def test_default_compiled_reads_the_environment(monkeypatch):
+    monkeypatch.delenv(COMPILED_ENV, raising=False)
+    assert default_compiled(None) and not default_compiled(False) and default_compiled(True)
+    monkeypatch.setenv(COMPILED_ENV, "0")
+    assert not default_compiled(None) and default_compiled(True)

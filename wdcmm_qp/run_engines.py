@@ -1,0 +1,181 @@
+"""The ways a simulation runs, one small object each, and the choice among them.
+
+Every engine has one signature: :meth:`RunEngine.why_not` says why it does not apply to a run
+(None: it applies), :meth:`RunEngine.run` makes the run or returns ``(None, why)`` where it hands
+it back. :func:`wdcmm_qp.simulator.simulate` asks the engines of :data:`ENGINES` in order, takes
+the first that applies, and owns the one fallback: the Python loop (the simulator's own RK4 or
+scipy loop), with ``params["kernel"]["fallback"]`` saying why.
+
+* ``closed_form_rk4``: a closed-form law's whole RK4 trajectory in one compiled C loop
+  (:mod:`wdcmm_qp.kernels.run`);
+* ``closed_form_adaptive``: a closed-form law under a scipy method, its rate one compiled call
+  (:mod:`wdcmm_qp.adaptive`);
+* ``qp_rk4``: a QP law of the weighted objective without a damper, or the clipped baseline, as
+  one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
+  loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
+
+The other QP objectives (tracking-first, time-scaled) and the damper run in the Python loop.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .formulation import Formulation
+from .result import SimulationResult
+from .robot import Robot
+
+#: Environment variable: ``0`` makes ``compiled=None`` (the default) mean False.
+COMPILED_ENV = "WDCMM_QP_COMPILED"
+
+
+def default_compiled(compiled: bool | None) -> bool:
+    """``compiled`` itself, or for None the default: True unless ``$WDCMM_QP_COMPILED`` is ``0``
+    (how the commands' ``--no-compiled`` reaches their worker processes)."""
+    if compiled is not None:
+        return bool(compiled)
+    return os.environ.get(COMPILED_ENV, "1").strip() not in ("0", "false", "no", "off")
+
+
+def opt_out(no_compiled: bool, compiled: bool = False) -> bool:
+    """A command's ``--no-compiled`` (``compiled``: its no-op ``--compiled``): when given, every
+    ``simulate`` of this process and of its worker processes defaults to the Python loop
+    (``$WDCMM_QP_COMPILED = 0``). Returns whether the command runs compiled.
+
+    Raises:
+        ConfigError: both flags.
+    """
+    if not no_compiled:
+        return True
+    if compiled:
+        from .errors import ConfigError
+
+        raise ConfigError("give --compiled or --no-compiled, not both", name="--no-compiled", value=True)
+    os.environ[COMPILED_ENV] = "0"
+    return False
+
+
+@dataclass
+class RunSetup:
+    """What every engine is given: the validated run and its grid (as the simulator builds them)."""
+
+    robot: Robot
+    form: Formulation
+    kin: Any
+    ref: Any
+    p0: np.ndarray
+    times: list[float]
+    inner: dict[int, list[float]]
+    params: dict[str, Any]
+    integrator: str
+    rtol: float
+    atol: float
+    law_options: dict[str, Any]
+
+
+class RunEngine:
+    """One way of running a run (see module docstring)."""
+
+    name = ""
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def law(self, robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:
+        """The law the run (and its Python fallback) uses; None: the formulation's own."""
+        return None
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:  # pragma: no cover
+        raise NotImplementedError
+
+
+class ClosedFormRK4(RunEngine):
+    name = "closed_form_rk4"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .kernels.run import CLOSED_FORM_LAWS
+
+        return None if form.law in CLOSED_FORM_LAWS and integrator == "rk4" else "not a closed form under rk4"
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.run import run_compiled
+
+        res = run_compiled(s.robot, s.form, s.ref, s.p0, s.times, s.inner, s.params)
+        return res, "" if res is not None else "degenerate state of the partitioned eq. (4); SVD law used"
+
+
+class ClosedFormAdaptive(RunEngine):
+    name = "closed_form_adaptive"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .kernels.run import CLOSED_FORM_LAWS
+
+        return None if form.law in CLOSED_FORM_LAWS else "not a closed form"
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .adaptive import run_adaptive
+
+        return run_adaptive(s.robot, s.form, s.kin, s.ref, s.p0, s.times, s.params, integrator=s.integrator,
+                            rtol=s.rtol, atol=s.atol)
+
+
+class QPRK4(RunEngine):
+    name = "qp_rk4"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law not in ("qp", "clipped"):
+            return f"no compiled engine for law {form.law!r}"
+        if form.law == "qp" and (qp_objective(form) != "weighted" or form.tables.get("damper")):
+            return (f"the compiled QP loop covers the weighted objective without a damper; objective "
+                    f"{qp_objective(form)!r}{' with a damper' if form.tables.get('damper') else ''} runs in Python")
+        return None if integrator == "rk4" else f"the compiled QP loop integrates with rk4, not {integrator!r}"
+
+    def law(self, robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:
+        if form.law != "qp":
+            return None
+        from .kernels.run import compiled_qp_law
+
+        return compiled_qp_law(robot, form, law_options)
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.qp_run import run_compiled_qp
+
+        res, why = run_compiled_qp(s.robot, s.form, law, s.ref, s.p0, s.times, s.inner, s.params)
+        if res is not None:
+            return res, ""
+        return None, (f"compiled QP loop not used: {why}; the step data compiled" if s.form.law == "qp"
+                      else f"compiled loop not used: {why}")
+
+    def python_law(self, s: RunSetup) -> tuple[Any, Any]:
+        """A fresh law (no events of the loop's try) and the kinematics of the Python fallback."""
+        from .laws import make_law
+
+        if s.form.law == "qp":
+            from .kernels.run import compiled_qp_kinematics, compiled_qp_law
+
+            law = compiled_qp_law(s.robot, s.form, s.law_options)
+            return law, compiled_qp_kinematics(s.robot, s.form, s.kin, law)
+        return make_law(s.form, s.robot.n_q, robot=s.robot), s.kin
+
+
+#: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
+ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), QPRK4())
+
+
+def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:
+    """The first engine of :data:`ENGINES` that applies, or None and why none does."""
+    if law_given:
+        return None, "a law object was given: the Python loop runs it"
+    reasons = []
+    for e in ENGINES:
+        why = e.why_not(form, integrator)
+        if why is None:
+            return e, ""
+        reasons.append(why)
+    return None, reasons[-1]
