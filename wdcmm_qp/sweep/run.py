@@ -82,8 +82,8 @@ def run_sweep(
             (``None``: no cap; :mod:`wdcmm_qp.budget`).
         compiled: run the cells with generated C (``simulate(..., compiled=True)``; None, the
             default: True unless ``$WDCMM_QP_COMPILED`` is ``0``); cells of a closed-form
-            formulation then run as batches (:mod:`wdcmm_qp.kernels.batch`). Same table (timing
-            columns aside).
+            formulation then run as batches (:mod:`wdcmm_qp.batch`). Same table (timing columns
+            aside).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
