@@ -24,6 +24,10 @@ from .cache import Kernel, load_kernel
 from .functions import _LOADED, law_function, robot_description
 from .trajectory import _cdll, _dp
 
+#: Compiler flags of the closed form's batch kernel: OpenMP, and code for this machine's CPU
+#: (the cache key includes the flags and the machine).
+BATCH_FLAGS = ("-fopenmp", "-O3", "-march=native")
+
 DRIVER = """
 #include <stdlib.h>
 CASADI_SYMBOL_EXPORT int {name}_batch(const casadi_real* P, const casadi_real* REF, const casadi_real* prm,
@@ -68,7 +72,7 @@ def law_batch_kernel(robot: Robot, free: tuple[int, ...]) -> Kernel:
     if k is None:
         nout = 5 + robot.n_q + 1
         k = load_kernel("wdcmm_law_batch", desc, lambda name: law_function(robot, free, name),
-                        extra_c=_driver(robot, nout, True), flags=("-fopenmp",))
+                        extra_c=_driver(robot, nout, True), flags=BATCH_FLAGS)
         if k.library is None:  # no OpenMP (or no compiler): one thread
             k = load_kernel("wdcmm_law_batch1", desc, lambda name: law_function(robot, free, name),
                             extra_c=_driver(robot, nout, False))
