@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wdcmm_qp import CircleTask, load_formulation, simulate
+from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.formulation import ACCELERATION_LAWS, available_formulations
 from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
 
@@ -19,8 +19,14 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
     Python loop where none applies, which then says why) against ``compiled=False``; arrays to 1e-9
     relative to their size (measured: <= 2.6e-10, wdcmm_qp_accel, whose bound binds), the same events."""
     task = CircleTask(duration=1.0, radius=CircleTask().radius / 8)
+    try:
+        b = simulate(robot, name, task, kinematics=kin, compiled=False)
+    except ConfigError as exc:  # a formulation for other robots (e.g. URDF limits): refused the same way
+        with pytest.raises(ConfigError) as ei:
+            simulate(robot, name, task, kinematics=kin)
+        assert str(ei.value) == str(exc)
+        return
     a = simulate(robot, name, task, kinematics=kin)  # the default: compiled
-    b = simulate(robot, name, task, kinematics=kin, compiled=False)
     assert "kernel" in a.params and "kernel" not in b.params
     engine, why = pick(load_formulation(name), "rk4", law_given=False)
     if engine is None:  # the Python loop, and why
