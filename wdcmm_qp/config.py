@@ -39,6 +39,7 @@ from pydantic import (
 from .budget import MAX_STEPS, check_cap, check_step_count
 from .errors import ConfigError
 from .formulation import ACCELERATION_LAWS, ACCELERATION_PARAMETERS, PARAMETERS, Formulation, load_formulation
+from .infra.suggest import did_you_mean
 from .robot import Robot, load_robot
 from .trajectories import Trajectory, make_trajectory
 
@@ -118,7 +119,8 @@ class RunConfig(BaseModel):
     @classmethod
     def _integrator(cls, v: str) -> str:
         if v not in INTEGRATORS:
-            raise ConfigError(f"unknown integrator {v!r}; known: {list(INTEGRATORS)}", name="integrator", value=v)
+            raise ConfigError(f"unknown integrator {v!r}{did_you_mean(v, INTEGRATORS)}; known: {list(INTEGRATORS)}",
+                              name="integrator", value=v)
         return v
 
     @model_validator(mode="after")
@@ -152,6 +154,13 @@ class RunConfig(BaseModel):
 
         if self.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
             from .acceleration.make import make_acceleration_law as make_law  # type: ignore[assignment]
+        if self.formulation.law == "mpc":  # the predictive law: its kernel built, its grid checked against dt
+            from .mpc.law import PredictiveLaw
+            from .mpc.simulation import check_run
+
+            predictive = PredictiveLaw(self.formulation, self.robot)
+            check_run(self, predictive)
+            return predictive
         try:
             law = make_law(self.formulation, self.robot.n_q, robot=self.robot, **self.law_options)
         except ImportError as exc:
@@ -217,8 +226,8 @@ def _with_params(form: Formulation, params: Mapping[str, Any], what: str) -> For
     known = ACCELERATION_PARAMETERS if form.law in ACCELERATION_LAWS else PARAMETERS
     unknown = sorted(set(params) - set(known))
     if unknown:
-        raise ConfigError(f"unknown formulation parameters {unknown}; known: {list(known)}", name=what,
-                          value=unknown)
+        raise ConfigError(f"unknown formulation parameters {unknown}{did_you_mean(unknown[0], known)}; known: "
+                          f"{list(known)}", name=what, value=unknown)
     over = dict(params)
     if isinstance(over.get("Lambda"), list):
         over["Lambda"] = tuple(over["Lambda"])
@@ -268,7 +277,10 @@ def make_run_config(
         params: formulation parameters over the file's (names of :data:`~wdcmm_qp.formulation.PARAMETERS`).
         task_params: trajectory parameters (for a task given as text); without ``theta0``, a robot
             with a home pose (:attr:`Robot.home`) starts there.
-        dt: step [s]. integrator: one of :data:`INTEGRATORS`. rtol, atol: adaptive tolerances.
+        dt: step [s].
+        integrator: one of :data:`INTEGRATORS`.
+        rtol: relative tolerance of an adaptive integrator.
+        atol: absolute tolerance of an adaptive integrator.
         law_options: the QP layer's options (:class:`SolverOptions` fields: ``solver``, ``settings``,
             ``warm_start``, ``fallback``).
         max_steps: refuse a run of more steps (duration / dt) than this; ``None`` (CLI 0) lifts the cap.
@@ -299,8 +311,8 @@ def make_run_config(
     else:
         unknown = sorted(set(law_options or {}) - set(LAW_OPTIONS))
         if unknown:
-            raise ConfigError(f"unknown law options {unknown}; known: {list(LAW_OPTIONS)}", name="law_options",
-                              value=unknown)
+            raise ConfigError(f"unknown law options {unknown}{did_you_mean(unknown[0], LAW_OPTIONS)}; known: "
+                              f"{list(LAW_OPTIONS)}", name="law_options", value=unknown)
         try:
             opts = SolverOptions(**dict(law_options or {}))
         except ValidationError as exc:

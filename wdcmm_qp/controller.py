@@ -32,6 +32,7 @@ import numpy as np
 from .compiled_step import law_engine, qp_engine, step_batch
 from .errors import ConfigError
 from .formulation import Formulation
+from .infra.suggest import checked_keywords
 from .kernels.cache import notice
 from .kinematics import Kinematics
 from .laws import ClosedFormLaw
@@ -41,13 +42,15 @@ from .qp.limits import parse_limits
 from .robot import Robot
 
 
+@checked_keywords
 @dataclass(frozen=True, kw_only=True)
 class Parameters:
     """The scheme's parameters (paper eq. (4), Table I); validated like a formulation file's.
 
     Attributes:
         nu: null-space gain [-]. eta: damping coefficient [-] (0: Scheme 1).
-        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1) or 2+n numbers.
+        lambda_p: position feedback gain [1/s]. Lambda: ``"arm"`` = diag(0, 0, 1, ..., 1), ``"limits"`` =
+            1 / each coordinate's velocity limit (the controller's VelocityLimit, in numbers), or 2+n numbers.
     """
 
     nu: float = 6.0
@@ -56,7 +59,8 @@ class Parameters:
     Lambda: str | tuple[float, ...] = "arm"
 
     def __post_init__(self) -> None:
-        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=self.Lambda)
+        lam = "arm" if self.Lambda == "limits" else self.Lambda  # "limits" is resolved against the controller's
+        Formulation("parameters", nu=self.nu, eta=self.eta, lambda_p=self.lambda_p, Lambda=lam)
 
 
 class _Limit:
@@ -72,6 +76,7 @@ class _Limit:
         return parse_limits(self.table(), q.size - 2, robot=robot).box(q, qdot_prev, dt)
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class VelocityLimit(_Limit):
     """``|phidot| <= wheel`` [rad/s], ``|thetadot| <= joint`` [rad/s] ([m/s] for a prismatic joint)
@@ -85,6 +90,7 @@ class VelocityLimit(_Limit):
         return {k: v for k, v in (("wheel_velocity", self.wheel), ("joint_velocity", self.joint)) if v is not None}
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class JointPositionLimit(_Limit):
     """Joint positions as velocity bounds ``gain (limit - theta)`` [1/s * rad] (or [1/s * m]), clamped
@@ -98,6 +104,7 @@ class JointPositionLimit(_Limit):
         return {"joint_position": {"gain": self.gain, "lower": self.lower, "upper": self.upper}}
 
 
+@checked_keywords
 @dataclass(frozen=True)
 class AccelerationLimit(_Limit):
     """``|qdot_k - qdot_{k-1}| <= a_max dt`` [rad/s^2]; ``initial_velocity``: ``"zero"`` (start at
@@ -108,6 +115,21 @@ class AccelerationLimit(_Limit):
 
     def table(self) -> dict[str, Any]:
         return {"acceleration": self.a_max, "initial_velocity": self.initial_velocity}
+
+
+def limits_table(limits: list[_Limit] | tuple[_Limit, ...]) -> dict[str, Any]:
+    """The ``[limits]`` table of limit objects (the same kind twice refused)."""
+    table: dict[str, Any] = {}
+    for lim in limits:
+        if not isinstance(lim, _Limit):
+            raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
+                              value=lim)
+        part = lim.table()
+        clash = set(part) & set(table) - {"initial_velocity"}
+        if clash:
+            raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
+        table.update(part)
+    return table
 
 
 def _task_vector(v: Any, name: str) -> np.ndarray:
@@ -150,6 +172,7 @@ class Step:
 CLOSED_FORMS = {"wdcmm": "wdcmm", "scheme1": "wdcmm", "mvn": "mvn", "gradient_projection": "gradient_projection"}
 
 
+@checked_keywords
 class Controller:
     """Paper eq. (4) as a QP (any objective), or a closed form, one call per control step (module docstring).
 
@@ -163,7 +186,8 @@ class Controller:
     ``"kernel"``, ``"data"`` (the QP law on the compiled step data: another solver) or ``"numpy"``.
 
     Args:
-        robot: the robot. parameters: :class:`Parameters`.
+        robot: the robot.
+        parameters: the scheme's :class:`Parameters` (paper eq. (4), Table I; None: the defaults).
         solver: QP solver name (explicit for ``law="qp"``; see ``wdcmm_qp.qp.backends.available_solvers()``).
         law: ``"qp"`` (paper eq. (4) as a QP with limits), or a closed form without limits:
             ``"wdcmm"`` (paper eq. (4)), ``"scheme1"`` (eq. (4) with eta = 0), ``"mvn"``
@@ -174,7 +198,9 @@ class Controller:
         tracking_tolerance: with ``objective="tracking_first"``: each constrained step tracks at most
             (1 + tracking_tolerance) times worse than the best the limits allow [-] (0: strict).
         dt: control period [s], for the acceleration bound.
-        settings, warm_start, fallback: as in the formulation's ``[solver]`` / ``[fallback]`` tables.
+        settings: solver settings, as in the formulation's ``[solver] settings`` table.
+        warm_start: keep the solver workspace warm between steps, as ``[solver] warm_start``.
+        fallback: what a failed step does (``"raise"``, ``"clip"``, ``"zero"``), as ``[fallback] policy``.
         compiled: use the compiled step where it applies (default); False: always numpy.
 
     Raises:
@@ -208,16 +234,7 @@ class Controller:
         elif solver is None:
             raise ConfigError("a QP controller needs an explicit solver= (e.g. 'daqp'; see "
                               "wdcmm_qp.qp.backends.available_solvers())", name="solver", value=None)
-        table: dict[str, Any] = {}
-        for lim in limits:
-            if not isinstance(lim, _Limit):
-                raise ConfigError(f"limits must be limit objects (VelocityLimit, ...), got {lim!r}", name="limits",
-                                  value=lim)
-            part = lim.table()
-            clash = set(part) & set(table) - {"initial_velocity"}
-            if clash:
-                raise ConfigError(f"limit {sorted(clash)} given twice", name="limits", value=sorted(clash))
-            table.update(part)
+        table = limits_table(limits)
         if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt)
                                or dt <= 0):
             raise ConfigError(f"dt must be a finite positive period [s], got {dt!r}", name="dt", value=dt)

@@ -99,6 +99,9 @@ def make_law(formulation: Formulation, n_q: int, *, robot: Any = None, **kw: Any
         from .qp import make_qp_law  # the QP layer; imported lazily (it is the heavier part)
 
         return make_qp_law(formulation, n_q, robot=robot, **kw)
+    if formulation.law == "mpc":
+        raise ConfigError(f"formulation {formulation.name!r} is predictive (law 'mpc'): run it with wdcmm_qp.simulate "
+                          "or wdcmm_qp.PredictiveController", name="law", value=formulation.law)
     if formulation.law == "clipped":
         if kw:
             raise ConfigError(f"options {sorted(kw)} apply only to QP formulations", name="options",

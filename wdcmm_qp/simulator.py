@@ -35,6 +35,7 @@ from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
+from .infra.progress import tick
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
@@ -105,6 +106,9 @@ def simulate(
     law_options: dict[str, Any] | None = None,
     compiled: bool | None = None,
     max_steps: int | None = MAX_STEPS,
+    plant: str | None = None,
+    control_dt: float | None = None,
+    plant_settings: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -119,7 +123,8 @@ def simulate(
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
-        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        rtol: relative tolerance of an adaptive integrator (ignored by RK4).
+        atol: absolute tolerance of an adaptive integrator (ignored by RK4).
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
@@ -133,6 +138,12 @@ def simulate(
             ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
+        plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with
+            ``"mujoco"`` or a ``control_dt`` the run is the sampled loop of :mod:`wdcmm_qp.sampled`
+            (the law at the control rate, zero-order hold, the state measured from the plant).
+        control_dt: control period [s] of the sampled loop (default ``dt``); ``None`` with the
+            kinematic plant: the law evaluated continuously inside the integrator.
+        plant_settings: the MuJoCo plant's ``[plant]`` table (:mod:`wdcmm_qp.physics.settings`).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -152,6 +163,14 @@ def simulate(
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
                               integrator=integrator, rtol=rtol, atol=atol, law_options=law_options,
                               max_steps=max_steps)
+    if plant not in (None, "kinematic") or control_dt is not None or plant_settings is not None:
+        from .sampled import simulate_sampled
+
+        if compiled is True or law is not None:
+            raise ConfigError("the sampled loop (plant / control_dt) runs the formulation's law itself; compiled= and "
+                              "law= do not apply", name="plant", value=plant)
+        return simulate_sampled(cfg, plant=plant or "kinematic", control_dt=control_dt, plant_settings=plant_settings,
+                                kinematics=kinematics)
     robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
     rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm
@@ -162,12 +181,18 @@ def simulate(
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
     compiled = default_compiled(compiled)
-    engine, why_none = pick(form, integrator, law_given=law is not None) if compiled else (None, "")
+    engine, why_none = (pick(form, integrator, law_given=law is not None) if compiled and form.law != "mpc"
+                        else (None, ""))  # the predictive law always runs its own compiled kernel
     the_law = engine.law(robot, form, law_options or {}) if engine is not None else None
-    if the_law is None:
+    if the_law is None and form.law == "mpc" and law is None:  # the predictive law (wdcmm_qp.mpc)
+        from .mpc.law import PredictiveLaw
+
+        the_law = PredictiveLaw(form, robot, kinematics=kin)
+    elif the_law is None:
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
+    timed = bool(getattr(the_law, "timed", False))  # a law of time (a replayed plan) is also given t and side
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
@@ -185,6 +210,10 @@ def simulate(
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if form.law == "mpc":  # sampled: each command held over its step (wdcmm_qp.mpc.simulation)
+        from .mpc.simulation import simulate_mpc
+
+        return simulate_mpc(cfg, the_law, kin, ref, times, inner, rec, params)  # type: ignore[arg-type]
     if engine is not None:  # a compiled engine; the Python loop below is the one fallback
         setup = RunSetup(robot, form, kin, ref, p0, times, inner, params, integrator, rtol, atol, law_options or {})
         res, why = engine.run(setup, the_law)
@@ -208,7 +237,8 @@ def simulate(
                                        qdot_prev=state["qdot_prev"])
         else:
             r_d, v_d = ref(t, side)
-            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
+            kw = {"t": t, "side": side} if timed else {}
+            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"], **kw)
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
         ydot = np.concatenate((kin.platform_rates(p[2], qdot), qdot[:2]))
@@ -224,6 +254,7 @@ def simulate(
         if scaled:
             info["progress_tau"] = float(y[-1])
         rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return ydot
 
     y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]
