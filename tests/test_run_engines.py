@@ -27,17 +27,20 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
         assert str(ei.value) == str(exc)
         return
     a = simulate(robot, name, task, kinematics=kin)  # the default: compiled
-    assert "kernel" in a.params and "kernel" not in b.params
-    engine, why = pick(load_formulation(name), "rk4", law_given=False)
-    if engine is None:  # the Python loop, and why
-        assert a.params["kernel"] == {"fallback": why}
-    else:
-        assert a.params["kernel"]["compiled"]
+    if load_formulation(name).law != "mpc":  # the predictive law runs its own kernel either way
+        assert "kernel" in a.params and "kernel" not in b.params
+        engine, why = pick(load_formulation(name), "rk4", law_given=False)
+        if engine is None:  # the Python loop, and why
+            assert a.params["kernel"] == {"fallback": why}
+        else:
+            assert a.params["kernel"]["compiled"]
     assert np.array_equal(a.t, b.t)
     for k in ARRAYS:
         x, y = getattr(a, k), getattr(b, k)
         assert float(np.max(np.abs(x - y))) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))), k
-    assert {k: v for k, v in a.events.items()} == {k: v for k, v in b.events.items()}
+    timing = ("replan_ms_median", "replan_ms_p99", "replan_ms_max")  # the predictive law's wall times
+    assert {k: v for k, v in a.events.items() if k not in timing} == \
+        {k: v for k, v in b.events.items() if k not in timing}
 
 
 def test_engines_cover_the_fast_paths():
