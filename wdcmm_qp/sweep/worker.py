@@ -107,7 +107,7 @@ def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[
         with np.errstate(all="ignore"):
             cfg = common["config"]
             results = simulate_batch(cfg.robot, cfg.formulation, cfg.task, cells, dt=cfg.dt)
-    except WdcmmError:  # bad input for every cell: each record says why
+    except Exception:  # noqa: BLE001 - bad input, a bug, a broken worker: each cell's own record says which
         return [run_cell(common, nu, eta) for nu, eta in cells]
     per_cell = (time.perf_counter() - t0) / max(1, len(cells))
     return [run_cell(common, nu, eta, result=r, wall_s=per_cell) for (nu, eta), r in zip(cells, results, strict=True)]
