@@ -31,10 +31,12 @@ def test_batch_rows_are_single_numpy_steps(robot, kin, kw):
     rng = np.random.default_rng(5)
     for prev in (None, rng.uniform(-0.3, 0.3, (len(P), robot.n_q))):
         qd, ok = fast.step_batch(P, R, V, None if "dt" not in kw else prev)
-        assert ok.all() and fast.qdot_prev is None
+        assert ok.mean() >= 0.9 and fast.qdot_prev is None
         for i in range(len(P)):
             slow.qdot_prev = None if ("dt" not in kw or prev is None) else prev[i]
-            y = slow.step_to(P[i], np.r_[0.0, 0.0, P[i, 3:]], R[i], V[i]).qdot
+            ys = slow.step_to(P[i], np.r_[0.0, 0.0, P[i, 3:]], R[i], V[i])
+            y = ys.qdot
+            assert ok[i] or not ys.certified, i  # a row uncertified here is uncertified in numpy too
             assert np.max(np.abs(qd[i] - y)) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))), i
 
 

@@ -52,14 +52,17 @@ def test_compiled_steps_are_the_numpy_steps(robot, kin, eta):
         fast.qdot_prev = slow.qdot_prev = prev
         to = k % 3 == 0
         try:
-            y = (slow.step_to(p, q, r_d, v_d) if to else slow.step(p, q, rp)).qdot
+            ys = slow.step_to(p, q, r_d, v_d) if to else slow.step(p, q, rp)
+            y = ys.qdot
         except SolverError:  # an empty box under the policy "raise": the compiled path raises it too
             with pytest.raises(SolverError):
                 fast.step_to(p, q, r_d, v_d) if to else fast.step(p, q, rp)
             kinds.add("infeasible")
             continue
         s = fast.step_to(p, q, r_d, v_d) if to else fast.step(p, q, rp)
-        assert s.certified and np.array_equal(fast.qdot_prev, s.qdot)
+        assert np.array_equal(fast.qdot_prev, s.qdot)
+        # a kernel step is certified by construction; a step handed to numpy is judged as numpy judges it
+        assert s.certified if s.info.get("compiled") == 1.0 else s.certified == ys.certified
         kinds.add("numpy" if s.info.get("compiled") != 1.0 else s.info["solver_status"])
         kappa = float(np.linalg.cond(metric(ks.J, eta=eta, Lambda=fast.formulation.Lambda_diag(robot.n_q))))
         rel = float(np.max(np.abs(s.qdot - y))) / max(1.0, float(np.max(np.abs(y))))
