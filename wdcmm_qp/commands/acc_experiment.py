@@ -6,26 +6,18 @@ from __future__ import annotations
 import argparse
 
 from ..experiments.acceleration.runs import DEFAULT_TASKS, DEFAULT_VARIANTS, TASKS, VARIANTS
-from .common import add_compiled_args, use_compiled
-
-
-def _names(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
+from .common import add_compiled_args, add_experiment_args, comma_names, use_compiled
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("acc-experiment", help="velocity level vs acceleration level (closed form, QP with "
                        "acceleration and velocity limits) on the circle and the V")
     p.add_argument("--out", default="results/acc_experiment", help="output directory")
-    p.add_argument("--tasks", type=_names, default=None,
+    p.add_argument("--tasks", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(TASKS)} (default {','.join(DEFAULT_TASKS)})")
-    p.add_argument("--variants", type=_names, default=None,
+    p.add_argument("--variants", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(VARIANTS)} (default {','.join(DEFAULT_VARIANTS)})")
-    p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
-    p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
+    add_experiment_args(p)
     add_compiled_args(p)
     p.set_defaults(func=run)
 

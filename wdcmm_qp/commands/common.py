@@ -130,3 +130,26 @@ def use_compiled(args: argparse.Namespace) -> bool:
     from ..run_engines import opt_out
 
     return opt_out(bool(getattr(args, "no_compiled", False)), bool(getattr(args, "compiled", False)))
+
+
+def comma_names(text: str) -> list[str]:
+    """An argparse type: the names of a comma-separated list (blanks dropped)."""
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def comma_numbers(text: str) -> list[float]:
+    """An argparse type: the numbers of a comma-separated list."""
+    try:
+        return [float(s) for s in comma_names(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a comma-separated list of numbers, got {text!r}") from None
+
+
+def add_experiment_args(p: argparse.ArgumentParser) -> None:
+    """The options every experiment over simulated runs takes: the QP solver, the step, the worker
+    processes, the figures and the progress bar."""
+    p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
+    p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")

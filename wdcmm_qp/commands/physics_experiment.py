@@ -5,16 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-
-def _names(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
-
-
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(s) for s in _names(text)]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
+from .common import comma_names, comma_numbers
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,11 +14,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("physics-experiment", help="the velocity-level laws on the MuJoCo plant (needs the extra "
                        "physics), next to the kinematic runs")
     p.add_argument("--out", default="results/physics_experiment", help="output directory")
-    p.add_argument("--laws", type=_names, default=None,
+    p.add_argument("--laws", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(LAWS)} (default: those the sampled loop runs)")
-    p.add_argument("--tasks", type=_names, default=None, help=f"comma-separated subset of {list(TASKS)}")
-    p.add_argument("--actuators", type=_names, default=None, help=f"comma-separated subset of {list(ACTUATORS)}")
-    p.add_argument("--frictions", type=_floats, default=None,
+    p.add_argument("--tasks", type=comma_names, default=None, help=f"comma-separated subset of {list(TASKS)}")
+    p.add_argument("--actuators", type=comma_names, default=None, help=f"comma-separated subset of {list(ACTUATORS)}")
+    p.add_argument("--frictions", type=comma_numbers, default=None,
                    help=f"comma-separated subset of {list(FRICTIONS)} (wheel-floor sliding friction)")
     p.add_argument("--control-dt", type=float, default=0.01, help="control period [s] (default 0.01)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")

@@ -10,46 +10,31 @@ from ..errors import ConfigError
 from ..experiments.constrained.damper_sweep import FLOORS, GAINS
 from ..experiments.constrained.runs import SCHEMES, TASKS, VARIANTS
 from ..experiments.constrained.tolerance_sweep import KAPPAS
-from .common import add_compiled_args, add_max_steps_arg, use_compiled
-
-
-def _names(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
-
-
-def _numbers(text: str) -> list[float]:
-    try:
-        return [float(s) for s in _names(text)]
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"a comma-separated list of numbers, got {text!r}") from exc
+from .common import add_compiled_args, add_experiment_args, add_max_steps_arg, comma_names, comma_numbers, use_compiled
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("qp-experiment", help="circle and V under velocity limits: closed form, clipping, "
                        "weighted / tracking-first / time-scaled QP")
     p.add_argument("--out", default="results/qp_experiment", help="output directory")
-    p.add_argument("--tasks", type=_names, default=None,
+    p.add_argument("--tasks", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(TASKS)} (default all; the damper sweep: circle)")
-    p.add_argument("--schemes", type=_names, default=None,
+    p.add_argument("--schemes", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(SCHEMES)} (default all; the damper sweep: wdcmm)")
-    p.add_argument("--variants", type=_names, default=None,
+    p.add_argument("--variants", type=comma_names, default=None,
                    help=f"comma-separated subset of {list(VARIANTS)} (default all)")
     p.add_argument("--no-plan", action="store_true",
                    help="skip the whole-task plan rows (wdcmm_qp.planning; cached in --out, minutes when not)")
-    p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
-    p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
+    add_experiment_args(p)
     p.add_argument("--damper-sweep", action="store_true",
                    help="run the tracking-first QP over damper floor x gain instead of the experiment")
-    p.add_argument("--floors", type=_numbers, default=list(FLOORS),
+    p.add_argument("--floors", type=comma_numbers, default=list(FLOORS),
                    help="damper floors for --damper-sweep, fractions of w_arm(0) (default %(default)s)")
-    p.add_argument("--gains", type=_numbers, default=list(GAINS),
+    p.add_argument("--gains", type=comma_numbers, default=list(GAINS),
                    help="damper gains for --damper-sweep [1/s] (default %(default)s)")
     p.add_argument("--tolerance-sweep", action="store_true",
                    help="run the tracking-first QP over tracking tolerances kappa instead of the experiment")
-    p.add_argument("--kappas", type=_numbers, default=list(KAPPAS),
+    p.add_argument("--kappas", type=comma_numbers, default=list(KAPPAS),
                    help="tracking tolerances for --tolerance-sweep [-] (default %(default)s)")
     add_max_steps_arg(p)
     add_compiled_args(p)
