@@ -190,7 +190,7 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     """Load a formulation by shipped name (``"mvn"``, ``"scheme1"``, ``"wdcmm"``, ...) or TOML path.
 
     Raises:
-        ConfigError: unknown name, unreadable or malformed file, bad parameter value.
+        ConfigError: unknown name, unreadable, malformed or empty file, bad parameter value.
     """
     if isinstance(name_or_path, Formulation):
         return name_or_path
@@ -201,15 +201,17 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
         if not path.is_file():
             raise ConfigError(f"unknown formulation {s!r}; shipped: {available_formulations()}, "
                               "or give a .toml path", name="formulation", value=s)
+    from .infra.inputs import read_input_text
+
+    text = read_input_text(path, what="formulation file")
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read formulation file {str(path)!r}: {exc}", name="formulation",
-                          value=s) from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        what = "UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "valid TOML"
-        raise ConfigError(f"formulation file {str(path)!r} is not {what}: {exc}",
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise ConfigError(f"formulation file {str(path)!r} is not valid TOML: {exc}",
                           name="formulation", value=s) from None
+    if not data:
+        raise ConfigError(f"formulation file {str(path)!r} is empty: give at least law = \"...\"",
+                          name="formulation", value=s)
     params = data.pop("parameters", {})
     if not isinstance(params, dict):
         raise ConfigError(f"formulation {str(path)!r}: [parameters] must be a table, got {params!r}",

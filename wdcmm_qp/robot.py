@@ -142,7 +142,8 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
 
     Raises:
         ModelError: the file cannot be parsed, a frame is missing, the frames are not connected,
-            or a joint type other than revolute / continuous / fixed lies on the chain.
+            the joints above ``ee_frame`` form a cycle, or a joint type other than revolute /
+            continuous / fixed lies on the chain.
     """
     try:
         root = ET.parse(urdf_path).getroot()
@@ -162,13 +163,19 @@ def parse_chain(urdf_path: Path, base_frame: str, ee_frame: str) -> tuple[JointS
             by_child[str(child.get("link"))] = j
     chain_el: list[ET.Element] = []
     link = ee_frame
+    seen = {link}
     while link != base_frame:
         jel = by_child.get(link)
         if jel is None:
             raise ModelError(f"{urdf_path}: ee_frame {ee_frame!r} is not below base_frame {base_frame!r}")
-        chain_el.append(jel)
         parent = jel.find("parent")
-        link = str(parent.get("link")) if parent is not None else ""
+        up = str(parent.get("link")) if parent is not None else ""
+        if up in seen:
+            raise ModelError(f"{urdf_path}: the joints above ee_frame {ee_frame!r} form a cycle (joint "
+                             f"{jel.get('name')!r} leads back to link {up!r}); a URDF is a tree")
+        seen.add(up)
+        chain_el.append(jel)
+        link = up
     chain: list[JointSpec] = []
     for j in reversed(chain_el):
         name = str(j.get("name"))
@@ -267,9 +274,12 @@ def load_robot(
             known = sorted(f.stem for f in ROBOTS_DIR.glob("*.toml"))
             raise ConfigError(f"unknown robot {str(name_or_path)!r}; shipped robots: {known}, "
                               "or give a .toml / .urdf path", name="robot", value=name_or_path)
+        from .infra.inputs import read_input_text
+
+        text = read_input_text(toml_path, what="robot file")
         try:
-            spec = tomllib.loads(toml_path.read_text())
-        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            spec = tomllib.loads(text)
+        except (tomllib.TOMLDecodeError, RecursionError) as exc:
             raise ModelError(f"cannot parse robot file {str(toml_path)!r}: {type(exc).__name__}: {exc}") from None
         spec_dir = toml_path.parent
         _check_spec(spec, toml_path)

@@ -13,9 +13,15 @@ if TYPE_CHECKING:
 
 
 def parse_value(text: str) -> Any:
-    """A KEY=VALUE value: JSON if it parses (numbers, lists, true/false), else the string."""
+    """A KEY=VALUE value: JSON if it parses (numbers, lists, true/false), else the string.
+
+    Raises:
+        ConfigError: JSON nested deeper than :data:`wdcmm_qp.infra.inputs.MAX_NESTING`.
+    """
+    from ..infra.inputs import loads_json
+
     try:
-        return json.loads(text)
+        return loads_json(text, what="a KEY=VALUE value")
     except json.JSONDecodeError:
         return text
 

@@ -47,7 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                   "--overwrite": "replace a different suite run found in --out (otherwise refused)",
                   "--retry-failed": "recompute the runs that stopped early",
                   "--no-compiled": "run without generated C (slower; the same results)",
-                  "--no-progress": "no progress bar", "--no-plots": "skip the figure grids"})
+                  "--no-progress": "no progress bar", "--no-plots": "skip the figure grids",
+                  "--allow-code": "let a trajectory file's kind import and run Python code (module:function, "
+                                  "file.py:function); refused otherwise"})
     add_max_steps_arg(p)
     p.set_defaults(func=run)
 
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                     scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite,
                     retry_failed=args.retry_failed, compiled=not args.no_compiled, progress=not args.no_progress,
                     plots=not args.no_plots, connect_timeout=args.connect_timeout, max_steps=args.max_steps or None,
-                    log=lambda msg: print(msg, file=sys.stderr, flush=True))
+                    allow_code=args.allow_code, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     n_ok = sum(bool(r.get("success")) for r in res.records.values())
     print(f"{len(res.records)} runs ({n_ok} successes, {len(res.failed)} stopped early): {args.out}/report.md, "
           "results.json, leaderboard.csv" + ("" if args.no_plots else ", errors.png, w_arm.png"))

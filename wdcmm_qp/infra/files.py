@@ -22,7 +22,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import ConfigError, OutputError
-from .lock import take_deferred
+from .lock import check_unlocked, take_deferred
 from .manifest import check_target, record
 
 NonFinite = Literal["text", "null"]
@@ -61,13 +61,41 @@ def json_text(doc: Any, *, indent: int | None = 1, nonfinite: NonFinite = "text"
     return text + "\n" if indent is not None else text
 
 
+NAME_MAX = 255
+"""The longest file or folder name most file systems take [bytes]."""
+
+
+def check_path_text(p: Path, what: str = "output directory") -> None:
+    """Refuse a path with a NUL byte or a component longer than :data:`NAME_MAX` bytes (ENAMETOOLONG).
+
+    Raises:
+        OutputError: naming the path and the component.
+    """
+    text = str(p)
+    if "\0" in text:
+        raise OutputError(f"{what} {text!r} contains a NUL byte")
+    for part in p.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise OutputError(f"{what} {text[:80]!r}...: the component {part[:40]!r}... is "
+                              f"{len(os.fsencode(part))} bytes, over the {NAME_MAX} a file system takes")
+
+
+def _refuse_link(p: Path) -> None:
+    """Refuse an output directory that is itself a symbolic link (its parents may be links)."""
+    if p.is_symlink():
+        raise OutputError(f"output directory {str(p)!r} is a symbolic link (to {os.readlink(p)!r}); outputs are "
+                          "never written through a link: give the folder it points to, or another --out")
+
+
 def ensure_out_dir(out: str | Path) -> Path:
     """Create ``out`` if needed and check it is writable (with a probe file of a fresh name, removed).
 
     Raises:
-        OutputError: it cannot be created or written.
+        OutputError: it cannot be created or written, it is a symbolic link, or a name in it is too long.
     """
     p = Path(out)
+    check_path_text(p)
+    _refuse_link(p)
     try:
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".wdcmm_write_test.", dir=p)  # unique: processes may share p
@@ -79,13 +107,35 @@ def ensure_out_dir(out: str | Path) -> Path:
     return p
 
 
+def out_subdir(out: str | Path, name: str) -> Path:
+    """The folder ``out/name`` (``name`` a plain name), created if needed; never a link or a file.
+
+    Raises:
+        ConfigError: ``name`` is not a plain file name.
+        OutputError: ``out/name`` is a symbolic link or not a folder, or cannot be created.
+    """
+    d = Path(out) / plain_name(name, "folder name")
+    _refuse_link(d)
+    if d.exists() and not d.is_dir():
+        raise OutputError(f"{str(d)!r} is not a folder: move it away, or choose another --out")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"output directory {str(d)!r} cannot be created: {exc}") from exc
+    return d
+
+
 def check_out_dir(out: str | Path) -> Path:
     """Check that ``out`` is, or can be created as, a writable directory -- creating nothing.
 
     Raises:
-        OutputError: ``out`` or an ancestor is not a directory, or the nearest existing one is not writable.
+        OutputError: ``out`` is a symbolic link, a name in it is too long, ``out`` or an ancestor is
+            not a directory, the nearest existing one is not writable, or ``out`` or an ancestor is
+            locked by another running command (:func:`.lock.check_unlocked`).
     """
     p = Path(out)
+    check_path_text(p)
+    _refuse_link(p)
     anc = p
     while not anc.exists() and not anc.is_symlink() and anc != anc.parent:
         anc = anc.parent
@@ -93,6 +143,7 @@ def check_out_dir(out: str | Path) -> Path:
         raise OutputError(f"output directory {str(p)!r} cannot be written: {str(anc)!r} is not a directory")
     if not os.access(anc, os.W_OK | os.X_OK):
         raise OutputError(f"output directory {str(p)!r} cannot be written: {str(anc)!r} is not writable")
+    check_unlocked(p)
     return p
 
 

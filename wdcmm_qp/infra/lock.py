@@ -6,6 +6,10 @@ the kernel releases it when the holder exits, however it exits; the file's text 
 (pid, host, command) for the message a second writer gets. A lock file left behind by a process
 that died is taken over: the kernel no longer holds its lock, whatever pid the file names.
 
+A lock covers the directory's subfolders too: a command whose output directory lies inside a
+locked one is refused (:func:`check_unlocked`). A lock that cannot be written (a full disk) leaves
+no lock file behind.
+
 Re-entrant within one process: a function that locks a directory its caller already holds nests.
 :func:`deferred_lock` takes the lock only when the directory is first created or opened through
 :func:`wdcmm_qp.infra.files.ensure_out_dir`, i.e. after the code inside has checked its inputs, so
@@ -14,6 +18,7 @@ a command rejecting bad input creates nothing. POSIX only (``fcntl``).
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -45,6 +50,47 @@ def _holder(fd: int) -> dict[str, Any]:
             pass
         time.sleep(0.01)
     return {}
+
+
+def _busy(what: str, directory: Path, lock_path: Path, fd: int) -> OutputError:
+    who = _holder(fd)
+    pid = who.get("pid", "unknown")
+    by = f"{who.get('command', 'another wdcmm-qp command')} (pid {pid}"
+    by += f" on {who['host']})" if who.get("host") not in (None, socket.gethostname()) else ")"
+    return OutputError(f"{what} {str(directory)!r} is in use by {by}; wait for it to finish, or choose "
+                       f"another --out (lock file {str(lock_path)!r})")
+
+
+def check_unlocked(directory: str | Path, *, ancestors_only: bool = False) -> None:
+    """Refuse ``directory`` when it, or a folder it lies in, is locked by another process.
+
+    Creates nothing; a lock this process holds does not count.
+
+    Raises:
+        OutputError: naming the locked folder and its holder.
+    """
+    try:
+        p = Path(directory).resolve()
+    except (OSError, RuntimeError):
+        return
+    chain = list(p.parents) if ancestors_only else [p, *p.parents]
+    for d in chain:
+        lock_path = d / LOCK_NAME
+        if str(d) in _HELD or not os.path.lexists(lock_path):
+            continue
+        try:
+            fd = os.open(lock_path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            what = "output directory" if d == p else f"output directory {str(directory)!r} lies in the folder"
+            raise _busy(what, d, lock_path, fd) from None
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
 
 class OutputLock:
@@ -80,6 +126,7 @@ class OutputLock:
             _HELD[key][1] += 1
             self._key = key
             return self
+        check_unlocked(self.directory, ancestors_only=True)
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
@@ -88,13 +135,9 @@ class OutputLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                who = _holder(fd)
+                err = _busy("output directory", self.directory, self.path, fd)
                 os.close(fd)
-                pid = who.get("pid", "unknown")
-                what = f"{who.get('command', 'another wdcmm-qp command')} (pid {pid}"
-                what += f" on {who['host']})" if who.get("host") not in (None, socket.gethostname()) else ")"
-                raise OutputError(f"output directory {str(self.directory)!r} is in use by {what}; wait for it "
-                                  f"to finish, or choose another --out (lock file {str(self.path)!r})") from None
+                raise err from None
             except OSError as exc:
                 os.close(fd)
                 raise OutputError(f"cannot lock {str(self.path)!r}: {exc}") from exc
@@ -110,8 +153,17 @@ class OutputLock:
             self.took_over = old
         doc = {"pid": os.getpid(), "host": socket.gethostname(), "command": self.command,
                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, (json.dumps(doc) + "\n").encode(), 0)
+        try:
+            os.ftruncate(fd, 0)
+            if os.pwrite(fd, (json.dumps(doc) + "\n").encode(), 0) == 0:
+                raise OSError(errno.ENOSPC, "nothing written")
+        except OSError as exc:  # a full disk: no lock file is left behind
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            os.close(fd)
+            raise OutputError(f"cannot write the lock {str(self.path)!r}: {exc}") from exc
         _HELD[key] = [fd, 1]
         self._key = key
         return self

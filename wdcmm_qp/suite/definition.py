@@ -125,13 +125,13 @@ class SuiteFile(TrajectoryFile):
 
 
 def _read(path: Path, what: str) -> dict[str, Any]:
+    from ..infra.inputs import read_input_text
+
+    text = read_input_text(path, what=what)
     try:
-        return tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read {what} {str(path)!r}: {exc}", name=what, value=str(path)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        kind = "UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "valid TOML"
-        raise ConfigError(f"{what} {str(path)!r} is not {kind}: {exc}", name=what, value=str(path)) from None
+        return tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {exc}", name=what, value=str(path)) from None
 
 
 def _validate(model: type[TrajectoryFile], data: dict[str, Any], path: Path, what: str) -> Any:

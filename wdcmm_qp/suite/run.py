@@ -62,11 +62,12 @@ def run_suite(
     connect_timeout: float = 5.0,
     max_steps: int | None = MAX_STEPS,
     log: Callable[[str], None] | None = None,
+    allow_code: bool = False,
 ) -> SuiteResult:
     """Run (or resume) the trajectory suite: every trajectory x formulation x robot (:mod:`wdcmm_qp.suite`).
 
     Args:
-        formulations, robots, trajectory_files, trajectories, suite, quick, compiled, max_steps:
+        formulations, robots, trajectory_files, trajectories, suite, quick, compiled, max_steps, allow_code:
             see :func:`~wdcmm_qp.suite.spec.make_suite_spec`.
         out: output directory (manifest, cells, results.json, leaderboard.csv, report.md, figure
             grids); ``None``: nothing is written and nothing can be resumed.
@@ -89,7 +90,8 @@ def run_suite(
                 print(msg, file=sys.stderr)
     check_executor_args(workers, scheduler, dask, client, connect_timeout)
     spec = make_suite_spec(formulations, robots, trajectory_files=trajectory_files, trajectories=trajectories,
-                           suite=suite, quick=quick, compiled=compiled, max_steps=max_steps)
+                           suite=suite, quick=quick, compiled=compiled, max_steps=max_steps,
+                           allow_code=allow_code)
     if scheduler is not None:  # fail fast, before anything is written
         check_scheduler(scheduler, connect_timeout)
     if out is None:

@@ -13,8 +13,9 @@ from ..budget import MAX_STEPS
 from ..config import RunConfig, make_run_config
 from ..errors import ConfigError
 from ..formulation import load_formulation
-from ..infra.files import json_text, to_jsonable
+from ..infra.files import json_text, plain_name, to_jsonable
 from ..robot import Robot, load_robot
+from ..trajectories import imports_code
 from .definition import Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
 from .reaching import build_trajectory
 
@@ -97,7 +98,13 @@ def _names(values: Sequence[str] | None, default: Sequence[str], what: str) -> l
 
 
 def _unique(labels: list[str], given: list[str], what: str) -> None:
+    """Each label a plain file name (it names the cells' files), and given once."""
     for i, lab in enumerate(labels):
+        try:
+            plain_name(lab, f"{what} name")
+        except ConfigError as exc:
+            raise ConfigError(f"{what} {given[i]!r}: its name names the suite's files: {exc}", name=what,
+                              value=lab) from None
         if labels.index(lab) != i:
             raise ConfigError(f"{what} {given[i]!r} has the name {lab!r} of another one given; rename it",
                               name=what, value=given[i])
@@ -113,6 +120,7 @@ def make_suite_spec(
     quick: bool = False,
     compiled: bool = True,
     max_steps: int | None = MAX_STEPS,
+    allow_code: bool = False,
 ) -> SuiteSpec:
     """Validate a suite run and build every cell's run configuration (no simulation is run).
 
@@ -127,6 +135,9 @@ def make_suite_spec(
         suite: a suite file (default: the shipped standard suite).
         quick: the suite's ``[quick]`` subset (its trajectories, unless ``trajectories`` are given,
             and the users'), each run lasting the subset's duration.
+        allow_code: let a trajectory of a file have a ``kind`` that imports code (``module:function``
+            or ``file.py:function``); without it such a trajectory is refused and nothing is imported
+            (a file is data: running code named in it is the user's explicit choice; CLI ``--allow-code``).
 
     Raises:
         ConfigError: a bad file, name or value, a duplicate id or name, an unknown id, a robot
@@ -159,6 +170,12 @@ def make_suite_spec(
         entries = [e for e in entries if e.id in trajectories]
     elif quick:
         entries = [e for e in entries if e.id in (*q.trajectories, *user_ids)]
+    code = [e for e in entries if imports_code(e.kind)]
+    if code and not allow_code:
+        e = code[0]
+        raise ConfigError(f"trajectory {e.id!r} has kind {e.kind!r}, which imports and runs Python code; a suite or "
+                          "trajectory file is data: pass --allow-code (allow_code=True) if you trust it",
+                          name="kind", value=e.kind)
     form_given = _names(formulations, q.formulations if quick else DEFAULT_FORMULATIONS, "formulations")
     robot_given = _names(robots, q.robots if quick else DEFAULT_ROBOTS, "robots")
     forms = [load_formulation(f) for f in form_given]
@@ -180,5 +197,11 @@ def make_suite_spec(
                     rob, f, traj, dt=sf.dt, max_steps=max_steps)
         for f in forms:  # the law can be built here (solver installed, options valid)
             configs[SuiteCell(entries[0].id, f.name, rob.name).key].make_law()
-    return SuiteSpec(sf, tuple(entries), tuple(f.name for f in forms), tuple(r.name for r in robs), configs,
+    spec = SuiteSpec(sf, tuple(entries), tuple(f.name for f in forms), tuple(r.name for r in robs), configs,
                      quick=quick, compiled=compiled)
+    keys = [c.key for c in spec.cells]
+    if len(set(keys)) != len(keys):
+        dup = next(k for k in keys if keys.count(k) > 1)
+        raise ConfigError(f"two runs of the suite would share the file cells/{dup}.json (names joined by '__'); "
+                          "rename a formulation or robot", name="formulations", value=dup)
+    return spec

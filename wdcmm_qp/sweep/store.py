@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from ..errors import ConfigError, OutputError
-from ..infra.files import json_text, remove_temporaries, to_jsonable, write_json
+from ..infra.files import json_text, out_subdir, remove_temporaries, to_jsonable, write_json
 from ..infra.manifest import check_target, remove_listed
 from .grid import format_grid
 from .heatmaps import HEATMAPS
@@ -77,6 +77,9 @@ class SweepStore:
         self.digest = spec.digest()
         ident = spec.identity()
         manifest = self.out / self.MANIFEST
+        if self.cells_dir.is_symlink() or (self.cells_dir.exists() and not self.cells_dir.is_dir()):
+            raise OutputError(f"{str(self.cells_dir)!r} is a symbolic link or not a folder; outputs are never "
+                              "written through a link: remove it, or choose another --out")
         if manifest.exists():
             try:
                 old = json.loads(manifest.read_text())
@@ -99,10 +102,7 @@ class SweepStore:
                               "use --overwrite or another --out", name="out", value=str(self.out))
         elif overwrite:
             self.clear()
-        try:
-            self.cells_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"output directory {str(self.out)!r} cannot be created: {exc}") from exc
+        out_subdir(self.out, CELLS)  # a real folder, never a link out of ``out``
         if not manifest.exists():
             doc = {"kind": self.KIND, "version": __version__, "digest": self.digest,
                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cells": len(spec.cells),

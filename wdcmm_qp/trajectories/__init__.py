@@ -28,7 +28,16 @@ from .base import AbsoluteTrajectory, Reference, Trajectory
 from .curves import HelixTrajectory, LissajousTrajectory
 from .function import CallableTrajectory
 from .paper import CircleTrajectory, VTrajectory
-from .registry import NAMED, from_callable, from_csv, from_samples, from_waypoints, load_object, make_trajectory
+from .registry import (
+    NAMED,
+    from_callable,
+    from_csv,
+    from_samples,
+    from_waypoints,
+    imports_code,
+    load_object,
+    make_trajectory,
+)
 from .samples import SampledTrajectory, read_csv, write_csv
 from .timing import TIME_SCALINGS, inverse_time_scaling, time_scaling
 from .waypoints import WaypointTrajectory
@@ -37,6 +46,6 @@ __all__ = [
     "Trajectory", "AbsoluteTrajectory", "Reference", "CircleTrajectory", "VTrajectory", "WaypointTrajectory",
     "HelixTrajectory", "LissajousTrajectory",
     "SampledTrajectory", "CallableTrajectory", "make_trajectory", "from_callable", "from_waypoints",
-    "from_samples", "from_csv", "read_csv", "write_csv", "load_object", "NAMED", "TIME_SCALINGS",
+    "from_samples", "from_csv", "read_csv", "write_csv", "load_object", "imports_code", "NAMED", "TIME_SCALINGS",
     "time_scaling", "inverse_time_scaling",
 ]

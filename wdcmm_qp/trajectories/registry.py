@@ -73,6 +73,12 @@ def from_csv(path: str | Path, **params: Any) -> SampledTrajectory:
     return _build(SampledTrajectory, f"from {str(path)!r}", t=t, points=pts, source=str(path), **params)  # type: ignore[return-value]
 
 
+def imports_code(spec: Any) -> bool:
+    """Whether the trajectory specification ``spec`` names code to import (``module:function`` or
+    ``file.py:function``), rather than a shipped name or a CSV file of samples."""
+    return isinstance(spec, str) and ":" in spec and spec not in NAMED and not spec.lower().endswith(".csv")
+
+
 def load_object(spec: str) -> Any:
     """The object named by ``module:attr`` (an importable module) or ``path/to/file.py:attr``.
 

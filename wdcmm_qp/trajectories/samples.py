@@ -132,19 +132,27 @@ def check_samples(t: Any, points: Any, *, where: str = "samples") -> tuple[np.nd
     return tt, pp
 
 
+MAX_LINE = 4096
+"""The longest line of a trajectory CSV [characters] (four numbers need under 100)."""
+
+
 def read_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(times (N,), points (N, 3)) from a CSV file of ``t, x, y, z`` rows (validated).
 
     Raises:
-        ConfigError: the file cannot be read, a row is not 4 numbers, or the samples are bad.
+        ConfigError: the file cannot be read (not a regular file, over 64 MiB, not UTF-8, a line over
+            :data:`MAX_LINE` characters), a row is not 4 numbers, or the samples are bad.
     """
+    from ..infra.inputs import read_input_text
+
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read trajectory CSV {str(p)!r}: {exc}", name="task", value=str(p)) from None
+    text = read_input_text(p, what="trajectory CSV", max_line=MAX_LINE)
     rows: list[list[float]] = []
-    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+    try:
+        numbered = list(enumerate(csv.reader(text.splitlines()), start=1))
+    except csv.Error as exc:
+        raise ConfigError(f"{p}: not CSV: {exc}", name="task", value=str(p)) from None
+    for lineno, row in numbered:
         if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
             continue
         try:
