@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -74,7 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(_requested(args_in))
     args = parser.parse_args(args_in)
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():  # overflow and the like: results are checked, errors are one line
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return int(args.func(args) or 0)
     except SimulationError as exc:
         print(f"wdcmm-qp: error: {_one_line(exc)}", file=sys.stderr)
         return 3

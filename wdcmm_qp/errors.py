@@ -75,3 +75,8 @@ class SimulationError(WdcmmError):
         self.result = result
         self.step = step
         self.time = time
+
+
+class NonFiniteMetrics(SimulationError):
+    """A run reached its end, but a metric is NaN or infinite: its values left the range of doubles
+    (e.g. a gain of 1e300, or positions of 1e300 m whose squares overflow). ``result`` holds the run."""

@@ -15,6 +15,11 @@ from typing import Any
 import numpy as np
 
 
+def nonfinite_metrics(m: dict[str, Any]) -> list[str]:
+    """The names of the float entries of ``m`` that are NaN or +-inf (a run that left the range of doubles)."""
+    return [k for k, v in m.items() if isinstance(v, (float, np.floating)) and not np.isfinite(v)]
+
+
 def compute_metrics(t: np.ndarray, qdot: np.ndarray, r: np.ndarray, r_d: np.ndarray, w: np.ndarray,
                     w_arm: np.ndarray) -> dict[str, Any]:
     """Metrics of one run (see module docstring); keys carry their unit."""

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from .errors import OutputError
+from .errors import NonFiniteMetrics, OutputError
 from .infra.files import atomic_path, atomic_write_text, ensure_out_dir, json_text, plain_name
 from .infra.manifest import check_target
-from .metrics import compute_metrics
+from .metrics import compute_metrics, nonfinite_metrics
 
 __all__ = ["SimulationResult", "ensure_out_dir"]
 
@@ -55,14 +55,38 @@ class SimulationResult:
         return np.linalg.norm(self.r_d - self.r, axis=1)
 
     @property
+    def nonfinite(self) -> list[str]:
+        """The metrics of :func:`~wdcmm_qp.metrics.compute_metrics` that are not finite (empty for a sound run)."""
+        with np.errstate(all="ignore"):
+            return nonfinite_metrics(compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm))
+
+    @property
     def complete(self) -> bool:
-        """True if the run reached the task's end."""
-        return "error" not in self.events
+        """True if the run reached the task's end with finite metrics."""
+        return "error" not in self.events and not self.nonfinite
+
+    def checked(self) -> SimulationResult:
+        """This result, if its metrics are finite.
+
+        Raises:
+            NonFiniteMetrics: (a :class:`~wdcmm_qp.errors.SimulationError`) a metric is NaN or
+                infinite (samples so large that a difference or a square overflows, e.g. positions
+                of 1e300 m); ``err.result`` is this result, its events holding the error.
+        """
+        bad = self.nonfinite
+        if bad and "error" not in self.events:
+            t_end = float(self.t[-1]) if len(self.t) else 0.0
+            msg = (f"the run's metrics are not finite ({', '.join(bad[:4])}): its values left the range of "
+                   "floating-point numbers")
+            self.events["error"] = msg
+            raise NonFiniteMetrics(msg, result=self, step=max(0, len(self.t) - 1), time=t_end)
+        return self
 
     @property
     def metrics(self) -> dict[str, Any]:
         """The run metrics (see :mod:`wdcmm_qp.metrics`), plus the law's compute time [us]."""
-        m = compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm)
+        with np.errstate(all="ignore"):
+            m = compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm)
         if len(self.compute_time):
             ct = self.compute_time * 1e6
             m["law_time_median_us"] = float(np.median(ct))

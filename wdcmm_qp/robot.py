@@ -276,7 +276,10 @@ def load_robot(
                               "or give a .toml / .urdf path", name="robot", value=name_or_path)
         from .infra.inputs import read_input_text
 
-        text = read_input_text(toml_path, what="robot file")
+        try:
+            text = read_input_text(toml_path, what="robot file")
+        except ConfigError as exc:
+            raise ModelError(f"cannot parse robot file: {exc}") from None
         try:
             spec = tomllib.loads(text)
         except (tomllib.TOMLDecodeError, RecursionError) as exc:

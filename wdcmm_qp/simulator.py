@@ -136,7 +136,8 @@ def simulate(
 
     Raises:
         ConfigError: bad parameter (before any step is taken).
-        SimulationError: the run stopped early; ``err.result`` holds what was recorded.
+        SimulationError: the run stopped early, or its metrics are not finite
+            (:meth:`SimulationResult.checked`); ``err.result`` holds what was recorded.
     """
     from . import __version__
 
@@ -195,14 +196,14 @@ def simulate(
 
         res = run_compiled(robot, form, ref, p0, times, inner, params)
         if res is not None:
-            return res
+            return res.checked()
         params["kernel"] = {"fallback": "degenerate state of the partitioned eq. (4); SVD law used"}
     elif compiled and form.law not in ("qp", "clipped"):
         from .adaptive import run_adaptive
 
         res, why = run_adaptive(robot, form, kin, ref, p0, times, params, integrator=integrator, rtol=rtol, atol=atol)
         if res is not None:
-            return res
+            return res.checked()
         params["kernel"] = {"fallback": why}
     if compiled and form.law in ("qp", "clipped"):
         from .kernels.qp_run import run_compiled_qp
@@ -210,7 +211,7 @@ def simulate(
 
         res, why = run_compiled_qp(robot, form, the_law, ref, p0, times, inner, params)
         if res is not None:
-            return res
+            return res.checked()
         if form.law == "qp":  # a new law: no events of the loop's try
             the_law = compiled_qp_law(robot, form, law_options or {})
             kin = compiled_qp_kinematics(robot, form, kin, the_law)
@@ -306,7 +307,7 @@ def simulate(
                       extra_time_s=float(rec.rows["t"][-1] - task.duration))
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
-    return rec.result(params, events)
+    return rec.result(params, events).checked()
 
 
 def _anchored(task: Trajectory, r0: np.ndarray) -> Reference:

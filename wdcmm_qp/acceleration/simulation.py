@@ -200,7 +200,7 @@ def simulate_acceleration(
         raise SimulationError(msg, result=finish({"error": msg}), step=k, time=t) from exc
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
-    return finish(dict(getattr(the_law, "events", {}) or {}))
+    return finish(dict(getattr(the_law, "events", {}) or {})).checked()
 
 
 def _adaptive(rates: Any, record: Any, y: np.ndarray, ref: Reference, times: list[float], duration: float,

@@ -92,7 +92,8 @@ def read_input_text(path: str | Path, *, what: str = "input file", max_bytes: in
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
-        raise ConfigError(f"{what} {str(path)!r}: line {line} is not UTF-8 text (byte 0x{data[exc.start]:02x})",
+        raise ConfigError(f"{what} {str(path)!r}: line {line} is not UTF-8 text (UnicodeDecodeError at "
+                          f"byte 0x{data[exc.start]:02x})",
                           name=what, value=str(path)) from None
     if max_line is not None:
         for i, ln in enumerate(text.splitlines(), start=1):

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SolverError
 from ..resolution import RCOND, wdcmm_velocity
 from .problem import QPProblem
 
@@ -57,6 +58,8 @@ def metric(J: np.ndarray, *, eta: float, Lambda: np.ndarray, eta_floor: float = 
         sk = np.maximum(s[:k], eta_floor)
         M = (V.T * sk**2) @ V + np.eye(nq) - V.T @ V
     M = 0.5 * (M + M.T)
+    if not np.all(np.isfinite(M)):  # (eta Lambda)^2 overflows past eta ~ 1e154
+        raise SolverError(f"the metric of eq. (4) is not finite at eta = {eta:g} (its square overflows)")
     lam = np.linalg.eigvalsh(M)
     floor = eta_floor**2 * max(1.0, float(lam[-1]))
     if lam[0] < floor:  # nearly dependent undamped columns: floor the spectrum, cond(M) <= 1/eta_floor^2

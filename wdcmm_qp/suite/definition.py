@@ -4,7 +4,8 @@ A suite file (the shipped ``standard_v1.toml``, or a user's) holds ``name``, ``v
 [s], a ``[success]`` table (:class:`Success`), ``[home.<robot>]`` initial arm joints, a
 ``[quick]`` subset and one ``[[trajectory]]`` table per trajectory (:class:`TrajectoryEntry`). A
 user's trajectory file holds ``[[trajectory]]`` tables (and optionally ``[home.<robot>]``) only.
-Every table is a pydantic model that refuses unknown keys; a bad file is a
+Every table is a pydantic model that refuses unknown keys and takes numbers only as numbers
+(``duration = "1"`` is refused, as on the command line); a bad file is a
 :class:`~wdcmm_qp.errors.ConfigError` naming the file, the field and the value.
 """
 
@@ -16,7 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, ValidationError, field_validator
 
 from ..errors import ConfigError
 
@@ -43,18 +44,18 @@ class Success(BaseModel):
     """
 
     model_config = _MODEL
-    max_position_error_m: float = Field(gt=0, allow_inf_nan=False)
-    min_w_arm_ratio: float = Field(ge=0, lt=1)
-    wheel_velocity_rad_s: float = Field(gt=0, allow_inf_nan=False)
-    joint_velocity_rad_s: float = Field(gt=0, allow_inf_nan=False)
-    velocity_tolerance_rad_s: float = Field(ge=0, allow_inf_nan=False)
+    max_position_error_m: float = Field(strict=True, gt=0, allow_inf_nan=False)
+    min_w_arm_ratio: float = Field(strict=True, ge=0, lt=1)
+    wheel_velocity_rad_s: float = Field(strict=True, gt=0, allow_inf_nan=False)
+    joint_velocity_rad_s: float = Field(strict=True, gt=0, allow_inf_nan=False)
+    velocity_tolerance_rad_s: float = Field(strict=True, ge=0, allow_inf_nan=False)
 
 
 class Home(BaseModel):
     """A robot's default initial arm joints [rad]."""
 
     model_config = _MODEL
-    theta0: tuple[float, ...] = Field(min_length=1)
+    theta0: tuple[StrictFloat, ...] = Field(min_length=1)
 
     @field_validator("theta0")
     @classmethod
@@ -80,10 +81,10 @@ class TrajectoryEntry(BaseModel):
     kind: str = Field(min_length=1)
     description: str = ""
     stress: str = ""
-    duration: float = Field(gt=0, allow_inf_nan=False)
-    phi0: float = Field(allow_inf_nan=False)
-    xy0: tuple[float, float] = (0.0, 0.0)
-    theta0: dict[str, tuple[float, ...]] = Field(default_factory=dict)
+    duration: float = Field(strict=True, gt=0, allow_inf_nan=False)
+    phi0: float = Field(strict=True, allow_inf_nan=False)
+    xy0: tuple[StrictFloat, StrictFloat] = (0.0, 0.0)
+    theta0: dict[str, tuple[StrictFloat, ...]] = Field(default_factory=dict)
     params: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("params")
@@ -102,7 +103,7 @@ class Quick(BaseModel):
     trajectories: tuple[str, ...] = Field(min_length=1)
     formulations: tuple[str, ...] = Field(min_length=1)
     robots: tuple[str, ...] = Field(min_length=1)
-    duration: float = Field(gt=0, allow_inf_nan=False)
+    duration: float = Field(strict=True, gt=0, allow_inf_nan=False)
 
 
 class TrajectoryFile(BaseModel):
@@ -117,9 +118,9 @@ class SuiteFile(TrajectoryFile):
     """A whole suite (module docstring)."""
 
     name: str = Field(min_length=1)
-    version: int = Field(ge=1)
+    version: StrictInt = Field(ge=1)
     description: str = ""
-    dt: float = Field(gt=0, allow_inf_nan=False)
+    dt: float = Field(strict=True, gt=0, allow_inf_nan=False)
     success: Success
     quick: Quick
 

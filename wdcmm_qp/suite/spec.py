@@ -169,6 +169,11 @@ def make_suite_spec(
                               value=bad[0] if bad else list(trajectories))
         entries = [e for e in entries if e.id in trajectories]
     elif quick:
+        known = [e.id for e in entries]
+        bad = [t for t in q.trajectories if t not in known]
+        if bad:
+            raise ConfigError(f"suite file's [quick] trajectories name the unknown id {bad[0]!r}; known: {known}",
+                              name="quick.trajectories", value=bad[0])
         entries = [e for e in entries if e.id in (*q.trajectories, *user_ids)]
     code = [e for e in entries if imports_code(e.kind)]
     if code and not allow_code:

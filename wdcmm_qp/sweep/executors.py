@@ -178,14 +178,18 @@ def check_scheduler(scheduler: Any, timeout: float) -> None:
 def check_reachable(address: str, timeout: float) -> None:
     """Fail fast (within ``timeout``) if a tcp:// scheduler address does not accept connections."""
     m = re.match(r"^(?:tcp://)?(\[[^\]]+\]|[^:/\[\]]+):(\d+)/?$", address.strip())
-    if not m:
-        return  # another protocol (tls://, inproc://, ucx://): let dask handle it
+    if not m:  # refused before anything is written (tls:// etc. need options the commands do not take)
+        raise ConfigError(f"dask scheduler address {address!r} is not tcp://HOST:PORT or HOST:PORT",
+                          name="scheduler", value=address)
     host = m.group(1).strip("[]")
     port = int(m.group(2))
+    if not 0 < port < 65536:
+        raise ConfigError(f"dask scheduler address {address!r}: port {port} is not in 1..65535", name="scheduler",
+                          value=address)
     try:
         with socket.create_connection((host, port), timeout=timeout):
             pass
-    except OSError as exc:
+    except (OSError, ValueError, UnicodeError) as exc:
         raise ConfigError(f"dask scheduler {address!r} does not answer ({exc}); is it running, and is the "
                           "address host:port right?", name="scheduler", value=address) from None
 

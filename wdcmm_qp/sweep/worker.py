@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SimulationError, WdcmmError
+from ..metrics import nonfinite_metrics
 
 
 def _scalar(v: Any) -> Any:
@@ -31,10 +31,6 @@ def _clean_metrics(m: dict[str, Any]) -> dict[str, Any]:
         if s is not None:
             out[str(k)] = s
     return out
-
-
-def _nonfinite(m: dict[str, Any]) -> list[str]:
-    return [k for k, v in m.items() if isinstance(v, float) and not math.isfinite(v)]
 
 
 def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = None,
@@ -64,7 +60,7 @@ def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = Non
             else:
                 res = result
             metrics = _clean_metrics(res.metrics)
-        bad = _nonfinite(metrics)
+        bad = nonfinite_metrics(metrics)
         if bad:
             rec.update(status="failed", error_type="NonFiniteMetrics",
                        error=f"run completed but metrics are not finite: {bad}", partial_metrics=metrics)
