@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import NonFiniteMetrics, OutputError
 from .infra.files import atomic_path, atomic_write_text, ensure_out_dir, json_text, plain_name
+from .infra.inputs import read_input_text
 from .infra.manifest import check_target
 from .metrics import compute_metrics, nonfinite_metrics
 
@@ -146,12 +147,18 @@ class SimulationResult:
 
     @classmethod
     def load(cls, npz_path: str | Path) -> SimulationResult:
-        """Read a run written by :meth:`save` (the ``.json`` beside it is read if present)."""
+        """Read a run written by :meth:`save` (the ``.json`` beside it is read if present).
+
+        Raises:
+            ValueError: the ``.json`` is not an object. ConfigError: it is not a readable regular file.
+        """
         p = Path(npz_path)
         with np.load(p) as z:
             arr = {k: z[k] for k in z.files}
         js = p.with_suffix(".json")
-        doc = json.loads(js.read_text()) if js.is_file() else {}
+        doc = json.loads(read_input_text(js, what="run JSON")) if js.exists() else {}
+        if not isinstance(doc, dict):
+            raise ValueError(f"{str(js)!r} holds a JSON {type(doc).__name__}, not the object of a run")
         base = ["t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"]
         t, q, pose, qdot, r, r_d, w, w_arm, ct = (arr.pop(k) for k in base)
         return cls(t, q, pose, qdot, r, r_d, w, w_arm, ct, extra=arr, params=doc.get("params", {}),

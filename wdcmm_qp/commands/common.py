@@ -62,9 +62,31 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--formulation", default="wdcmm", help="shipped formulation name or .toml path")
     p.add_argument("--param", action="append", metavar="KEY=VALUE",
                    help="override a formulation parameter, e.g. nu=3, eta=0.05")
-    p.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"time step [s] (default {DEFAULT_DT}; at most a tenth of the run's duration)")
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
     add_max_steps_arg(p)
+
+
+DEFAULT_DT = 0.01
+"""The commands' time step when ``--dt`` is not given [s]."""
+
+
+def dt_of(args: argparse.Namespace) -> float:
+    """The time step of the parsed arguments [s]: ``--dt``, or :data:`DEFAULT_DT`."""
+    return DEFAULT_DT if args.dt is None else args.dt
+
+
+def check_dt(args: argparse.Namespace, duration: float) -> None:
+    """Refuse a ``--dt`` given over a tenth of the run's ``duration`` [s] (a run of a few steps of RK4
+    measures nothing: one step of a 1 s circle misses it by metres).
+
+    Raises:
+        ConfigError: naming both.
+    """
+    if args.dt is not None and args.dt > duration / 10:
+        raise ConfigError(f"--dt {args.dt:g} s is more than a tenth of the run's duration {duration:g} s; give "
+                          f"--dt {duration / 10:g} or less", name="--dt", value=args.dt)
 
 
 def add_max_steps_arg(p: argparse.ArgumentParser) -> None:
@@ -109,7 +131,8 @@ def build_config(args: argparse.Namespace) -> tuple[RunConfig, Any]:
     from ..config import make_run_config
 
     cfg = make_run_config(args.robot, args.formulation, args.task, params=parse_assignments(args.param, "--param"),
-                          task_params=parse_assignments(args.task_param, "--task-param"), dt=args.dt,
+                          task_params=parse_assignments(args.task_param, "--task-param"), dt=dt_of(args),
                           integrator=args.integrator, law_options=law_options(args),
                           max_steps=getattr(args, "max_steps", 0) or None)
+    check_dt(args, cfg.task.duration)
     return cfg, cfg.check_start()

@@ -40,14 +40,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--damper-sweep", action="store_true",
                    help="run the tracking-first QP over damper floor x gain instead of the experiment")
-    p.add_argument("--floors", type=_numbers, default=list(FLOORS),
-                   help="damper floors for --damper-sweep, fractions of w_arm(0) (default %(default)s)")
-    p.add_argument("--gains", type=_numbers, default=list(GAINS),
-                   help="damper gains for --damper-sweep [1/s] (default %(default)s)")
+    p.add_argument("--floors", type=_numbers, default=None,
+                   help=f"damper floors for --damper-sweep, fractions of w_arm(0) (default {list(FLOORS)})")
+    p.add_argument("--gains", type=_numbers, default=None,
+                   help=f"damper gains for --damper-sweep [1/s] (default {list(GAINS)})")
     p.add_argument("--tolerance-sweep", action="store_true",
                    help="run the tracking-first QP over tracking tolerances kappa instead of the experiment")
-    p.add_argument("--kappas", type=_numbers, default=list(KAPPAS),
-                   help="tracking tolerances for --tolerance-sweep [-] (default %(default)s)")
+    p.add_argument("--kappas", type=_numbers, default=None,
+                   help=f"tracking tolerances for --tolerance-sweep [-] (default {list(KAPPAS)})")
     add_max_steps_arg(p)
     p.set_defaults(func=run)
 
@@ -66,6 +66,11 @@ def run(args: argparse.Namespace) -> int:
               "workers": args.workers, "figures": not args.no_figures}
     if args.damper_sweep and args.tolerance_sweep:
         raise ConfigError("give --damper-sweep or --tolerance-sweep, not both", name="tolerance_sweep", value=True)
+    for opt, value, mode, on in (("--floors", args.floors, "--damper-sweep", args.damper_sweep),
+                                 ("--gains", args.gains, "--damper-sweep", args.damper_sweep),
+                                 ("--kappas", args.kappas, "--tolerance-sweep", args.tolerance_sweep)):
+        if value is not None and not on:
+            raise ConfigError(f"{opt} applies to {mode} only; add {mode}, or leave {opt} out", name=opt, value=value)
     with deferred_lock(args.out, command="wdcmm-qp qp-experiment"):  # taken once the inputs are checked
         if args.tolerance_sweep:
             from ..experiments.constrained.tolerance_sweep import run_tolerance_sweep
@@ -74,14 +79,15 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError("--variants does not apply to --tolerance-sweep", name="variants",
                                   value=args.variants)
             common.pop("figures")
-            tol = run_tolerance_sweep(args.out, kappas=tuple(args.kappas), **common)
+            tol = run_tolerance_sweep(args.out, kappas=tuple(KAPPAS if args.kappas is None else args.kappas), **common)
             print((tol.out_dir / "tolerance_sweep.md").read_text())
             return 0
         if args.damper_sweep:
             if args.variants is not None:
                 raise ConfigError("--variants does not apply to --damper-sweep (it runs the tracking-first QP "
                                   "and its references)", name="variants", value=args.variants)
-            sweep = run_damper_sweep(args.out, floors=tuple(args.floors), gains=tuple(args.gains), **common)
+            sweep = run_damper_sweep(args.out, floors=tuple(FLOORS if args.floors is None else args.floors),
+                                     gains=tuple(GAINS if args.gains is None else args.gains), **common)
             print((sweep.out_dir / "damper_sweep.md").read_text())
             return 0
         exp = run_constrained_experiment(args.out, variants=args.variants, **common)

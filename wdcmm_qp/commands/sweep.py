@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_flags, add_model_args, parse_assignments
+from .common import add_flags, add_model_args, check_dt, dt_of, parse_assignments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,12 +59,16 @@ def run(args: argparse.Namespace) -> int:
     if set(params) & {"nu", "eta"}:
         raise ConfigError("nu and eta are swept: give them with --nu / --eta, not --param", name="--param",
                           value=sorted(set(params) & {"nu", "eta"}))
+    if args.dt is not None:
+        from ..trajectories import make_trajectory
+
+        check_dt(args, make_trajectory(args.task, **task_params).duration)
     form_label = args.formulation.rsplit("/", 1)[-1].removesuffix(".toml")
     out = args.out or f"out/sweep_{args.task}_{form_label}"
     table = run_sweep(
         args.task, args.formulation, args.nu, args.eta, solver=args.solver, out=out, workers=args.workers,
         scheduler=args.scheduler, dask=args.dask, overwrite=args.overwrite, retry_failed=args.retry_failed,
-        dt=args.dt, task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
+        dt=dt_of(args), task_params=task_params, robot=args.robot, integrator=args.integrator, params=params or None,
         progress=not args.no_progress, plots=not args.no_plots, connect_timeout=args.connect_timeout,
         log=lambda msg: print(msg, file=sys.stderr, flush=True), compiled=args.compiled,
         max_cells=args.max_cells or None, max_steps=args.max_steps or None,

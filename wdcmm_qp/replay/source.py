@@ -25,8 +25,9 @@ def load_run(path: str | Path) -> SimulationResult:
     """The run saved at ``path`` (``<run>.npz``, with ``<run>.json`` beside it if present), checked.
 
     Raises:
-        ConfigError: the file is missing, is not a ``.npz`` written by :meth:`SimulationResult.save`,
-            or its arrays disagree in length or shape, or it has no recorded step.
+        ConfigError: the file is missing, is not a ``.npz`` written by :meth:`SimulationResult.save`
+            (a ``.npy`` renamed, a JSON beside it that is no object), its arrays disagree in length or
+            shape, hold no real finite numbers, its time does not increase, or it has no recorded step.
     """
     p = Path(path)
     if p.suffix != ".npz":
@@ -35,17 +36,21 @@ def load_run(path: str | Path) -> SimulationResult:
     if not p.is_file():
         raise ConfigError(f"run {str(p)!r} does not exist", name="RUN", value=str(p))
     try:
-        with np.load(p, allow_pickle=False) as z:
-            missing = [k for k in _BASE if k not in z.files]
+        z = np.load(p, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"run {str(p)!r} is not a readable .npz archive: {type(exc).__name__}: {exc}",
                           name="RUN", value=str(p)) from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise ConfigError(f"run {str(p)!r} is a single .npy array, not the .npz archive of a run", name="RUN",
+                          value=str(p))
+    with z:
+        missing = [k for k in _BASE if k not in z.files]
     if missing:
         raise ConfigError(f"run {str(p)!r} is not a wdcmm-qp run: arrays {missing} are missing",
                           name="RUN", value=str(p))
     try:
         res = SimulationResult.load(p)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, RecursionError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"run {str(p)!r} cannot be read as a wdcmm-qp run: {type(exc).__name__}: {exc}",
                           name="RUN", value=str(p)) from None
     _check_shapes(res, str(p))
@@ -65,9 +70,17 @@ def _check_shapes(res: SimulationResult, label: str) -> None:
     if res.q.ndim != 2 or res.q.shape[0] != n or res.q.shape[1] < 3:
         raise ConfigError(f"run {label!r}: array q has shape {res.q.shape}, expected ({n}, 2 + n_arm)",
                           name="RUN", value=label)
-    for key in ("t", "q", "pose"):
-        if not np.isfinite(getattr(res, key)).all():
+    for key in ("t", "q", "pose", "r", "r_d", "w_arm"):
+        a = getattr(res, key)
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise ConfigError(f"run {label!r}: array {key} holds {a.dtype} values, not real numbers", name="RUN",
+                              value=label)
+        if not np.isfinite(a).all():
             raise ConfigError(f"run {label!r}: array {key} is not finite", name="RUN", value=label)
+    if n > 1 and not np.all(np.diff(res.t) > 0):
+        k = int(np.flatnonzero(np.diff(res.t) <= 0)[0])
+        raise ConfigError(f"run {label!r}: time does not increase at sample {k + 1} (t = {res.t[k]:g} s, then "
+                          f"{res.t[k + 1]:g} s)", name="RUN", value=label)
 
 
 def robot_of_run(res: SimulationResult, default: str | Path = "wmsdm") -> Robot:
@@ -117,7 +130,7 @@ def check_output(path: str | Path) -> tuple[Path, str]:
     kind = FORMATS.get(p.suffix.lower())
     if kind is None:
         raise ConfigError(f"--out {str(p)!r} must end with one of {sorted(FORMATS)}", name="--out", value=str(p))
-    check_out_dir(p.parent)
+    check_out_dir(p.parent.resolve() if p.parent.is_symlink() else p.parent)  # the file's folder may be a link
     check_target(p)
     if kind == "mp4":
         ffmpeg_exe()

@@ -69,8 +69,11 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
 
 
 def float_tuple(values: Any) -> tuple[float, ...]:
-    """``values`` as a tuple of floats, or ``(nan,)`` if it is not a sequence of numbers."""
+    """``values`` as a tuple of floats, or ``(nan,)`` if it is not a sequence of numbers (booleans
+    and strings are no numbers: ``[true, 0]`` or ``["1", 0]`` is refused, as ``phi0 = true`` is)."""
     try:
+        if isinstance(values, (str, bytes)) or any(isinstance(v, (bool, np.bool_, str, bytes)) for v in values):
+            return (math.nan,)
         return tuple(float(v) for v in values)
     except (TypeError, ValueError):
         return (math.nan,)

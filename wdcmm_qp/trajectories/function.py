@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,7 +80,9 @@ class CallableTrajectory(AbsoluteTrajectory):
     def label(self) -> str:
         """``module:qualname`` of the function."""
         f = self.function
-        return f"{getattr(f, '__module__', '?')}:{getattr(f, '__qualname__', type(f).__name__)}"
+        mod = str(getattr(f, "__module__", "?"))
+        mod = getattr(sys.modules.get(mod), "__file__", None) or mod if mod.startswith("_wdcmm_file_") else mod
+        return f"{mod}:{getattr(f, '__qualname__', type(f).__name__)}"
 
     def _call(self, t: float) -> tuple[np.ndarray, np.ndarray | None]:
         try:

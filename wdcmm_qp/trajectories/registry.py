@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.abc
+import importlib.machinery
 import importlib.util
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -79,6 +82,33 @@ def imports_code(spec: Any) -> bool:
     return isinstance(spec, str) and ":" in spec and spec not in NAMED and not spec.lower().endswith(".csv")
 
 
+_FILE_PREFIX = "_wdcmm_file_"
+
+
+def _file_module_name(path: Path) -> str:
+    """The module name a ``file.py`` is imported under: its absolute path, hex-encoded, so that any
+    process (a pool's spawned worker, a dask worker) that unpickles one of its functions imports
+    the same file again by :class:`_FileFinder`."""
+    return _FILE_PREFIX + os.fsencode(str(path.resolve())).hex()
+
+
+class _FileFinder(importlib.abc.MetaPathFinder):
+    """Imports the modules named by :func:`_file_module_name` from their files (and no others)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> importlib.machinery.ModuleSpec | None:
+        if not fullname.startswith(_FILE_PREFIX):
+            return None
+        try:
+            file = os.fsdecode(bytes.fromhex(fullname[len(_FILE_PREFIX):]))
+        except ValueError:
+            return None
+        return importlib.util.spec_from_file_location(fullname, file) if file.endswith(".py") else None
+
+
+if not any(isinstance(f, _FileFinder) for f in sys.meta_path):
+    sys.meta_path.append(_FileFinder())
+
+
 def load_object(spec: str) -> Any:
     """The object named by ``module:attr`` (an importable module) or ``path/to/file.py:attr``.
 
@@ -93,11 +123,9 @@ def load_object(spec: str) -> Any:
             path = Path(mod_name)
             if not path.is_file():
                 raise ConfigError(f"no Python file {mod_name!r} (from {spec!r})", name="task", value=spec)
-            key = f"_wdcmm_user_{abs(hash(str(path.resolve())))}"
-            module_spec = importlib.util.spec_from_file_location(key, path)
-            module = importlib.util.module_from_spec(module_spec)  # type: ignore[arg-type]
-            sys.modules[key] = module
-            module_spec.loader.exec_module(module)  # type: ignore[union-attr]
+            key = _file_module_name(path)
+            sys.modules.pop(key, None)  # the file as it is now
+            module = importlib.import_module(key)
         else:
             module = importlib.import_module(mod_name)
     except ConfigError:
