@@ -33,7 +33,7 @@ CLIPPED = ("wdcmm_clipped",)
 # option -> (valid values, invalid values); "{tmp}" is the example's scratch folder
 MODEL_OPTIONS: dict[str, tuple[list[str], list[str]]] = {
     "--task": (["circle", "v"], ["square", "", "{tmp}/missing.csv", "nomodule_xyz:f"]),
-    "--dt": (["0.01", "0.025"], ["0", "-1", "nan", "inf", "-inf", "1e-9", "5e-324", "x", ""]),
+    "--dt": (["0.005", "0.0025"], ["0", "-1", "nan", "inf", "-inf", "1e-9", "5e-324", "x", "", "0.05", "1"]),
     "--integrator": (["rk4", "RK45"], ["Euler", "", "rk5"]),
     "--max-steps": (["0", "100000"], ["-1", "x", "1.5"]),
     "--robot": (["wmsdm"], ["nope", "{tmp}/bad.toml", "{tmp}/missing.toml"]),
@@ -72,6 +72,9 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
         argv += ["--task-param", f"duration={draw(st.sampled_from(['0.05', '0.1']))}"]
         for name, (valid, invalid) in MODEL_OPTIONS.items():
             opt(name, valid, invalid)
+        duration = float(argv[argv.index("--task-param") + 1].removeprefix("duration="))
+        if "--dt" in argv and _float(argv[argv.index("--dt") + 1]) > duration / 10:
+            bad.append("--dt over a tenth of the run")
         if "1e-9" in argv and "--max-steps" in argv and argv[argv.index("--max-steps") + 1] == "0":
             argv[argv.index("--max-steps") + 1] = "100000"  # a lifted cap and dt 1e-9: a real 5e7-step run, not bad
         for _ in range(draw(st.integers(0, 2))):
@@ -125,6 +128,13 @@ def command_lines(draw: Any, tmp: str) -> tuple[list[str], str | None, str, str]
         bad.append("--out under a file")
     argv += ["--out", out]
     return argv, "; ".join(bad) or None, cmd, out
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
 
 
 def _run(argv: list[str]) -> tuple[int, str, str]:
