@@ -389,3 +389,16 @@ def test_animate_refuses_npy_and_json_that_is_no_object(tmp_path, capsys, saved_
         (tmp_path / "r.json").write_text(text)
         refused(["animate", run_copy, "--out", tmp_path / "r.html"], capsys, "not the object of a run",
                 out=tmp_path / "r.html")
+
+
+def test_scheduler_that_is_no_dask_creates_nothing(tmp_path, capsys) -> None:
+    import socket
+
+    pytest.importorskip("distributed")
+    with socket.socket() as srv:  # answers TCP, speaks no dask
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(4)
+        port = srv.getsockname()[1]
+        out = tmp_path / "o"
+        refused([*SWEEP, "--scheduler", f"127.0.0.1:{port}", "--connect-timeout", "1", "--out", out], capsys,
+                "dask scheduler", out=out)

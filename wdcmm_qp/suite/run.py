@@ -98,10 +98,18 @@ def run_suite(
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log)
     check_out_dir(out)
-    with OutputLock(out, command="wdcmm-qp suite"):
-        store = SuiteStore(out, spec, overwrite=overwrite, log=log)
-        return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log)
+    close: Callable[[], None] | None = None
+    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
+        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
+                                     connect_timeout=connect_timeout)
+    try:
+        with OutputLock(out, command="wdcmm-qp suite"):
+            store = SuiteStore(out, spec, overwrite=overwrite, log=log)
+            return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                        connect_timeout, log)
+    finally:
+        if close is not None:
+            close()
 
 
 def _run(spec: SuiteSpec, out: Path | None, store: SuiteStore | None, workers: int | None, scheduler: str | None,

@@ -113,10 +113,18 @@ def run_sweep(
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log, compiled)
     check_out_dir(out)
-    with OutputLock(out, command="wdcmm-qp sweep"):
-        store = SweepStore(out, spec, overwrite=overwrite, log=log)
-        return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log, compiled)
+    close: Callable[[], None] | None = None
+    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
+        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
+                                     connect_timeout=connect_timeout)
+    try:
+        with OutputLock(out, command="wdcmm-qp sweep"):
+            store = SweepStore(out, spec, overwrite=overwrite, log=log)
+            return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                        connect_timeout, log, compiled)
+    finally:
+        if close is not None:
+            close()
 
 
 def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, workers: int | None,
