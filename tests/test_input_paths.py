@@ -402,3 +402,21 @@ def test_scheduler_that_is_no_dask_creates_nothing(tmp_path, capsys) -> None:
         out = tmp_path / "o"
         refused([*SWEEP, "--scheduler", f"127.0.0.1:{port}", "--connect-timeout", "1", "--out", out], capsys,
                 "dask scheduler", out=out)
+
+
+def test_resumed_suite_imports_code_only_with_the_flag_again(tmp_path, capsys) -> None:
+    (tmp_path / "m.py").write_text("def f(t):\n    return [0.0, 0.0, 0.05 * t]\n")
+    traj = tmp_path / "t.toml"
+    traj.write_text('[[trajectory]]\nid = "m"\nkind = "m.py:f"\nduration = 0.2\nphi0 = 0.0\n'
+                    'params = { start = "shift" }\n')
+    out = tmp_path / "out"
+    argv = ["suite", "--trajectory", traj, "--only", "m", "--formulations", "wdcmm", "--robots", "wmsdm", "--out", out,
+            "--no-progress", "--no-plots", "--workers", "1", "--no-compiled"]
+    rc, err = run([*argv, "--allow-code"], capsys)
+    assert rc == 0, err
+    cell = out / "cells" / "m__wdcmm__wmsdm.json"
+    before = cell.read_bytes()
+    refused(argv, capsys, "--allow-code")  # the resume asks again
+    assert cell.read_bytes() == before
+    rc, err = run([*argv, "--allow-code"], capsys)
+    assert rc == 0 and "nothing left to compute" in err, err
