@@ -92,7 +92,7 @@ def test_a_lock_covers_the_subfolders(tmp_path, capsys) -> None:
     proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
-        refused([*S, "--out", held / "cells"], capsys, "lies in the folder", out=held / "cells")
+        refused([*S, "--out", held / "cells"], capsys, "which is in use by holder", out=held / "cells")
         refused([*S, "--out", held], capsys, "is in use by holder")
     finally:
         proc.communicate("", timeout=30)
@@ -387,7 +387,7 @@ def test_animate_refuses_npy_and_json_that_is_no_object(tmp_path, capsys, saved_
         run_copy = tmp_path / "r.npz"
         run_copy.write_bytes(saved_run.read_bytes())
         (tmp_path / "r.json").write_text(text)
-        refused(["animate", run_copy, "--out", tmp_path / "r.html"], capsys, "not the object of a run",
+        refused(["animate", run_copy, "--out", tmp_path / "r.html"], capsys, "not the JSON object of a run",
                 out=tmp_path / "r.html")
 
 

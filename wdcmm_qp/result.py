@@ -158,7 +158,8 @@ class SimulationResult:
         js = p.with_suffix(".json")
         doc = json.loads(read_input_text(js, what="run JSON")) if js.exists() else {}
         if not isinstance(doc, dict):
-            raise ValueError(f"{str(js)!r} holds a JSON {type(doc).__name__}, not the object of a run")
+            what = {list: "a list", str: "a string", type(None): "null"}.get(type(doc), type(doc).__name__)
+            raise ValueError(f"{str(js)!r} holds {what}, not the JSON object of a run")
         base = ["t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"]
         t, q, pose, qdot, r, r_d, w, w_arm, ct = (arr.pop(k) for k in base)
         return cls(t, q, pose, qdot, r, r_d, w, w_arm, ct, extra=arr, params=doc.get("params", {}),

@@ -52,13 +52,13 @@ def _holder(fd: int) -> dict[str, Any]:
     return {}
 
 
-def _busy(what: str, directory: Path, lock_path: Path, fd: int) -> OutputError:
+def _busy(what: str, directory: Path, lock_path: Path, fd: int, *, which: bool = False) -> OutputError:
     who = _holder(fd)
     pid = who.get("pid", "unknown")
     by = f"{who.get('command', 'another wdcmm-qp command')} (pid {pid}"
     by += f" on {who['host']})" if who.get("host") not in (None, socket.gethostname()) else ")"
-    return OutputError(f"{what} {str(directory)!r} is in use by {by}; wait for it to finish, or choose "
-                       f"another --out (lock file {str(lock_path)!r})")
+    return OutputError(f"{what} {str(directory)!r}{', which' if which else ''} is in use by {by}; wait for it to "
+                       f"finish, or choose another --out (lock file {str(lock_path)!r})")
 
 
 def check_unlocked(directory: str | Path, *, ancestors_only: bool = False) -> None:
@@ -85,8 +85,9 @@ def check_unlocked(directory: str | Path, *, ancestors_only: bool = False) -> No
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
-            what = "output directory" if d == p else f"output directory {str(directory)!r} lies in the folder"
-            raise _busy(what, d, lock_path, fd) from None
+            if d == p:
+                raise _busy("output directory", d, lock_path, fd) from None
+            raise _busy(f"output directory {str(directory)!r} lies in", d, lock_path, fd, which=True) from None
         except OSError:
             pass
         finally:

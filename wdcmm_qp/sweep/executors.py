@@ -176,7 +176,8 @@ def check_scheduler(scheduler: Any, timeout: float) -> None:
 
 
 def check_reachable(address: str, timeout: float) -> None:
-    """Fail fast (within ``timeout``) if a tcp:// scheduler address does not accept connections."""
+    """Fail fast (within ``timeout``) if a tcp:// scheduler address does not accept connections, or accepts
+    and sends no handshake (dask's client would wait for one for ever)."""
     m = re.match(r"^(?:tcp://)?(\[[^\]]+\]|[^:/\[\]]+):(\d+)/?$", address.strip())
     if not m:  # refused before anything is written (tls:// etc. need options the commands do not take)
         raise ConfigError(f"dask scheduler address {address!r} is not tcp://HOST:PORT or HOST:PORT",
@@ -187,11 +188,17 @@ def check_reachable(address: str, timeout: float) -> None:
         raise ConfigError(f"dask scheduler address {address!r}: port {port} is not in 1..65535", name="scheduler",
                           value=address)
     try:
-        with socket.create_connection((host, port), timeout=timeout):
-            pass
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            greeting = sock.recv(1)  # a dask scheduler sends its handshake at once; dask's own wait has no end
+    except TimeoutError:
+        greeting = None
     except (OSError, ValueError, UnicodeError) as exc:
         raise ConfigError(f"dask scheduler {address!r} does not answer ({exc}); is it running, and is the "
                           "address host:port right?", name="scheduler", value=address) from None
+    if not greeting:
+        why = "sends nothing" if greeting is None else "closes the connection"
+        raise ConfigError(f"{address!r} accepts a connection but {why} within {timeout:g} s: it is no dask "
+                          "scheduler (check the address and port)", name="scheduler", value=address)
 
 
 def connect_dask(scheduler: str | None = None, *, local_workers: int | None = None,
