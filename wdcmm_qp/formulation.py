@@ -6,17 +6,19 @@ name (``"wdcmm"``) or by path (``"my/variant.toml"``). File layout::
 
     name = "wdcmm"
     description = "Scheme 2 of the paper (Table I)"
-    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp
+    law = "wdcmm"                # mvn | gradient_projection | wdcmm | qp | clipped | acc_wdcmm | acc_qp | mpc
     [parameters]
     nu = 6.0                     # null-space gain nu of eq. (2)/(4) [-]
     eta = 0.01                   # damping coefficient eta of eq. (3)/(4) [-]
     lambda_p = 20.0              # position feedback gain lambda_p of eq. (4) [1/s]
-    Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), or a list
+    Lambda = "arm"               # diag of Lambda: "arm" = diag(0, 0, 1, ..., 1), "limits" = 1 / the
+                                 # [limits] velocity limits [s/rad], or a list
 
 Tables other than ``[parameters]`` (``[solver]``, ``[limits]``, ``[fallback]``) are kept in
 :attr:`Formulation.tables` for the layers that use them (the QP layer). The acceleration-level
 laws (``acc_wdcmm``, ``acc_qp``) take their gains from ``[acceleration]`` and no ``lambda_p``;
-their tables are validated on loading (:mod:`wdcmm_qp.acc_spec`).
+their tables are validated on loading (:mod:`wdcmm_qp.acc_spec`). The predictive law
+(``mpc``) reads ``[mpc]`` and ``[limits]`` (:mod:`wdcmm_qp.mpc_spec`).
 """
 
 from __future__ import annotations
@@ -31,8 +33,9 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
+from .infra.suggest import closest, did_you_mean, unknown_name
 
-LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp")
+LAWS = ("mvn", "gradient_projection", "wdcmm", "qp", "clipped", "acc_wdcmm", "acc_qp", "mpc")
 #: The acceleration-level laws (:mod:`wdcmm_qp.acceleration`).
 ACCELERATION_LAWS = ("acc_wdcmm", "acc_qp")
 #: The names of ``[parameters]`` (paper eq. (4), Table I); the one list every entry point checks against.
@@ -44,6 +47,7 @@ LAW_TABLES = {
     "mvn": (), "gradient_projection": (), "wdcmm": (), "clipped": ("limits",),
     "qp": ("qp", "solver", "limits", "damper", "fallback", "certificate"),
     "acc_wdcmm": ("acceleration",), "acc_qp": ("acceleration", "solver", "limits", "fallback", "certificate"),
+    "mpc": ("mpc", "limits"),
 }
 
 #: Keys of a table that must be tables themselves.
@@ -52,16 +56,14 @@ SUBTABLES = {"solver": ("settings",)}
 
 def _check_tables(law: str, tables: Any) -> None:
     """Every table is one the law reads, and a table (closest valid name in the message)."""
-    import difflib
-
     if not isinstance(tables, dict):
         raise ConfigError(f"tables must be a mapping, got {tables!r}", name="tables", value=tables)
     allowed = LAW_TABLES.get(law, ())
     for key, value in tables.items():
         if key not in allowed:
             every = sorted({t for ts in LAW_TABLES.values() for t in ts})
-            close = difflib.get_close_matches(str(key), every, n=1)
-            hint = f" (did you mean [{close[0]}]?)" if close and close[0] in allowed else ""
+            close = closest(key, every)
+            hint = f"; did you mean [{close}]?" if close in allowed else ""
             why = (f"law {law!r} reads {['[' + t + ']' for t in allowed]}" if allowed
                    else f"law {law!r} reads no table")
             raise ConfigError(f"formulation table or key {key!r} is not used: {why}{hint}", name=str(key),
@@ -93,6 +95,41 @@ def _nonneg(name: str, value: Any) -> float:
     return float(value)
 
 
+#: Named diagonals of Lambda: "arm" = diag(0, 0, 1, ..., 1) (the paper's), "limits" = each coordinate's
+#: 1 / its velocity limit [s/rad] from the formulation's own [limits] table (damping by capacity).
+LAMBDA_NAMES = ("arm", "limits")
+
+
+def capacity_Lambda(limits: Any, n_q: int | None, name: str = "") -> np.ndarray:
+    """diag(Lambda) = 1 / velocity limit per coordinate [s/rad]: ``[limits] wheel_velocity`` for the two
+    wheels, ``joint_velocity`` for the n joints (each a number or a list); ``n_q = None`` checks the
+    numbers only and returns an empty array.
+
+    Raises:
+        ConfigError: no [limits] table, a velocity limit missing or not numbers > 0 ("urdf" included:
+            give the numbers), or a list of the wrong length.
+    """
+    what = f"formulation {name!r}: " if name else ""
+    table = limits if isinstance(limits, dict) else {}
+    parts = []
+    for key, size in (("wheel_velocity", 2), ("joint_velocity", None if n_q is None else n_q - 2)):
+        v = table.get(key)
+        vals = [v] if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+        ok = isinstance(vals, (list, tuple)) and len(vals) > 0 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in vals)
+        if not ok:
+            raise ConfigError(f"{what}Lambda = 'limits' weights each coordinate by 1 / its velocity limit: give "
+                              f"[limits] {key} as a number or a list of numbers > 0 [rad/s], got {v!r}",
+                              name="Lambda", value=v)
+        assert isinstance(vals, (list, tuple))
+        if size is not None and len(vals) not in (1, size):
+            raise ConfigError(f"{what}[limits] {key} has {len(vals)} entries, expected {size}", name="Lambda",
+                              value=list(vals))
+        parts.append(np.full(size, float(vals[0])) if size is not None and len(vals) == 1 else
+                     np.array(vals, dtype=float))
+    return 1.0 / np.concatenate(parts) if n_q is not None else np.zeros(0)
+
+
 @dataclass(frozen=True)
 class Formulation:
     """A redundancy-resolution scheme and its parameters (paper eq. (2)/(4), Table I).
@@ -101,11 +138,13 @@ class Formulation:
         name: label.
         law: ``mvn`` (J^+ r'), ``gradient_projection`` (eq. (2)), ``wdcmm`` (eq. (4), closed form),
             ``qp`` (eq. (4) as a QP, with optional limits), ``clipped`` (eq. (4) clipped to the limits),
-            or the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md).
+            the acceleration-level ``acc_wdcmm`` / ``acc_qp`` (formulations/acc_derivation.md), or
+            the predictive ``mpc`` (formulations/mpc_derivation.md).
         nu: null-space gain nu [-].
         eta: damping coefficient eta [-] (0 gives Scheme 1).
         lambda_p: position feedback gain lambda_p [1/s].
-        Lambda: diagonal of the weighted damping matrix Lambda, or ``"arm"`` for diag(0, 0, 1, ..., 1).
+        Lambda: diagonal of the weighted damping matrix Lambda, ``"arm"`` for diag(0, 0, 1, ..., 1), or
+            ``"limits"`` for 1 / each coordinate's velocity limit (:func:`capacity_Lambda`).
         description: free text.
         tables: the other TOML tables (``solver``, ``limits``, ``fallback``), uninterpreted here.
         source: file it was loaded from, if any.
@@ -132,9 +171,11 @@ class Formulation:
             raise ConfigError(f"formulation name and description must be strings, got {bad!r}", name="name",
                               value=bad)
         if isinstance(self.Lambda, str):
-            if self.Lambda != "arm":
-                raise ConfigError(f"Lambda must be 'arm' or a list of numbers, got {self.Lambda!r}",
-                                  name="Lambda", value=self.Lambda)
+            if self.Lambda not in LAMBDA_NAMES:
+                raise ConfigError(f"Lambda must be one of {list(LAMBDA_NAMES)} or a list of numbers, got "
+                                  f"{self.Lambda!r}", name="Lambda", value=self.Lambda)
+            if self.Lambda == "limits":
+                capacity_Lambda(self.tables.get("limits"), None, self.name)
         elif isinstance(self.Lambda, (list, tuple, np.ndarray)):
             vals = tuple(_nonneg("Lambda entry", v) for v in self.Lambda)
             object.__setattr__(self, "Lambda", vals)
@@ -145,6 +186,10 @@ class Formulation:
             from .acc_spec import check_formulation
 
             check_formulation(self)
+        elif self.law == "mpc":
+            from .mpc_spec import check_formulation as check_mpc
+
+            check_mpc(self)
 
     def Lambda_diag(self, n_q: int) -> np.ndarray:
         """diag(Lambda) for 2 + n = ``n_q`` coordinates.
@@ -152,6 +197,8 @@ class Formulation:
         Raises:
             ConfigError: an explicit Lambda of the wrong length.
         """
+        if self.Lambda == "limits":
+            return capacity_Lambda(self.tables.get("limits"), n_q, self.name)
         if isinstance(self.Lambda, str):
             return np.r_[0.0, 0.0, np.ones(n_q - 2)]
         if len(self.Lambda) != n_q:
@@ -165,15 +212,11 @@ class Formulation:
         Raises:
             ConfigError: an unknown field (the closest known name suggested) or a bad value.
         """
-        import difflib
-
         fields = set(self.__dataclass_fields__)
         for key in kw:
             if key not in fields:
-                close = difflib.get_close_matches(str(key), sorted(fields), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise ConfigError(f"unknown formulation parameter {key!r}{hint}; known: {list(PARAMETERS)}",
-                                  name=str(key), value=kw[key])
+                raise ConfigError(f"unknown formulation parameter {key!r}{did_you_mean(key, fields)}; known: "
+                                  f"{list(PARAMETERS)}", name=str(key), value=kw[key])
         return replace(self, **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -199,8 +242,8 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
     if not (s.endswith(".toml") or path.is_file()):
         path = formulations_dir() / f"{s}.toml"
         if not path.is_file():
-            raise ConfigError(f"unknown formulation {s!r}; shipped: {available_formulations()}, "
-                              "or give a .toml path", name="formulation", value=s)
+            raise unknown_name("formulation", s, available_formulations(), listed="shipped",
+                               where="wdcmm_qp.available_formulations()", tail=", or give a .toml path")
     from .infra.inputs import read_input_text
 
     text = read_input_text(path, what="formulation file")
@@ -221,11 +264,11 @@ def load_formulation(name_or_path: str | Path | Formulation) -> Formulation:
         if not isinstance(v, str):
             raise ConfigError(f"formulation {str(path)!r}: {key} must be a string, got {v!r}", name=key, value=v)
     known = ACCELERATION_PARAMETERS if law in ACCELERATION_LAWS else PARAMETERS
-    unknown = set(params) - set(known)
+    unknown = sorted(set(params) - set(known))
     if unknown:
         hint = " (the acceleration-level feedback gains are [acceleration] kp, kv)" if law in ACCELERATION_LAWS else ""
-        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {sorted(unknown)}; "
-                          f"known: {list(known)}{hint}", name="parameters", value=sorted(unknown))
+        raise ConfigError(f"formulation {str(path)!r}: unknown parameters {unknown}{did_you_mean(unknown[0], known)}; "
+                          f"known: {list(known)}{hint}", name="parameters", value=unknown)
     tables = {k: v for k, v in data.items()}
     return Formulation(name=name, law=law, description=description, tables=tables,
                        source=str(path), **params)

@@ -35,10 +35,12 @@ from .budget import MAX_STEPS
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
+from .infra.progress import tick
 from .kinematics import Kinematics
 from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot
+from .robot_record import robot_record
 from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
@@ -103,6 +105,9 @@ def simulate(
     law_options: dict[str, Any] | None = None,
     compiled: bool = False,
     max_steps: int | None = MAX_STEPS,
+    plant: str | None = None,
+    control_dt: float | None = None,
+    plant_settings: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under ``formulation`` on ``robot``.
 
@@ -117,7 +122,8 @@ def simulate(
         task: the desired trajectory with the initial state (default: the paper's circle).
         dt: recording step, and the RK4 step [s].
         integrator: ``"rk4"`` (fixed step) or a scipy ``solve_ivp`` method (``"RK45"``, ``"DOP853"``, ...).
-        rtol, atol: tolerances of an adaptive integrator (ignored by RK4).
+        rtol: relative tolerance of an adaptive integrator (ignored by RK4).
+        atol: absolute tolerance of an adaptive integrator (ignored by RK4).
         kinematics: reuse an already built :class:`Kinematics` of ``robot``.
         law: use this law object instead of building one from the formulation.
         law_options: passed to the law's constructor (QP laws: ``solver=``, settings).
@@ -130,6 +136,12 @@ def simulate(
             kinematics, eq. (4) and metric, in one compiled call).
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
+        plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with
+            ``"mujoco"`` or a ``control_dt`` the run is the sampled loop of :mod:`wdcmm_qp.sampled`
+            (the law at the control rate, zero-order hold, the state measured from the plant).
+        control_dt: control period [s] of the sampled loop (default ``dt``); ``None`` with the
+            kinematic plant: the law evaluated continuously inside the integrator.
+        plant_settings: the MuJoCo plant's ``[plant]`` table (:mod:`wdcmm_qp.physics.settings`).
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -150,6 +162,14 @@ def simulate(
         cfg = make_run_config(robot, formulation, task if task is not None else "circle", dt=dt,
                               integrator=integrator, rtol=rtol, atol=atol, law_options=law_options,
                               max_steps=max_steps)
+    if plant not in (None, "kinematic") or control_dt is not None or plant_settings is not None:
+        from .sampled import simulate_sampled
+
+        if compiled or law is not None:
+            raise ConfigError("the sampled loop (plant / control_dt) runs the formulation's law itself; compiled= and "
+                              "law= do not apply", name="plant", value=plant)
+        return simulate_sampled(cfg, plant=plant or "kinematic", control_dt=control_dt, plant_settings=plant_settings,
+                                kinematics=kinematics)
     robot, form, task, dt, integrator = cfg.robot, cfg.formulation, cfg.task, cfg.dt, cfg.integrator
     rtol, atol, law_options = cfg.rtol, cfg.atol, cfg.law_options
     n = robot.n_arm
@@ -159,7 +179,7 @@ def simulate(
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r} (n = {kin.n}, "
                           f"{kin.robot.platform}), not {robot.name!r} (n = {n}, {robot.platform})",
                           name="kinematics", value=kin.robot.name)
-    if compiled:
+    if compiled and form.law != "mpc":  # the predictive law always runs its compiled kernel
         from .kernels.run import check_compilable
 
         check_compilable(form, integrator, law)
@@ -167,10 +187,15 @@ def simulate(
         from .kernels.run import compiled_qp_law
 
         the_law = compiled_qp_law(robot, form, law_options or {})
+    elif form.law == "mpc" and law is None:  # the predictive law (wdcmm_qp.mpc), on the run's kinematics
+        from .mpc.law import PredictiveLaw
+
+        the_law = PredictiveLaw(form, robot, kinematics=kin)
     else:
         the_law = law if law is not None else make_law(form, robot.n_q, robot=robot, **(law_options or {}))
     cfg.check_law(the_law)
     scaled = bool(getattr(the_law, "time_scaled", False))
+    timed = bool(getattr(the_law, "timed", False))  # a law of time (a replayed plan) is also given t and side
     n_steps = max(1, int(round(task.duration / dt)))
     h = task.duration / n_steps
     if hasattr(the_law, "bind"):
@@ -181,16 +206,17 @@ def simulate(
     n_p = 3 + n
     rec = _Recorder(robot.n_q)
     params = {
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
-                  "base_frame": robot.base_frame, "n_arm": n,
-                  "platform": {"wheel_radius_m": robot.platform.wheel_radius,
-                               "half_axle_m": robot.platform.half_axle, "offset_m": robot.platform.offset}},
+        "robot": robot_record(robot),
         "formulation": form.to_dict(), "task": task.to_dict(),
         "dt_s": h, "dt_requested_s": dt, "integrator": integrator, "version": __version__,
         "law_options": law_options or {},
     }
     if integrator != "rk4":
         params.update(rtol=rtol, atol=atol)
+    if form.law == "mpc":  # sampled: each command held over its step (wdcmm_qp.mpc.simulation)
+        from .mpc.simulation import simulate_mpc
+
+        return simulate_mpc(cfg, the_law, kin, ref, times, inner, rec, params)  # type: ignore[arg-type]
     if compiled and form.law not in ("qp", "clipped") and integrator == "rk4":
         from .kernels.run import run_compiled
 
@@ -232,7 +258,8 @@ def simulate(
                                        qdot_prev=state["qdot_prev"])
         else:
             r_d, v_d = ref(t, side)
-            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"])
+            kw = {"t": t, "side": side} if timed else {}
+            qdot = the_law(ks, v_d + lam * (r_d - ks.position), q=q, qdot_prev=state["qdot_prev"], **kw)
         if not np.all(np.isfinite(qdot)):
             raise _NonFinite(t, qdot)
         ydot = np.concatenate((kin.platform_rates(p[2], qdot), qdot[:2]))
@@ -248,6 +275,7 @@ def simulate(
         if scaled:
             info["progress_tau"] = float(y[-1])
         rec.add(t, y[:n_p + 2], qdot, ks.position, r_d, ks.w, ks.w_arm, ct, info)
+        tick(t)  # a command's progress bar, if one is drawn (infra.progress)
         return ydot
 
     y = np.r_[p0, 0.0, 0.0, 0.0] if scaled else np.r_[p0, 0.0, 0.0]

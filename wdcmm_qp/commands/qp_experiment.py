@@ -34,10 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"comma-separated subset of {list(SCHEMES)} (default all; the damper sweep: wdcmm)")
     p.add_argument("--variants", type=_names, default=None,
                    help=f"comma-separated subset of {list(VARIANTS)} (default all)")
+    p.add_argument("--no-plan", action="store_true",
+                   help="skip the whole-task plan rows (wdcmm_qp.planning; cached in --out, minutes when not)")
     p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
     p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     p.add_argument("--damper-sweep", action="store_true",
                    help="run the tracking-first QP over damper floor x gain instead of the experiment")
     p.add_argument("--floors", type=_numbers, default=None,
@@ -63,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
                         law_options={"solver": args.solver}, max_steps=args.max_steps or None).make_law()
 
     common = {"tasks": args.tasks, "schemes": args.schemes, "solver": args.solver, "dt": args.dt,
-              "workers": args.workers, "figures": not args.no_figures}
+              "workers": args.workers, "figures": not args.no_figures, "progress": not args.no_progress}
     if args.damper_sweep and args.tolerance_sweep:
         raise ConfigError("give --damper-sweep or --tolerance-sweep, not both", name="tolerance_sweep", value=True)
     for opt, value, mode, on in (("--floors", args.floors, "--damper-sweep", args.damper_sweep),
@@ -90,6 +93,9 @@ def run(args: argparse.Namespace) -> int:
                                      gains=tuple(GAINS if args.gains is None else args.gains), **common)
             print((sweep.out_dir / "damper_sweep.md").read_text())
             return 0
-        exp = run_constrained_experiment(args.out, variants=args.variants, **common)
+        variants = args.variants
+        if args.no_plan:
+            variants = [v for v in (variants or list(VARIANTS)) if v != "plan"]
+        exp = run_constrained_experiment(args.out, variants=variants, **common)
     print((exp.out_dir / "report.md").read_text())
     return 0

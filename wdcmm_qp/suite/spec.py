@@ -14,9 +14,10 @@ from ..config import RunConfig, make_run_config
 from ..errors import ConfigError
 from ..formulation import load_formulation
 from ..infra.files import json_text, plain_name, to_jsonable
+from ..infra.suggest import did_you_mean
 from ..robot import Robot, load_robot
 from ..trajectories import imports_code
-from .definition import Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
+from .definition import Home, Success, SuiteFile, TrajectoryEntry, load_suite, load_trajectory_file
 from .reaching import build_trajectory
 
 DEFAULT_FORMULATIONS = ("scheme1", "wdcmm", "scheme1_qp", "wdcmm_qp", "scheme1_qp_limits", "wdcmm_qp_limits")
@@ -164,7 +165,8 @@ def make_suite_spec(
         known = [e.id for e in entries]
         bad = [t for t in trajectories if t not in known]
         if bad or not trajectories:
-            raise ConfigError(f"unknown trajectory id {bad[0]!r}; known: {known}" if bad else
+            raise ConfigError(f"unknown trajectory id {bad[0]!r}{did_you_mean(bad[0], known)}; known: {known}"
+                              if bad else
                               "give at least one trajectory id", name="trajectories",
                               value=bad[0] if bad else list(trajectories))
         entries = [e for e in entries if e.id in trajectories]
@@ -190,8 +192,9 @@ def make_suite_spec(
     configs: dict[str, RunConfig] = {}
     for rob in robs:
         kin = Kinematics(rob)
+        homes = home if rob.name in home or rob.home is None else {**home, rob.name: Home(theta0=rob.home)}
         for e in entries:
-            traj = build_trajectory(e, rob.name, rob.n_arm, home, duration=q.duration if quick else None)
+            traj = build_trajectory(e, rob.name, rob.n_arm, homes, duration=q.duration if quick else None)
             try:
                 traj.reference(kin.evaluate(traj.initial_p(rob.n_arm)).position)
             except ConfigError as exc:

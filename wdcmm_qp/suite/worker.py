@@ -7,14 +7,17 @@ The leaderboard's metrics of a run (all over the recorded steps):
 * ``saltus_rad_s2``: the largest step-to-step change of qdot per unit time [rad/s^2] (:mod:`wdcmm_qp.metrics`);
 * ``min_w_arm``, ``min_w_arm_ratio``: the smallest arm manipulability, absolute and over w_arm(0);
 * ``bound_violation_rad_s``: ``max(|qdot| - bound, 0)`` against the criterion's wheel and joint
-  bounds [rad/s], for every formulation (with or without limits of its own);
-* ``time_per_step_ms``: the run's wall time over its steps [ms] (the machine's load included; the
-  record's ``cpu_time_s`` is the worker's CPU time for the run, which the load affects less).
+  bounds [rad/s] (a robot whose file says ``limits = "urdf"``: its URDF's, a prismatic joint's in
+  [m/s]), for every formulation (with or without limits of its own);
+* ``time_per_step_ms``: the run's wall time over its steps [ms], without the compiled kernel's load
+  (or first compile, recorded as ``kernel_load_s``); the machine's load included. The record's
+  ``cpu_time_s`` is the CPU time of the run: the worker's and that of the C compiler it ran, if any.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 import traceback
 from typing import Any
@@ -28,8 +31,9 @@ SERIES_POINTS = 200
 """Samples of the error and w_arm(t) / w_arm(0) kept per run for the figure grid."""
 
 
-def bound_violation(qdot: np.ndarray, wheel: float, joint: float) -> float:
-    """``max(|qdot| - bound, 0)`` [rad/s] over all steps: wheels (first two entries) and joints."""
+def bound_violation(qdot: np.ndarray, wheel: float | np.ndarray, joint: float | np.ndarray) -> float:
+    """``max(|qdot| - bound, 0)`` [rad/s] over all steps: wheels (first two entries) and joints
+    (scalars or per-coordinate bounds; a prismatic joint's in [m/s])."""
     q = np.asarray(qdot, dtype=float)
     if q.size == 0:
         return 0.0
@@ -49,15 +53,16 @@ def judge(metrics: dict[str, Any], complete: bool, crit: Success) -> list[str]:
     return missed
 
 
-def suite_metrics(res: Any, crit: Success, wall_s: float) -> dict[str, Any]:
-    """The leaderboard's metrics of a :class:`~wdcmm_qp.result.SimulationResult` (module docstring)."""
+def suite_metrics(res: Any, crit: Success, wall_s: float, robot: Any = None) -> dict[str, Any]:
+    """The leaderboard's metrics of a :class:`~wdcmm_qp.result.SimulationResult` (module docstring);
+    the velocity bounds are the criterion's for ``robot`` (:meth:`Success.velocity_bounds`)."""
     m = res.metrics
     out: dict[str, Any] = {k: m[k] for k in ("steps", "max_position_error_m", "rms_position_error_m",
                                               "max_abs_theta_dot_rad_s", "max_abs_phi_dot_rad_s", "saltus_rad_s2",
                                               "min_w_arm", "initial_w_arm") if k in m}
     if len(res.w_arm):
         out["min_w_arm_ratio"] = float(np.min(res.w_arm) / res.w_arm[0]) if res.w_arm[0] > 0 else math.nan
-    out["bound_violation_rad_s"] = bound_violation(res.qdot, crit.wheel_velocity_rad_s, crit.joint_velocity_rad_s)
+    out["bound_violation_rad_s"] = bound_violation(res.qdot, *crit.velocity_bounds(robot))
     out["time_per_step_ms"] = 1e3 * wall_s / max(1, len(res.t))
     out["complete"] = bool(res.complete)
     return {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in out.items()}
@@ -82,7 +87,7 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     from ..simulator import simulate
     from ..version import __version__
 
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu_s()
     rec: dict[str, Any] = {**cell, "status": "ok", "error_type": None, "error": None, "expected": True,
                            "metrics": {}, "success": False, "missed": [], "version": __version__}
     res = None
@@ -95,7 +100,8 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
                            failed_at_s=None if exc.time is None else float(exc.time))
                 res = exc.result
             if res is not None:
-                m = suite_metrics(res, crit, time.perf_counter() - t0)
+                rec["kernel_load_s"] = float((res.params.get("kernel") or {}).get("load_s") or 0.0)
+                m = suite_metrics(res, crit, time.perf_counter() - t0 - rec["kernel_load_s"], config.robot)
                 rec["metrics"] = {k: v for k, v in m.items() if not (isinstance(v, float) and not math.isfinite(v))}
                 rec["series"] = _series(res)
                 rec["missed"] = judge(m, rec["status"] == "ok" and m["complete"], crit)
@@ -109,5 +115,11 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     if rec["status"] == "ok" and not rec["metrics"]:
         rec.update(status="failed", error_type="NoMetrics", error="the run recorded no steps", missed=["incomplete"])
     rec["wall_time_s"] = time.perf_counter() - t0
-    rec["cpu_time_s"] = time.process_time() - c0
+    rec["cpu_time_s"] = _cpu_s() - c0
     return rec
+
+
+def _cpu_s() -> float:
+    """CPU time of this process and of its finished children (a kernel's C compiler) [s]."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system

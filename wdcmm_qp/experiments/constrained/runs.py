@@ -16,6 +16,8 @@ from typing import Any
 from ...errors import ConfigError
 from ...formulation import Formulation, load_formulation
 from ...infra.parallel import process_pool
+from ...infra.progress import run_with_progress
+from ...infra.suggest import did_you_mean
 from ...result import SimulationResult
 from .metrics import speed_violation, task_path, w_arm_ratio
 
@@ -31,6 +33,7 @@ VARIANTS = {
     "qp": ("weighted QP", "{s}_qp_limits", True),
     "priority": ("tracking-first QP", "{s}_qp_priority_limits", True),
     "timescaled": ("time-scaled QP", "{s}_qp_timescaled_limits", True),
+    "plan": ("whole-task plan", "{s}_qp_limits", False),  # wdcmm_qp.planning; its run cached (.plan_rows)
 }
 EVENTS = ("solver_failures", "fallbacks", "secondary_failures", "path_left_steps", "infeasible_steps")
 
@@ -63,7 +66,8 @@ def select(value: list[str] | None, known: dict[str, Any], what: str) -> list[st
         return list(known)
     bad = [v for v in value if v not in known]
     if bad or not value or len(set(value)) != len(value):
-        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}", name=what,
+        hint = did_you_mean(bad[0], known) if bad else ""
+        raise ConfigError(f"{what} must be distinct names among {list(known)}, got {value!r}{hint}", name=what,
                           value=value)
     return list(value)
 
@@ -76,7 +80,8 @@ def experiment_specs(tasks: list[str], schemes: list[str], variants: list[str], 
             for v in variants:
                 label, pattern, uses_qp = VARIANTS[v]
                 form = pattern.format(s=s)
-                specs.append(RunSpec(t, s, v, form, f"{t}_{form}", solver if uses_qp else None,
+                name = f"{t}_{form}_plan" if v == "plan" else f"{t}_{form}"
+                specs.append(RunSpec(t, s, v, form, name, solver if uses_qp else None,
                                      {"task": TASKS[t], "scheme": SCHEMES[s], "variant": label, "task_key": t,
                                       "scheme_key": s, "variant_key": v}))
     return specs
@@ -105,14 +110,21 @@ def run_one(spec: RunSpec, out: str, dt: float) -> dict[str, Any]:
     opts = {"solver": spec.solver} if spec.solver else None
     t0 = time.perf_counter()
     res: SimulationResult | None
-    try:
-        res, err = simulate("wmsdm", spec.formulation, task, dt=dt, law_options=opts), None
-    except Exception as exc:  # noqa: BLE001 - recorded: the table says which run failed and why
-        res, err = getattr(exc, "result", None), f"{type(exc).__name__}: {exc}"
+    extra: dict[str, Any] = {}
+    if spec.variant == "plan":
+        from .plan_rows import plan_row
+
+        res, err, extra = plan_row(spec.task, spec.formulation_name, spec.name, out, dt)
+    else:
+        try:
+            res, err = simulate("wmsdm", spec.formulation, task, dt=dt, law_options=opts), None
+        except Exception as exc:  # noqa: BLE001 - recorded: the table says which run failed and why
+            res, err = getattr(exc, "result", None), f"{type(exc).__name__}: {exc}"
     row: dict[str, Any] = {**spec.labels, "run": spec.name, "formulation": spec.formulation_name,
-                           "solver": spec.solver or "-", "error": err, "wall_s": time.perf_counter() - t0}
+                           "solver": spec.solver or "-", "error": err, "wall_s": time.perf_counter() - t0, **extra}
     if res is not None and len(res.t) > 1:
-        res.save(out, spec.name)
+        if spec.variant != "plan":  # a plan's run is saved (or reused) by plan_row
+            res.save(out, spec.name)
         row.update(measure(res, task))
     return row
 
@@ -140,13 +152,14 @@ def measure(res: SimulationResult, task: Any) -> dict[str, Any]:
     return out
 
 
-def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int) -> list[dict[str, Any]]:
-    """Every run of ``specs`` on the process pool; the rows in the order of ``specs``."""
+def run_specs(specs: list[RunSpec], out: Path, dt: float, workers: int, *, progress: bool = True,
+              desc: str = "qp-experiment") -> list[dict[str, Any]]:
+    """Every run of ``specs`` on the process pool (a progress bar ``desc`` on stderr unless ``progress``
+    is False); the rows in the order of ``specs``."""
     for s in specs:
         check_limits(s)
     with process_pool(min(workers, len(specs))) as pool:
-        futures = [pool.submit(run_one, s, str(out), dt) for s in specs]
-        return [f.result() for f in futures]
+        return run_with_progress(pool, run_one, [(s, str(out), dt) for s in specs], desc=desc, enabled=progress)
 
 
 def load_run(out: Path, name: str) -> SimulationResult | None:
