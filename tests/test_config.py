@@ -118,7 +118,7 @@ class _Spy:
 def test_cli_param_eta_reaches_the_qp_through_the_run_config(tmp_path, monkeypatch, capsys) -> None:
     spy = _Spy(monkeypatch)
     rc = main(["simulate", "--formulation", "wdcmm_qp", "--param", "eta=0.037", "--solver", "daqp",
-               "--task-param", "duration=0.05", "--dt", "0.01", "--out", str(tmp_path)])
+               "--task-param", "duration=0.05", "--dt", "0.005", "--out", str(tmp_path)])
     assert rc == 0, capsys.readouterr().err
     (cfg,) = spy.configs  # the command built exactly one configuration, and the run used it
     assert cfg.formulation.eta == 0.037 and cfg.overrides == {"eta": 0.037}

@@ -445,9 +445,10 @@ def test_random_damaged_runs(data: Any) -> None:
         if rc == 2:
             from wdcmm_qp.errors import ConfigError
 
-            if len(err.strip().splitlines()) != 1 or page.exists():
-                fail("damaged runs", "wrong_success", f"exit 2 not one line, or the page written: {err!r}")
-            raise ConfigError(err.strip().splitlines()[0])
+            errors = [ln for ln in err.splitlines() if "error:" in ln]
+            if len(errors) != 1 or page.exists():
+                fail("damaged runs", "wrong_success", f"exit 2 not one error line, or the page written: {err!r}")
+            raise ConfigError(errors[0])
         return rc, err
 
     def check(_res: Any) -> None:
@@ -509,7 +510,10 @@ def test_random_out_paths(data: Any) -> None:
         if rc == 2:
             from wdcmm_qp.errors import OutputError
 
-            raise OutputError(err.strip().splitlines()[0])
+            errors = [ln for ln in err.splitlines() if "error:" in ln]
+            if len(errors) != 1:
+                fail("out paths", "traceback", f"exit 2 without exactly one error line: {err!r}")
+            raise OutputError(errors[0])
         return rc
 
     def check(_rc: Any) -> None:

@@ -37,7 +37,8 @@ def refused(argv: list[str], capsys, match: str, out: Path | None = None) -> str
     """Exit 2, one line on stderr containing ``match``; ``out`` (if given) not created."""
     rc, err = run(argv, capsys)
     assert rc == 2, err
-    assert len(err.strip().splitlines()) == 1 and match in err, err
+    errors = [ln for ln in err.splitlines() if "error:" in ln]  # (a progress bar may precede it)
+    assert len(errors) == 1 and errors[0].startswith("wdcmm-qp") and match in errors[0], err
     if out is not None:
         assert not out.exists(), sorted(p.name for p in out.iterdir())
     return err
@@ -295,7 +296,7 @@ def test_scheduler_not_an_address_creates_nothing(tmp_path, capsys) -> None:
 def test_overflowing_runs_are_never_complete(tmp_path, capsys) -> None:
     out = tmp_path / "o"
     rc, err = run([*S, "--param", "nu=1e308", "--out", out], capsys)
-    assert rc == 3 and "not finite" in err and len(err.strip().splitlines()) == 1, err
+    assert rc == 3 and "not finite" in err and len([ln for ln in err.splitlines() if "error:" in ln]) == 1, err
     doc = json.loads((out / "circle_wdcmm.json").read_text())
     assert doc["metrics"]["complete"] is False and "not finite" in doc["events"]["error"]
     rc, err = run([*S, "--formulation", "wdcmm_qp", "--param", "eta=1e308", "--out", tmp_path / "q"], capsys)
