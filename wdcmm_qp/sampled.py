@@ -25,16 +25,28 @@ from typing import Any
 
 import numpy as np
 
-from .budget import check_step_count
+from .budget import check_cap, check_step_count
 from .config import RunConfig
 from .errors import ConfigError, SimulationError, SolverError
 from .infra.progress import tick
 from .kinematics import Kinematics, KinematicState
-from .plants import Plant, check_plant, make_plant
+from .plants import PLANTS, Plant, check_plant, make_plant
 from .result import SimulationResult
 
 #: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
 MAX_TIME_FACTOR = 3
+#: What a plant object must have (:class:`wdcmm_qp.plants.Plant`).
+PLANT_METHODS = ("reset", "apply", "measure", "describe")
+
+
+def sampled_refusal(law: str) -> str | None:
+    """Why a formulation's ``law`` cannot run in the sampled loop (a phrase), or None if it can."""
+    if law.startswith("acc_"):
+        return "is acceleration-level; the sampled loop runs velocity-level laws"
+    if law == "mpc":
+        return ("is the predictive law, which the sampled loop (--plant mujoco / --control-dt) does not run; "
+                "run it on the kinematic plant, evaluated continuously (without --plant and --control-dt)")
+    return None
 
 
 class StepLaw:
@@ -50,9 +62,9 @@ class StepLaw:
 
     def __init__(self, cfg: RunConfig, dt: float) -> None:
         form = cfg.formulation
-        if form.law.startswith("acc_"):
-            raise ConfigError(f"formulation {form.name!r} is acceleration-level; the sampled loop runs "
-                              "velocity-level laws", name="formulation", value=form.name)
+        why = sampled_refusal(form.law)
+        if why is not None:
+            raise ConfigError(f"formulation {form.name!r} {why}", name="formulation", value=form.name)
         self.controller: Any = None
         self.law: Any = None
         if form.law == "qp":
@@ -167,13 +179,20 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
         raise ConfigError(f"kinematics was built for another robot: {kin.robot.name!r}, not {robot.name!r}",
                           name="kinematics", value=kin.robot.name)
     check_step_count(task.duration, h, cfg.max_steps)
+    if h > task.duration * (1 + 1e-9):
+        raise ConfigError(f"control_dt {h:g} s is longer than the run ({task.duration:g} s): the first command "
+                          "would be held past the end; use a period at most the duration", name="control_dt", value=h)
     n_steps = max(1, math.ceil(task.duration / h - 1e-9))  # the last instant at or after the duration
     law = StepLaw(cfg, h)
     if law.time_scaled and not task.has_path:
         raise ConfigError(f"formulation {cfg.formulation.name!r} is time-scaled but the trajectory {task.name!r} has "
                           "no geometric path", name="task", value=task.name)
+    if not isinstance(plant, str) and not all(callable(getattr(plant, m, None)) for m in PLANT_METHODS):
+        raise ConfigError(f"plant must be a name among {list(PLANTS)} or an object with the methods "
+                          f"{list(PLANT_METHODS)}, got {plant!r}", name="plant", value=repr(plant))
     the_plant = make_plant(check_plant(plant), robot, settings=plant_settings, kinematics=kin) \
         if isinstance(plant, str) else plant
+    _check_physics_steps(the_plant, n_steps * h, cfg.max_steps)
     p0 = task.initial_p(robot.n_arm)
     ref = task.reference(kin.evaluate(p0).position)
     the_plant.reset(p0)
@@ -246,6 +265,21 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
                                                  ["progress_tau"]),
                       extra_time_s=float(rows["t"][-1] - task.duration))
     return result(events)
+
+
+def _check_physics_steps(plant: Plant, seconds: float, max_steps: int | None) -> None:
+    """Refuse a run whose plant would take more physics steps (its own ``timestep`` [s]) than ``max_steps``.
+
+    Raises:
+        ConfigError: naming the timestep, the count and how to lift the cap.
+    """
+    ts = (plant.describe().get("settings") or {}).get("timestep")
+    cap = check_cap(max_steps, "max_steps")
+    if cap is None or not isinstance(ts, (int, float)) or not ts > 0 or not seconds / ts > cap:
+        return
+    raise ConfigError(f"a run of {seconds:g} s at the plant's timestep {ts:g} s takes {seconds / ts:.4g} physics "
+                      f"steps, more than the cap of {cap}; use a larger [plant] timestep or a shorter run, or lift "
+                      "the cap (--max-steps N, 0 for none)", name="timestep", value=ts)
 
 
 def _plant_events(info: list[dict[str, Any]]) -> dict[str, Any]:
