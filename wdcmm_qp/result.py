@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import OutputError
+from .errors import NonFiniteMetrics, OutputError
 from .infra.files import atomic_path, atomic_write_text, ensure_out_dir, json_text, plain_name
+from .infra.inputs import read_input_text
 from .infra.manifest import check_target
-from .metrics import compute_metrics
+from .metrics import compute_metrics, nonfinite_metrics
 
 __all__ = ["SimulationResult", "ensure_out_dir"]
 
@@ -56,14 +57,38 @@ class SimulationResult:
         return np.linalg.norm(self.r_d - self.r, axis=1)
 
     @property
+    def nonfinite(self) -> list[str]:
+        """The metrics of :func:`~wdcmm_qp.metrics.compute_metrics` that are not finite (empty for a sound run)."""
+        with np.errstate(all="ignore"):
+            return nonfinite_metrics(compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm))
+
+    @property
     def complete(self) -> bool:
-        """True if the run reached the task's end."""
-        return "error" not in self.events
+        """True if the run reached the task's end with finite metrics."""
+        return "error" not in self.events and not self.nonfinite
+
+    def checked(self) -> SimulationResult:
+        """This result, if its metrics are finite.
+
+        Raises:
+            NonFiniteMetrics: (a :class:`~wdcmm_qp.errors.SimulationError`) a metric is NaN or
+                infinite (samples so large that a difference or a square overflows, e.g. positions
+                of 1e300 m); ``err.result`` is this result, its events holding the error.
+        """
+        bad = self.nonfinite
+        if bad and "error" not in self.events:
+            t_end = float(self.t[-1]) if len(self.t) else 0.0
+            msg = (f"the run's metrics are not finite ({', '.join(bad[:4])}): its values left the range of "
+                   "floating-point numbers")
+            self.events["error"] = msg
+            raise NonFiniteMetrics(msg, result=self, step=max(0, len(self.t) - 1), time=t_end)
+        return self
 
     @property
     def metrics(self) -> dict[str, Any]:
         """The run metrics (see :mod:`wdcmm_qp.metrics`), plus the law's compute time [us]."""
-        m = compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm)
+        with np.errstate(all="ignore"):
+            m = compute_metrics(self.t, self.qdot, self.r, self.r_d, self.w, self.w_arm)
         if len(self.compute_time):
             ct = self.compute_time * 1e6
             m["law_time_median_us"] = float(np.median(ct))
@@ -123,12 +148,19 @@ class SimulationResult:
 
     @classmethod
     def load(cls, npz_path: str | Path) -> SimulationResult:
-        """Read a run written by :meth:`save` (the ``.json`` beside it is read if present)."""
+        """Read a run written by :meth:`save` (the ``.json`` beside it is read if present).
+
+        Raises:
+            ValueError: the ``.json`` is not an object. ConfigError: it is not a readable regular file.
+        """
         p = Path(npz_path)
         with np.load(p) as z:
             arr = {k: z[k] for k in z.files}
         js = p.with_suffix(".json")
-        doc = json.loads(js.read_text()) if js.is_file() else {}
+        doc = json.loads(read_input_text(js, what="run JSON")) if js.exists() else {}
+        if not isinstance(doc, dict):
+            what = {list: "a list", str: "a string", type(None): "null"}.get(type(doc), type(doc).__name__)
+            raise ValueError(f"{str(js)!r} holds {what}, not the JSON object of a run")
         base = ["t", "q", "pose", "qdot", "r", "r_d", "w", "w_arm", "compute_time"]
         t, q, pose, qdot, r, r_d, w, w_arm, ct = (arr.pop(k) for k in base)
         return cls(t, q, pose, qdot, r, r_d, w, w_arm, ct, extra=arr, params=doc.get("params", {}),

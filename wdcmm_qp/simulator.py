@@ -150,7 +150,8 @@ def simulate(
 
     Raises:
         ConfigError: bad parameter (before any step is taken).
-        SimulationError: the run stopped early; ``err.result`` holds what was recorded.
+        SimulationError: the run stopped early, or its metrics are not finite
+            (:meth:`SimulationResult.checked`); ``err.result`` holds what was recorded.
     """
     from .version import __version__
 
@@ -218,7 +219,7 @@ def simulate(
         setup = RunSetup(robot, form, kin, ref, p0, times, inner, params, integrator, rtol, atol, law_options or {})
         res, why = engine.run(setup, the_law)
         if res is not None:
-            return res
+            return res.checked()
         params["kernel"] = {"fallback": why}
         if isinstance(engine, QPRK4):
             the_law, kin = engine.python_law(setup)
@@ -314,7 +315,7 @@ def simulate(
                       extra_time_s=float(rec.rows["t"][-1] - task.duration))
     if hasattr(the_law, "describe"):
         params["law"] = the_law.describe()
-    return rec.result(params, events)
+    return rec.result(params, events).checked()
 
 
 def simulate_adaptive(robot: Robot | str, formulation: Any, task: Any, *, dt: float = 0.01,
