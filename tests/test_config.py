@@ -117,7 +117,7 @@ class _Spy:
 
 def test_cli_param_eta_reaches_the_qp_through_the_run_config(tmp_path, monkeypatch, capsys) -> None:
     spy = _Spy(monkeypatch)
-    rc = main(["simulate", "--formulation", "wdcmm_qp", "--param", "eta=0.037", "--solver", "daqp",
+    rc = main(["simulate", "--formulation", "wdcmm_qp", "--param", "eta=0.037", "--solver", "daqp", "--no-compiled",
                "--task-param", "duration=0.05", "--dt", "0.005", "--out", str(tmp_path)])
     assert rc == 0, capsys.readouterr().err
     (cfg,) = spy.configs  # the command built exactly one configuration, and the run used it
@@ -127,10 +127,24 @@ def test_cli_param_eta_reaches_the_qp_through_the_run_config(tmp_path, monkeypat
     assert {m["formulation"] for m in spy.metas} == {"wdcmm_qp"} and {m["nu"] for m in spy.metas} == {6.0}
 
 
+def test_a_param_eta_reaches_the_compiled_qp_too() -> None:
+    # The spies above see the Python QP (--no-compiled); the compiled step takes eta as a kernel input:
+    # its run equals the Python run at the same eta, and differs from the run at another eta.
+    runs = {}
+    for eta in (0.037, 0.01):
+        cfg = make_run_config(formulation="wdcmm_qp", params={"eta": eta}, task_params=SHORT,
+                              law_options={"solver": "daqp"})
+        runs[eta] = (w.simulate(cfg, compiled=True), w.simulate(cfg, compiled=False))
+    fast, slow = runs[0.037]
+    assert fast.params["kernel"].get("fallback") is None and fast.params["formulation"]["eta"] == 0.037
+    assert np.allclose(fast.qdot, slow.qdot, rtol=1e-9, atol=1e-12)
+    assert not np.allclose(fast.qdot, runs[0.01][0].qdot, rtol=1e-6, atol=1e-9)
+
+
 def test_sweep_cells_reach_the_qp_with_their_eta(tmp_path, monkeypatch, capsys) -> None:
     spy = _Spy(monkeypatch)
     rc = main(["sweep", "--formulation", "wdcmm_qp", "--nu", "6", "--eta", "0.02,0.04", "--solver", "daqp",
-               "--task-param", "duration=0.03", "--workers", "1", "--no-progress", "--no-plots",
+               "--task-param", "duration=0.03", "--workers", "1", "--no-progress", "--no-plots", "--no-compiled",
                "--out", str(tmp_path / "s")])
     assert rc == 0, capsys.readouterr().err
     assert len(spy.configs) == 1  # the sweep's base configuration; cells are its with_params copies
@@ -147,7 +161,7 @@ def test_a_solver_error_says_which_eta_failed(monkeypatch) -> None:
     cfg = make_run_config(formulation="wdcmm_qp", params={"eta": 0.023}, task_params=SHORT,
                           law_options={"solver": "daqp", "fallback": "raise"})
     with pytest.raises(w.SimulationError) as ei:
-        w.simulate(cfg)
+        w.simulate(cfg, compiled=False)
     cause = ei.value.__cause__
     assert isinstance(cause, SolverError)
     assert "eta = 0.023" in str(cause) and "formulation = 'wdcmm_qp'" in str(cause)
