@@ -77,6 +77,11 @@ class SimulationError(WdcmmError):
         self.time = time
 
 
+class NonFiniteMetrics(SimulationError):
+    """A run reached its end, but a metric is NaN or infinite: its values left the range of doubles
+    (e.g. a gain of 1e300, or positions of 1e300 m whose squares overflow). ``result`` holds the run."""
+
+
 class PlanError(SimulationError):
     """A whole-task plan (:mod:`wdcmm_qp.planning`) did not converge or is infeasible; no run is written.
 

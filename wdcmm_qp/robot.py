@@ -338,10 +338,15 @@ def load_robot(
             known = sorted(f.stem for f in ROBOTS_DIR.glob("*.toml"))
             raise unknown_name("robot", name_or_path, known, listed="shipped robots",
                                tail=", or give a .toml / .urdf path")
+        from .infra.inputs import read_input_text
+
         try:
-            toml_text = toml_path.read_text()
+            toml_text = read_input_text(toml_path, what="robot file")
+        except ConfigError as exc:
+            raise ModelError(f"cannot parse robot file: {exc}") from None
+        try:
             spec = tomllib.loads(toml_text)
-        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        except (tomllib.TOMLDecodeError, RecursionError) as exc:
             raise ModelError(f"cannot parse robot file {str(toml_path)!r}: {type(exc).__name__}: {exc}") from None
         spec_path = toml_path
         _check_spec(spec, toml_path)

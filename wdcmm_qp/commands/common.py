@@ -13,9 +13,15 @@ if TYPE_CHECKING:
 
 
 def parse_value(text: str) -> Any:
-    """A KEY=VALUE value: JSON if it parses (numbers, lists, true/false), else the string."""
+    """A KEY=VALUE value: JSON if it parses (numbers, lists, true/false), else the string.
+
+    Raises:
+        ConfigError: JSON nested deeper than :data:`wdcmm_qp.infra.inputs.MAX_NESTING`.
+    """
+    from ..infra.inputs import loads_json
+
     try:
-        return json.loads(text)
+        return loads_json(text, what="a KEY=VALUE value")
     except json.JSONDecodeError:
         return text
 
@@ -57,11 +63,33 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--formulation", default="wdcmm", help="shipped formulation name or .toml path")
     p.add_argument("--param", action="append", metavar="KEY=VALUE",
                    help="override a formulation parameter, e.g. nu=3, eta=0.05")
-    p.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"time step [s] (default {DEFAULT_DT}; at most a tenth of the run's duration)")
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or a scipy method: RK45, DOP853, ...")
     p.add_argument("--allow-outside-limits", action="store_true",
                    help="accept initial arm joints outside the URDF's position limits (refused by default)")
     add_max_steps_arg(p)
+
+
+DEFAULT_DT = 0.01
+"""The commands' time step when ``--dt`` is not given [s]."""
+
+
+def dt_of(args: argparse.Namespace) -> float:
+    """The time step of the parsed arguments [s]: ``--dt``, or :data:`DEFAULT_DT`."""
+    return DEFAULT_DT if args.dt is None else args.dt
+
+
+def check_dt(args: argparse.Namespace, duration: float) -> None:
+    """Refuse a ``--dt`` given over a tenth of the run's ``duration`` [s] (a run of a few steps of RK4
+    measures nothing: one step of a 1 s circle misses it by metres).
+
+    Raises:
+        ConfigError: naming both.
+    """
+    if args.dt is not None and args.dt > duration / 10:
+        raise ConfigError(f"--dt {args.dt:g} s is more than a tenth of the run's duration {duration:g} s; give "
+                          f"--dt {duration / 10:g} or less", name="--dt", value=args.dt)
 
 
 def add_max_steps_arg(p: argparse.ArgumentParser) -> None:
@@ -106,8 +134,51 @@ def build_config(args: argparse.Namespace) -> tuple[RunConfig, Any]:
     from ..config import make_run_config
 
     cfg = make_run_config(args.robot, args.formulation, args.task, params=parse_assignments(args.param, "--param"),
-                          task_params=parse_assignments(args.task_param, "--task-param"), dt=args.dt,
+                          task_params=parse_assignments(args.task_param, "--task-param"), dt=dt_of(args),
                           integrator=args.integrator, law_options=law_options(args),
                           max_steps=getattr(args, "max_steps", 0) or None,
                           allow_outside_limits=bool(getattr(args, "allow_outside_limits", False)))
+    check_dt(args, cfg.task.duration)
     return cfg, cfg.check_start()
+
+
+def add_compiled_args(p: argparse.ArgumentParser) -> None:
+    """--no-compiled (run without generated C) and --compiled (the default; accepted for compatibility)."""
+    p.add_argument("--no-compiled", action="store_true",
+                   help="run without generated C (the Python loop; slower, the same results)")
+    p.add_argument("--compiled", action="store_true", help="run with generated C where it applies (the default)")
+
+
+def use_compiled(args: argparse.Namespace) -> bool:
+    """Whether the command runs compiled; ``--no-compiled`` also reaches the worker processes and every
+    ``simulate`` call of the command (``$WDCMM_QP_COMPILED = 0``, :mod:`wdcmm_qp.run_engines`).
+
+    Raises:
+        ConfigError: both --compiled and --no-compiled.
+    """
+    from ..run_engines import opt_out
+
+    return opt_out(bool(getattr(args, "no_compiled", False)), bool(getattr(args, "compiled", False)))
+
+
+def comma_names(text: str) -> list[str]:
+    """An argparse type: the names of a comma-separated list (blanks dropped)."""
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def comma_numbers(text: str) -> list[float]:
+    """An argparse type: the numbers of a comma-separated list."""
+    try:
+        return [float(s) for s in comma_names(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a comma-separated list of numbers, got {text!r}") from None
+
+
+def add_experiment_args(p: argparse.ArgumentParser) -> None:
+    """The options every experiment over simulated runs takes: the QP solver, the step, the worker
+    processes, the figures and the progress bar."""
+    p.add_argument("--solver", default="daqp", help="QP solver for the QP variants (default daqp)")
+    p.add_argument("--dt", type=float, default=0.01, help="time step [s]")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default: available cores)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from .common import add_model_args, add_solver_args, build_config
+from .common import add_compiled_args, add_model_args, add_solver_args, build_config, use_compiled
 from .plant_args import add_plant_args, plant_options
 
 
@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_solver_args(p)
     add_plant_args(p)
     p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--compiled", action="store_true", help="run with generated C (wdcmm_qp.kernels; same arrays)")
+    add_compiled_args(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar of the simulated time (on stderr)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>)")
     p.set_defaults(func=run)
@@ -30,22 +30,21 @@ def run(args: argparse.Namespace) -> int:
     from ..infra.progress import simulated_time_bar
     from ..simulator import simulate
 
+    compiled = use_compiled(args)
     cfg, kin = build_config(args)
     cfg.make_law()  # solver names and settings checked before anything is created
     sampled = plant_options(args)
     if sampled and (args.compiled or cfg.formulation.law in ACCELERATION_LAWS):
         raise ConfigError("--plant mujoco / --control-dt run a velocity-level law in the sampled loop, without "
                           "--compiled", name="--plant", value=args.plant)
-    if args.compiled and cfg.formulation.law in ACCELERATION_LAWS:
-        raise ConfigError("--compiled applies to velocity-level formulations", name="--compiled", value=True)
     name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
     out = check_out_dir(args.out)  # created only when the run is written
     try:
         with simulated_time_bar(cfg.task.duration, desc="simulate", enabled=not args.no_progress):
             if cfg.formulation.law in ACCELERATION_LAWS:  # the acceleration level (wdcmm_qp.acceleration)
                 res = _simulate_acceleration(cfg, kin)
-            else:
-                res = simulate(cfg, kinematics=kin, compiled=args.compiled, **sampled)
+            else:  # compiled by default (None); --no-compiled: False
+                res = simulate(cfg, kinematics=kin, compiled=None if compiled else False, **sampled)
     except SimulationError as exc:
         if exc.result is not None:
             with OutputLock(out, command="wdcmm-qp simulate"):

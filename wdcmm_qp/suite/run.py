@@ -62,11 +62,12 @@ def run_suite(
     connect_timeout: float = 5.0,
     max_steps: int | None = MAX_STEPS,
     log: Callable[[str], None] | None = None,
+    allow_code: bool = False,
 ) -> SuiteResult:
     """Run (or resume) the trajectory suite: every trajectory x formulation x robot (:mod:`wdcmm_qp.suite`).
 
     Args:
-        formulations, robots, trajectory_files, trajectories, suite, quick, compiled, max_steps:
+        formulations, robots, trajectory_files, trajectories, suite, quick, compiled, max_steps, allow_code:
             see :func:`~wdcmm_qp.suite.spec.make_suite_spec`.
         out: output directory (manifest, cells, results.json, leaderboard.csv, report.md, figure
             grids); ``None``: nothing is written and nothing can be resumed.
@@ -89,17 +90,26 @@ def run_suite(
                 print(msg, file=sys.stderr)
     check_executor_args(workers, scheduler, dask, client, connect_timeout)
     spec = make_suite_spec(formulations, robots, trajectory_files=trajectory_files, trajectories=trajectories,
-                           suite=suite, quick=quick, compiled=compiled, max_steps=max_steps)
+                           suite=suite, quick=quick, compiled=compiled, max_steps=max_steps,
+                           allow_code=allow_code)
     if scheduler is not None:  # fail fast, before anything is written
         check_scheduler(scheduler, connect_timeout)
     if out is None:
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log)
     check_out_dir(out)
-    with OutputLock(out, command="wdcmm-qp suite"):
-        store = SuiteStore(out, spec, overwrite=overwrite, log=log)
-        return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log)
+    close: Callable[[], None] | None = None
+    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
+        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
+                                     connect_timeout=connect_timeout)
+    try:
+        with OutputLock(out, command="wdcmm-qp suite"):
+            store = SuiteStore(out, spec, overwrite=overwrite, log=log)
+            return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                        connect_timeout, log)
+    finally:
+        if close is not None:
+            close()
 
 
 def _run(spec: SuiteSpec, out: Path | None, store: SuiteStore | None, workers: int | None, scheduler: str | None,

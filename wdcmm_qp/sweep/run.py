@@ -15,6 +15,7 @@ from ..formulation import Formulation
 from ..infra.files import atomic_write_text, check_out_dir
 from ..infra.lock import OutputLock
 from ..robot import Robot
+from ..run_engines import default_compiled
 from ..trajectories import Trajectory
 from .executors import Progress, check_executor_args, check_scheduler, connect_dask, run_dask, run_pool, run_serial
 from .grid import DEFAULT_ETA, DEFAULT_NU
@@ -50,7 +51,7 @@ def run_sweep(
     log: Callable[[str], None] | None = None,
     max_cells: int | None = MAX_CELLS,
     max_steps: int | None = MAX_STEPS,
-    compiled: bool = False,
+    compiled: bool | None = None,
 ) -> SweepTable:
     """Run (or resume) a nu x eta sweep; see the module docstring.
 
@@ -79,9 +80,10 @@ def run_sweep(
         log: where one-line status messages go (default: stderr if ``progress``, else nowhere).
         max_cells: refuse a sweep of more cells than this; max_steps: a cell's run of more steps
             (``None``: no cap; :mod:`wdcmm_qp.budget`).
-        compiled: run the cells with generated C (``simulate(..., compiled=True)``); cells of a
-            closed-form formulation then run as batches (:mod:`wdcmm_qp.batch`). Same
-            table (timing columns aside).
+        compiled: run the cells with generated C (``simulate(..., compiled=True)``; None, the
+            default: True unless ``$WDCMM_QP_COMPILED`` is ``0``); cells of a closed-form
+            formulation then run as batches (:mod:`wdcmm_qp.batch`). Same table (timing columns
+            aside).
 
     Returns:
         The :class:`SweepTable` (also written to ``out``).
@@ -98,6 +100,7 @@ def run_sweep(
             if progress:
                 print(msg, file=sys.stderr)
     check_executor_args(workers, scheduler, dask, client, connect_timeout)
+    compiled = default_compiled(compiled)
     if isinstance(task, SweepSpec):
         refuse_with("SweepSpec", formulation=(formulation, "wdcmm"), nu=(nu, DEFAULT_NU), eta=(eta, DEFAULT_ETA),
                     solver=(solver, None), dt=(dt, 0.01), task_params=(task_params, None), robot=(robot, "wmsdm"),
@@ -113,10 +116,18 @@ def run_sweep(
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log, compiled)
     check_out_dir(out)
-    with OutputLock(out, command="wdcmm-qp sweep"):
-        store = SweepStore(out, spec, overwrite=overwrite, log=log)
-        return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                    connect_timeout, log, compiled)
+    close: Callable[[], None] | None = None
+    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
+        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
+                                     connect_timeout=connect_timeout)
+    try:
+        with OutputLock(out, command="wdcmm-qp sweep"):
+            store = SweepStore(out, spec, overwrite=overwrite, log=log)
+            return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                        connect_timeout, log, compiled)
+    finally:
+        if close is not None:
+            close()
 
 
 def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, workers: int | None,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SimulationError, WdcmmError
+from ..metrics import nonfinite_metrics
 
 
 def _scalar(v: Any) -> Any:
@@ -31,10 +31,6 @@ def _clean_metrics(m: dict[str, Any]) -> dict[str, Any]:
         if s is not None:
             out[str(k)] = s
     return out
-
-
-def _nonfinite(m: dict[str, Any]) -> list[str]:
-    return [k for k, v in m.items() if isinstance(v, float) and not math.isfinite(v)]
 
 
 def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = None,
@@ -64,7 +60,7 @@ def run_cell(common: dict[str, Any], nu: float, eta: float, *, result: Any = Non
             else:
                 res = result
             metrics = _clean_metrics(res.metrics)
-        bad = _nonfinite(metrics)
+        bad = nonfinite_metrics(metrics)
         if bad:
             rec.update(status="failed", error_type="NonFiniteMetrics",
                        error=f"run completed but metrics are not finite: {bad}", partial_metrics=metrics)
@@ -107,7 +103,7 @@ def run_batch(common: dict[str, Any], cells: list[tuple[float, float]]) -> list[
         with np.errstate(all="ignore"):
             cfg = common["config"]
             results = simulate_batch(cfg.robot, cfg.formulation, cfg.task, cells, dt=cfg.dt)
-    except WdcmmError:  # bad input for every cell: each record says why
+    except Exception:  # noqa: BLE001 - bad input, a bug, a broken worker: each cell's own record says which
         return [run_cell(common, nu, eta) for nu, eta in cells]
     per_cell = (time.perf_counter() - t0) / max(1, len(cells))
     return [run_cell(common, nu, eta, result=r, wall_s=per_cell) for (nu, eta), r in zip(cells, results, strict=True)]
