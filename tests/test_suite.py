@@ -239,12 +239,6 @@ def test_api_executor_arguments_are_checked_as_the_sweeps(tmp_path, kw, name):
 def test_a_formulation_the_compiled_loop_does_not_run_runs_in_python(tmp_path):
     """The suite runs compiled by default; the time-scaled QP (no compiled law) runs through the Python
     loop instead of failing every cell, and is judged like the others."""
-    from wdcmm_qp.formulation import load_formulation
-    from wdcmm_qp.suite.worker import compilable
-
-    assert not compilable(load_formulation("wdcmm_qp_timescaled_limits"))
-    assert compilable(load_formulation("wdcmm_qp_limits")) and compilable(load_formulation("wdcmm"))
-    assert compilable(load_formulation("wdcmm_mpc_limits"))  # its own compiled kernel
     res = run_suite(["wdcmm_qp_timescaled_limits"], ["wmsdm"], trajectories=["circle"], quick=True,
                     out=tmp_path / "s", workers=1, **QUIET)
     (rec,) = res.records.values()

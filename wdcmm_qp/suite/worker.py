@@ -78,21 +78,6 @@ def _series(res: Any) -> dict[str, list[float]]:
             "w_arm_ratio": (res.w_arm[idx] / w0).tolist()}
 
 
-def compilable(form: Any) -> bool:
-    """Whether the compiled loop runs ``form`` (a QP law other than the weighted objective without
-    ``[damper]``, e.g. the time-scaled or tracking-first QP, runs in Python: same law, slower)."""
-    from ..errors import ConfigError
-    from ..kernels.qp_law import check_qp_compilable
-
-    if form.law != "qp":
-        return True
-    try:
-        check_qp_compilable(form)
-    except ConfigError:
-        return False
-    return True
-
-
 def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: bool) -> dict[str, Any]:
     """Simulate one cell and return its record (runs in a worker; never raises for a failed run).
 
@@ -109,7 +94,7 @@ def run_suite_cell(cell: dict[str, str], config: Any, crit: Success, compiled: b
     try:
         with np.errstate(all="ignore"):
             try:
-                res = simulate(config, compiled=compiled and compilable(config.formulation))
+                res = simulate(config, compiled=compiled)
             except SimulationError as exc:  # a run stopped early: its recorded part is judged
                 rec.update(status="failed", error_type=type(exc).__name__, error=str(exc),
                            failed_at_s=None if exc.time is None else float(exc.time))
