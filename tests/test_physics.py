@@ -150,11 +150,13 @@ def test_time_scaled_error_is_against_its_own_progress() -> None:
     assert res.events["path_completed"] and np.all(np.diff(res.extra["progress_tau"]) >= 0)
 
 
-@pytest.mark.parametrize("form", ["wdcmm_qp_limits", "wdcmm_qp_priority_limits", "wdcmm"])
+@pytest.mark.parametrize("form", ["wdcmm_qp_limits", "wdcmm_qp_priority_limits", "wdcmm", "scheme1", "mvn",
+                                  "gradient_projection"])
 def test_step_adapter_equals_the_formulations_law(form: str) -> None:
     cfg = make_run_config("wmsdm", form, "circle")
     kin = w.Kinematics(cfg.robot)
     adapter = StepLaw(cfg, 0.01)
+    assert adapter.describe()["per_step_api"] == "Controller"  # the closed forms too
     law = cfg.make_law()
     if hasattr(law, "bind"):
         law.bind(dt=0.01)

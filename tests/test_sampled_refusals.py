@@ -64,7 +64,8 @@ def test_physics_experiment_suggests_and_names_the_period(tmp_path: Path,
     out = tmp_path / "exp"
     for kw, fragment in (({"laws": ["wdcm"]}, "did you mean 'wdcmm'?"),
                          ({"tasks": ["circel"]}, "did you mean 'circle'?"),
-                         ({"laws": ["wdcmm_mpc_limits"]}, "the sampled loop does not run it"),
+                         ({"laws": ["wdcmm_mpc_limits"], "control_dt": 0.003},
+                          r"\[mpc\] control_interval = 0.05 s must be a whole multiple of the run's dt = 0.003 s"),
                          ({"control_dt": 0.0}, "control_dt must be a whole number"),
                          ({"control_dt": math.nan}, "control_dt must be a whole number"),
                          ({"control_dt": 100.0}, "control_dt 100 s is longer than the circle run")):
@@ -115,20 +116,25 @@ def test_a_plant_that_is_no_plant_is_refused_by_name() -> None:
         simulate_sampled(cfg, plant="mujocoo")
 
 
-def test_the_predictive_law_is_refused_by_the_sampled_loop_before_any_step(tmp_path: Path,
-                                                                           capsys: pytest.CaptureFixture[str]) -> None:
-    from wdcmm_qp.experiments.physics import default_laws
-
+@pytest.mark.parametrize("control_dt", [0.003, 0.1])
+def test_a_control_period_that_does_not_divide_the_predictive_laws_grid_is_refused_before_any_step(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], control_dt: float) -> None:
     cfg = make_run_config("wmsdm", "wdcmm_mpc_limits", "circle", task_params={"duration": 0.3})
-    with pytest.raises(ConfigError, match="is the predictive law, which the sampled loop") as info:
-        simulate_sampled(cfg, control_dt=0.01)
-    assert info.value.value == "wdcmm_mpc_limits"
-    assert "wdcmm_mpc_limits" not in default_laws()  # the default experiment runs to its end
+    with pytest.raises(ConfigError, match=r"\[mpc\] replan_period = 0.05 s is not a whole multiple of the control "
+                                          rf"period {control_dt:g} s") as info:
+        simulate_sampled(cfg, control_dt=control_dt)
+    assert info.value.name == "control_dt" and info.value.value == control_dt
     out = tmp_path / "o"
-    assert main(["simulate", "--control-dt", "0.01", "--formulation", "wdcmm_mpc_limits", "--task-param",
+    assert main(["simulate", "--control-dt", str(control_dt), "--formulation", "wdcmm_mpc_limits", "--task-param",
                  "duration=0.3", "--no-progress", "--out", str(out)]) == 2
-    _one_line(capsys, "without --plant and --control-dt")
+    _one_line(capsys, "use a control_dt that divides it")
     assert not out.exists()
+
+
+def test_the_acceleration_level_is_still_refused_by_the_sampled_loop() -> None:
+    cfg = make_run_config("wmsdm", "acc_wdcmm", "circle", task_params={"duration": 0.3})
+    with pytest.raises(ConfigError, match="is acceleration-level; the sampled loop runs velocity-level laws"):
+        simulate_sampled(cfg, control_dt=0.01)
 
 
 @pytest.mark.parametrize(("key", "value", "fragment"), [("offset", 1e300, "more than 1000 m from the axle"),

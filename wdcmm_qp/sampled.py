@@ -2,11 +2,14 @@
 
 At every control instant t_k = k dt_c the loop measures the plant (:mod:`wdcmm_qp.plants`: the pose
 of C, the heading, the joints), evaluates the kinematics there, asks the law for one step through
-the public per-step API (:class:`StepLaw`: :class:`~wdcmm_qp.controller.Controller` for QP laws, the
-closed form's per-step call for the others) at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq.
-(4)), records, and holds the command on the plant until t_{k+1}. A time-scaled law's progress tau
-is held too (``tau += sigma dt_c``); its reference, and so its error, is the path's point at its own
-progress tau (as in docs/constrained.md).
+the public per-step API (:class:`StepLaw`: :class:`~wdcmm_qp.controller.Controller` for the QP laws
+and the closed forms) at ``r' = rdot_d + lambda_p (r_d - g(p))`` (paper eq. (4)), records, and holds
+the command on the plant until t_{k+1}. A time-scaled law's progress tau is held too
+(``tau += sigma dt_c``); its reference, and so its error, is the path's point at its own progress
+tau (as in docs/constrained.md). The predictive law (``law = "mpc"``) steps through
+:class:`~wdcmm_qp.mpc.controller.PredictiveController` at (t_k, measured state): it replans every
+``replan_period`` from the measured state, and between replans its plan's controls are applied, each
+for its ``control_interval``; both must be whole multiples of dt_c.
 
 The run is an ordinary :class:`~wdcmm_qp.result.SimulationResult`: ``qdot`` holds the commands,
 ``r`` the plant's own end effector, and the extra arrays the plant's own velocities
@@ -35,6 +38,8 @@ from .result import SimulationResult
 
 #: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
 MAX_TIME_FACTOR = 3
+#: Formulation laws that step through the closed-form :class:`~wdcmm_qp.controller.Controller`.
+CLOSED_FORM_LAWS = ("wdcmm", "mvn", "gradient_projection")
 #: What a plant object must have (:class:`wdcmm_qp.plants.Plant`).
 PLANT_METHODS = ("reset", "apply", "measure", "describe")
 
@@ -43,21 +48,23 @@ def sampled_refusal(law: str) -> str | None:
     """Why a formulation's ``law`` cannot run in the sampled loop (a phrase), or None if it can."""
     if law.startswith("acc_"):
         return "is acceleration-level; the sampled loop runs velocity-level laws"
-    if law == "mpc":
-        return ("is the predictive law, which the sampled loop (--plant mujoco / --control-dt) does not run; "
-                "run it on the kinematic plant, evaluated continuously (without --plant and --control-dt)")
     return None
 
 
 class StepLaw:
     """One control step of the run's law from a measured state (the laws' public per-step APIs).
 
-    QP formulations run through a :class:`~wdcmm_qp.controller.Controller` built from the
-    formulation's tables (limits, damper, objective, solver, fallback); the other velocity-level
-    laws through their per-step call ``law(ks, r', q=, qdot_prev=)``.
+    QP formulations and the closed forms (``wdcmm``, ``mvn``, ``gradient_projection``) run through a
+    :class:`~wdcmm_qp.controller.Controller` built from the formulation (its tables: limits, damper,
+    objective, solver, fallback); the predictive law through a
+    :class:`~wdcmm_qp.mpc.controller.PredictiveController` (:meth:`start`, then :meth:`step_at`: it
+    replans every ``replan_period`` and its plan's controls are applied between replans); the other
+    velocity-level laws through their per-step call ``law(ks, r', q=, qdot_prev=)``.
 
     Raises:
-        ConfigError: an acceleration-level formulation, or a QP table the Controller does not take.
+        ConfigError: an acceleration-level formulation, a QP table the Controller does not take, or
+            a predictive law whose ``control_interval`` or ``replan_period`` is not a whole multiple
+            of the control period ``dt``.
     """
 
     def __init__(self, cfg: RunConfig, dt: float) -> None:
@@ -67,9 +74,19 @@ class StepLaw:
             raise ConfigError(f"formulation {form.name!r} {why}", name="formulation", value=form.name)
         self.controller: Any = None
         self.law: Any = None
+        self.predictive = form.law == "mpc"
         if form.law == "qp":
             self.controller = _controller(cfg, dt)
             self.time_scaled = bool(getattr(self.controller.law, "time_scaled", False))
+        elif self.predictive:
+            self.controller = _predictive(cfg, dt)
+            self.time_scaled = False
+        elif form.law in CLOSED_FORM_LAWS and not cfg.law_options:
+            from .controller import Controller, Parameters
+
+            prm = Parameters(nu=form.nu, eta=form.eta, lambda_p=form.lambda_p, Lambda=form.Lambda)
+            self.controller = Controller(cfg.robot, prm, law=form.law)
+            self.time_scaled = False
         else:
             self.law = cfg.make_law()
             if hasattr(self.law, "bind"):
@@ -84,15 +101,28 @@ class StepLaw:
 
     @property
     def events(self) -> dict[str, Any]:
-        """The law's event counters (fallbacks, infeasible steps, ...)."""
+        """The law's event counters (fallbacks, infeasible steps, replans, ...)."""
+        if self.predictive:
+            return dict(self.controller.summary())
         return dict(getattr(self._inner, "events", {}) or {})
 
     def describe(self) -> dict[str, Any]:
         """The law's description, and which per-step API ran it."""
         inner = self._inner
         d = dict(inner.describe()) if hasattr(inner, "describe") else {}
-        d["per_step_api"] = "Controller" if self.controller is not None else type(inner).__name__
+        d["per_step_api"] = type(self.controller).__name__ if self.controller is not None else type(inner).__name__
         return d
+
+    def start(self, reference: Any, p0: np.ndarray) -> None:
+        """Begin a predictive run: the anchored ``reference(t) -> (r_d, v_d)`` and the initial state p0."""
+        self.controller.start(reference, p0)
+
+    def step_at(self, t: float, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The predictive law's command qdot [rad/s] to hold from time t [s] at the measured state."""
+        st = self.controller.step(t, p, q)
+        self.info = st.info
+        self.qdot_prev = np.asarray(st.qdot, dtype=float)
+        return self.qdot_prev
 
     def step(self, p: np.ndarray, q: np.ndarray, ks: KinematicState, r_prime: np.ndarray) -> np.ndarray:
         """qdot [rad/s] for the commanded task velocity r' [m/s] at the measured state."""
@@ -102,7 +132,7 @@ class StepLaw:
         else:
             qdot = self.law(ks, r_prime, q=q, qdot_prev=self.qdot_prev)
             self.info = dict(getattr(self.law, "last_info", {}) or {})
-        self.qdot_prev = np.asarray(qdot, dtype=float)
+        self.qdot_prev = np.array(qdot, dtype=float)
         return self.qdot_prev
 
     def step_scaled(self, p: np.ndarray, q: np.ndarray, tangent: np.ndarray, feedback: np.ndarray
@@ -112,6 +142,31 @@ class StepLaw:
         self.info = st.info
         self.qdot_prev = np.asarray(st.qdot, dtype=float)
         return self.qdot_prev, float(sigma)
+
+
+def _predictive(cfg: RunConfig, dt: float) -> Any:
+    """A :class:`~wdcmm_qp.mpc.controller.PredictiveController` equal to the ``law = "mpc"``
+    formulation's law; its replan period and hold are checked to be whole multiples of the control
+    period dt [s] (so each replan and each planned control starts on a control step) before it is built."""
+    from .controller import Parameters, VelocityLimit
+    from .mpc.controller import PredictiveController
+    from .mpc_spec import MULTIPLE_RTOL, check_formulation
+
+    form = cfg.formulation
+    spec = check_formulation(form)
+    for key in ("replan_period", "control_interval"):
+        v = float(getattr(spec, key))
+        m = round(v / dt)
+        if m < 1 or abs(v - m * dt) > 1e-6 * dt + MULTIPLE_RTOL * v:
+            raise ConfigError(f"formulation {form.name!r}: [mpc] {key} = {v:g} s is not a whole multiple of the "
+                              f"control period {dt:g} s; use a control_dt that divides it", name="control_dt",
+                              value=dt)
+    t = form.tables
+    lim = dict(t.get("limits", {}) or {})
+    prm = Parameters(nu=form.nu, eta=form.eta, lambda_p=form.lambda_p, Lambda=form.Lambda)
+    limits: list[Any] = [VelocityLimit(wheel=lim.get("wheel_velocity"), joint=lim.get("joint_velocity"))] if lim else []
+    settings = dict(cfg.law_options.get("settings", {}) or {})
+    return PredictiveController(cfg.robot, prm, limits=limits, settings=settings or None, **dict(t["mpc"]))
 
 
 def _controller(cfg: RunConfig, dt: float) -> Any:
@@ -196,6 +251,8 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
     p0 = task.initial_p(robot.n_arm)
     ref = task.reference(kin.evaluate(p0).position)
     the_plant.reset(p0)
+    if law.predictive:
+        law.start(ref, p0)
     lam = cfg.formulation.lambda_p
     params: dict[str, Any] = {
         "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "ee_frame": robot.ee_frame,
@@ -215,6 +272,7 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
     prev: np.ndarray | None = None
 
     def result(events: dict[str, Any]) -> SimulationResult:
+        params["law"] = law.describe()  # the predictive law's floor is fixed at its start
         return _result(rows, info_rows, robot.n_q, params, {**_plant_events(info_rows), **law.events, **events})
 
     try:
@@ -224,7 +282,10 @@ def simulate_sampled(cfg: RunConfig, *, plant: str | Plant = "kinematic", contro
             t0 = time.perf_counter()
             ks = kin.evaluate(meas.p)
             sigma = 0.0
-            if law.time_scaled:
+            if law.predictive:
+                r_d = ref(t)[0]
+                qdot = law.step_at(t, meas.p, meas.q)
+            elif law.time_scaled:
                 r_d, tangent = ref.path(tau)
                 qdot, sigma = law.step_scaled(meas.p, meas.q, tangent, lam * (r_d - ks.position))
             else:

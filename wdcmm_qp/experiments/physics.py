@@ -28,7 +28,7 @@ from ..result import SimulationResult
 from ..sampled import sampled_refusal, simulate_sampled
 from ..simulator import simulate
 
-#: The laws compared (the predictive law joins when the sampled loop runs it).
+#: The laws compared.
 LAWS = ("wdcmm", "wdcmm_qp_limits", "wdcmm_qp_timescaled_limits", "wdcmm_mpc_limits")
 TASKS = ("circle", "v")
 #: Velocity-actuator gains [N m s/rad] (wheels, arm).
@@ -123,11 +123,12 @@ def run_physics_experiment(out_dir: str | Path = "results/physics_experiment", *
         raise ConfigError(f"control_dt must be a whole number of the plant's {ts:g} s timesteps, got {control_dt!r}",
                           name="control_dt", value=control_dt)
     cfgs = {(law, task): make_run_config("wmsdm", law, task, dt=control_dt) for law in laws for task in tasks}
-    for cfg in cfgs.values():
-        cfg.make_law()
+    for cfg in cfgs.values():  # the period against each run first: a law's own grid check names the run's dt
         if control_dt > cfg.task.duration:
             raise ConfigError(f"control_dt {control_dt:g} s is longer than the {cfg.task.name} run "
                               f"({cfg.task.duration:g} s)", name="control_dt", value=control_dt)
+    for cfg in cfgs.values():
+        cfg.make_law()
     make_plant("mujoco", cfgs[(laws[0], tasks[0])].robot)  # MuJoCo present, model accepted
     t0 = time.perf_counter()
     out = ensure_out_dir(out_dir)
