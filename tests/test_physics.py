@@ -170,6 +170,19 @@ def test_step_adapter_equals_the_formulations_law(form: str) -> None:
         assert np.allclose(adapter.step(p, q, ks, rp), law(ks, rp, q=q, qdot_prev=prev), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("form", ["wdcmm", "mvn"])
+def test_a_closed_form_run_through_the_controller_equals_its_per_step_call(monkeypatch: pytest.MonkeyPatch,
+                                                                          form: str) -> None:
+    import wdcmm_qp.sampled as sampled
+
+    cfg = make_run_config("wmsdm", form, "circle", task_params={"duration": 2.0, "radius": 0.2})
+    new = simulate_sampled(cfg, control_dt=0.01)
+    monkeypatch.setattr(sampled, "CLOSED_FORM_LAWS", ())  # the closed form's own per-step call
+    old = simulate_sampled(cfg, control_dt=0.01)
+    assert new.params["law"]["per_step_api"] == "Controller" and old.params["law"]["per_step_api"] == "ClosedFormLaw"
+    assert np.abs(new.qdot - old.qdot).max() < 1e-12 and np.abs(new.r - old.r).max() < 1e-12
+
+
 @pytest.mark.parametrize("table, fragment", [
     ({"wheel_kvv": 3}, "did you mean 'wheel_kv'"),
     ({"arm_kv": -1}, "arm_kv must be positive"),
