@@ -4,6 +4,7 @@ errors naming the value, and a parameter given on the command line reaches the Q
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -178,3 +179,13 @@ def test_a_sweep_takes_its_spec_and_refuses_it_with_separate_arguments(tmp_path)
     with pytest.raises(ConfigError, match="either a SweepSpec") as ei:
         run_sweep(spec, dt=0.02, **quiet)
     assert ei.value.name == "dt"
+
+
+def test_no_compiled_ends_with_its_command(tmp_path, monkeypatch) -> None:
+    from wdcmm_qp.run_engines import COMPILED_ENV, default_compiled
+
+    monkeypatch.delenv(COMPILED_ENV, raising=False)
+    rc = main(["simulate", "--no-compiled", "--task-param", "duration=0.05", "--dt", "0.005", "--out",
+               str(tmp_path)])
+    assert rc == 0
+    assert COMPILED_ENV not in os.environ and default_compiled(None)  # the next run of the process is compiled

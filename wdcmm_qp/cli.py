@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import NoReturn
 
 from .errors import SimulationError, WdcmmError
@@ -93,12 +95,28 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+@contextmanager
+def _command_environment() -> Iterator[None]:
+    """What a command sets in the environment for its worker processes (``--no-compiled``:
+    ``$WDCMM_QP_COMPILED``) ends with the command, so that a second ``main()`` in the same process
+    starts from the caller's environment."""
+    saved = dict(os.environ)
+    try:
+        yield
+    finally:
+        for key in set(os.environ) - set(saved):
+            del os.environ[key]
+        for key, value in saved.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_in = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(_requested(args_in))
     args = parser.parse_args(args_in)
     try:
-        with warnings.catch_warnings():  # overflow and the like: results are checked, errors are one line
+        with warnings.catch_warnings(), _command_environment():  # results are checked, errors are one line
             warnings.simplefilter("ignore", RuntimeWarning)
             return int(args.func(args) or 0)
     except SimulationError as exc:
