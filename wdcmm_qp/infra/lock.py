@@ -52,6 +52,27 @@ def _holder(fd: int) -> dict[str, Any]:
     return {}
 
 
+def _ancestors() -> set[int]:
+    """The process ids above this one (its parent, the parent's parent, ...; Linux's /proc, else the
+    parent only): the worker processes of a command, a fork server's included, lie below it."""
+    out: set[int] = set()
+    pid = os.getppid()
+    while pid > 1 and pid not in out:
+        out.add(pid)
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            pid = int(stat.rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            break
+    return out
+
+
+def _held_above(fd: int) -> bool:
+    """Whether the lock open on ``fd`` is held by a process this one was started by, on this host."""
+    who = _holder(fd)
+    return who.get("host") == socket.gethostname() and who.get("pid") in _ancestors()
+
+
 def _busy(what: str, directory: Path, lock_path: Path, fd: int, *, which: bool = False) -> OutputError:
     who = _holder(fd)
     pid = who.get("pid", "unknown")
@@ -64,7 +85,8 @@ def _busy(what: str, directory: Path, lock_path: Path, fd: int, *, which: bool =
 def check_unlocked(directory: str | Path, *, ancestors_only: bool = False) -> None:
     """Refuse ``directory`` when it, or a folder it lies in, is locked by another process.
 
-    Creates nothing; a lock this process holds does not count.
+    Creates nothing; a lock this process holds, or a process it was started by (a command's worker
+    processes write into the command's folder), does not count.
 
     Raises:
         OutputError: naming the locked folder and its holder.
@@ -85,6 +107,8 @@ def check_unlocked(directory: str | Path, *, ancestors_only: bool = False) -> No
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
+            if _held_above(fd):
+                continue
             if d == p:
                 raise _busy("output directory", d, lock_path, fd) from None
             raise _busy(f"output directory {str(directory)!r} lies in", d, lock_path, fd, which=True) from None
