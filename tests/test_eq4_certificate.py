@@ -82,7 +82,7 @@ def _compiled(robot, eta: float) -> tuple[CompiledKinematics, CompiledQPLaw]:
 def test_no_wrong_answer_is_certified(robot, kin, eta):
     """Near the axle line nothing certified is more than 1e-6 from eq. (4); away from it every
     step is certified; the numpy Controller and the compiled law classify alike."""
-    ctrl = w.Controller(robot, w.Parameters(eta=eta), solver="daqp", fallback="zero")
+    ctrl = w.Controller(robot, w.Parameters(eta=eta), solver="daqp", fallback="zero", compiled=False)  # numpy
     ck, law = _compiled(robot, eta)
     counts = {"near": 0, "near_certified": 0}
     for d, p, rp in _states(kin, NEAR, 3, 10 + int(eta * 1e9) % 1000) + _states(kin, FAR, 3, 7):
@@ -118,7 +118,7 @@ def test_compiled_step_vouches_only_for_eq4(robot, kin, eta):
     from wdcmm_qp.kernels.qp_control import CompiledQPStep
 
     cs = CompiledQPStep(robot, w.load_formulation("wdcmm_qp").with_params(eta=eta), dt=0.01)
-    ctrl = w.Controller(robot, w.Parameters(eta=eta), solver="daqp", fallback="zero")
+    ctrl = w.Controller(robot, w.Parameters(eta=eta), solver="daqp", fallback="zero", compiled=False)  # numpy
     vouched = {"near": 0, "far": 0}
     for d, p, rp in _states(kin, NEAR, 2, 21) + _states(kin, FAR, 3, 22):
         ks = kin.evaluate(p)

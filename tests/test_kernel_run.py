@@ -8,6 +8,7 @@ import pytest
 from fault_tasks import BrokenCircle, parallel_wheels_task
 
 from wdcmm_qp import CircleTask, SimulationError, VTask, simulate
+from wdcmm_qp.errors import NonFiniteMetrics
 from wdcmm_qp.kernels import cache as kc
 from wdcmm_qp.trajectories import VTrajectory
 
@@ -84,10 +85,15 @@ def test_non_finite_stops_like_the_python_loop(robot, kin):
 
 def test_degenerate_start_falls_back_to_the_svd_law(robot, kin):
     # theta_1 where the two wheel columns of J are parallel (see test_kernel_accuracy)
+    # from there the SVD law's velocities grow without bound (positions of 1e220 m by t = 0.5 s): both
+    # runs end with NonFiniteMetrics, which carries the recorded run
     task = parallel_wheels_task(kin)
-    res = simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
-    assert "fallback" in res.params["kernel"]
-    assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin, compiled=False), tol=0.0)
+    with pytest.raises(NonFiniteMetrics) as fast:
+        simulate(robot, "wdcmm", task, kinematics=kin, compiled=True)
+    with pytest.raises(NonFiniteMetrics) as slow:
+        simulate(robot, "wdcmm", task, kinematics=kin, compiled=False)
+    assert "fallback" in fast.value.result.params["kernel"]
+    assert_same_run(fast.value.result, slow.value.result, tol=0.0)
 
 
 def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, monkeypatch):

@@ -142,13 +142,17 @@ def law_engine(robot: Robot, form: Formulation) -> tuple[KernelEngine | None, st
 
 def kernel_info(raw: np.ndarray, n_q: int, qp: bool) -> dict[str, Any]:
     """The step facts of a kernel output row, keyed as the numpy law's ``last_info`` (a ``qp_step``
-    row holds ``[inside, primal, stationarity, eq4_distance]`` after qdot)."""
+    row holds ``[inside, primal, stationarity, eq4_distance, sensitivity, eq4_error]`` after qdot;
+    the kernel hands back every step its eq. (4) certificate does not settle, so a row it returns is
+    neither ill-conditioned nor regularised)."""
     info: dict[str, Any] = {"compiled": 1.0, "fallback_used": 0.0, "w": float(raw[3]), "w_arm": float(raw[4])}
     if qp:
         o = raw[5 + n_q:]
         info.update(solver_status="inside_box" if o[0] != 0.0 else "optimal", solver_success=1.0,
                     bound_violation=float(o[1]), cert_stationarity=float(o[2]), cert_eq4_distance=float(o[3]),
-                    cert_ok=1.0, cert_row_violation=0.0, box_relaxed=0.0)
+                    cert_ok=1.0, cert_row_violation=0.0, box_relaxed=0.0, cert_sensitivity=float(o[4]),
+                    cert_eq4_error=float(o[5]), cert_ill_conditioned=0.0, cert_regularised=0.0,
+                    cert_regularised_distance=float("nan"))
     return info
 
 
