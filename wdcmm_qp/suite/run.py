@@ -13,7 +13,7 @@ from typing import Any
 from ..budget import MAX_STEPS
 from ..infra.files import atomic_write_text, check_out_dir, write_json
 from ..infra.lock import OutputLock
-from ..sweep.executors import Progress, check_executor_args, check_scheduler, connect_dask, run_jobs
+from ..sweep.executors import Progress, check_executor_args, check_scheduler, connect_dask, dask_client, run_jobs
 from .figures import plot_grids
 from .report import leaderboard, leaderboard_csv, report_md, results_doc
 from .spec import SuiteCell, SuiteSpec, make_suite_spec
@@ -98,18 +98,12 @@ def run_suite(
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log)
     check_out_dir(out)
-    close: Callable[[], None] | None = None
-    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
-        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
-                                     connect_timeout=connect_timeout)
-    try:
-        with OutputLock(out, command="wdcmm-qp suite"):
-            store = SuiteStore(out, spec, overwrite=overwrite, log=log)
-            return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                        connect_timeout, log)
-    finally:
-        if close is not None:
-            close()
+    # the connection is made before --out is: a scheduler that does not answer creates nothing
+    with dask_client(client, scheduler, dask, workers=workers, connect_timeout=connect_timeout) as client, \
+            OutputLock(out, command="wdcmm-qp suite"):
+        store = SuiteStore(out, spec, overwrite=overwrite, log=log)
+        return _run(spec, Path(out), store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                    connect_timeout, log)
 
 
 def _run(spec: SuiteSpec, out: Path | None, store: SuiteStore | None, workers: int | None, scheduler: str | None,

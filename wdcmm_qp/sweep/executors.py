@@ -13,7 +13,8 @@ import re
 import socket
 import sys
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from ..errors import ConfigError, SimulationError
@@ -199,6 +200,26 @@ def check_reachable(address: str, timeout: float) -> None:
         why = "sends nothing" if greeting is None else "closes the connection"
         raise ConfigError(f"{address!r} accepts a connection but {why} within {timeout:g} s: it is no dask "
                           "scheduler (check the address and port)", name="scheduler", value=address)
+
+
+@contextmanager
+def dask_client(client: Any, scheduler: str | None, dask: str | None, *, workers: int | None,
+                connect_timeout: float) -> Iterator[Any]:
+    """The dask client a run uses: ``client`` as given; else, where a scheduler or a local dask
+    cluster is asked for, a connection made on entry (:func:`connect_dask`, so a scheduler that does
+    not answer is refused before the caller creates anything) and closed on exit; else None.
+
+    Raises:
+        ConfigError: as :func:`connect_dask`.
+    """
+    close: Callable[[], None] | None = None
+    if client is None and (scheduler is not None or dask is not None):
+        client, close = connect_dask(scheduler, local_workers=workers, connect_timeout=connect_timeout)
+    try:
+        yield client
+    finally:
+        if close is not None:
+            close()
 
 
 def connect_dask(scheduler: str | None = None, *, local_workers: int | None = None,

@@ -17,7 +17,16 @@ from ..infra.lock import OutputLock
 from ..robot import Robot
 from ..run_engines import default_compiled
 from ..trajectories import Trajectory
-from .executors import Progress, check_executor_args, check_scheduler, connect_dask, run_dask, run_pool, run_serial
+from .executors import (
+    Progress,
+    check_executor_args,
+    check_scheduler,
+    connect_dask,
+    dask_client,
+    run_dask,
+    run_pool,
+    run_serial,
+)
 from .grid import DEFAULT_ETA, DEFAULT_NU
 from .heatmaps import plot_heatmaps
 from .spec import Cell, SweepSpec, make_spec
@@ -116,18 +125,12 @@ def run_sweep(
         return _run(spec, None, None, workers, scheduler, dask, client, retry_failed, progress, plots,
                     connect_timeout, log, compiled)
     check_out_dir(out)
-    close: Callable[[], None] | None = None
-    if client is None and (scheduler is not None or dask is not None):  # before --out is made: a scheduler
-        client, close = connect_dask(scheduler, local_workers=workers,  # that does not answer creates nothing
-                                     connect_timeout=connect_timeout)
-    try:
-        with OutputLock(out, command="wdcmm-qp sweep"):
-            store = SweepStore(out, spec, overwrite=overwrite, log=log)
-            return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
-                        connect_timeout, log, compiled)
-    finally:
-        if close is not None:
-            close()
+    # the connection is made before --out is: a scheduler that does not answer creates nothing
+    with dask_client(client, scheduler, dask, workers=workers, connect_timeout=connect_timeout) as client, \
+            OutputLock(out, command="wdcmm-qp sweep"):
+        store = SweepStore(out, spec, overwrite=overwrite, log=log)
+        return _run(spec, out, store, workers, scheduler, dask, client, retry_failed, progress, plots,
+                    connect_timeout, log, compiled)
 
 
 def _run(spec: SweepSpec, out: str | Path | None, store: SweepStore | None, workers: int | None,
