@@ -88,4 +88,5 @@ nav:
   - Derivations:
       - Eq. (4) as a QP: derivations/qp.md
       - Acceleration level: derivations/acceleration.md
+      - The predictive law: derivations/mpc.md
   - API reference: api.md

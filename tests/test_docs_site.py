@@ -37,7 +37,8 @@ def test_every_page_is_in_the_nav_and_every_nav_entry_exists() -> None:
 
 def test_derivations_are_included_not_copied() -> None:
     for page, source in (("derivations/qp.md", "formulations/qp_derivation.md"),
-                         ("derivations/acceleration.md", "formulations/acc_derivation.md")):
+                         ("derivations/acceleration.md", "formulations/acc_derivation.md"),
+                         ("derivations/mpc.md", "formulations/mpc_derivation.md")):
         text = (DOCS / page).read_text()
         assert f'--8<-- "{source}"' in text
         assert (ROOT / source).is_file()

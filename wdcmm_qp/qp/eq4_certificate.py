@@ -263,9 +263,15 @@ def check_eq4(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, x: np.ndarray,
     """The certificate of the step x [rad/s] as eq. (4)'s answer over the box (module docstring).
 
     Args:
-        J: (3, 2+n) [m/rad]. xi: (2+n,) dw/dq. r_prime: (3,) [m/s]. x: (2+n,) the step [rad/s].
-        nu, eta: eq. (4)'s gains [-]. Lambda: (2+n,) diag of Lambda.
-        lb, ub: the box x was solved in [rad/s] (None: none).
+        J: (3, 2+n) [m/rad].
+        xi: (2+n,) dw/dq.
+        r_prime: (3,) [m/s].
+        x: (2+n,) the step [rad/s].
+        nu: eq. (4)'s null-space gain [-].
+        eta: eq. (4)'s damping coefficient [-].
+        Lambda: (2+n,) diag of Lambda.
+        lb: lower bound of the box x was solved in [rad/s] (None: none).
+        ub: upper bound of that box [rad/s] (None: none).
         M: the metric the step's QP used; a bound active and M not eq. (4)'s own make the step
             ``regularised`` (its distance to the unfloored optimum measured).
     """
