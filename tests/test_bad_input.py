@@ -462,3 +462,11 @@ def test_long_command_bad_option(case, tmp_path, capsys):
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("wdcmm-qp: error: "), (rc, cap.err)
     assert fragment in lines[0], (fragment, lines[0])
     assert not out.exists() and cap.out == ""
+
+
+@pytest.mark.parametrize("cmd", [["simulate"], ["plan", "--task", "circle"]])
+def test_cli_an_empty_name_is_refused_not_replaced(tmp_path, capsys, cmd):
+    rc = main([*cmd, "--task-param", "duration=0.05", "--name", "", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--name" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-iter must be >= 1, got {args.max_iter!r}", name="--max-iter", value=args.max_iter)
     task_name = str(args.task).rsplit("/", 1)[-1].split(":")[0].removesuffix(".csv")
     form_name = str(args.formulation).rsplit("/", 1)[-1].removesuffix(".toml")
-    name = plain_name(args.name or f"{task_name}_{form_name}_plan", "--name")
+    name = plain_name(f"{task_name}_{form_name}_plan" if args.name is None else args.name, "--name")
     out = check_out_dir(args.out)  # created only when the run is written
     res = plan(args.robot, args.formulation, args.task, control_dt=args.control_dt, dt=args.dt, floor=args.floor,
                params=parse_assignments(args.param, "--param"),

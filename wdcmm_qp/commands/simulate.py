@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     if sampled and (args.compiled or cfg.formulation.law in ACCELERATION_LAWS):
         raise ConfigError("--plant mujoco / --control-dt run a velocity-level law in the sampled loop, without "
                           "--compiled", name="--plant", value=args.plant)
-    name = plain_name(args.name or f"{cfg.task.name}_{cfg.formulation.name}", "--name")
+    name = plain_name(f"{cfg.task.name}_{cfg.formulation.name}" if args.name is None else args.name, "--name")
     out = check_out_dir(args.out)  # created only when the run is written
     try:
         with simulated_time_bar(cfg.task.duration, desc="simulate", enabled=not args.no_progress):
