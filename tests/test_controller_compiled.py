@@ -122,7 +122,10 @@ def test_compiled_bad_input_is_the_numpy_error(robot):
             ctrl.step_to(np.zeros(9), np.zeros(8), np.zeros(3), [0.0, math.inf, 0.0])
 
 
-def test_other_paths_say_why(robot):
+def test_other_paths_say_why(robot, monkeypatch):
+    import wdcmm_qp.kernels.cache as kc
+
+    monkeypatch.setattr(kc, "_NOTICES", set())  # each notice is given once a process: not before this test
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
         data = w.Controller(robot, solver="quadprog", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)])
