@@ -97,20 +97,13 @@ class PlantSettings(BaseModel):
                               name=name, value=v)
         return float(v)
 
-    @field_validator("integrator")
+    @field_validator("integrator", "wheel_contact")
     @classmethod
-    def _integrator(cls, v: str) -> str:
-        if v not in INTEGRATORS:
-            raise ConfigError(f"[plant] integrator must be one of {list(INTEGRATORS)}, got {v!r}",
-                              name="integrator", value=v)
-        return v
-
-    @field_validator("wheel_contact")
-    @classmethod
-    def _contact(cls, v: str) -> str:
-        if v not in WHEEL_CONTACTS:
-            raise ConfigError(f"[plant] wheel_contact must be one of {list(WHEEL_CONTACTS)}, got {v!r}",
-                              name="wheel_contact", value=v)
+    def _choice(cls, v: str, info: Any) -> str:
+        name = str(info.field_name)
+        choices = INTEGRATORS if name == "integrator" else WHEEL_CONTACTS
+        if v not in choices:
+            raise ConfigError(f"[plant] {name} must be one of {list(choices)}, got {v!r}", name=name, value=v)
         return v
 
     @model_validator(mode="after")
