@@ -43,14 +43,15 @@ class KernelEngine:
 
         call = Buffered(kernel.function)
         self.kernel = kernel
+        self._call = call  # owns the FunctionBuffer that ``_eval`` points into
         self._p, self._ref, self._prm = call.inputs[:3]
         self._prm[:] = prm
+        self._ref_d, self._ref_v = self._ref[:3], self._ref[3:]  # views, bound once
         self._lam = float(prm[0])
         self._direct = False
         self._nq = n_q
         self._q = np.zeros(n_q)
         self._out = call.outputs[0]
-        self._ret = call._buf.ret
         self._eval = call.eval
         self._free_start = False
         self._prev: np.ndarray | None = None
@@ -68,41 +69,45 @@ class KernelEngine:
         """The kernel's output row at (p, q) for ``r' = rdot`` (``r_d`` None) or for the target
         (r_d [m], rdot_d = ``rdot`` [m/s]); None where the numpy path must take the step.
 
+        The kernel's flag (the row's last entry) is set to NaN before the call: a kernel call that
+        stops early (a DAQP status other than optimal returns before the flag, which depends on the
+        solution, is written) leaves it so, and the step goes to the numpy path.
+
         Raises:
             ValueError, TypeError: an input that does not fit its buffer.
         """
-        ref = self._ref
-        self._p[:] = p
-        self._q[:] = q
+        copyto = np.copyto
+        copyto(self._p, p)
+        qb = self._q
+        copyto(qb, q)
         if r_d is None:
             if not self._direct:
                 self._prm[0] = 0.0
-                ref[:3] = 0.0
+                self._ref_d[:] = 0.0
                 self._direct = True
-            ref[3:] = rdot
         else:
             if self._direct:
                 self._prm[0] = self._lam
                 self._direct = False
-            ref[:3] = r_d
-            ref[3:] = rdot
-        prev = self._prev
-        if prev is not None:
-            if qdot_prev is None:
-                prev[:] = 0.0
-                if self._free_start:
-                    self._lim_step[:] = self._step0
-                    self._eval()
-                    self._lim_step[:] = self._step
-                else:
-                    self._eval()
-            else:
-                prev[:] = qdot_prev
-                self._eval()
-        else:
-            self._eval()
+            copyto(self._ref_d, r_d)
+        copyto(self._ref_v, rdot)
         out = self._out
-        if self._ret() != 0 or out[-1] != 0.0 or not math.isfinite(self._q @ self._q):
+        out[-1] = math.nan
+        prev = self._prev
+        if prev is None:
+            self._eval()
+        elif qdot_prev is not None:
+            copyto(prev, qdot_prev)
+            self._eval()
+        else:
+            prev[:] = 0.0
+            if self._free_start:
+                self._lim_step[:] = self._step0
+                self._eval()
+                self._lim_step[:] = self._step
+            else:
+                self._eval()
+        if out[-1] != 0.0 or not math.isfinite(qb.dot(qb)):
             return None
         return out.copy()
 

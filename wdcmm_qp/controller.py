@@ -244,6 +244,8 @@ class Controller:
         self.qdot_prev: np.ndarray | None = None
         self.path = "numpy"
         self._engine: Any = None
+        self._nq = robot.n_q
+        self._qdot_slice = slice(5, 5 + robot.n_q)  # qdot in a kernel row [g, w, w_arm, qdot, ...]
         self._batch_call: Any = None  # the kernel's batch call, built on first use
         if law != "qp":
             self._qp = False
@@ -324,7 +326,8 @@ class Controller:
             except (ValueError, TypeError):
                 raw = None  # the numpy path names the bad input
             if raw is not None:
-                return self._kernel_done(raw)
+                self.qdot_prev = qdot = raw[self._qdot_slice]
+                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
         ks, q = self._state(p, q)
         return self._numpy_done(ks, _task_vector(r_prime, "r_prime"), q)
 
@@ -338,7 +341,8 @@ class Controller:
             except (ValueError, TypeError):
                 raw = None
             if raw is not None:
-                return self._kernel_done(raw)
+                self.qdot_prev = qdot = raw[self._qdot_slice]
+                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
         ks, q = self._state(p, q)
         r_d, rdot_d = _task_vector(r_d, "r_d"), _task_vector(rdot_d, "rdot_d")
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
@@ -372,12 +376,6 @@ class Controller:
         qdot, sigma = self.law.step(ks, _task_vector(tangent, "tangent"), _task_vector(feedback, "feedback"), q=q,
                                     qdot_prev=self.qdot_prev)
         return self._done(qdot), sigma
-
-    def _kernel_done(self, raw: np.ndarray) -> Step:
-        nq = self.robot.n_q
-        qdot = raw[5:5 + nq]
-        self.qdot_prev = qdot
-        return Step(qdot, True, raw=(raw, nq, self._qp))
 
     def _numpy_done(self, ks: Any, rp: np.ndarray, q: np.ndarray) -> Step:
         qdot = self.law(ks, rp, q=q, qdot_prev=self.qdot_prev)

@@ -1,19 +1,39 @@
-"""The eq. (4) certificate of :mod:`wdcmm_qp.qp.eq4_certificate` as CasADi expressions, for the
+"""The eq. (4) certificate of :mod:`wdcmm_qp.qp.eq4_certificate` as cheap upper bounds, for the
 compiled QP step (:mod:`.qp_kernel`).
 
-``(J, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``:
-the measures of :func:`~wdcmm_qp.qp.eq4_certificate.measures` at the step x in double precision,
-from a Householder QR of ``[A_F; I_fixed]`` (A = [J; B] with the fixed coordinates' columns
-zeroed, stacked on unit rows for them: full column rank when A_F has it on F, and the fixed
-coordinates decouple), about 2k flops where an SVD by Jacobi sweeps would take 30k:
-``A_F^+ = R^{-1} Q^T``, ``H^+ = R^{-1} R^{-T}``, and ``cond = ||R||_F ||R^{-1}||_F`` (no smaller
-than cond(A_F) on F, so the bounds built on it are no smaller than numpy's), infinite at a pivot
-below ``RCOND`` times the largest; ``regularised`` is 1.0 when a bound is active and the step's
-metric M is not eq. (4)'s own ``A^T A`` (reported only: a floored metric that did not change the
-step passes the error bounds). The compiled step vouches for a step only when :func:`settled`
-holds (sensitivity and both error bounds within the tolerances: the outcome ``"certified"``);
-anything else it hands to the QP law in Python, which decides with the numpy certificate
-(extended precision where double cannot decide, the distance of a regularised step).
+``(J, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
+at the step x in double precision. Each of ``sensitivity``, ``error + noise`` and
+``dual + dual_noise`` is an upper bound of what :func:`~wdcmm_qp.qp.eq4_certificate.measures`
+computes (numpy: an SVD of A_F), so that :func:`settled` (all three within the tolerances) holds
+only where the numpy certificate says ``"certified"``; where it does not hold the compiled step
+hands the step to the QP law in Python, which decides with the numpy certificate (extended
+precision, the distance of a regularised step). The bounds (derivations: docs/certificates.md),
+all from one Cholesky factorization ``H_F = L L^T`` of the free block of eq. (4)'s metric
+``H_F = D A^T A D + (I - D)`` (D = diag of the free coordinates F; the fixed coordinates
+decouple with unit rows), about nq^3 / 2 flops:
+
+* ``cond = sqrt(||H_F||_F) ||L^{-1}||_F >= cond(A_F)`` and
+  ``sigma_max(A_F) / sigma_min(A_F)^2 <= sqrt(||H_F||_F) ||L^{-1}||_F^2``;
+* the forward error ``e = H_F^{-1} A_F^T (b - A x)`` by the normal equations; ``noise`` is twice
+  numpy's rounding bound taken with these cond bounds (numpy's own error may use its noise once,
+  a correct x shows it once more; the residual's rounding carried through
+  ``||A_F^+||_F <= ||L^{-1}||_F``), plus the normal equations' own rounding
+  ``(rel ||e|| + GAMMA_G u ||L^{-1}||_F^2 || |A_F|^T |b - A x| ||) / (1 - rel)``, where
+  ``rel = GAMMA_INV u cond^2`` bounds the relative error of the computed ``H_F^{-1}``
+  (``GAMMA_INV = 4 nq``, ``GAMMA_G = 2 (4 + nq)``: the dot products of forming ``A_F^T r`` and
+  ``H_F^{-1} g``);
+* the sensitivity sum ``sum_ij |J_ij| |dx/dJ_ij|`` bounded term by term through the triangle
+  inequality: ``|H^+| (|J|^T |r|) + |G| (|J| |x1|) + |P| (|J|^T |z|) + nu (|J^+| (|J| |N_J xi|) +
+  |N_J| (|J|^T |J^{+T} xi|))`` (O(nq^2) instead of the 3 nq sums of nq-vectors), times
+  ``1 / (1 - rel)^2`` (the rounding of H^+ and G, z quadratic in them), plus ``(u cond)^2``;
+* ``dual`` as numpy computes it, ``dual_noise`` twice numpy's.
+
+A step is not settled (``sensitivity`` infinite) where the Cholesky factorization meets a pivot
+<= 0 or where ``rel > CHOL_LIMIT`` (cond(A_F) > 1.2e7 for nq = 8). With every coordinate at a bound
+nothing is solved (e = 0) and the multipliers decide. For eta > 0, P =
+N_{A_F} = 0 (A_F of full column rank); for eta = 0, P = N_J. ``regularised`` is 1.0 when a bound
+is active and the step's metric M is not eq. (4)'s own ``A^T A`` (reported only: a floored metric
+that did not change the step passes the error bounds).
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]`` as :mod:`.qp_data`; ``free``: the undamped coordinates.
 """
@@ -37,47 +57,37 @@ from .linalg import RCOND, row_svd
 
 #: Entries of the certificate's output.
 N_EQ4 = 6
+#: Largest relative rounding ``GAMMA_INV u cond^2`` of the Cholesky inverse at which the normal
+#: equations settle a step (cond(A_F) <= 1.2e7 for nq = 8) [-].
+CHOL_LIMIT = 0.5
 
 
-def _qr_solve(A: ca.SX, Y: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Householder QR of A (m x n, m >= n): R (n x n upper) and the first n rows of Q^T Y."""
-    m, n = A.shape
-    R = [[A[i, j] for j in range(n)] for i in range(m)]
-    Yl = [[Y[i, j] for j in range(Y.shape[1])] for i in range(m)]
+def _gammas(nq: int) -> tuple[float, float]:
+    """(GAMMA_G, GAMMA_INV): the rounding constants of forming ``A_F^T r`` (m = 3 + nq terms a
+    dot product, twice for safety) and of the Cholesky inverse of H_F (c n with c = 4), in units of u."""
+    return 2.0 * (4 + nq), 4.0 * nq
+
+
+def _cholesky_inverse(H: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """L^{-1} of the Cholesky factor of a symmetric H (n x n) and 1.0 where a pivot is <= 0
+    (then L^{-1} is not used)."""
+    n = H.shape[0]
+    L = [[ca.SX(0.0)] * n for _ in range(n)]
+    bad = ca.SX(0.0)
     for k in range(n):
-        x = [R[i][k] for i in range(k, m)]
-        nrm = ca.sqrt(sum((v * v for v in x), ca.SX(0.0)))
-        alpha = -ca.if_else(x[0] >= 0, 1.0, -1.0) * nrm
-        v = [x[0] - alpha] + x[1:]
-        vv = sum((t * t for t in v), ca.SX(0.0))
-        inv = ca.if_else(vv > 0, 2.0 / vv, 0.0)
-        for cols in (R, Yl):
-            for j in range(k if cols is R else 0, len(cols[0])):
-                f = inv * sum((v[i - k] * cols[i][j] for i in range(k, m)), ca.SX(0.0))
-                for i in range(k, m):
-                    cols[i][j] = cols[i][j] - f * v[i - k]
-    Rm = ca.SX.zeros(n, n)
-    for i in range(n):
-        for j in range(i, n):
-            Rm[i, j] = R[i][j]
-    return Rm, ca.vertcat(*[ca.horzcat(*Yl[i]) for i in range(n)])
-
-
-def _upper_inverse(R: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """R^{-1} of an upper triangular R (back substitution; a zero pivot gives zeros there) and
-    1.0 where a pivot is below ``RCOND`` times the largest."""
-    n = R.shape[0]
-    big = ca.mmax(ca.fabs(ca.diag(R)))
-    low = ca.SX(0.0)
-    X = ca.SX.zeros(n, n)
-    for i in range(n - 1, -1, -1):
-        ok = ca.fabs(R[i, i]) > RCOND * big
-        low = ca.fmax(low, ca.if_else(ok, 0.0, 1.0))
-        inv = ca.if_else(ok, 1 / R[i, i], 0.0)
-        for j in range(i, n):
-            acc = (1.0 if i == j else 0.0) - sum((R[i, k] * X[k, j] for k in range(i + 1, j + 1)), ca.SX(0.0))
-            X[i, j] = inv * acc
-    return X, low
+        d = H[k, k] - sum((L[k][j] * L[k][j] for j in range(k)), ca.SX(0.0))
+        ok = d > 0
+        bad = ca.fmax(bad, ca.if_else(ok, 0.0, 1.0))
+        lkk = ca.sqrt(ca.if_else(ok, d, 1.0))
+        L[k][k] = lkk
+        for i in range(k + 1, n):
+            L[i][k] = (H[i, k] - sum((L[i][j] * L[k][j] for j in range(k)), ca.SX(0.0))) / lkk
+    X = ca.SX.zeros(n, n)  # L X = I, X lower triangular
+    for j in range(n):
+        for i in range(j, n):
+            acc = (1.0 if i == j else 0.0) - sum((L[i][k] * X[k, j] for k in range(j, i)), ca.SX(0.0))
+            X[i, j] = acc / L[i][i]
+    return X, bad
 
 
 def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Function:
@@ -88,6 +98,8 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     n_d = nq - len(free)
     prm = ca.SX.sym("prm", 3 + n_d)
     nu, eta = prm[0], prm[1]
+    u = UNIT_ROUNDOFF
+    g_g, g_inv = _gammas(nq)
     lam = ca.SX.zeros(nq, 1)
     for k, i in enumerate(i for i in range(nq) if i not in free):
         lam[i] = prm[2 + k]
@@ -104,7 +116,9 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
         Jp += inv * (w.T @ VJ[:, i].T)
         N -= inv * (w.T @ w)
     nxi = N @ xi
-    B = ca.if_else(eta > 0, ca.diag(eta * lam), N)
+    iz = ca.if_else(eta > 0, 0.0, 1.0)
+    P = iz * N  # N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
+    B = ca.diag(eta * lam) + P  # eta Lambda (eta > 0) or N_J
     A = ca.vertcat(J, B)
     b = ca.vertcat(rp, nu * (B @ nxi))
     tol = ACTIVE_TOL * (1.0 + ca.fabs(x))
@@ -112,52 +126,52 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     up = ca.if_else(ub - x <= tol, 1.0, 0.0)
     side = ca.if_else(lb == ub, 2.0, up - lo * (1.0 - up))  # -1 lower, +1 upper, 2 fixed, 0 free
     m = ca.if_else(side == 0, 1.0, 0.0)
-    # A_F (fixed columns zeroed) stacked on unit rows for the fixed coordinates: full column rank
-    # whenever A_F has it on F, and the fixed coordinates decouple (their e is 0)
-    Aug = ca.vertcat(A @ ca.diag(m), ca.diag(1.0 - m))
+    # H_F = D A^T A D + (I - D): the metric of [A_F; I_fixed], eq. (4)'s own (unfloored)
+    H = J.T @ J + ca.diag(eta * eta * lam * lam) + P  # A^T A (N_J^T N_J = N_J)
+    HF = ca.diag(m) @ H @ ca.diag(m) + ca.diag(1.0 - m)
+    Li, bad = _cholesky_inverse(HF)
+    Hi = Li.T @ Li
+    li2 = ca.sumsqr(Li)  # trace(H_F^{-1}) = ||L^{-1}||_F^2 >= 1 / sigma_min(A_F)^2
+    hs = ca.sqrt(ca.norm_fro(HF))  # >= sigma_max(A_F)
+    cond = hs * ca.sqrt(li2)
+    rel = g_inv * u * cond * cond  # relative rounding of H_F^{-1}, to first order
+    usable = ca.logic_and(bad == 0, rel <= CHOL_LIMIT)
+    amp = 1.0 / (1.0 - ca.fmin(rel, CHOL_LIMIT))  # 1 / (1 - rel): H^+ and G to within amp times
+    Hp = ca.diag(m) @ Hi @ ca.diag(m)
+    G = Hp @ J.T
     rf = b - A @ x
-    E = ca.SX.zeros(3 + 2 * nq, 4)
-    E[:, 0] = ca.vertcat(rf, ca.SX.zeros(nq, 1))
-    for i in range(3):
-        E[i, 1 + i] = 1.0
-    R, QtE = _qr_solve(Aug, E)
-    Ri, low = _upper_inverse(R)
-    cond = ca.if_else(low > 0, math.inf, ca.norm_fro(R) * ca.norm_fro(Ri))
-    e = m * (Ri @ QtE[:, 0])
-    G = ca.diag(m) @ Ri @ QtE[:, 1:4]
-    Hp = ca.diag(m) @ Ri @ Ri.T @ ca.diag(m)
+    g = A.T @ rf
+    e = Hp @ g
     x1 = x - nu * nxi
     xn = ca.fmax(ca.norm_2(x), 1e-300)
     aA = ca.fabs(A)
     rnoise = RESIDUAL_GAMMA * (ca.fabs(b) + aA @ ca.fabs(x))
-    # |A_F^+| rnoise: A_F^+ = [G, Hp B^T] (A_F^+ = H^+ A_F^T)
-    Apa = ca.horzcat(G, Hp @ (ca.diag(m) @ B.T))
-    smax = ca.norm_fro(R)
-    resid = ca.norm_2(m * (ca.fabs(Apa) @ rnoise)) / xn
-    noise = resid + SOLVE_GAMMA * UNIT_ROUNDOFF * (cond + cond * cond * ca.norm_2(rf) / (smax * xn))
-    err = ca.norm_2(e) / xn
-    g = A.T @ rf
+    rn = ca.norm_2(rf)
+    en = ca.norm_2(e)
+    # numpy's rounding bound (residual through |A_F^+|, the solve), with cond >= cond(A_F) and
+    # sigma_max / sigma_min^2 <= hs li2; twice, and the normal equations' own rounding
+    resid = ca.sqrt(li2) * ca.norm_2(rnoise) / xn
+    numpy_noise = resid + SOLVE_GAMMA * u * (cond + hs * li2 * rn / xn)
+    chol = (amp * rel * en + amp * g_g * u * li2 * ca.norm_2(m * (aA.T @ ca.fabs(rf)))) / xn
+    noise = ca.if_else(usable, 2.0 * numpy_noise + chol, math.inf)
+    err = en / xn
     dual, dual_noise = ca.SX(0.0), ca.SX(0.0)
     for i in range(nq):
         c2 = ca.sumsqr(A[:, i])
         one = ca.logic_and(ca.fabs(side[i]) == 1, c2 > 0)
         dual = ca.fmax(dual, ca.if_else(one, ca.fmax(-side[i] * g[i], 0.0) / c2, 0.0))
         dual_noise = ca.fmax(dual_noise, ca.if_else(one, ca.dot(aA[:, i], rnoise) / c2, 0.0))
-    # the first-order change under rounding of J: sum_ij |J_ij| |dx/dJ_ij| (eq4_certificate docstring;
-    # N_{A_F} = 0 here: A_F of full column rank, else cond is infinite)
-    P = ca.if_else(eta > 0, ca.SX.zeros(nq, nq), N)
+    # sum_ij |J_ij| |dx/dJ_ij| <= the triangle inequality's bound (module docstring)
+    aJ = ca.fabs(J)
     rJ, z, jx = rp - J @ x, G.T @ x1, Jp.T @ xi
-    acc = ca.SX.zeros(nq, 1)
-    for i in range(3):
-        for j in range(nq):
-            D = rJ[i] * Hp[:, j] - x1[j] * G[:, i] + z[i] * P[:, j] - nu * (nxi[j] * Jp[:, i] + jx[i] * N[:, j])
-            acc += ca.fabs(J[i, j]) * ca.fabs(D)
-    sens = UNIT_ROUNDOFF * ca.norm_2(m * acc) / xn + (UNIT_ROUNDOFF * cond) ** 2
-    H = A.T @ A
+    S = (ca.fabs(Hp) @ (aJ.T @ ca.fabs(rJ)) + ca.fabs(G) @ (aJ @ ca.fabs(x1)) + ca.fabs(P) @ (aJ.T @ ca.fabs(z))
+         + ca.fabs(nu) * (ca.fabs(Jp) @ (aJ @ ca.fabs(nxi)) + ca.fabs(N) @ (aJ.T @ ca.fabs(jx))))
+    first = amp * amp * u * ca.norm_2(m * S) / xn  # S is quadratic in H^+ (the term in z = G^T x1)
+    sens = ca.if_else(usable, first + (u * cond) ** 2, math.inf)
     changed = ca.mmax(ca.fabs(M - H)) > METRIC_TOL * ca.mmax(ca.fabs(H))
     reg = ca.if_else(ca.logic_and(changed, ca.mmax(ca.fabs(side)) > 0), 1.0, 0.0)
     return ca.Function(name, [J, xi, rp, x, lb, ub, M, prm],
-                       [ca.vertcat(sens, err, noise, dual / xn, dual_noise / xn, reg)],
+                       [ca.vertcat(sens, err, noise, dual / xn, 2.0 * dual_noise / xn, reg)],
                        ["J", "xi", "rp", "x", "lb", "ub", "M", "prm"], ["out"])
 
 

@@ -214,7 +214,8 @@ def measures(J: np.ndarray, xi: np.ndarray, r_prime: np.ndarray, x: np.ndarray, 
     resid = float(np.linalg.norm(m * (np.abs(Ap) @ rnoise))) / xn
     rf = b - A @ x
     rn = float(np.linalg.norm(rf))
-    noise = resid + SOLVE_GAMMA * UNIT_ROUNDOFF * (cond + cond**2 * rn / (s[0] * xn))
+    # no free coordinate: nothing is solved (the step is judged by its multipliers alone)
+    noise = resid + (SOLVE_GAMMA * UNIT_ROUNDOFF * (cond + cond**2 * rn / (s[0] * xn)) if nf else 0.0)
     err = float(np.linalg.norm(m * (Ap @ rf - NA @ x1))) / xn
     if nf and not (err + noise <= ERROR_TOL or err - noise > ERROR_TOL):
         rf_ext = _residual_ext(A, b, x)
