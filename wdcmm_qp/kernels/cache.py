@@ -15,8 +15,11 @@ The library ``<name>_<key>.so`` sits beside ``<name>_<key>.json`` (key and the l
   cached), with a one-line notice.
 * No C compiler, or a failing one: the CasADi graph is used (same results, slower), with a
   one-line notice carrying the compiler's message, shown once per reason.
-* A compile (tens of seconds for a QP step on a loaded machine) says so on stderr: one line when it
-  starts (which kernel, where it goes) and one when it ends (the library, how long it took).
+* A compile (seconds; tens of seconds for a QP step on a loaded machine) says so on stderr: one line
+  when it starts (which kernel, where it goes) and one when it ends (the library, how long it took).
+* A large generated file is split into translation units compiled in parallel, one per core up to
+  :data:`MAX_UNITS` (:mod:`.split_c`: the big straight-line functions in their own units), and
+  linked into the one library; the unit count is part of the key.
 
 Cache directory: the ``cache_dir`` argument, else ``$WDCMM_QP_KERNEL_CACHE``, else
 ``$XDG_CACHE_HOME/wdcmm_qp/kernels`` (``~/.cache/wdcmm_qp/kernels``). Compiler: ``$CC`` or ``cc``.
@@ -44,6 +47,10 @@ from typing import Any
 import casadi as ca
 
 CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Most translation units a kernel is compiled in at once (the generated file split, :mod:`.split_c`).
+MAX_UNITS = 4
+#: Generated files shorter than this many lines are compiled whole.
+SPLIT_LINES = 3000
 COMPILE_TIMEOUT_S = 600.0
 _NOTICES: set[str] = set()
 
@@ -107,8 +114,55 @@ def _source_digest() -> str:
 def kernel_key(description: dict[str, Any]) -> str:
     """The cache key of a kernel described by ``description`` (JSON-serialisable)."""
     doc = {"description": description, "casadi": ca.CasadiMeta.version(), "source": _source_digest(),
-           "compiler": compiler(), "cflags": CFLAGS, "machine": platform.machine()}
+           "compiler": compiler(), "cflags": CFLAGS, "units": _units(), "machine": platform.machine()}
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def _units() -> int:
+    """Extra translation units a large kernel is split into (one per core, at most MAX_UNITS)."""
+    return max(1, min(MAX_UNITS, os.cpu_count() or 1))
+
+
+def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
+    """Compile ``src`` into the shared library ``so``: whole, or split into units compiled in
+    parallel and linked (module docstring); raises :class:`_CompileError` with the compiler's message."""
+    from .split_c import split_source
+
+    text = src.read_text()
+    units = split_source(text, _units()) if text.count("\n") >= SPLIT_LINES and _units() > 1 else [text]
+    cc = compiler()
+    inc = [f for f in flags if f.startswith(("-I", "-D"))]
+    link = [f for f in flags if not f.startswith(("-I", "-D"))]
+    if len(units) == 1:
+        cmds = [[*cc, *CFLAGS, str(src), "-o", str(so), *flags, "-lm"]]
+    else:
+        objs = []
+        cmds = []
+        for k, u in enumerate(units):
+            part = src.with_name(f"{src.stem}_{k}.c")
+            part.write_text(u)
+            objs.append(str(part.with_suffix(".o")))
+            cmds.append([*cc, *[f for f in CFLAGS if f != "-shared"], "-c", str(part), "-o", objs[-1], *inc])
+    t_end = time.monotonic() + COMPILE_TIMEOUT_S
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for c in cmds]
+    try:
+        outs = [p.communicate(timeout=max(1.0, t_end - time.monotonic()))[0] for p in procs]
+    except subprocess.TimeoutExpired as exc:
+        for p in procs:
+            p.kill()
+            p.wait()
+        raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
+    for p, out in zip(procs, outs, strict=True):
+        if p.returncode != 0:
+            raise _CompileError(out.strip().splitlines()[:3])
+    if len(units) > 1:
+        try:
+            proc = subprocess.run([*cc, "-shared", *objs, "-o", str(so), *link, "-lm"], capture_output=True,
+                                  text=True, timeout=max(1.0, t_end - time.monotonic()))
+        except subprocess.TimeoutExpired as exc:
+            raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
+        if proc.returncode != 0:
+            raise _CompileError((proc.stderr or proc.stdout).strip().splitlines()[:3])
 
 
 def _sha256(path: Path) -> str:
@@ -164,13 +218,7 @@ def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, l
                      f'{{ return "wdcmm-kernel-key:{key}"; }}\n')
             fh.write(extra_c)
         so = tmp / f"{name}.so"
-        try:
-            proc = subprocess.run([*compiler(), *CFLAGS, str(src), "-o", str(so), *flags, "-lm"], capture_output=True,
-                                  text=True, timeout=COMPILE_TIMEOUT_S)
-        except subprocess.TimeoutExpired as exc:
-            raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
-        if proc.returncode != 0:
-            raise _CompileError((proc.stderr or proc.stdout).strip().splitlines()[:3])
+        _run_compiler(src, so, flags)
         meta = lib.with_suffix(".json")
         meta_tmp = tmp / "meta.json"
         meta_tmp.write_text(json.dumps({"key": key, "sha256": _sha256(so), "name": name,
