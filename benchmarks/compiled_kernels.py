@@ -5,7 +5,7 @@ circle compiled and not, the one-time compile (cold, into a fresh cache director
 solve_ik beside our step. Machine facts (CPU, cores, load average) come first: on a shared
 machine read the medians.
 
-Run: python benchmarks/compiled_kernels.py [--quick]
+Run: python benchmarks/compiled_kernels.py [--quick | --compile-only]
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import tempfile
 import time
 
@@ -22,33 +23,71 @@ from wdcmm_qp.kernels.functions import law_kernel, rk4_kernel
 from wdcmm_qp.kernels.qp_data import qp_data_kernel
 from wdcmm_qp.kernels.qp_step import CertificateKernel
 
+#: Target of a cold compile, a kernel [s] (wall, on an idle machine).
+COMPILE_TARGET_S = 10.0
 
-def compile_times(robot) -> dict[str, float]:
-    """Cold build (generate + compile) of each kernel into a fresh cache [s]."""
+
+def _cpu() -> float:
+    """CPU time of this process and its finished children (the compiler) [s]."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
+    """Cold build (generate + compile) of each kernel kind a default ``Controller``, ``simulate``,
+    ``sweep`` or ``reproduce`` builds, into a fresh cache: {kind: (wall [s], CPU [s])}."""
+    from wdcmm_qp.kernels.batch_step import law_batch_kernel, qp_batch_kernel
+    from wdcmm_qp.kernels.qp_kernel import qp_kernel
+
+    settings: dict = {}  # DAQP's defaults (the settings change the key, not the code's size)
     out = {}
     with tempfile.TemporaryDirectory() as d:
-        for name, fn in (("law", law_kernel), ("rk4", rk4_kernel), ("qp_data", qp_data_kernel)):
-            t0 = time.perf_counter()
-            k = fn(robot, (0, 1), cache=d)
-            out[name] = time.perf_counter() - t0
-            assert k.compiled and not k.cached
-        t0 = time.perf_counter()
-        c = CertificateKernel(robot.n_q, cache=d)
-        out["box_certificate"] = time.perf_counter() - t0
-        assert c.kernel.compiled and not c.kernel.cached
+        old = os.environ.get("WDCMM_QP_KERNEL_CACHE")
+        os.environ["WDCMM_QP_KERNEL_CACHE"] = d  # the batch kernels use the default cache
+        try:
+            kinds = {
+                "law": lambda: law_kernel(robot, (0, 1), cache=d),
+                "rk4": lambda: rk4_kernel(robot, (0, 1), cache=d),
+                "qp_data": lambda: qp_data_kernel(robot, (0, 1), cache=d),
+                "box_certificate": lambda: CertificateKernel(robot.n_q, cache=d).kernel,
+                "qp_step": lambda: qp_kernel("qp_step", robot, (0, 1), settings, cache=d),
+                "qp_rk4": lambda: qp_kernel("qp_rk4", robot, (0, 1), settings, cache=d),
+                "clipped_rk4": lambda: qp_kernel("clipped_rk4", robot, (0, 1), settings, cache=d),
+                "law_batch": lambda: law_batch_kernel(robot, (0, 1)),
+                "qp_step_batch": lambda: qp_batch_kernel(robot, (0, 1), settings),
+            }
+            for name, build in kinds.items():
+                t0, c0 = time.perf_counter(), _cpu()
+                k = build()
+                out[name] = (time.perf_counter() - t0, _cpu() - c0)
+                assert k is not None and k.compiled and not k.cached, name
+        finally:
+            if old is None:
+                del os.environ["WDCMM_QP_KERNEL_CACHE"]
+            else:
+                os.environ["WDCMM_QP_KERNEL_CACHE"] = old
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer steps, no cold compile")
+    ap.add_argument("--compile-only", action="store_true", help="only the cold compile of each kernel")
     args = ap.parse_args()
     robot = w.load_robot()
     print(f"wdcmm-qp {w.__version__}; {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f} at start; Python {platform.python_version()}")
     if not args.quick:
         ct = compile_times(robot)
-        print("one-time compile (cold cache): " + ", ".join(f"{k} {v:.1f} s" for k, v in ct.items()))
+        print(f"\none-time compile, cold cache (target <= {COMPILE_TARGET_S:g} s a kernel, wall on an idle machine; "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}):\n")
+        print("| kernel | wall [s] | CPU [s] (incl. the compiler) | wall <= target |\n|---|---|---|---|")
+        for k, (wall, cpu) in ct.items():
+            print(f"| {k} | {wall:.1f} | {cpu:.1f} | {'yes' if wall <= COMPILE_TARGET_S else 'no'} |")
+        print()
+        if args.compile_only:
+            print(f"load average {os.getloadavg()[0]:.2f} at the end")
+            return
     n = 600 if args.quick else 3001
     steps = step_profile.control_steps(robot, n=n)
     whole = step_profile.runs(robot, repeats=1 if args.quick else 3)

@@ -131,8 +131,8 @@ def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
     text = src.read_text()
     units = split_source(text, _units()) if text.count("\n") >= SPLIT_LINES and _units() > 1 else [text]
     cc = compiler()
-    inc = [f for f in flags if f.startswith(("-I", "-D"))]
-    link = [f for f in flags if not f.startswith(("-I", "-D"))]
+    libs = [f for f in flags if f.startswith(("-l", "-L")) or not f.startswith("-")]  # link only
+    opts = [f for f in flags if f not in libs]  # -I, -D, -fopenmp, ...: compile and link
     if len(units) == 1:
         cmds = [[*cc, *CFLAGS, str(src), "-o", str(so), *flags, "-lm"]]
     else:
@@ -142,7 +142,7 @@ def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
             part = src.with_name(f"{src.stem}_{k}.c")
             part.write_text(u)
             objs.append(str(part.with_suffix(".o")))
-            cmds.append([*cc, *[f for f in CFLAGS if f != "-shared"], "-c", str(part), "-o", objs[-1], *inc])
+            cmds.append([*cc, *[f for f in CFLAGS if f != "-shared"], "-c", str(part), "-o", objs[-1], *opts])
     t_end = time.monotonic() + COMPILE_TIMEOUT_S
     procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for c in cmds]
     try:
@@ -157,7 +157,7 @@ def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
             raise _CompileError(out.strip().splitlines()[:3])
     if len(units) > 1:
         try:
-            proc = subprocess.run([*cc, "-shared", *objs, "-o", str(so), *link, "-lm"], capture_output=True,
+            proc = subprocess.run([*cc, "-shared", *objs, "-o", str(so), *opts, *libs, "-lm"], capture_output=True,
                                   text=True, timeout=max(1.0, t_end - time.monotonic()))
         except subprocess.TimeoutExpired as exc:
             raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc

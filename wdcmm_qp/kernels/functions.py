@@ -74,14 +74,17 @@ def law_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
 
 
 def rk4_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
-    """The ``rk4`` function of the module docstring."""
+    """The ``rk4`` function of the module docstring: four calls of the ``law`` function (its code
+    generated once, not four times inlined: a quarter of the C to compile)."""
     parts = _Parts(robot)
-    n_p, n_d = parts.n_p, parts.n_q - len(free)
-    y, h = ca.SX.sym("y", n_p + 2), ca.SX.sym("h")
-    ref, prm = ca.SX.sym("ref", 18), ca.SX.sym("prm", 3 + n_d)
+    n_p, n_q, n_d = parts.n_p, parts.n_q, parts.n_q - len(free)
+    law = law_function(robot, free, f"{name}_law")
+    y, h = ca.MX.sym("y", n_p + 2), ca.MX.sym("h")
+    ref, prm = ca.MX.sym("ref", 18), ca.MX.sym("prm", 3 + n_d)
 
-    def rates(yy: ca.SX, stage: int) -> tuple[ca.SX, ...]:
-        g, w, w_arm, qdot, flag = parts.qdot(yy[:n_p], ref[6 * stage:6 * stage + 6], prm, free)
+    def rates(yy: ca.MX, stage: int) -> tuple[ca.MX, ...]:
+        out = law(yy[:n_p], ref[6 * stage:6 * stage + 6], prm)
+        g, w, w_arm, qdot, flag = out[0:3], out[3], out[4], out[5:5 + n_q], out[5 + n_q]
         return ca.vertcat(parts.platform_rates(yy[2], qdot), qdot[:2]), qdot, g, w, w_arm, flag
 
     k1, qdot, g, w, w_arm, f1 = rates(y, 0)
