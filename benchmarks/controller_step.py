@@ -1,4 +1,4 @@
-"""``Controller.step_to`` (the README's per-step API) alone, and interleaved with pink's ``solve_ik``.
+"""``Controller.step_to`` (the README's per-step API) alone, and interleaved with pink's and mink's ``solve_ik``.
 
 The problem: the paper's 30 s circle, the end-effector position tracked (r' = rdot_d +
 lambda_p (r_d - g), lambda_p = 20 1/s), the 0.3 rad/s joint / 4 rad/s wheel box, dt = 0.01 s.
@@ -7,16 +7,21 @@ lambda_p (r_d - g), lambda_p = 20 1/s), the 0.3 rad/s joint / 4 rad/s wheel box,
   limits=[VelocityLimit(wheel=4.0, joint=0.3)])``, one ``step_to`` a control step (one compiled
   kernel call: kinematics, eq. (4) as a QP, DAQP, certificate); its state integrated outside the
   timed interval.
-* pink (``pin-pink``, the ``peers`` extra): the arm's URDF on a Pinocchio planar root joint at the
-  platform's point C; the differential drive's no-slip condition as an equality constraint
-  (body-frame lateral velocity of C equals d * yaw rate, d the axle offset), the wheel speeds
-  ``|v / r +- omega / (2 c)| <= 4`` and the joint speeds ``<= 0.3`` as a pink ``Limit``
-  (``G dq <= h``); a ``FrameTask`` on the end-effector (position cost 1, orientation 0) with
-  gain lambda_p dt (the same feedback per step), a ``PostureTask`` of cost 1e-3;
-  ``solve_ik(..., solver="daqp")``. Timed: ``configuration.update`` + ``solve_ik``.
+* pink (``pin-pink``) and mink (``mink``), both in the ``peers`` extra, on the same problem
+  (:mod:`wdcmm_qp.bench.pink_peer`, :mod:`wdcmm_qp.bench.mink_peer`): the arm's URDF on a planar
+  base at the platform's point C (pink: a Pinocchio planar root joint; mink: the URDF through
+  MuJoCo's importer with inertials added, x / y slides and a yaw hinge); the differential drive's
+  no-slip condition as an equality constraint (lateral velocity of C in the platform frame equals
+  d * yaw rate, d the axle offset); the wheel speeds ``|(v -+ b omega) / r| <= 4`` and the joint
+  speeds ``<= 0.3`` as a ``Limit`` (``G dq <= h``); a ``FrameTask`` on the end-effector (position
+  cost 1, orientation 0) with gain lambda_p dt (the same feedback per step), a ``PostureTask`` of
+  cost 1e-3 on the arm; ``solve_ik(..., solver="daqp")``. Timed: the kinematics update +
+  ``solve_ik``. A peer that is not installed is skipped with a line that says so.
 
-Printed: medians and p95 [us] over the steps, the ratio, the load average. GC off while timing.
-mink is not measured here (it is not installed with the ``peers`` extra).
+Printed: medians and p95 [us] over the steps, the ratios, the final position errors, each peer's
+largest no-slip residual and box excess (its velocities mapped back to wheel speeds through
+``Kinematics.platform_rates``, not the peer's own rows), CPU time, the load average. GC off while
+timing.
 
 Run: python benchmarks/controller_step.py [--steps N]
 """
@@ -27,10 +32,12 @@ import argparse
 import gc
 import os
 import time
+from typing import Any
 
 import numpy as np
 
 import wdcmm_qp as w
+from wdcmm_qp.bench import peers as peers_mod
 from wdcmm_qp.trajectories import CircleTrajectory
 
 DT, LAM = 0.01, 20.0
@@ -60,63 +67,36 @@ class Ours:
         return t
 
 
-class Pink:
-    def __init__(self, robot: w.Robot, task: CircleTrajectory) -> None:
-        import pink
-        import pinocchio as pin
-        from pink.limits import Limit
-        from pink.tasks import FrameTask, PostureTask, Task
+class Peer:
+    """A peer's closed loop (:mod:`wdcmm_qp.bench.pink_peer` / :mod:`wdcmm_qp.bench.mink_peer`): one timed
+    ``solve`` a step; its velocity kept for the no-slip / box check, its state integrated, untimed."""
 
-        pl = robot.platform
-        r, d, c = pl.wheel_radius, pl.offset, pl.wheel_radius / (2 * pl.half_axle)
-        self.pin, self.pink = pin, pink
-        self.model = pin.buildModelFromUrdf(str(robot.urdf_path), pin.JointModelPlanar())
-        nv = self.model.nv
-        q = pin.neutral(self.model)
-        q[:4] = [task.xy0[0], task.xy0[1], np.cos(task.phi0), np.sin(task.phi0)]
-        q[4:] = task.theta0
-        self.q = q
-        self.conf = pink.Configuration(self.model, self.model.createData(), q)
-
-        class NoSlip(Task):  # body-frame lateral velocity of C = d * yaw rate (J dq = 0, no error)
-            def compute_error(self, configuration):  # type: ignore[no-untyped-def]
-                return np.zeros(1)
-
-            def compute_jacobian(self, configuration):  # type: ignore[no-untyped-def]
-                J = np.zeros((1, nv))
-                J[0, 1], J[0, 2] = 1.0, -d
-                return J
-
-            def __repr__(self) -> str:
-                return "NoSlip()"
-
-        class Box(Limit):  # |wheel speed| <= 4 rad/s, |joint speed| <= 0.3 rad/s
-            def compute_qp_inequalities(self, configuration, dt):  # type: ignore[no-untyped-def]
-                rows = np.zeros((2 + nv - 3, nv))
-                rows[0, 0], rows[0, 2] = 1.0 / r, -1.0 / (2 * c)  # left wheel
-                rows[1, 0], rows[1, 2] = 1.0 / r, 1.0 / (2 * c)  # right wheel
-                rows[2:, 3:] = np.eye(nv - 3)
-                lim = np.r_[4.0, 4.0, np.full(nv - 3, 0.3)] * dt
-                return np.vstack([rows, -rows]), np.r_[lim, lim]
-
-        self.tasks = [FrameTask(robot.ee_frame, position_cost=1.0, orientation_cost=0.0, gain=LAM * DT),
-                      PostureTask(cost=1e-3)]
-        self.tasks[1].set_target(q)
-        self.constraints, self.limits = [NoSlip()], [Box()]
-        self.target = self.conf.get_transform_frame_to_world(robot.ee_frame).copy()
-        self.ref = task.reference(self.target.translation.copy())
+    def __init__(self, loop: Any) -> None:
+        self.loop = loop
+        self.vel: list[tuple[float, np.ndarray]] = []
+        self.cpu: list[float] = []
 
     def step(self, k: int) -> float:
-        r_d, v_d = self.ref(k * DT)
-        t0 = time.perf_counter()
-        self.conf.update(self.q)
-        self.target.translation = r_d + v_d * DT / (LAM * DT)  # feed-forward folded into the target
-        self.tasks[0].set_target(self.target)
-        v = self.pink.solve_ik(self.conf, self.tasks, DT, solver="daqp", limits=self.limits,
-                               constraints=self.constraints)
+        r_d, v_d = self.loop.ref(k * DT)
+        c0, t0 = time.process_time(), time.perf_counter()
+        self.loop.solve(r_d, v_d)
         t = time.perf_counter() - t0
-        self.q = self.pin.integrate(self.model, self.q, v * DT)
+        self.cpu.append(time.process_time() - c0)
+        self.vel.append((self.loop.phi, self.loop.world_v()))
+        self.loop.advance()
         return t
+
+
+def Pink(robot: w.Robot, task: CircleTrajectory) -> Peer:
+    from wdcmm_qp.bench.pink_peer import PinkCircle
+
+    return Peer(PinkCircle(robot, task, wheel=4.0, joint=0.3))
+
+
+def Mink(robot: w.Robot, task: CircleTrajectory) -> Peer:
+    from wdcmm_qp.bench.mink_peer import MinkCircle
+
+    return Peer(MinkCircle(robot, task, wheel=4.0, joint=0.3))
 
 
 def main() -> None:
@@ -139,28 +119,47 @@ def main() -> None:
     gc.enable()
     print(f"Controller.step_to alone (target <= 12 us median): median / p95 {_q(alone)} us "
           f"(CPU of the whole loop {cpu * 1e6:.1f} us a step)")
-    try:
-        peer = Pink(robot, task)
-    except ImportError:
-        print("pink is not installed (pip install 'wdcmm-qp[peers]'): no peer column")
+    peers: dict[str, Peer] = {}
+    for name, make in (("pink", Pink), ("mink", Mink)):
+        try:
+            warm = make(robot, task)
+        except ImportError as exc:
+            print(f"{name} is not installed (pip install 'wdcmm-qp[peers]'; {exc}): no {name} column")
+            continue
+        for k in range(50):
+            warm.step(k)
+        peers[name] = make(robot, task)
+    if not peers:
         return
     ours = Ours(robot, task)
-    mine, theirs = [], []
+    mine: list[float] = []
+    theirs: dict[str, list[float]] = {n: [] for n in peers}
     gc.disable()
+    c0 = time.process_time()
     for k in range(args.steps):
         mine.append(ours.step(k))
-        theirs.append(peer.step(k))
+        for name, peer in peers.items():
+            theirs[name].append(peer.step(k))
+    cpu_loop = (time.process_time() - c0) / args.steps
     gc.enable()
-    ratio = np.median(theirs) / np.median(mine)
     t_end = args.steps * DT
-    e_ours = np.linalg.norm(ours.kin.evaluate(ours.p).position - ours.ref(t_end)[0])
-    peer.conf.update(peer.q)
-    e_pink = np.linalg.norm(peer.conf.get_transform_frame_to_world(robot.ee_frame).translation - peer.ref(t_end)[0])
-    print(f"position error at t = {t_end:g} s: ours {e_ours:.2e} m, pink {e_pink:.2e} m")
-    print(f"interleaved, {args.steps} steps each: Controller.step_to {_q(mine)} us, pink solve_ik {_q(theirs)} us; "
-          f"pink / ours = {ratio:.1f}x (target >= 10x)")
+    errs = [f"ours {np.linalg.norm(ours.kin.evaluate(ours.p).position - ours.ref(t_end)[0]):.2e} m"]
+    errs += [f"{n} {np.linalg.norm(pe.loop.ee_position() - pe.loop.ref(t_end)[0]):.2e} m" for n, pe in peers.items()]
+    print(f"position error at t = {t_end:g} s: " + ", ".join(errs))
+    bound = np.r_[4.0, 4.0, np.full(robot.n_arm, 0.3)]
+    for name, peer in peers.items():
+        checks = [peers_mod.diff_drive_check(ours.kin, phi, v) for phi, v in peer.vel]
+        slip = max(c[0] for c in checks)
+        excess = max(float(np.max(np.abs(c[1]) - bound)) for c in checks)
+        print(f"{name}: max no-slip residual {slip:.1e} m/s, max box excess {excess:.1e} rad/s "
+              f"(checked through Kinematics.platform_rates); CPU median {np.median(peer.cpu) * 1e6:.1f} us a step")
+    print(f"interleaved, {args.steps} steps each: Controller.step_to {_q(mine)} us, "
+          + ", ".join(f"{n} solve_ik {_q(t)} us" for n, t in theirs.items())
+          + f"; CPU of the whole loop {cpu_loop * 1e6:.1f} us a step (all controllers)")
+    for name, t in theirs.items():
+        print(f"{name} / ours = {np.median(t) / np.median(mine):.1f}x median, "
+              f"{np.percentile(t, 95) / np.percentile(mine, 95):.1f}x p95 (target >= 10x)")
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
-
 
 if __name__ == "__main__":
     main()

@@ -11,7 +11,8 @@ One concept per module:
 * :mod:`.runner`: the job list, subprocess isolation with a timeout, resumable results.json;
 * :mod:`.environment`: machine, library and BLAS facts recorded with the results;
 * :mod:`.kinematics_timing`: CasADi (graph / generated C) vs Pinocchio evaluation time;
-* :mod:`.peers`: pink's ``solve_ik`` beside our compiled control step (the peer column);
+* :mod:`.peers`: pink's and mink's ``solve_ik`` beside our compiled control step (the peer column;
+  the problems in :mod:`.pink_peer` and :mod:`.mink_peer`);
 * :mod:`.step_profile`: where a compiled control step and a whole run spend their time;
 * :mod:`.pools`: records pooled per solver / setting / start / form for the report;
 * :mod:`.report`: report.md and the PNG plots;

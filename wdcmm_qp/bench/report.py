@@ -310,7 +310,7 @@ def write_report(out: Path, data: dict[str, Any], *, variant: str,
         from .peers import report_lines
 
         peer_lines = report_lines(data["peers"])
-        L += ["", "## Peer: pink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
+        L += ["", "## Peers: pink and mink solve_ik on the same arm with a planar base (same run)", "", *peer_lines]
     if data.get("step_profile"):
         from .step_profile import report_lines as step_lines
 

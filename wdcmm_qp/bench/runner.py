@@ -289,7 +289,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     if cfg.peers:
         from .peers import peer_comparison
 
-        log("bench: peer column (our compiled step vs pink solve_ik) ...")
+        log("bench: peer column (our compiled step vs pink and mink solve_ik) ...")
         results.data["peers"] = peer_comparison(steps=1000 if cfg.quick else 3001)
         from .step_profile import control_steps
 

@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stride", type=int, default=None, help="use every k-th step of the tasks")
     add_flags(p, {"--no-warm": "skip the warm-start records",
                   "--no-kinematics": "skip the kinematics timing section",
-                  "--no-peers": "skip the peer column (pink solve_ik vs our step)",
+                  "--no-peers": "skip the peer column (pink and mink solve_ik vs our step)",
                   "--retry-failed": "recompute the records that crashed, timed out or failed (kept on resume)",
                   "--export-qpbenchmark": "also write <out>/qpbenchmark/wdcmm_qp_sets.py, a qpbenchmark test set "
                                           "of these sets"})
