@@ -1,4 +1,4 @@
-"""A peer measured side by side: pink's ``solve_ik`` on the same arm with a planar base.
+"""Peers measured side by side: pink's and mink's ``solve_ik`` on the same arm with a planar base.
 
 Both controllers follow the paper's circle (paper section IV-A) for ``steps`` control steps of
 dt = 0.01 s, each in its own closed loop, one after the other in the same process:
