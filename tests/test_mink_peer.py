@@ -100,3 +100,9 @@ def test_without_mink_the_column_says_so(robot, monkeypatch):
     assert "mink is not installed" in res["mink"]["skipped"] and "ratio" not in res["mink"]
     assert res["ours"]["n"] == 10
     assert any(line.startswith("mink: skipped (mink is not installed") for line in peers.diff_drive_lines(res))
+
+
+def test_a_urdf_whose_joints_are_not_the_arm_is_refused(robot):
+    panda = w.load_robot("panda_on_base")  # the URDF has finger joints the robot file does not move
+    with pytest.raises(w.ModelError, match="joints besides the base"):
+        mink_peer.mink_model(panda)

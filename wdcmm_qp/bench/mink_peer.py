@@ -49,8 +49,9 @@ def mink_version() -> str | None:
 
 
 def urdf_with_inertials(robot: Any, *, platform_mass: float | None = None) -> str:
-    """The robot's URDF text with an ``<inertial>`` on every link that lacks one and MuJoCo's
-    ``<compiler fusestatic="false"/>`` (module docstring); links with an inertial are kept as they are."""
+    """The robot's URDF text with an ``<inertial>`` on every link that lacks one, no ``<visual>`` or
+    ``<collision>`` (no meshes to load) and MuJoCo's ``<compiler fusestatic="false"/>`` (module
+    docstring); the inertials the URDF has are kept as they are."""
     from ..physics.mjcf import link_inertials
     from ..physics.settings import PlantSettings
 
@@ -62,6 +63,8 @@ def urdf_with_inertials(robot: Any, *, platform_mass: float | None = None) -> st
     if robot.base_frame not in links:
         raise ModelError(f"{robot.urdf_path}: no link {robot.base_frame!r} (the robot's base_frame)")
     for name, el in links.items():
+        for geom in el.findall("visual") + el.findall("collision"):  # kinematics only: no meshes to load
+            el.remove(geom)
         if el.find("inertial") is not None:
             continue
         if name == robot.base_frame:  # the platform: a 0.6 x 0.4 x 0.2 m box of `mass` above C
@@ -78,7 +81,8 @@ def urdf_with_inertials(robot: Any, *, platform_mass: float | None = None) -> st
         ET.SubElement(ie, "inertia", {k: repr(float(x)) for k, x in
                                       zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), full, strict=True)})
     ext = ET.SubElement(root, "mujoco")
-    ET.SubElement(ext, "compiler", fusestatic="false", discardvisual="true")
+    ET.SubElement(ext, "compiler", fusestatic="false", discardvisual="true", balanceinertia="true",
+                  boundmass="1e-6", boundinertia="1e-9")
     return ET.tostring(root, encoding="unicode")
 
 
@@ -86,18 +90,26 @@ def mink_model(robot: Any) -> Any:
     """The compiled ``mujoco.MjModel`` of the arm on a planar base (module docstring).
 
     Raises:
-        ModelError: the end effector of the model differs from :class:`~wdcmm_qp.kinematics.Kinematics`
+        ModelError: MuJoCo cannot load the URDF; its moving joints are not the arm's; the end
+            effector of the model differs from :class:`~wdcmm_qp.kinematics.Kinematics`
             by more than :data:`EE_CHECK_TOLERANCE` at a test state.
     """
     import mujoco
 
-    spec = mujoco.MjSpec.from_string(urdf_with_inertials(robot))
-    base = spec.body(robot.base_frame)
-    for name, kind, axis in (("base_x", mujoco.mjtJoint.mjJNT_SLIDE, (1.0, 0.0, 0.0)),
-                             ("base_y", mujoco.mjtJoint.mjJNT_SLIDE, (0.0, 1.0, 0.0)),
-                             ("base_yaw", mujoco.mjtJoint.mjJNT_HINGE, (0.0, 0.0, 1.0))):
-        base.add_joint(name=name, type=kind, axis=list(axis))
-    model = spec.compile()
+    try:
+        spec = mujoco.MjSpec.from_string(urdf_with_inertials(robot))
+        base = spec.body(robot.base_frame)
+        for name, kind, axis in (("base_x", mujoco.mjtJoint.mjJNT_SLIDE, (1.0, 0.0, 0.0)),
+                                 ("base_y", mujoco.mjtJoint.mjJNT_SLIDE, (0.0, 1.0, 0.0)),
+                                 ("base_yaw", mujoco.mjtJoint.mjJNT_HINGE, (0.0, 0.0, 1.0))):
+            base.add_joint(name=name, type=kind, axis=list(axis))
+        model = spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"robot {robot.name!r}: MuJoCo cannot load {robot.urdf_path}: {exc}") from None
+    if model.nv != 3 + robot.n_arm:
+        raise ModelError(f"robot {robot.name!r}: MuJoCo's model of {robot.urdf_path} has {model.nv - 3} joints "
+                         f"besides the base, the robot file {robot.n_arm} (the mink peer needs the URDF's "
+                         "moving joints to be the arm's)")
     _check_ee(robot, model)
     return model
 
