@@ -150,7 +150,7 @@ def main() -> None:
     for name, peer in peers.items():
         checks = [peers_mod.diff_drive_check(ours.kin, phi, v) for phi, v in peer.vel]
         slip = max(c[0] for c in checks)
-        excess = max(float(np.max(np.abs(c[1]) - bound)) for c in checks)
+        excess = max(0.0, *(float(np.max(np.abs(c[1]) - bound)) for c in checks))
         print(f"{name}: max no-slip residual {slip:.1e} m/s, max box excess {excess:.1e} rad/s "
               f"(checked through Kinematics.platform_rates); CPU median {np.median(peer.cpu) * 1e6:.1f} us a step")
     print(f"interleaved, {args.steps} steps each: Controller.step_to {_q(mine)} us, "

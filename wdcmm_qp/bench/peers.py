@@ -176,10 +176,11 @@ class _OursBox:
 def diff_drive_comparison(robot: Any = None, *, steps: int = STEPS) -> dict[str, Any]:
     """Ours, pink and mink on the diff-drive problem, interleaved step by step (module docstring).
 
-    Per controller: wall and CPU (``time.process_time``) medians / p95 of one step [us], the final
-    end-effector position error [m]; per peer also the largest no-slip residual [m/s] and box excess
-    [rad/s] of its velocities (:func:`diff_drive_check`) and the ratios peer / ours; a peer that is
-    not installed is ``{"skipped": reason}``.
+    Per controller: wall and CPU (``time.process_time``) medians / p95 of one step [us], the largest
+    end-effector position error up to :data:`HALF_S` (sampled every 50 steps) and the final one [m],
+    the largest no-slip residual [m/s] and box excess [rad/s, 0 inside the box] of its velocities
+    (:func:`diff_drive_check`); per peer also the ratios peer / ours. A peer that is not installed
+    is ``{"skipped": reason}``.
     """
     from ..robot import load_robot
     from ..trajectories import CircleTrajectory
@@ -238,7 +239,7 @@ def diff_drive_comparison(robot: Any = None, *, steps: int = STEPS) -> dict[str,
                           "final_position_error_m": float(np.linalg.norm(c.ee_position() - ref(t_end)[0])),
                           "max_position_error_first_half_m": err[name],
                           "max_no_slip_residual_m_s": max(res for res, _ in checks),
-                          "max_box_excess_rad_s": max(float(np.max(np.abs(sp) - bound)) for _, sp in checks)})
+                          "max_box_excess_rad_s": max(0.0, *(float(np.max(np.abs(sp) - bound)) for _, sp in checks))})
         if name != "ours":
             out[name]["what"] = "update + solve_ik (FrameTask + PostureTask, no-slip equality, box, DAQP)"
             o = out["ours"]
