@@ -87,13 +87,13 @@ class Peer:
         return t
 
 
-def Pink(robot: w.Robot, task: CircleTrajectory) -> Peer:
+def make_pink(robot: w.Robot, task: CircleTrajectory) -> Peer:
     from wdcmm_qp.bench.pink_peer import PinkCircle
 
     return Peer(PinkCircle(robot, task, wheel=4.0, joint=0.3))
 
 
-def Mink(robot: w.Robot, task: CircleTrajectory) -> Peer:
+def make_mink(robot: w.Robot, task: CircleTrajectory) -> Peer:
     from wdcmm_qp.bench.mink_peer import MinkCircle
 
     return Peer(MinkCircle(robot, task, wheel=4.0, joint=0.3))
@@ -120,7 +120,7 @@ def main() -> None:
     print(f"Controller.step_to alone (target <= 12 us median): median / p95 {_q(alone)} us "
           f"(CPU of the whole loop {cpu * 1e6:.1f} us a step)")
     peers: dict[str, Peer] = {}
-    for name, make in (("pink", Pink), ("mink", Mink)):
+    for name, make in (("pink", make_pink), ("mink", make_mink)):
         try:
             warm = make(robot, task)
         except ImportError as exc:
