@@ -156,3 +156,23 @@ def test_compiled_qp_step_is_deprecated(robot):
 
     with pytest.warns(DeprecationWarning, match="Controller"):
         CompiledQPStep(robot, "wdcmm_qp_limits", dt=0.01)
+
+
+def test_a_kernel_call_that_stops_early_is_not_vouched_for(robot, kin):
+    """DAQP limited to one iteration fails inside the kernel at a step with many active bounds: the
+    kernel call returns nonzero before it writes its flag, and the step goes to the numpy law (which
+    fails too, so the policy's fallback), never a stale or half-written row taken as certified."""
+    ctrl = w.Controller(robot, solver="daqp", limits=[w.VelocityLimit(wheel=0.5, joint=0.02)],
+                        settings={"iter_limit": 1}, fallback="zero")
+    assert ctrl.path == "kernel"
+    rng = np.random.default_rng(3)
+    stopped = 0
+    for _ in range(20):
+        p = np.r_[rng.normal(size=2), rng.uniform(-math.pi, math.pi), np.array(CIRCLE.theta0) + rng.normal(size=6)]
+        r_d = kin.evaluate(p).position + rng.normal(scale=0.3, size=3)
+        s = ctrl.step_to(p, np.r_[0.0, 0.0, p[3:]], r_d, np.zeros(3))
+        ctrl.reset()
+        if ctrl._engine._call._buf.ret() != 0:  # the kernel's DAQP stopped
+            stopped += 1
+            assert s.info.get("compiled", 0.0) != 1.0 and not s.certified
+    assert stopped > 0
