@@ -149,7 +149,9 @@ def kernel_info(raw: np.ndarray, n_q: int, qp: bool) -> dict[str, Any]:
     """The step facts of a kernel output row, keyed as the numpy law's ``last_info`` (a ``qp_step``
     row holds ``[inside, primal, stationarity, eq4_distance, sensitivity, eq4_error]`` after qdot;
     the kernel hands back every step its eq. (4) certificate does not settle, so a row it returns is
-    neither ill-conditioned nor regularised)."""
+    neither ill-conditioned nor regularised; ``cert_sensitivity`` and ``cert_eq4_error`` are then the
+    kernel's upper bounds of the numpy certificate's sensitivity and of its error plus rounding
+    bound, :mod:`wdcmm_qp.kernels.eq4_kernel`)."""
     info: dict[str, Any] = {"compiled": 1.0, "fallback_used": 0.0, "w": float(raw[3]), "w_arm": float(raw[4])}
     if qp:
         o = raw[5 + n_q:]

@@ -9,8 +9,9 @@ step). A step the kernel does not settle (its flag, or a DAQP status other than 
 recomputed by the formulation's QP law in Python (:func:`wdcmm_qp.qp.make_qp_law`, which
 raises or falls back by its policy); :attr:`fallbacks` counts them. :attr:`last` holds the
 step's facts: ``inside`` (eq. (4) in the box), the certificate's ``primal``, ``stationarity``
-and ``eq4_distance``, the eq. (4) certificate's ``sensitivity`` and ``eq4_error`` (its forward-error
-bound; :mod:`.eq4_kernel`), and ``fallback`` (then the law's ``last_info`` holds the step's facts).
+and ``eq4_distance``, upper bounds of the eq. (4) certificate's ``sensitivity`` and ``eq4_error``
+(its forward error plus rounding bound; :mod:`.eq4_kernel`), and ``fallback`` (then the law's
+``last_info`` holds the step's facts).
 
 Supported: QP formulations of the ``weighted`` objective without ``[damper]``, solver DAQP.
 

@@ -18,8 +18,9 @@ what the QP law of :mod:`.qp_law` does in Python for the ``weighted`` objective 
 
 ``info = [inside, primal, stationarity, eq4_distance, sensitivity, eq4_error]``: eq. (4) inside
 the box (then d = 0 exactly: DAQP's unconstrained point with f = 0), the certificate's measures
-(distance NaN when a bound is touched), and those of eq. (4) itself (:mod:`.eq4_kernel`: the
-sensitivity to rounding of J, the forward-error bound). ``flag`` is 1.0 when the step needs the
+(distance NaN when a bound is touched), and those of eq. (4) itself (:mod:`.eq4_kernel`: upper
+bounds of the numpy certificate's sensitivity to rounding of J and of its forward error with its
+rounding bound). ``flag`` is 1.0 when the step needs the
 generic law: the degenerate flag of the data, an empty box, a certificate that fails, a step the
 eq. (4) certificate does not settle (ill-conditioned, regularised, not checkable in double), or
 a non-finite input or result (C's ``fmin`` / ``fmax`` would drop a NaN silently).
