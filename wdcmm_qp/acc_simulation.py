@@ -41,6 +41,7 @@ from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot
 from .robot_record import robot_record
+from .run_engines import ACC_ENGINE, default_compiled
 from .simulator import _grid, _NonFinite, _Recorder, _rk4_step
 from .trajectories import Reference, Trajectory
 
@@ -62,6 +63,7 @@ def simulate_acceleration(
     law: AccelerationLaw | None = None,
     law_options: dict[str, Any] | None = None,
     qp_form: str = "deviation",
+    compiled: bool | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under an acceleration-level formulation (module docstring).
 
@@ -84,6 +86,11 @@ def simulate_acceleration(
         law: use this law object (``accelerate(...)``) instead of building one.
         law_options: the QP law's options (``solver``, ``settings``, ``warm_start``, ``fallback``).
         qp_form: what the QP law hands the solver: ``"deviation"`` (exact) or ``"textbook"``.
+        compiled: run the whole RK4 loop as generated C (:mod:`wdcmm_qp.kernels.acc_run`; the same
+            arrays, steps it cannot settle taken by the Python law); where it does not apply (an
+            adaptive integrator, ``law=``, a solver other than DAQP, the textbook form) the Python
+            loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True unless
+            ``$WDCMM_QP_COMPILED`` is ``0`` (:func:`wdcmm_qp.run_engines.default_compiled`).
 
     Raises:
         ConfigError: bad input (before any step): a velocity-level formulation, a non-finite or
@@ -180,6 +187,15 @@ def simulate_acceleration(
         return res
 
     y = np.r_[p0, 0.0, 0.0, v0]
+    if default_compiled(compiled):
+        why = ACC_ENGINE.why_not(form, integrator, law_given=law is not None)
+        if why is None:
+            res, why = ACC_ENGINE.run(rob, form, the_law, ref, y, times, inner, params, mode=mode, dt=h,
+                                      kinematics=kin)
+            if res is not None:
+                return res.checked()
+            the_law = make_acceleration_law(form, nq, robot=rob, **law_options, **extra)  # unused by the loop
+        params["kernel"] = {"fallback": why}
     t, k = 0.0, 0
     try:
         if integrator == "rk4":

@@ -15,6 +15,12 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
 
 The other QP objectives (tracking-first, time-scaled) and the damper run in the Python loop.
+
+* ``acc_rk4`` (:data:`ACC_ENGINE`, asked by :func:`wdcmm_qp.acc_simulation.simulate_acceleration`):
+  an acceleration-level law, closed form or QP by DAQP, continuous or sampled control, as one
+  compiled RK4 loop (:mod:`wdcmm_qp.kernels.acc_run`); a step it cannot settle is taken by the
+  Python law (``params["kernel"]["python_steps"]``); an adaptive integrator, a law object, another
+  solver or the textbook QP form: the Python loop.
 """
 
 from __future__ import annotations
@@ -162,6 +168,38 @@ class QPRK4(RunEngine):
             law = compiled_qp_law(s.robot, s.form, s.law_options)
             return law, compiled_qp_kinematics(s.robot, s.form, s.kin, law)
         return make_law(s.form, s.robot.n_q, robot=s.robot), s.kin
+
+
+class AccRK4:
+    """``acc_rk4``: an acceleration-level law (closed form ``acc_wdcmm`` or QP ``acc_qp`` by DAQP),
+    continuous or sampled control, as one compiled RK4 loop (:mod:`wdcmm_qp.kernels.acc_run`);
+    :func:`wdcmm_qp.acc_simulation.simulate_acceleration` asks it, and falls back to its Python
+    loop (``params["kernel"]["fallback"]`` saying why)."""
+
+    name = "acc_rk4"
+
+    def why_not(self, form: Formulation, integrator: str, *, law_given: bool = False) -> str | None:
+        from .acc_spec import ACCELERATION_LAWS
+
+        if law_given:
+            return "a law object was given: the Python loop runs it"
+        if form.law not in ACCELERATION_LAWS:
+            return f"no compiled acceleration-level engine for law {form.law!r}"
+        if integrator != "rk4":
+            return f"the compiled acceleration loop integrates with rk4, not {integrator!r}"
+        return None
+
+    def run(self, robot: Robot, form: Formulation, law: Any, ref: Any, y0: np.ndarray, times: list[float],
+            inner: dict[int, list[float]], params: dict[str, Any], *, mode: str, dt: float,
+            kinematics: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.acc_run import run_compiled_acc
+
+        return run_compiled_acc(robot, form, law, ref, y0, times, inner, params, mode=mode, dt=dt,
+                                kinematics=kinematics)
+
+
+#: The compiled engine of the acceleration-level runs.
+ACC_ENGINE = AccRK4()
 
 
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.

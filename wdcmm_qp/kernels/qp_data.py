@@ -78,7 +78,7 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
                  ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """G, n, M, dep, low of the module docstring."""
     nq = J.shape[1]
-    nu, eta, lam_d, floor = prm[0], prm[1], prm[2:-1], prm[-1]
+    nu, eta, lam_d = prm[0], prm[1], prm[2:-1]
     V, rows = row_svd(J)
     damped = eta > 0
     cols, flags = [], []
@@ -91,6 +91,17 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
         flags.append(fl)
     _, jpj_xi = pinv_apply(V, rows, ca.SX.zeros(3, 1), xi)
     n = nu * (xi - jpj_xi)
+    M, free_dep, low = metric_expr(J, rows, prm, free)
+    dep = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep)), 0.0)
+    return ca.horzcat(*cols), n, M, dep, low
+
+
+def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """M, the dependence flag of the undamped columns and ``low`` (module docstring) from J and the
+    rows of its Jacobi SVD (:func:`~.linalg.row_svd`); ``prm = [nu, eta, Lambda_D..., eta_floor]``."""
+    nq = J.shape[1]
+    eta, lam_d, floor = prm[1], prm[2:-1], prm[-1]
+    damped = eta > 0
     lam = ca.SX.zeros(nq, 1)
     dmp = [i for i in range(nq) if i not in free]
     for k, i in enumerate(dmp):
@@ -114,9 +125,8 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
         # (max(sigma^2, floor^2, c) - max(1, c)) v_i v_i^T with v_i = w_i / sigma_i
         M_plain += ca.if_else(keep, (ca.fmax(ca.fmax(v, floor * floor), c) - one) / v, 0.0) * (w.T @ w)
     M = ca.if_else(damped, M_damped, M_plain)
-    dep = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], _free_dependent(J, free))), 0.0)
     low = ca.if_else(damped, _spectrum_low(M_damped, floor * floor * ca.fmax(1.0, ca.trace(M_damped))), 0.0)
-    return ca.horzcat(*cols), n, M, dep, low
+    return M, _free_dependent(J, free), low
 
 
 def _sweep_function(m: int, k: int, name: str) -> ca.Function:
