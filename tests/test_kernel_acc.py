@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fault_tasks import BrokenCircle, parallel_wheels_task
 
 from wdcmm_qp import CircleTask, load_formulation
 from wdcmm_qp.acc_simulation import simulate_acceleration
@@ -18,6 +19,7 @@ from wdcmm_qp.acceleration import (
     make_acceleration_law,
     wdcmm_acceleration,
 )
+from wdcmm_qp.errors import SimulationError
 from wdcmm_qp.kernels.acc_run import STOPS
 from wdcmm_qp.trajectories.paper import VTrajectory
 
@@ -139,3 +141,56 @@ def test_start_velocity_and_breakpoints(robot, kin):
     for key in ARRAYS:
         assert _rel(getattr(a, key), getattr(b, key)) <= 1e-9, key
     assert _rel(a.extra["qddot"], b.extra["qddot"]) <= 1e-9
+
+
+def test_the_step_flags_a_degenerate_state(robot, kin):
+    """Where the two wheel columns of J are parallel the partitioned eq. (4) is not defined: the
+    closed-form step flags the state (the loop hands it to the Python law, as the QP's steps above),
+    and elsewhere its q'' is the Python law's."""
+    from wdcmm_qp.kernels.acc_kernel import closed_step_function, step_inputs, structure
+
+    form = load_formulation("acc_wdcmm")
+    free, _ = structure(form, robot.n_q)
+    f = closed_step_function(robot, free, "acc_step_test")
+    law = make_acceleration_law(form, robot.n_q)
+    prm, lim = step_inputs(law, form, robot.n_q, 0.01)
+    akin = AccelerationKinematics(kin)
+    bad = parallel_wheels_task(kin)
+    ref = np.r_[0.1, 0.2, 0.3, 0.01, -0.02, 0.0, 0.0, 0.0, 0.1]
+    qdot = np.r_[0.3, -0.2, np.full(robot.n_arm, 0.05)]
+    for theta, flagged in ((np.array(bad.theta0), 1.0), (np.array(CircleTask().theta0), 0.0)):
+        p = np.r_[0.0, 0.0, bad.phi0, theta]
+        out = np.asarray(f(np.r_[p, qdot], ref, prm, lim)).ravel()
+        assert out[-1] == flagged
+        if not flagged:
+            ks, drift = akin.evaluate(p, qdot)
+            a_d = commanded_acceleration(ref[6:], ref[3:6], ref[:3], ks.position, ks.J @ qdot, kp=law.gains.kp,
+                                         kv=law.gains.kv)
+            x = law.accelerate(ks, a_d - drift, qdot=qdot)
+            assert _rel(out[5:5 + robot.n_q], x) <= 1e-12
+
+
+@pytest.mark.parametrize("form", ["acc_wdcmm", "acc_wdcmm_qp"])
+def test_sampled_control_without_limits(robot, kin, form):
+    """Sampled control (q'' held over each step) of the laws without limits, compiled as in Python."""
+    a, b = _pair(robot, kin, form, CircleTask(duration=1.0), control="sampled")
+    assert a.params["kernel"]["control"] == "sampled" and a.params["kernel"]["python_steps"] == 0
+    for key in ARRAYS:
+        assert _rel(getattr(a, key), getattr(b, key)) <= 1e-9, key
+    assert _rel(a.extra["qddot"], b.extra["qddot"]) <= 1e-9
+
+
+@pytest.mark.parametrize("form", ["acc_wdcmm", "acc_wdcmm_qp_limits"])
+def test_a_failing_run_ends_as_the_python_run(robot, kin, form):
+    """A reference that turns NaN at t = 1 s: the compiled run hands the step back, the Python law
+    fails there too, and the run ends with the Python loop's error and recorded steps."""
+    task = BrokenCircle(duration=2.0)
+    with pytest.raises(SimulationError) as ea:
+        simulate_acceleration(robot, form, task, kinematics=kin, compiled=True)
+    with pytest.raises(SimulationError) as eb:
+        simulate_acceleration(robot, form, task, kinematics=kin, compiled=False)
+    assert str(ea.value) == str(eb.value)
+    ra, rb = ea.value.result, eb.value.result
+    assert len(ra.t) == len(rb.t) > 1
+    assert ra.params["kernel"]["fallback"] in ("a non-finite acceleration",
+                                               "a step handed back to Python failed there too (SolverError)")
