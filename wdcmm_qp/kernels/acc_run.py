@@ -104,34 +104,35 @@ def acc_schedule(ref: Any, times: list[float], inner: dict[int, list[float]], *,
     (right-hand), middle and end (left-hand), as that loop evaluates them (shared at a time that
     is no acceleration breakpoint and not the end); sampled control reads the start only."""
     jumps = {*ref.acceleration_breakpoints, times[-1]}
-    memo: dict[tuple[float, int], np.ndarray] = {}
+    memo: dict[tuple[float, int], tuple[np.ndarray, ...]] = {}
 
-    def at(t: float, side: int) -> np.ndarray:
+    def at(t: float, side: int) -> tuple[np.ndarray, ...]:
         key = (t, side if t in jumps else 1)
         v = memo.get(key)
         if v is None:
-            r_d, v_d = ref(t, key[1])
-            v = memo[key] = np.r_[r_d, v_d, ref.acceleration(t, key[1])]
+            v = memo[key] = (*ref(t, key[1]), ref.acceleration(t, key[1]))
         return v
 
-    H, ROW, parts = [], [], []
+    knots: list[tuple[float, float, int]] = []
     n = len(times) - 1
     for k in range(n):
         pts = [times[k], times[k + 1]] if sampled else [times[k], *inner.get(k, ()), times[k + 1]]
         for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
-            H.append(b - a)
-            ROW.append(k if i == 0 else -1)
-            s = at(a, 1)
-            if sampled:
-                parts.append(np.r_[s, s, s])
-            else:
-                r_d, v_d = ref(a + (b - a) / 2)
-                parts.append(np.r_[s, r_d, v_d, ref.acceleration(a + (b - a) / 2), at(b, -1)])
-    end = at(times[-1], 1)
-    H.append(0.0)
-    ROW.append(n)
-    parts.append(np.r_[end, end, end])
-    return np.array(H), np.array(parts, dtype=float), np.array(ROW, dtype=np.int64)
+            knots.append((a, b, k if i == 0 else -1))
+    S = len(knots)
+    H, ROW = np.zeros(S + 1), np.full(S + 1, -1, dtype=np.int64)
+    REF = np.empty((S + 1, 27))
+    for j, (a, b, row) in enumerate(knots):
+        H[j], ROW[j] = b - a, row
+        s = at(a, 1)
+        if sampled:
+            REF[j] = np.concatenate(s * 3)
+        else:
+            m = a + (b - a) / 2
+            REF[j] = np.concatenate((*s, *ref(m), ref.acceleration(m), *at(b, -1)))
+    ROW[S] = n
+    REF[S] = np.concatenate(at(times[-1], 1) * 3)
+    return H, REF, ROW
 
 
 def run_compiled_acc(robot: Robot, form: Any, law: Any, ref: Any, y0: np.ndarray, times: list[float],
