@@ -194,3 +194,17 @@ def test_a_failing_run_ends_as_the_python_run(robot, kin, form):
     assert len(ra.t) == len(rb.t) > 1
     assert ra.params["kernel"]["fallback"] in ("a non-finite acceleration",
                                                "a step handed back to Python failed there too (SolverError)")
+
+
+def test_continuous_steps_handed_back(robot, kin):
+    """eta = 1e-6, below the metric's floor: every metric is one the numpy metric floors, which the
+    kernel does not compile, so every continuous-control step (its four stages) is the Python
+    law's; the run is the Python run's."""
+    f = load_formulation("acc_wdcmm_qp").with_params(eta=1e-6)
+    a, b = _pair(robot, kin, f, CircleTask(duration=0.5))
+    k = a.params["kernel"]
+    assert k["control"] == "continuous" and k["python_steps"] == len(a.t) and k["python_reasons"] == [STOPS[3]]
+    assert a.events == b.events and set(a.extra) == set(b.extra)
+    for key in ARRAYS:
+        assert _rel(getattr(a, key), getattr(b, key)) <= 1e-12, key
+    assert _rel(a.extra["qddot"], b.extra["qddot"]) <= 1e-12
