@@ -19,6 +19,10 @@ Two ways the law acts on the plant:
 
 The result is a :class:`~wdcmm_qp.result.SimulationResult` with every array a velocity-level run
 records (``qdot`` is the state's velocity) plus ``extra["qddot"]`` (N, 2+n) [rad/s^2].
+
+By default the whole RK4 loop of either mode runs as generated C (the ``acc_rk4`` engine of
+:mod:`wdcmm_qp.run_engines`, :mod:`wdcmm_qp.kernels.acc_run`), with the same arrays; the loop
+below is the ``compiled=False`` path and the fallback.
 """
 
 from __future__ import annotations

@@ -18,10 +18,13 @@ One concept per module:
 * :mod:`.qp_kernel`: the whole QP control step (data, box, DAQP, certificate) and its RK4 step
   as generated functions; :mod:`.qp_control`: :class:`CompiledQPStep`, that step from Python;
   :mod:`.qp_run`: a QP law's whole RK4 trajectory in one C loop (``simulate(..., compiled=True)``);
+* :mod:`.acc_kernel`, :mod:`.acc_run`: the acceleration-level laws' step (closed form, or the QP
+  by DAQP with its certificate) and RK4 step as generated functions, and the whole second-order
+  run in one C loop (``simulate_acceleration(..., compiled=True)``);
 * :mod:`.batch`: many (nu, eta) runs of a closed-form formulation as one batch (sweeps).
 
 Part of the library core: may import the core (errors, formulation, kinematics, robot, result,
-resolution, trajectories, laws, qp, simulator); never the applications (paper, experiments,
+resolution, trajectories, laws, qp, simulator, acceleration); never the applications (paper, experiments,
 sweep, bench).
 """
 
