@@ -208,3 +208,21 @@ def test_continuous_steps_handed_back(robot, kin):
     for key in ARRAYS:
         assert _rel(getattr(a, key), getattr(b, key)) <= 1e-12, key
     assert _rel(a.extra["qddot"], b.extra["qddot"]) <= 1e-12
+
+
+def test_simulate_command_compiled_by_default(tmp_path, capsys, monkeypatch):
+    """``wdcmm-qp simulate`` with an acceleration-level formulation runs the compiled loop; with
+    ``--no-compiled`` the Python loop, the same q'' to 1e-6 rad/s^2 (the limited QP's bound of
+    test_compiled_run_is_the_python_run)."""
+    from wdcmm_qp.cli import main
+    from wdcmm_qp.result import SimulationResult
+
+    monkeypatch.setenv("WDCMM_QP_COMPILED", "1")  # restored afterwards (--no-compiled sets it to 0)
+    runs = {}
+    for flag in ([], ["--no-compiled"]):
+        assert main(["simulate", "--formulation", "acc_wdcmm_qp_limits", "--task-param", "duration=1", "--out",
+                     str(tmp_path), "--name", f"run{len(flag)}", "--no-progress", *flag]) == 0
+        runs[len(flag)] = SimulationResult.load(tmp_path / f"run{len(flag)}.npz")
+    capsys.readouterr()
+    assert runs[0].params["kernel"]["loop"] == "acc_rk4" and "kernel" not in runs[1].params
+    assert _rel(runs[0].extra["qddot"], runs[1].extra["qddot"]) <= 1e-6
