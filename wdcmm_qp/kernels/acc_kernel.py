@@ -87,8 +87,9 @@ def step_inputs(law: Any, form: Formulation, n_q: int, dt: float) -> tuple[np.nd
     prm = np.r_[g.kp, g.kv, g.kn, getattr(law, "stationarity_tol", 1.0), law_prm, ETA_FLOOR]
     acc = getattr(law, "acc_max", None)
     vel = getattr(law, "vel_max", None)
-    lim = np.r_[np.full(n_q, math.inf) if acc is None else acc, np.full(n_q, math.inf) if vel is None else vel, dt]
-    return prm, lim
+    full = [np.full(n_q, math.inf) if v is None else np.broadcast_to(np.asarray(v, dtype=float), (n_q,))
+            for v in (acc, vel)]
+    return prm, np.r_[full[0], full[1], dt]
 
 
 class _Data:
