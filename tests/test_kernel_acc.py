@@ -226,3 +226,18 @@ def test_simulate_command_compiled_by_default(tmp_path, capsys, monkeypatch):
     capsys.readouterr()
     assert runs[0].params["kernel"]["loop"] == "acc_rk4" and "kernel" not in runs[1].params
     assert _rel(runs[0].extra["qddot"], runs[1].extra["qddot"]) <= 1e-6
+
+
+def test_without_a_compiler_the_python_loop_runs(robot, kin, tmp_path, monkeypatch):
+    """No C compiler: a one-line notice, and the Python loop makes the run (the reason in params)."""
+    from wdcmm_qp.kernels import cache as kc
+
+    monkeypatch.setattr(kc, "_NOTICES", set())
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("WDCMM_QP_KERNEL_CACHE", str(tmp_path / "cache"))
+    task = CircleTask(duration=0.3)
+    with pytest.warns(kc.KernelNotice, match="no C compiler"):
+        res = simulate_acceleration(robot, "acc_wdcmm", task, kinematics=kin, compiled=True)
+    assert res.params["kernel"]["fallback"] == "no compiled library (the loop needs generated C)"
+    ref = simulate_acceleration(robot, "acc_wdcmm", task, kinematics=kin, compiled=False)
+    assert np.array_equal(res.q, ref.q) and np.array_equal(res.extra["qddot"], ref.extra["qddot"])
