@@ -198,7 +198,7 @@ def simulate_acceleration(
                                       kinematics=kin)
             if res is not None:
                 return res.checked()
-            the_law = make_acceleration_law(form, nq, robot=rob, **law_options, **extra)  # unused by the loop
+            the_law = make_acceleration_law(form, nq, robot=rob, **law_options, **extra)  # fresh events
         params["kernel"] = {"fallback": why}
     t, k = 0.0, 0
     try:
