@@ -213,8 +213,7 @@ def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], 
         s4 = plant(y + h * s3, u)
         y_next = y + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
         y_next = ca.vertcat(y_next[:n_p + 2], y[n_p + 2:] + h * u)
-    else:
-        outs = []
+    else:  # the law at each stage, as the Python loop's rates
         y2 = y + h / 2 * s1
         o2 = law(y2, 1)
         s2 = plant(y2, o2[5:5 + nq])
@@ -224,10 +223,8 @@ def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], 
         y4 = y + h * s3
         o4 = law(y4, 2)
         s4 = plant(y4, o4[5:5 + nq])
-        outs = [o2, o3, o4]
         y_next = y + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
-        for o in outs:
-            flag = ca.fmax(flag, o[-1])
+        flag = ca.fmax(ca.fmax(flag, o2[-1]), ca.fmax(o3[-1], o4[-1]))
     return ca.Function(name, [y, h, ref, prm, lim], [ca.vertcat(y_next, out1[:nrec], flag)],
                        ["y", "h", "ref", "prm", "lim"], ["out"])
 
