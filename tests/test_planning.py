@@ -12,7 +12,7 @@ import wdcmm_qp as w
 from wdcmm_qp.cli import main
 from wdcmm_qp.commands import plan as plan_cmd
 from wdcmm_qp.errors import ConfigError, PlanError
-from wdcmm_qp.planning import CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS, ControlReplay, plan
+from wdcmm_qp.planning import CONTROL_DT, FLOOR, IPOPT_OPTIONS, REGULARISATION, WARM_STARTS, ControlReplay, plan
 from wdcmm_qp.qp.limits import LimitSet
 from wdcmm_qp.result import SimulationResult
 
@@ -88,6 +88,7 @@ def test_an_infeasible_plan_is_a_typed_error(tmp_path: Path) -> None:
     (["--floor", "1.5"], "floor"),
     (["--regularisation", "-0.001"], "regularisation"),
     (["--regularisation", "inf"], "regularisation"),
+    (["--regularisation", "some"], "regularisation"),
     (["--max-iter", "0"], "max-iter"),
     (["--formulation", "acc_wdcmm_qp_limits"], "velocity-level"),
     (["--task", "nowhere"], "nowhere"),
@@ -104,7 +105,8 @@ def test_bad_input_exits_2_in_one_line(argv: list[str], fragment: str, tmp_path:
 def test_bad_library_arguments_are_config_errors() -> None:
     for kw in ({"control_dt": True}, {"control_dt": 0.0}, {"floor": -0.1}, {"floor": float("nan")},
                {"ipopt_options": ["max_iter"]}, {"warm_start": "somewhere"}, {"regularisation": -1.0},
-               {"regularisation": float("nan")}, {"regularisation": True}):
+               {"regularisation": float("nan")}, {"regularisation": True},
+               {"regularisation": "none"}, {"compiled": "all"}, {"compiled": 1}):
         with pytest.raises(ConfigError):
             plan("wmsdm", "wdcmm_qp_limits", TASK, **kw)  # type: ignore[arg-type]
 
@@ -116,6 +118,17 @@ def test_replay_holds_each_control_on_its_interval() -> None:
     assert law.index(0.05 * (1 - 1e-12), 1) == 1  # a switch time met by rounding counts as the switch
     assert law.index(0.15, -1) == 2 and law.index(0.15, 1) == 2  # the last control held to the end
     assert law.index(0.074, 1) == law.index(0.074, -1) == 1
+
+
+def test_auto_regularisation_only_where_the_damping_vanishes() -> None:
+    import sys
+
+    eff = sys.modules["wdcmm_qp.planning.plan"].effective_regularisation
+    lam2 = np.r_[0.0, 0.0, np.ones(6)]  # Scheme 2's Lambda
+    assert eff("auto", 0.01, lam2) == 0.0
+    assert eff("auto", 0.0, lam2) == REGULARISATION  # Scheme 1: eta = 0
+    assert eff("auto", 0.01, np.zeros(8)) == REGULARISATION
+    assert eff(3e-6, 0.01, lam2) == 3e-6 and eff(0.0, 0.0, lam2) == 0.0
 
 
 def test_command_defaults_are_the_librarys() -> None:
@@ -170,24 +183,40 @@ def test_compiled_without_a_compiler_solves_on_the_graph(tmp_path: Path, monkeyp
     assert not list((tmp_path / "cache").glob("*.so"))
 
 
+def test_compiled_intervals_solve_the_same_problem_as_the_graph(short_plan: SimulationResult) -> None:
+    """The default: the interval functions compiled (a library per robot, control interval and samples); the
+    same NLP on CasADi's graph gives the same plan."""
+    build = short_plan.params["plan"]["build"]
+    assert build["mode"] == "intervals" and build["compiled"] is True and "plan_interval_" in build["library"]
+    graph = plan("wmsdm", "wdcmm_qp_limits", TASK, control_dt=H, compiled="none")
+    assert graph.params["plan"]["build"] == {"compiled": False, "mode": "none"}
+    assert graph.events["plan_iterations"] == short_plan.events["plan_iterations"]
+    assert np.max(np.abs(graph.qdot - short_plan.qdot)) <= 1e-7
+
+
 def test_experiment_plan_rows_reuse_only_the_same_plan(short_plan: SimulationResult, tmp_path: Path) -> None:
     """qp-experiment's plan rows: a saved plan run is reused only for the same task, formulation, dt,
-    control interval, floor and regulariser."""
+    control interval, floor, regulariser and ipopt options."""
     from wdcmm_qp.experiments.constrained.plan_rows import cached_plan, plan_control_dt, plan_key
 
     short_plan.save(tmp_path, "p")
     task = TASK.to_dict()
-    rho = short_plan.params["plan"]["regularisation_m2"]
-    assert rho == REGULARISATION
-    got = cached_plan(tmp_path, "p", plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho))
+    rho = short_plan.params["plan"]["regularisation"]
+    assert rho == "auto" and short_plan.params["plan"]["regularisation_m2"] == 0.0  # Scheme 2: eta Lambda damps
+    ipopt = IPOPT_OPTIONS
+    assert short_plan.params["plan"]["ipopt"] == ipopt
+    got = cached_plan(tmp_path, "p", plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho, ipopt))
     assert got is not None and np.array_equal(got.qdot, short_plan.qdot)
-    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR, rho),
-                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR, rho),
-                 (task, "wdcmm_qp_limits", 0.02, H, FLOOR, rho),
-                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR, rho), (task, "wdcmm_qp_limits", 0.01, H, 0.6, rho),
-                 (task, "wdcmm_qp_limits", 0.01, H, FLOOR, 0.0)):
+    monotone = {**ipopt, "mu_strategy": "monotone"}  # a plan solved with other ipopt options is another plan
+    for args in ((w.CircleTask(duration=3.0, radius=0.05).to_dict(), "wdcmm_qp_limits", 0.01, H, FLOOR, rho, ipopt),
+                 (task, "wdcmm_qp_capacity_limits", 0.01, H, FLOOR, rho, ipopt),
+                 (task, "wdcmm_qp_limits", 0.02, H, FLOOR, rho, ipopt),
+                 (task, "wdcmm_qp_limits", 0.01, 0.04, FLOOR, rho, ipopt),
+                 (task, "wdcmm_qp_limits", 0.01, H, 0.6, rho, ipopt),
+                 (task, "wdcmm_qp_limits", 0.01, H, FLOOR, 0.0, ipopt),
+                 (task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho, monotone)):
         assert cached_plan(tmp_path, "p", plan_key(*args)) is None  # type: ignore[arg-type]
-    key = plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho)
+    key = plan_key(task, "wdcmm_qp_limits", 0.01, H, FLOOR, rho, ipopt)
     assert cached_plan(tmp_path, "missing", key) is None
     (tmp_path / "p.json").write_text("{not json")
     assert cached_plan(tmp_path, "p", key) is None

@@ -5,12 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..planning.defaults import COMPILE_MODES, CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS
 from .common import parse_assignments
-
-#: wdcmm_qp.planning's CONTROL_DT [s], FLOOR, REGULARISATION [m^2] and WARM_STARTS, repeated so that building the
-#: parser imports no CasADi.
-CONTROL_DT, FLOOR, REGULARISATION = 0.05, 0.5, 1e-6
-WARM_STARTS = ("closed_form", "law", "rest")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,15 +24,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"control interval [s], a whole number of steps (default {CONTROL_DT})")
     p.add_argument("--floor", type=float, default=FLOOR,
                    help=f"manipulability floor w_arm >= FLOOR w_arm(0) at every sample (default {FLOOR}; 0: none)")
-    p.add_argument("--regularisation", type=float, default=REGULARISATION, metavar="RHO",
-                   help="rho [m^2] of the regulariser lambda_p^2 rho mean((qdot/limit)^2) (default "
-                        f"{REGULARISATION:g}; 0: none)")
+    p.add_argument("--regularisation", default="auto", metavar="RHO|auto",
+                   help="rho [m^2] of the regulariser lambda_p^2 rho mean((qdot/limit)^2); 0: none (default auto: "
+                        f"{REGULARISATION:g} where the formulation's damping eta Lambda vanishes, else none)")
     p.add_argument("--max-iter", type=int, default=1000, help="ipopt's iteration cap (default 1000)")
     p.add_argument("--warm-start", choices=WARM_STARTS, default="closed_form",
                    help="where ipopt starts: the per-step eq. (4) without limits (default), the formulation's own "
                         "per-step run, or at rest")
-    p.add_argument("--compiled", action="store_true",
-                   help="solve on generated C, compiled once per problem and cached (full-length tasks: much faster)")
+    p.add_argument("--compile", choices=COMPILE_MODES, default="intervals",
+                   help="what runs as generated C, compiled once and cached: the interval functions (default; a "
+                        "library per robot and control interval, seconds to build), the whole NLP (a library per "
+                        "problem, minutes to build, each iteration faster), or nothing (CasADi's graph)")
+    p.add_argument("--compiled", dest="compile", action="store_const", const="nlp",
+                   help="the same as --compile nlp")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--name", default=None, help="run name (default: <task>_<formulation>_plan)")
     p.set_defaults(func=run)
@@ -48,6 +48,13 @@ def run(args: argparse.Namespace) -> int:
     from ..infra.lock import OutputLock
     from ..planning import plan
 
+    rho: float | str = args.regularisation
+    if rho != "auto":
+        try:
+            rho = float(rho)
+        except ValueError:
+            raise ConfigError(f"--regularisation must be 'auto' or a number [m^2], got {rho!r}",
+                              name="--regularisation", value=rho) from None
     if isinstance(args.max_iter, bool) or args.max_iter < 1:
         raise ConfigError(f"--max-iter must be >= 1, got {args.max_iter!r}", name="--max-iter", value=args.max_iter)
     task_name = str(args.task).rsplit("/", 1)[-1].split(":")[0].removesuffix(".csv")
@@ -57,8 +64,8 @@ def run(args: argparse.Namespace) -> int:
     res = plan(args.robot, args.formulation, args.task, control_dt=args.control_dt, dt=args.dt, floor=args.floor,
                params=parse_assignments(args.param, "--param"),
                task_params=parse_assignments(args.task_param, "--task-param"),
-               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=args.warm_start, compiled=args.compiled,
-               regularisation=args.regularisation)
+               ipopt_options={"max_iter": int(args.max_iter)}, warm_start=args.warm_start, compiled=args.compile,
+               regularisation=rho)
     with OutputLock(out, command="wdcmm-qp plan"):
         npz, js = res.save(out, name)
     m = res.metrics

@@ -1,14 +1,46 @@
 """Planning over the whole task: the exact discrete model (:mod:`.model`), the NLP (:mod:`.nlp`),
-the planner that solves it and re-simulates the plan as an ordinary run (:mod:`.plan`).
+the planner that solves it and re-simulates the plan as an ordinary run (:mod:`.plan`), its
+defaults (:mod:`.defaults`).
 
 Part of the core, above the simulator: imports the core (the exact discrete model of
 :mod:`wdcmm_qp.discrete`, the simulator, the run configuration) and ipopt through CasADi, never
-the applications."""
+the applications. The names below are imported on first use, so that :mod:`.defaults` (the command
+line's parser reads it) loads without CasADi."""
 
-from .model import DiscreteModel, discrete_model, sinc
-from .nlp import PlanProblem, PlanSolution, build_problem, solve_problem
-from .plan import CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS, plan
-from .replay import ControlReplay
+from __future__ import annotations
 
-__all__ = ["CONTROL_DT", "FLOOR", "REGULARISATION", "WARM_STARTS", "ControlReplay", "DiscreteModel", "PlanProblem",
-           "PlanSolution", "build_problem", "discrete_model", "plan", "sinc", "solve_problem"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from .defaults import CONTROL_DT, FLOOR, IPOPT_OPTIONS, REGULARISATION, WARM_STARTS
+
+if TYPE_CHECKING:
+    from .model import DiscreteModel, discrete_model, sinc
+    from .nlp import PlanProblem, PlanSolution, build_problem, solve_problem
+    from .plan import plan
+    from .replay import ControlReplay
+
+_LAZY: dict[str, tuple[str, ...]] = {
+    ".model": ("DiscreteModel", "discrete_model", "sinc"),
+    ".nlp": ("PlanProblem", "PlanSolution", "build_problem", "solve_problem"),
+    ".plan": ("plan",),
+    ".replay": ("ControlReplay",),
+}
+_HOME = {name: mod for mod, names in _LAZY.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    mod = _HOME.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_HOME})
+
+
+__all__ = ["CONTROL_DT", "FLOOR", "IPOPT_OPTIONS", "REGULARISATION", "WARM_STARTS", "ControlReplay", "DiscreteModel",
+           "PlanProblem", "PlanSolution", "build_problem", "discrete_model", "plan", "sinc", "solve_problem"]

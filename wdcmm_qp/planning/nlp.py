@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..qp.limits import LimitSet
+from .defaults import IPOPT_OPTIONS
 from .model import DiscreteModel
 
 #: ipopt return statuses accepted as a plan (anything else is a PlanError).
@@ -111,7 +112,7 @@ def capacity_weights(limits: LimitSet, nu: int) -> np.ndarray:
     return np.where(np.isfinite(ub), 1.0 / np.where(np.isfinite(ub), ub, 1.0), 1.0)
 
 
-def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
+def interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
     """(X_k, U_k, r_d of the interval's M samples) -> (X_{k+1}, sum of squared errors [m^2], w_arm at the samples)."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
@@ -128,7 +129,7 @@ def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
 def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits: LimitSet, *,
                   duration: float, control_dt: float, samples: int, dt: float, lambda_p: float, eta: float,
                   Lambda: np.ndarray, floor: float, ipopt_options: dict[str, Any] | None = None,
-                  compiled: bool = False, regularisation: float = 0.0) -> PlanProblem:
+                  compiled: str = "none", regularisation: float = 0.0) -> PlanProblem:
     """Build the NLP of the module docstring.
 
     Args:
@@ -137,10 +138,13 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         limits: the formulation's limits. duration: D [s]. control_dt: H [s], D / N.
         samples: M per interval. dt: the run's step [s] (the acceleration bound's step).
         lambda_p: tracking weight [1/s]. eta, Lambda: damping of eq. (4). floor: w_arm floor [-].
-        ipopt_options: ipopt options over the defaults (``tol`` 1e-8, constraint violation 1e-9 [m, rad]
-            also at an acceptable point, ``max_iter`` 1000, bounds neither relaxed nor left, quiet).
-        compiled: solve on generated C, compiled once and cached (:mod:`.compiled`; needs cc): the
-            same problem, each iteration about 10 times faster than on CasADi's graph.
+        ipopt_options: ipopt options over :data:`~.defaults.IPOPT_OPTIONS` (the adaptive barrier, ``tol``
+            1e-8, constraint violation 1e-9 [m, rad] also at an acceptable point, ``max_iter`` 1000, bounds
+            neither relaxed nor left, quiet).
+        compiled: what runs as generated C, compiled once and cached (:mod:`.compiled`; needs cc; the same
+            problem either way): ``"intervals"`` the interval function and its derivatives (a library per
+            robot, control interval and samples), ``"nlp"`` every function of the whole problem (a library
+            per problem, minutes to build), ``"none"`` nothing (CasADi's graph).
         regularisation: rho [m^2] of the capacity-weighted regulariser (module docstring; 0: none).
     """
     N = int(round(duration / control_dt))
@@ -149,7 +153,13 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
     n = model.n
     if r_d.shape != (3, N * M + 1):
         raise ConfigError(f"r_d must have shape (3, {N * M + 1}), got {r_d.shape}", name="r_d", value=r_d.shape)
-    F = _interval_function(model, M, control_dt).map(N)
+    F1 = interval_function(model, M, control_dt)
+    build: dict[str, Any] = {"compiled": False}
+    if compiled == "intervals":
+        from .compiled import compiled_intervals
+
+        F1, build = compiled_intervals(F1)
+    F = F1.map(N)
     X = ca.MX.sym("X", nx, N + 1)
     U = ca.MX.sym("U", nu, N)
     RD = ca.DM(r_d[:, :N * M].reshape((3 * M, N), order="F"))
@@ -188,14 +198,11 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         xub[3:3 + n, 1:] = np.asarray(limits.pos_upper)[:, None]
     lbx = np.r_[xlb.ravel(order="F"), np.tile(vlb, N)]
     ubx = np.r_[xub.ravel(order="F"), np.tile(vub, N)]
-    ipopt: dict[str, Any] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-9,
-                             "acceptable_constr_viol_tol": 1e-9, "max_iter": 1000, "bound_relax_factor": 0.0,
-                             "honor_original_bounds": "yes"}
+    ipopt: dict[str, Any] = dict(IPOPT_OPTIONS)
     ipopt.update(ipopt_options or {})
     opts: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
     nlp: dict[str, Any] = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": ca.vertcat(*g)}
-    build: dict[str, Any] = {"compiled": False}
-    if compiled:
+    if compiled == "nlp":
         from .compiled import compiled_solver
 
         solver, build = compiled_solver("wdcmm_plan", nlp, opts)
@@ -205,7 +212,7 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
             "lambda_p": lambda_p, "eta": eta, "Lambda": [float(v) for v in Lambda], "w_arm_0": w0,
             "acceleration_step_s": dt if limits.acc_max is not None else None, "regularisation_m2": regularisation,
             "ipopt": opts["ipopt"],
-            "build": build}
+            "build": {**build, "mode": compiled}}
     return PlanProblem(solver, N, M, control_dt, nx, nu, np.asarray(x0, dtype=float), r_d, lbx, ubx,
                        np.concatenate(lbg), np.concatenate(ubg), w0, floor, meta)
 

@@ -22,15 +22,10 @@ from ..qp.limits import parse_limits
 from ..result import SimulationResult
 from ..robot import Robot
 from ..trajectories import Trajectory
+from .defaults import COMPILE_MODES, CONTROL_DT, FLOOR, REGULARISATION, WARM_STARTS
 from .model import discrete_model
 from .nlp import build_problem, solve_problem
 from .replay import ControlReplay
-
-#: Default control interval H [s] and manipulability floor (fraction of w_arm(0)).
-CONTROL_DT = 0.05
-FLOOR = 0.5
-#: Default rho [m^2] of the capacity-weighted regulariser lambda_p^2 rho mean((qdot / limit)^2) (:mod:`.nlp`).
-REGULARISATION = 1e-6
 
 
 def check_control_dt(control_dt: Any, duration: float, dt: float) -> tuple[int, int]:
@@ -62,21 +57,38 @@ def check_floor(floor: Any) -> float:
     return float(floor)
 
 
-def check_regularisation(value: Any) -> float:
-    """The regulariser's rho: a finite number >= 0 [m^2]."""
+def check_regularisation(value: Any) -> float | str:
+    """The regulariser's rho: ``"auto"`` or a finite number >= 0 [m^2]."""
+    if value == "auto":
+        return "auto"
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise ConfigError(f"regularisation must be a finite number >= 0 [m^2], got {value!r}", name="regularisation",
-                          value=value)
+        raise ConfigError(f"regularisation must be 'auto' or a finite number >= 0 [m^2], got {value!r}",
+                          name="regularisation", value=value)
     return float(value)
+
+
+def effective_regularisation(requested: float | str, eta: float, Lambda: np.ndarray) -> float:
+    """rho [m^2] in the objective: ``"auto"`` is :data:`~.defaults.REGULARISATION` where eq. (4)'s damping
+    eta Lambda vanishes (Scheme 1: the objective is otherwise flat in the redundant directions) and 0 where
+    it does not (the damping already fixes them); a number is itself."""
+    if requested == "auto":
+        return REGULARISATION if eta == 0 or not np.any(np.asarray(Lambda) != 0) else 0.0
+    return float(requested)
+
+
+def check_compiled(value: Any) -> str:
+    """What runs as compiled C: one of :data:`~.defaults.COMPILE_MODES`; True is ``"nlp"``, False ``"none"``."""
+    if value is True or value is False:
+        return "nlp" if value else "none"
+    if value not in COMPILE_MODES:
+        raise ConfigError(f"compiled must be one of {list(COMPILE_MODES)} (or a bool), got {value!r}", name="compiled",
+                          value=value)
+    return str(value)
 
 
 #: eta of the damped closed-form start, where the formulation's own closed form falls below the floor
 #: (Scheme 2's; with eta = 0 the closed form collapses the arm) [-].
 DAMPED_ETA = 0.01
-
-#: Where ipopt starts: the per-step eq. (4) without the limits (closed form, the formulation's nu,
-#: eta, lambda_p, Lambda), the formulation's own per-step run, or the start at rest.
-WARM_STARTS = ("closed_form", "law", "rest")
 
 
 def _warm_start(cfg: RunConfig, kin: Any, N: int, M: int, how: str, floor: float
@@ -143,8 +155,8 @@ def plan(
     task_params: dict[str, Any] | None = None,
     ipopt_options: dict[str, Any] | None = None,
     warm_start: str = "closed_form",
-    compiled: bool = False,
-    regularisation: float = REGULARISATION,
+    compiled: bool | str = "intervals",
+    regularisation: float | str = "auto",
 ) -> SimulationResult:
     """Plan ``task`` under ``formulation``'s limits over the whole task, and re-simulate the plan.
 
@@ -162,11 +174,17 @@ def plan(
             eta = 0.01, and the start at rest where that falls below it too),
             ``"law"``, the formulation's own per-step run (under the limits it leaves the path, and
             ipopt starts far from the optimum), or ``"rest"``.
-        compiled: solve on generated C, compiled once per problem and cached (:mod:`.compiled`).
+        compiled: what runs as generated C, compiled once and cached (:mod:`.compiled`; :data:`COMPILE_MODES`):
+            ``"intervals"`` (default) the interval function and its derivatives, a small library per robot,
+            control interval and sample count, built in seconds; ``"nlp"`` (or True) the whole problem, a
+            library per problem, built in minutes, each iteration a few times faster again; ``"none"`` (or
+            False) CasADi's graph. The problem and its solution are the same.
         regularisation: rho [m^2] of the capacity-weighted regulariser ``lambda_p^2 rho mean((qdot /
-            limit)^2)`` (:mod:`.nlp`; default 1e-6: a control at its limit weighs like a 1 mm error; 0:
-            none). It makes the objective curved in the redundant directions, where with eta = 0
-            (Scheme 1) it is flat and ipopt does not converge.
+            limit)^2)`` (:mod:`.nlp`; a control at its limit weighs like an error of sqrt(rho)), or
+            ``"auto"`` (default): :data:`REGULARISATION` (1e-6 m^2) where the formulation's damping eta Lambda
+            vanishes (Scheme 1: the objective is otherwise flat in the redundant directions and ipopt does
+            not converge), none where it does not (the damping fixes those directions; the regulariser
+            there only moves the optimum along a flat valley that ipopt creeps through).
 
     Returns:
         The re-simulated run; ``params["plan"]`` holds the NLP's settings and the solve, the events
@@ -185,7 +203,8 @@ def plan(
                           name="formulation", value=form.name)
     N, M = check_control_dt(control_dt, cfg.task.duration, cfg.dt)
     fl = check_floor(floor)
-    rho = check_regularisation(regularisation)
+    rho_asked = check_regularisation(regularisation)
+    mode = check_compiled(compiled)
     if ipopt_options is not None and not isinstance(ipopt_options, dict):
         raise ConfigError(f"ipopt_options must be a dict, got {ipopt_options!r}", name="ipopt_options",
                           value=ipopt_options)
@@ -208,7 +227,8 @@ def plan(
     r_d = np.column_stack([ref(float(t), -1 if k == N * M else 1)[0] for k, t in enumerate(times)])
     problem = build_problem(model, x0, r_d, limits, duration=cfg.task.duration, control_dt=H, samples=M, dt=h,
                             lambda_p=form.lambda_p, eta=form.eta, Lambda=form.Lambda_diag(rob.n_q), floor=fl,
-                            ipopt_options=ipopt_options, compiled=compiled, regularisation=rho)
+                            ipopt_options=ipopt_options, compiled=mode,
+                            regularisation=effective_regularisation(rho_asked, form.eta, form.Lambda_diag(rob.n_q)))
     Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start, fl)
     sol = solve_problem(problem, Xg, Ug)
     solve = {"status": sol.status, "iterations": sol.iterations, "solve_time_s": sol.solve_time,
@@ -230,7 +250,7 @@ def plan(
     jpv = 0.0
     if limits.pos_gain is not None:
         jpv = float(max(0.0, np.max(th - np.asarray(limits.pos_upper)), np.max(np.asarray(limits.pos_lower) - th)))
-    res.params["plan"] = {**problem.meta, **solve}
+    res.params["plan"] = {**problem.meta, "regularisation": rho_asked, **solve}
     res.events.update(plan_status=sol.status, plan_iterations=sol.iterations, plan_solve_time_s=sol.solve_time,
                       plan_objective=sol.objective, plan_resimulation_gap_m=gap,
                       max_joint_position_violation_rad=jpv)

@@ -2,8 +2,8 @@
 as "the best the limits allow", its outcome cached in the output folder.
 
 The plan's run ``<task>_<formulation>_plan.npz/.json`` is reused when its json records the same
-task, formulation, step, control interval, floor and regulariser (a plan's solve takes minutes; the
-per-step rows seconds); otherwise it is planned (compiled NLP, :func:`wdcmm_qp.planning.plan`) and
+task, formulation, step, control interval, floor, regulariser and ipopt options (a plan's solve takes
+up to a minute; the per-step rows seconds); otherwise it is planned (:func:`wdcmm_qp.planning.plan`, its defaults) and
 saved. A plan that failed (a :class:`~wdcmm_qp.errors.PlanError`: ipopt's status) is cached too, as
 ``<task>_<formulation>_plan.failed.json`` under the same key, so a rerun reports it without
 solving it again; a later successful plan of the same row replaces it.
@@ -28,10 +28,10 @@ def plan_control_dt(dt: float) -> float:
 
 
 def plan_key(task: dict[str, Any], formulation: str, dt: float, control_dt: float, floor: float,
-             regularisation: float) -> dict[str, Any]:
-    """What a cached plan outcome must record to be reused (JSON-normalised)."""
+             regularisation: float | str, ipopt: dict[str, Any]) -> dict[str, Any]:
+    """What a cached plan outcome must record to be reused (JSON-normalised; ``ipopt``: the solver's options)."""
     return json.loads(json.dumps({"task": task, "formulation": formulation, "dt_s": dt, "control_dt_s": control_dt,
-                                  "floor": floor, "regularisation_m2": regularisation}))
+                                  "floor": floor, "regularisation": regularisation, "ipopt": ipopt}))
 
 
 def _same(prm: dict[str, Any], key: dict[str, Any]) -> bool:
@@ -40,7 +40,8 @@ def _same(prm: dict[str, Any], key: dict[str, Any]) -> bool:
     cdt = key["control_dt_s"]
     return (prm.get("task") == key["task"] and prm.get("formulation", {}).get("name") == key["formulation"]
             and prm.get("dt_requested_s") == key["dt_s"] and abs(p.get("control_dt_s", -1.0) - cdt) <= 1e-12 * cdt
-            and p.get("floor") == key["floor"] and p.get("regularisation_m2") == key["regularisation_m2"])
+            and p.get("floor") == key["floor"] and p.get("regularisation") == key["regularisation"]
+            and p.get("ipopt") == key["ipopt"])
 
 
 def cached_plan(out: Path, name: str, key: dict[str, Any]) -> SimulationResult | None:
@@ -75,13 +76,13 @@ def plan_row(task: str, formulation: str, name: str, out: str, dt: float) -> tup
     """(run, error text or None, extra row fields) of one plan row: the cached outcome (run or failure),
     or a new plan, its run or its failure saved."""
     from ...errors import PlanError
-    from ...planning import FLOOR, REGULARISATION, plan
+    from ...planning import FLOOR, IPOPT_OPTIONS, plan
     from ...trajectories import make_trajectory
 
     control_dt = plan_control_dt(dt)
     folder = Path(out)
-    key = plan_key(make_trajectory(task).to_dict(), formulation, dt, control_dt, FLOOR, REGULARISATION)
-    extra: dict[str, Any] = {"plan_control_dt_s": control_dt, "plan_regularisation_m2": REGULARISATION}
+    key = plan_key(make_trajectory(task).to_dict(), formulation, dt, control_dt, FLOOR, "auto", IPOPT_OPTIONS)
+    extra: dict[str, Any] = {"plan_control_dt_s": control_dt}
     failed = cached_failure(folder, name, key)
     if failed is not None:
         extra.update(plan_cached=True, plan_status=failed.get("status"), plan_iterations=failed.get("iterations"),
@@ -92,8 +93,7 @@ def plan_row(task: str, formulation: str, name: str, out: str, dt: float) -> tup
     if res is None:
         t0 = time.perf_counter()
         try:
-            res = plan("wmsdm", formulation, task, control_dt=control_dt, dt=dt, compiled=True,
-                       regularisation=REGULARISATION)
+            res = plan("wmsdm", formulation, task, control_dt=control_dt, dt=dt)
         except PlanError as exc:
             err = f"{type(exc).__name__}: {exc}"
             extra.update(plan_status=exc.status, plan_iterations=exc.iterations, plan_solve_time_s=exc.solve_time,
@@ -107,6 +107,7 @@ def plan_row(task: str, formulation: str, name: str, out: str, dt: float) -> tup
         res.save(out, name)
         failed_path(folder, name).unlink(missing_ok=True)
     m = res.metrics
+    extra["plan_regularisation_m2"] = res.params.get("plan", {}).get("regularisation_m2")
     extra.update(plan_status=m.get("plan_status"), plan_iterations=m.get("plan_iterations"),
                  plan_solve_time_s=m.get("plan_solve_time_s"))
     return res, None, extra
