@@ -138,9 +138,11 @@ def test_command_defaults_are_the_librarys() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["circle", "v"])
-def test_full_length_plan_tracks_on_time_under_the_paper_box(task: str) -> None:
-    """The acceptance of benchmarks/planning.py as a test: <= 1e-4 m re-simulated, floor held, no violation."""
-    res = plan("wmsdm", "wdcmm_qp_limits", task, compiled=True)
+@pytest.mark.parametrize("formulation", ["wdcmm_qp_limits", "scheme1_qp_limits"])
+def test_full_length_plan_tracks_on_time_under_the_paper_box(task: str, formulation: str) -> None:
+    """The acceptance of benchmarks/planning.py as a test (the planner's defaults): <= 1e-4 m re-simulated,
+    floor held, no violation."""
+    res = plan("wmsdm", formulation, task)
     assert res.metrics["max_position_error_m"] <= 1e-4
     assert np.min(res.w_arm / res.w_arm[0]) >= 0.5 * (1 - 1e-9)
     assert np.max(np.abs(res.qdot) - np.r_[4.0, 4.0, np.full(6, 0.3)]) <= 1e-9

@@ -14,9 +14,14 @@ feed-forward met) and the Lambda-weighted damping [rad/s]; plus a capacity-weigh
 
     lambda_p^2 rho mean_{k, i} (U_{k,i} / limit_i)^2        (rho [m^2]; mean over intervals and coordinates)
 
-tiny beside the tracking (rho = 1e-6 m^2 weighs a control at its limit like a 1 mm error), it gives
-the objective curvature in the redundant directions the tracking does not fix (with eta = 0 the
-problem is otherwise flat there; a coordinate without a velocity limit is weighted 1 s/rad).
+(rho = 1e-6 m^2 weighs a control at its limit like a 1 mm error; a coordinate without a velocity
+limit is weighted 1 s/rad). Its effect on the tracking is small (about 3 % of a 1e-5 m error on the
+paper's tasks), but it is what fixes the redundant directions the tracking does not: with eta = 0 the
+problem is otherwise flat there. Where eta Lambda is not zero it is left out by default
+(:func:`wdcmm_qp.planning.plan`, ``regularisation = "auto"``): the damping fixes those directions
+already, and the regulariser, which then outweighs the arm's damping, only moves the optimum away
+from the warm start along a valley of tiny curvature that ipopt creeps through (Scheme 2's circle:
+248 iterations with it, 85 without; 8 with the adaptive barrier).
 Constraints::
 
     X_{k+1} = step(X_k, U_k, H)                     continuity (exact unicycle)
@@ -94,7 +99,7 @@ class PlanSolution:
     Attributes:
         X: (nx, N+1) states. U: (nu, N) controls [rad/s]. objective: the NLP's objective value.
         status: ipopt's return status. success: status in :data:`CONVERGED`. iterations: ipopt's count.
-        solve_time: wall time of the solve [s].
+        solve_time: wall time of the solve [s]. solve_cpu: its CPU time (this process: user + system) [s].
     """
 
     X: np.ndarray
@@ -104,6 +109,7 @@ class PlanSolution:
     success: bool
     iterations: int
     solve_time: float
+    solve_cpu: float = 0.0
 
 
 def capacity_weights(limits: LimitSet, nu: int) -> np.ndarray:
@@ -220,11 +226,11 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
 def solve_problem(problem: PlanProblem, X_guess: np.ndarray, U_guess: np.ndarray) -> PlanSolution:
     """Solve ``problem`` with ipopt from the guess (states (nx, N+1), controls (nu, N), clipped into the bounds)."""
     w0 = np.clip(problem.pack(X_guess, U_guess), problem.lbx, problem.ubx)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = problem.solver(x0=w0, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = problem.solver.stats()
     status = str(stats.get("return_status", "unknown"))
     X, U = problem.unpack(np.asarray(sol["x"]).ravel())
     return PlanSolution(X, U, float(sol["f"]), status, status in CONVERGED, int(stats.get("iter_count", -1)),
-                        elapsed)
+                        elapsed, cpu)

@@ -232,6 +232,7 @@ def plan(
     Xg, Ug, how = _warm_start(cfg, kin, N, M, warm_start, fl)
     sol = solve_problem(problem, Xg, Ug)
     solve = {"status": sol.status, "iterations": sol.iterations, "solve_time_s": sol.solve_time,
+             "solve_cpu_s": sol.solve_cpu,
              "objective": sol.objective, "warm_start": how}
     if not sol.success:
         raise PlanError(f"plan of {cfg.task.name!r} under {form.name!r} (control_dt = {H:g} s) failed: ipopt "
