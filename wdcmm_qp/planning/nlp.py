@@ -47,7 +47,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..qp.limits import LimitSet
-from .defaults import IPOPT_OPTIONS
+from .defaults import COMPILE_MODES, IPOPT_OPTIONS
 from .model import DiscreteModel
 
 #: ipopt return statuses accepted as a plan (anything else is a PlanError).
@@ -153,6 +153,9 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
             per problem, minutes to build), ``"none"`` nothing (CasADi's graph).
         regularisation: rho [m^2] of the capacity-weighted regulariser (module docstring; 0: none).
     """
+    if compiled not in COMPILE_MODES:
+        raise ConfigError(f"compiled must be one of {list(COMPILE_MODES)}, got {compiled!r}", name="compiled",
+                          value=compiled)
     N = int(round(duration / control_dt))
     M = int(samples)
     nx, nu = model.nx, model.nu
