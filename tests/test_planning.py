@@ -132,8 +132,20 @@ def test_auto_regularisation_only_where_the_damping_vanishes() -> None:
 
 
 def test_command_defaults_are_the_librarys() -> None:
-    assert (plan_cmd.CONTROL_DT, plan_cmd.FLOOR, plan_cmd.REGULARISATION) == (CONTROL_DT, FLOOR, REGULARISATION)
-    assert plan_cmd.WARM_STARTS == WARM_STARTS
+    """`wdcmm-qp plan` with no options plans what `plan()` plans with no keywords."""
+    import argparse
+    import inspect
+
+    parser = argparse.ArgumentParser()
+    plan_cmd.register(parser.add_subparsers(dest="command"))
+    args = vars(parser.parse_args(["plan"]))
+    lib = {k: v.default for k, v in inspect.signature(plan).parameters.items()}
+    pairs = {"robot": "robot", "task": "task", "formulation": "formulation", "dt": "dt", "control_dt": "control_dt",
+             "floor": "floor", "regularisation": "regularisation", "warm_start": "warm_start", "compile": "compiled"}
+    assert {a: args[a] for a in pairs} == {a: lib[b] for a, b in pairs.items()}
+    assert args["max_iter"] == IPOPT_OPTIONS["max_iter"]
+    assert args["warm_start"] in WARM_STARTS
+    assert (lib["control_dt"], lib["floor"]) == (CONTROL_DT, FLOOR)
 
 
 @pytest.mark.slow
