@@ -35,7 +35,9 @@ def _cpu() -> float:
 
 def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
     """Cold build (generate + compile) of each kernel kind a default ``Controller``, ``simulate``,
-    ``sweep`` or ``reproduce`` builds, into a fresh cache: {kind: (wall [s], CPU [s])}."""
+    ``sweep``, ``reproduce`` or ``acc-experiment`` builds, into a fresh cache (the acceleration
+    kernels without their C loop): {kind: (wall [s], CPU [s])}."""
+    from wdcmm_qp.kernels.acc_kernel import acc_kernel
     from wdcmm_qp.kernels.batch_step import law_batch_kernel, qp_batch_kernel
     from wdcmm_qp.kernels.qp_kernel import qp_kernel
 
@@ -55,6 +57,8 @@ def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
                 "clipped_rk4": lambda: qp_kernel("clipped_rk4", robot, (0, 1), settings, cache=d),
                 "law_batch": lambda: law_batch_kernel(robot, (0, 1)),
                 "qp_step_batch": lambda: qp_batch_kernel(robot, (0, 1), settings),
+                "acc_cf_continuous": lambda: acc_kernel(robot, (0, 1), None, mode="continuous", cache=d),
+                "acc_qp_continuous": lambda: acc_kernel(robot, (0, 1), settings, mode="continuous", cache=d),
             }
             for name, build in kinds.items():
                 t0, c0 = time.perf_counter(), _cpu()
