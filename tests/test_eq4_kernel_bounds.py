@@ -1,7 +1,9 @@
 """The compiled step's eq. (4) certificate (wdcmm_qp.kernels.eq4_kernel: upper bounds from a
 Cholesky factorization) never vouches for a step the numpy certificate (check_eq4, an SVD of A_F,
-extended precision) does not certify, over random, near-axle-line, arm-singular and active-bound
-states (480 states over eta in {0, 1e-6, 1e-2, 1}); and it still settles most ordinary steps in C."""
+extended precision) does not certify, over near-axle-line, far and arm-singular states under four
+boxes (none, the README's, a tight one, one joint pinned), eta in {0, 1e-6, 1e-2, 1}: 30 states a
+value of eta in the default suite (480 steps), 105 in the slow test (420 states, 1680 steps); and
+it still settles most ordinary steps in C."""
 
 from __future__ import annotations
 
@@ -46,10 +48,9 @@ def _box(limits: dict | None, nq: int) -> tuple[np.ndarray | None, np.ndarray | 
     return -ub, ub
 
 
-@pytest.mark.parametrize("eta", (0.0, 1e-6, 1e-2, 1.0))
-def test_compiled_never_vouches_where_numpy_does_not(robot, kin, eta):
-    rng = np.random.default_rng(int(eta * 1e6) + 77)
-    states = _states(kin, rng, 30)
+def _check(robot: w.Robot, kin: w.Kinematics, eta: float, n_states: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    states = _states(kin, rng, n_states)
     vouched = {"far": 0, "far_certified": 0}
     n = 0
     for limits, name in BOXES:
@@ -74,8 +75,19 @@ def test_compiled_never_vouches_where_numpy_does_not(robot, kin, eta):
             if kind == "far" and name in ("none", "box"):
                 vouched["far"] += int(in_c)
                 vouched["far_certified"] += int(cert.certified)
-    assert n == 120
+    assert n == 4 * n_states
     # ordinary steps (far from the axle line, no or the README's box) are still settled in C where
-    # numpy certifies them (for eta = 1e-6, cond(A_F) ~ 1e6 is past the kernel's Cholesky limit)
+    # numpy certifies them (for eta = 1e-6, cond(A_F) ~ 1e6-1e7 is at the limit of what the kernel settles)
     if eta != 1e-6:
         assert vouched["far"] >= 0.9 * vouched["far_certified"] > 0, vouched
+
+
+@pytest.mark.parametrize("eta", (0.0, 1e-6, 1e-2, 1.0))
+def test_compiled_never_vouches_where_numpy_does_not(robot, kin, eta):
+    _check(robot, kin, eta, 30, int(eta * 1e6) + 77)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("eta", (0.0, 1e-6, 1e-2, 1.0))
+def test_compiled_never_vouches_where_numpy_does_not_many(robot, kin, eta):
+    _check(robot, kin, eta, 105, int(eta * 1e6) + 1077)
