@@ -49,3 +49,32 @@ def test_split_units_compute_what_the_graph_computes(tmp_path, monkeypatch):
 def test_a_file_without_leaves_stays_whole():
     text = "#include <math.h>\nint main(void) { return 0; }\n"
     assert split_c.split_source(text, 4) == [text]
+
+
+@pytest.mark.skipif(shutil.which(os.environ.get("CC") or "cc") is None, reason="no C compiler")
+@pytest.mark.parametrize("refuse_units", [False, True])
+def test_load_kernel_builds_split_or_whole(tmp_path, monkeypatch, refuse_units):
+    """Through the cache: the split build gives the graph's values; a compiler that refuses the
+    units (here: any ``-c``) gets the whole file instead, and the kernel is still compiled."""
+    from wdcmm_qp.kernels import cache as kc
+
+    monkeypatch.setattr(split_c, "MIN_LINES", 1)
+    monkeypatch.setattr(kc, "SPLIT_LINES", 0)
+    monkeypatch.setattr(kc, "_units", lambda: 2)
+    real = shutil.which(os.environ.get("CC") or "cc")
+    if refuse_units:
+        cc = tmp_path / "cc.sh"
+        log = tmp_path / "calls"
+        cc.write_text(f'#!/bin/sh\necho "$@" >> {log}\nfor a in "$@"; do [ "$a" = "-c" ] && exit 1; done\n'
+                      f'exec {real} "$@"\n')
+        cc.chmod(0o755)
+        monkeypatch.setenv("CC", str(cc))
+    f = _graph()
+    k = kc.load_kernel("split_test", {"test": "split", "refuse": refuse_units},
+                       lambda name: ca.Function(name, f.mx_in(), f.call(f.mx_in())), cache=tmp_path / "c")
+    assert k.compiled and k.library is not None
+    x = np.array([0.3, -1.2, 2.0, 0.5])
+    assert np.array_equal(np.array(k.function(x)).ravel(), np.array(f(x)).ravel())
+    if refuse_units:
+        calls = (tmp_path / "calls").read_text().splitlines()
+        assert any(" -c " in c for c in calls) and " -c " not in calls[-1]  # units tried, then the whole file

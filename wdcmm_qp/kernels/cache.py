@@ -125,11 +125,25 @@ def _units() -> int:
 
 def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
     """Compile ``src`` into the shared library ``so``: whole, or split into units compiled in
-    parallel and linked (module docstring); raises :class:`_CompileError` with the compiler's message."""
+    parallel and linked (module docstring; a split build the compiler refuses is retried whole);
+    raises :class:`_CompileError` with the compiler's message."""
     from .split_c import split_source
 
     text = src.read_text()
     units = split_source(text, _units()) if text.count("\n") >= SPLIT_LINES and _units() > 1 else [text]
+    if len(units) > 1:
+        try:
+            _build_units(src, so, flags, units)
+            return
+        except _CompileTimeout:
+            raise
+        except _CompileError:
+            pass
+    _build_units(src, so, flags, [text])
+
+
+def _build_units(src: Path, so: Path, flags: tuple[str, ...], units: list[str]) -> None:
+    """:func:`_run_compiler` for the given units (one: ``src`` itself)."""
     cc = compiler()
     libs = [f for f in flags if f.startswith(("-l", "-L")) or not f.startswith("-")]  # link only
     opts = [f for f in flags if f not in libs]  # -I, -D, -fopenmp, ...: compile and link
@@ -151,7 +165,7 @@ def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
         for p in procs:
             p.kill()
             p.wait()
-        raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
+        raise _CompileTimeout([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
     for p, out in zip(procs, outs, strict=True):
         if p.returncode != 0:
             raise _CompileError(out.strip().splitlines()[:3])
@@ -160,7 +174,7 @@ def _run_compiler(src: Path, so: Path, flags: tuple[str, ...]) -> None:
             proc = subprocess.run([*cc, "-shared", *objs, "-o", str(so), *opts, *libs, "-lm"], capture_output=True,
                                   text=True, timeout=max(1.0, t_end - time.monotonic()))
         except subprocess.TimeoutExpired as exc:
-            raise _CompileError([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
+            raise _CompileTimeout([f"no result within {COMPILE_TIMEOUT_S:g} s"]) from exc
         if proc.returncode != 0:
             raise _CompileError((proc.stderr or proc.stdout).strip().splitlines()[:3])
 
@@ -232,6 +246,10 @@ def _compile(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, l
 
 
 class _CompileError(Exception):
+    pass
+
+
+class _CompileTimeout(_CompileError):
     pass
 
 
