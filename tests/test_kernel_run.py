@@ -107,7 +107,7 @@ def test_without_a_compiler_the_graph_gives_the_same_run(robot, kin, tmp_path, m
     assert_same_run(res, simulate(robot, "wdcmm", task, kinematics=kin, compiled=False))
 
 
-@pytest.mark.parametrize("kw, fragment", [({"formulation": "wdcmm_qp_priority_limits"}, "objective"),
+@pytest.mark.parametrize("kw, fragment", [({"formulation": "wdcmm_qp_priority_limits", "integrator": "RK45"}, "rk4"),
                                           ({"formulation": "wdcmm_qp_limits", "integrator": "RK45"}, "rk4")])
 def test_what_has_no_compiled_engine_runs_in_python(robot, kin, kw, fragment):
     """No refusal: the Python loop makes the run, and the run says why."""

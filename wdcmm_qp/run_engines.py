@@ -164,8 +164,39 @@ class QPRK4(RunEngine):
         return make_law(s.form, s.robot.n_q, robot=s.robot), s.kin
 
 
+class TrackingFirstRK4(QPRK4):
+    """The tracking-first objective (with or without the damper) as one compiled RK4 loop, both
+    stages by DAQP inside (:mod:`wdcmm_qp.kernels.priority_run`)."""
+
+    name = "tracking_first_rk4"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law != "qp" or qp_objective(form) != "tracking_first":
+            return "not the tracking-first objective"
+        return None if integrator == "rk4" else f"the compiled QP loop integrates with rk4, not {integrator!r}"
+
+    def law(self, robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:
+        from .laws import make_law
+
+        return make_law(form, robot.n_q, robot=robot, **law_options)
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.priority_run import run_compiled_priority
+
+        res, why = run_compiled_priority(s.robot, s.form, law, s.ref, s.p0, s.times, s.inner, s.params)
+        return (res, "") if res is not None else (None, f"compiled tracking-first loop not used: {why}")
+
+    def python_law(self, s: RunSetup) -> tuple[Any, Any]:
+        """A fresh law (no events or damper state of the loop's try) and the run's kinematics."""
+        from .laws import make_law
+
+        return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
+
+
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
-ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), QPRK4())
+ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TrackingFirstRK4(), QPRK4())
 
 
 def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:

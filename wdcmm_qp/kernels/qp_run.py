@@ -191,8 +191,9 @@ def _with_python_rows(facts: dict[str, np.ndarray], python: dict[int, dict[str, 
 class _Loop:
     """The C loop's buffers and its resumable state (sub-step j0, y, the last recorded qdot, row)."""
 
-    def __init__(self, kernel: Kernel, sched: Any, inputs: tuple[np.ndarray, ...], y0: np.ndarray, n_q: int) -> None:
-        n_rec = 5 + n_q + N_INFO
+    def __init__(self, kernel: Kernel, sched: Any, inputs: tuple[np.ndarray, ...], y0: np.ndarray, n_q: int, *,
+                 n_info: int = N_INFO) -> None:
+        n_rec = 5 + n_q + n_info
         self.Y, self.rec = np.zeros((sched.n_rows, len(y0))), np.zeros((sched.n_rows, n_rec))
         self.ct = np.zeros(sched.n_rows)
         self.y, self.qrec = np.array(y0, dtype=float), np.zeros(n_q)
