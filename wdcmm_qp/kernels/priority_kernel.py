@@ -54,6 +54,8 @@ from .stage_qp import OUTPUTS, _cap, certificate_function
 
 #: Entries of ``info``.
 N_INFO = 7
+#: Largest ``primal_tol`` the compiled stages give DAQP (:func:`stage_options`) [rad/s].
+STAGE_PRIMAL_TOL = 1e-12
 #: Entries of ``prm`` after the weighted kernel's (``5 + n_d``).
 N_EXTRA = 6
 
@@ -247,6 +249,17 @@ def tf_rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any
                        ["y", "h", "ref", "prm", "lim", "prev1", "step1", "prev2", "own"], ["out"])
 
 
+def stage_options(settings: dict[str, Any]) -> dict[str, Any]:
+    """The DAQP settings of the compiled stages: the backend's (:func:`.qp_kernel.daqp_options`)
+    with ``primal_tol`` at most ``STAGE_PRIMAL_TOL``. CasADi's DAQP leaves a bound violated by
+    more than the given ``primal_tol`` inactive on these stages (measured: 3.2e-8 at 1e-9, a
+    WDCMM stage on the circle), which the certificate then refuses; the Python backend's DAQP
+    activates it at 1e-9."""
+    opts = daqp_options(settings)
+    opts["primal_tol"] = min(float(opts.get("primal_tol", STAGE_PRIMAL_TOL)), STAGE_PRIMAL_TOL)
+    return opts
+
+
 def tf_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, extra_c: Any = None,
               cache: str | Path | None = None) -> Kernel | None:
     """The compiled ``tf_rk4`` kernel (with the C code ``extra_c(name)`` appended), cached; None
@@ -255,7 +268,7 @@ def tf_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, 
     if flags is None:
         notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
         return None
-    opts = daqp_options(settings)
+    opts = stage_options(settings)
     base = "wdcmm_tf_rk4"
     desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
     memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
