@@ -10,11 +10,15 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   (:mod:`wdcmm_qp.kernels.run`);
 * ``closed_form_adaptive``: a closed-form law under a scipy method, its rate one compiled call
   (:mod:`wdcmm_qp.adaptive`);
+* ``tracking_first_rk4``: a QP law of the tracking-first objective, with or without the damper
+  and the tracking tolerance, as one compiled RK4 loop: both stages by DAQP and their certificates
+  in generated C (:mod:`wdcmm_qp.kernels.priority_run`); a step it cannot settle is taken by the
+  Python law (``params["kernel"]["python_steps"]``); another solver: the Python loop;
 * ``qp_rk4``: a QP law of the weighted objective without a damper, or the clipped baseline, as
   one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
 
-The other QP objectives (tracking-first, time-scaled) and the damper run in the Python loop.
+The time-scaled objective and the weighted objective with a damper run in the Python loop.
 """
 
 from __future__ import annotations
@@ -131,6 +135,9 @@ class QPRK4(RunEngine):
 
         if form.law not in ("qp", "clipped"):
             return f"no compiled engine for law {form.law!r}"
+        if form.law == "qp" and qp_objective(form) == "tracking_first":  # its own engine, TrackingFirstRK4
+            return (f"the compiled tracking-first loop integrates with rk4, not {integrator!r}" if integrator != "rk4"
+                    else "the tracking-first objective has its own engine")
         if form.law == "qp" and (qp_objective(form) != "weighted" or form.tables.get("damper")):
             return (f"the compiled QP loop covers the weighted objective without a damper; objective "
                     f"{qp_objective(form)!r}{' with a damper' if form.tables.get('damper') else ''} runs in Python")

@@ -50,7 +50,7 @@ from .cache import Kernel, cache_dir, load_kernel, notice
 from .functions import _LOADED, _Parts, robot_description
 from .qp_data import qp_data_function
 from .qp_kernel import BIG, _box, _floor_switch, _unsettled, daqp_flags, daqp_options, lim_size
-from .stage_qp import OUTPUTS, _cap, certificate_function
+from .stage_qp import stage_function
 
 #: Entries of ``info``.
 N_INFO = 7
@@ -95,48 +95,6 @@ def _touched(v: ca.MX, lo: ca.MX, hi: ca.MX) -> ca.MX:
     """Whether v is within ``1e-12 (1 + |v|)`` of a side (as the certificate's ``_touches``)."""
     tol = 1e-12 * (1.0 + ca.fabs(v))
     return ca.logic_or(ca.mmax(lo + tol - v) >= 0, ca.mmin(hi - tol - v) <= 0)
-
-
-def _polish(H: ca.MX, f: ca.MX, A: ca.MX, lo: ca.MX, hi: ca.MX, lba: ca.MX, uba: ca.MX, lam: ca.MX, lam_a: ca.MX
-            ) -> tuple[ca.MX, ca.MX, ca.MX]:
-    """``(d, lam_x, lam_a)``: the exact solution of DAQP's working set (the bounds and rows with a
-    nonzero multiplier, on the side of its sign), one KKT solve: fixed coordinates on their bound,
-    the free ones stationary, the active rows on their side, the other rows' multipliers zero."""
-    n = H.shape[0]
-    F = ca.if_else(lam != 0, 1.0, 0.0)
-    Ra = ca.if_else(lam_a != 0, 1.0, 0.0)
-    bound = ca.if_else(lam > 0, hi, lo)
-    rb = ca.if_else(lam_a > 0, uba, lba)
-    K = ca.vertcat(ca.horzcat(ca.mtimes(ca.diag(1.0 - F), H) + ca.diag(F), ca.mtimes(ca.diag(1.0 - F), A.T)),
-                   ca.horzcat(ca.mtimes(ca.diag(Ra), A), ca.diag(1.0 - Ra)))
-    z = ca.solve(K, ca.vertcat(F * bound - (1.0 - F) * f, Ra * ca.if_else(Ra != 0, rb, 0.0)), "qr")
-    d, y = z[:n], z[n:]
-    return d, -F * (ca.mtimes(H, d) + f + ca.mtimes(A.T, y)), y
-
-
-def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Function:
-    """:func:`.stage_qp.stage_function` (same inputs and outputs), DAQP's point replaced by the
-    exact solution of its working set (:func:`_polish`) where that is finite: CasADi's DAQP returns
-    an ill-conditioned stage (the tracking stage's ``J^T J + mu I``, cond ~ 1/mu) only to ~1e-6,
-    the fixed coordinates off their bounds, so that no multiplier of those sides would be kept;
-    the certificate is then of the polished point with its own multipliers."""
-    solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
-                      {"daqp": dict(settings), "error_on_fail": False})
-    cert = certificate_function(n, m, f"{name}_cert")
-    H, f, lb, ub = ca.MX.sym("H", n, n), ca.MX.sym("f", n), ca.MX.sym("lb", n), ca.MX.sym("ub", n)
-    A, lba, uba = ca.MX.sym("A", m, n), ca.MX.sym("lba", m), ca.MX.sym("uba", m)
-    x0, xs = ca.MX.sym("x0", n), ca.MX.sym("xs")
-    lo, hi = lb - x0, ub - x0
-    sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
-    dp, lam_p, lam_ap = _polish(H, f, A, lo, hi, lba, uba, sol["lam_x"], sol["lam_a"])
-    good = ca.fabs(ca.sum1(dp) + ca.sum1(lam_p) + ca.sum1(lam_ap)) < math.inf
-    dr = ca.if_else(good, dp, sol["x"])
-    lam, lam_a = ca.if_else(good, lam_p, sol["lam_x"]), ca.if_else(good, lam_ap, sol["lam_a"])
-    x = ca.fmin(ca.fmax(x0 + dr, lb), ub)
-    d = x - x0
-    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, lam, lam_a)
-    return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
-                       ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
 
 
 def _resolve_function(nq: int, settings: dict[str, Any], name: str) -> ca.Function:

@@ -11,7 +11,7 @@ m = 0 allowed; x0 = 0 for a QP in x itself). Infinite bounds may be given as the
 capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measured uncapped.
 
 * ``x = clip(x0 + d_DAQP, lb, ub)`` and ``d = x - x0``: DAQP's solution (CasADi's ``conic``
-  plugin ``daqp``) projected into the box, as the law projects a solved stage
+  plugin ``daqp``), polished, projected into the box, as the law projects a solved stage
   (:meth:`wdcmm_qp.qp.law.QPLaw._solve`, with ``box`` for x0 = x4, without for x0 = 0).
   The certificate below is of this d, in the box ``[lb - x0, ub - x0]``.
 * ``y_box``, ``y_rows``: the multipliers the certificate uses (sign convention of
@@ -25,7 +25,15 @@ capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measur
   ``scale = max(||H||_inf max(xs, ||d||_inf), ||f||_inf)``; ``xs`` is the caller's
   ``max(1, ||x4||_inf)`` (the x4 that certify is given).
 
-The certificate's multipliers are DAQP's, restricted to the sides the project's certificate
+Polish: CasADi's bundled DAQP can stop with the right working set but a point that is not
+optimal to rounding (measured: relative stationarity 1e-2 on a progress stage, Hessian 1e-6 M, a
+bound violated by 7e-8 at ``primal_tol`` 1e-12), so the point and the multipliers are recomputed
+from DAQP's working set (the constraints with a nonzero multiplier, at the side of its sign) by one
+exact solve of its KKT system (QR, ``n + n + m`` unknowns); where that point certifies worse than
+DAQP's own (a nearly singular working set), or the system is singular, DAQP's answer is kept.
+A wrong working set is not repaired: the certificate then fails and the caller hands the step on.
+
+The certificate's multipliers are DAQP's (polished), restricted to the sides the project's certificate
 (:func:`wdcmm_qp.qp.certificate.certificate`) would take as candidates, with their signs
 enforced; that certificate minimises the same residual over all nonnegative multipliers of those
 sides (NNLS), so a stage this function certifies (``stat <= tol``) is certified there too: the
@@ -33,9 +41,11 @@ compiled check is never weaker, only possibly stricter (then the caller hands th
 Python). The caller judges ``primal <= PRIMAL_TOL``, ``rows <= row_tol``, ``stat <= tol``.
 
 A DAQP exit status other than optimal makes the generated function return nonzero
-(``error_on_fail`` false has no status output in generated C): the caller treats the whole call
-as a step it cannot settle. DAQP settings: the keys of :func:`.qp_kernel.daqp_options`.
-:func:`certificate_function` is the certificate alone (at a given point with given duals).
+(``error_on_fail`` false has no status output in generated C; through :class:`.buffer.Buffered`
+``call._buf.ret()`` is that value, and ``eval`` does not raise): the outputs are then not to be
+used, and the caller treats the whole call as a step it cannot settle. DAQP settings: the keys
+of :func:`.qp_kernel.daqp_options`. :func:`certificate_function` is the certificate alone (at a
+given point with given duals).
 """
 
 from __future__ import annotations
@@ -87,6 +97,18 @@ def certificate_function(n: int, m: int, name: str) -> ca.Function:
                        ["H", "f", "lbx", "ubx", "A", "lba", "uba", "xs", "x", "lam_x", "lam_a"], list(OUTPUTS[2:]))
 
 
+def _polished(H: ca.MX, f: ca.MX, A: ca.MX, lo: ca.MX, hi: ca.MX, x: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """(x, lam) solving the KKT system of DAQP's working set (module docstring) exactly."""
+    n = H.shape[0]
+    rows = ca.vertcat(ca.MX.eye(n), A)
+    act = lam != 0
+    side = ca.if_else(lam > 0, hi, lo)
+    K = ca.vertcat(ca.horzcat(H, rows.T @ ca.diag(act)), ca.horzcat(ca.diag(act) @ rows, ca.diag(1 - act)))
+    sol = ca.solve(K, ca.vertcat(-f, ca.if_else(act, side, 0.0)), "qr")
+    ok = ca.logic_not(ca.logic_or(ca.fabs(ca.sum1(sol)) == ca.inf, ca.sum1(sol) != ca.sum1(sol)))
+    return ca.if_else(ok, sol[:n], x), ca.if_else(ok, sol[n:], lam)
+
+
 def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Function:
     """The stage function of the module docstring (n unknowns, m rows; ``settings``: DAQP's, as
     :func:`.qp_kernel.daqp_options` gives them)."""
@@ -98,8 +120,17 @@ def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Fu
     x0, xs = ca.MX.sym("x0", n), ca.MX.sym("xs")
     lo, hi = lb - x0, ub - x0
     sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
-    x = ca.fmin(ca.fmax(x0 + sol["x"], lb), ub)
-    d = x - x0
-    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, sol["lam_x"], sol["lam_a"])
+    lam0 = ca.vertcat(sol["lam_x"], sol["lam_a"])
+    raw, lam = _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"], lam0)
+
+    def measured(z: ca.MX, y: ca.MX) -> tuple[ca.MX, ...]:
+        x = ca.fmin(ca.fmax(x0 + z, lb), ub)
+        return (x, x - x0, *cert(H, f, lo, hi, A, lba, uba, xs, x - x0, y[:n], y[n:]))
+
+    polished, plain = measured(raw, lam), measured(sol["x"], lam0)
+    # the polished point unless DAQP's own is better (a nearly singular working set)
+    better = ca.fmax(polished[5], polished[6]) <= ca.fmax(plain[5], plain[6])
+    x, d, y_box, y_rows, primal, rows, stat, scale = (ca.if_else(better, a, b) for a, b in zip(polished, plain,
+                                                                                             strict=True))
     return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
                        ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
