@@ -6,8 +6,10 @@ no flags, warm kernel cache: <= 1 s wall; a cold compile of the kernel <= 10 s.
 For each formulation: the cold compile (into a fresh temporary cache, ``--cold``), then the warm
 compiled run (wall and CPU, the steps handed to the Python law, the stage-2 failures), and with
 ``--python`` the same run in the Python loop (wall, CPU) and the largest difference of the
-recorded velocities relative to ``max(1, |qdot|)`` and of q [rad]. The load average is printed
-beside (the machine may be shared).
+recorded velocities relative to ``max(1, |qdot|)`` and of q [rad], and the same between two
+Python runs that differ only in DAQP's ``primal_tol`` (1e-9, 1e-12): the closed loop's own
+sensitivity to rounding-level differences. The load average is printed beside (the machine may
+be shared).
 
 Usage: ``python benchmarks/priority_run.py [--duration 30] [--forms a,b] [--cold] [--python]``
 """
@@ -72,6 +74,11 @@ def main() -> None:
             print(f"{form}: python {wall_p:.2f} s wall, {cpu_p:.2f} s CPU; max |qdot diff| / max(1, |qdot|) = "
                   f"{dq:.3g}, max |q diff| = {float(np.max(np.abs(c.q - p.q))):.3g} rad; "
                   f"speed-up {wall_p / wall:.0f}x wall")
+            # the closed loop's own sensitivity: the Python loop once more, DAQP asked for primal_tol 1e-12
+            q, _, _ = _timed(form, task, compiled=False, law_options={"settings": {"primal_tol": 1e-12}})
+            dq2 = float(np.max(np.abs(q.qdot - p.qdot)) / max(1.0, float(np.max(np.abs(p.qdot)))))
+            print(f"{form}: python (primal_tol 1e-12) against python: max |qdot diff| / max(1, |qdot|) = {dq2:.3g}, "
+                  f"max |q diff| = {float(np.max(np.abs(q.q - p.q))):.3g} rad")
 
 
 if __name__ == "__main__":

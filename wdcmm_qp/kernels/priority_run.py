@@ -82,10 +82,10 @@ def run_compiled_priority(robot: Robot, form: Any, law: TrackingFirstLaw, ref: A
     kin = Kinematics(robot)
     if law.damper is not None and law.damper.w_arm0 is None:
         law.damper.w_arm0 = float(kin.evaluate(np.asarray(p0, float)).w_arm)  # as the law's first step takes it
-    w_arm0 = law.damper.w_arm0 if law.damper is not None else 0.0
+    w_arm0 = float(law.damper.w_arm0 or 0.0) if law.damper is not None else 0.0
     sched = schedule(ref, times, inner, tuple(getattr(ref, "breakpoints", ())))
     _, lim, step, step0 = loop_inputs(law, form, nq)
-    loop = _Loop(kernel, sched, (tf_prm(law, form, nq, float(w_arm0)), lim, step, step0), np.r_[p0, 0.0, 0.0],
+    loop = _Loop(kernel, sched, (tf_prm(law, form, nq, w_arm0), lim, step, step0), np.r_[p0, 0.0, 0.0],
                  nq, n_info=N_INFO)
     python = _PythonSteps(robot, form, law, sched, loop)
     python.kin = kin
@@ -110,7 +110,6 @@ def run_compiled_priority(robot: Robot, form: Any, law: TrackingFirstLaw, ref: A
     events = dict(getattr(law, "events", {}) or {})
     events["secondary_failures"] = int(events.get("secondary_failures", 0)) + secondary
     res.events.update(events)
-    law.kernel_info = info
     res.params["law"] = law.describe()
     return res, ""
 
