@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wdcmm_qp import CircleTask, load_formulation, simulate
+from wdcmm_qp import CircleTask, SimulationError, VTask, load_formulation, simulate
 from wdcmm_qp.kernels import priority_run
 from wdcmm_qp.qp import make_qp_law
 from wdcmm_qp.qp.backends import make_backend
@@ -203,3 +203,30 @@ def test_other_tracking_first_formulations(robot, kin, name, kappa):
     qdot, status, bound = _reference_steps(robot, kin, form, task, res)
     _agree(res, qdot, bound)
     assert list(res.extra["solver_status"]) == status
+
+
+@pytest.mark.slow
+def test_v_across_its_breakpoint(robot, kin):
+    """The paper's V: its turn is a breakpoint (the RK4 step split there, the sub-step after it
+    with the recorded previous velocity): every recorded step agrees with the Python law within
+    the bound."""
+    form = load_formulation("wdcmm_qp_priority_limits")
+    task = VTask()
+    res = simulate(robot, form, task, kinematics=kin, compiled=True)
+    assert res.params["kernel"]["loop"] == "tf_rk4"
+    qdot, status, bound = _reference_steps(robot, kin, form, task, res)
+    _agree(res, qdot, bound)
+    assert list(res.extra["solver_status"]) == status
+
+
+def test_a_step_python_cannot_take_either_raises_as_python_does(robot, kin):
+    """A V too fast for the limits: DAQP cycles on a tracking stage, the kernel hands the step to
+    the Python law, which fails there too under ``policy = "raise"``; the run is then the Python
+    loop's, with its error."""
+    task = VTask(duration=6.0)
+    with pytest.raises(SimulationError) as compiled:
+        simulate(robot, "wdcmm_qp_priority_limits", task, kinematics=kin, compiled=True)
+    with pytest.raises(SimulationError) as python:
+        simulate(robot, "wdcmm_qp_priority_limits", task, kinematics=kin, compiled=False)
+    assert str(compiled.value) == str(python.value) and "tracking stage" in str(python.value)
+    assert compiled.value.step == python.value.step
