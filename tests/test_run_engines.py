@@ -7,6 +7,7 @@ import pytest
 
 from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.formulation import ACCELERATION_LAWS, available_formulations
+from wdcmm_qp.qp.priority import MU_TRACK
 from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
@@ -35,9 +36,16 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
         else:
             assert a.params["kernel"]["compiled"]
     assert np.array_equal(a.t, b.t)
+    tol = 1e-9
+    if load_formulation(name).tables.get("qp", {}).get("objective") == "tracking_first":
+        # the tracking stage's Hessian J^T J + mu I fixes its point only to eps / mu where more
+        # coordinates are free than J has rows (tests/test_kernel_priority.py: per step within
+        # eps cond(H1_FF)); measured 7.0e-8 (scheme1_qp_priority_limits), and two Python runs
+        # that differ only in DAQP's primal_tol differ by 4.3e-8 there
+        tol = max(tol, float(np.finfo(float).eps) / MU_TRACK)
     for k in ARRAYS:
         x, y = getattr(a, k), getattr(b, k)
-        assert float(np.max(np.abs(x - y))) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))), k
+        assert float(np.max(np.abs(x - y))) <= tol * max(1.0, float(np.max(np.abs(y)))), k
     timing = ("replan_ms_median", "replan_ms_p99", "replan_ms_max")  # the predictive law's wall times
     assert {k: v for k, v in a.events.items() if k not in timing} == \
         {k: v for k, v in b.events.items() if k not in timing}
@@ -45,7 +53,10 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
 
 def test_engines_cover_the_fast_paths():
     names = {e.name for e in ENGINES}
-    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_rk4"}
+    assert names == {"closed_form_rk4", "closed_form_adaptive", "tracking_first_rk4", "qp_rk4"}
+    assert pick(load_formulation("wdcmm_qp_priority_limits"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
+    assert pick(load_formulation("scheme1_qp_priority_accel"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
+    assert pick(load_formulation("wdcmm_qp_priority_limits"), "RK45", law_given=False)[0] is None
     assert pick(load_formulation("wdcmm"), "rk4", law_given=False)[0].name == "closed_form_rk4"
     assert pick(load_formulation("wdcmm"), "RK45", law_given=False)[0].name == "closed_form_adaptive"
     assert pick(load_formulation("wdcmm_qp_limits"), "rk4", law_given=False)[0].name == "qp_rk4"
