@@ -14,9 +14,14 @@ feed-forward met) and the Lambda-weighted damping [rad/s]; plus a capacity-weigh
 
     lambda_p^2 rho mean_{k, i} (U_{k,i} / limit_i)^2        (rho [m^2]; mean over intervals and coordinates)
 
-tiny beside the tracking (rho = 1e-6 m^2 weighs a control at its limit like a 1 mm error), it gives
-the objective curvature in the redundant directions the tracking does not fix (with eta = 0 the
-problem is otherwise flat there; a coordinate without a velocity limit is weighted 1 s/rad).
+(rho = 1e-6 m^2 weighs a control at its limit like a 1 mm error; a coordinate without a velocity
+limit is weighted 1 s/rad). Its effect on the tracking is small (about 3 % of a 1e-5 m error on the
+paper's tasks), but it is what fixes the redundant directions the tracking does not: with eta = 0 the
+problem is otherwise flat there. Where eta Lambda is not zero it is left out by default
+(:func:`wdcmm_qp.planning.plan`, ``regularisation = "auto"``): the damping fixes those directions
+already, and the regulariser, which then outweighs the arm's damping, only moves the optimum away
+from the warm start along a valley of tiny curvature that ipopt creeps through (Scheme 2's circle:
+248 iterations with it, 85 without; 8 with the adaptive barrier).
 Constraints::
 
     X_{k+1} = step(X_k, U_k, H)                     continuity (exact unicycle)
@@ -42,6 +47,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..qp.limits import LimitSet
+from .defaults import COMPILE_MODES, IPOPT_OPTIONS
 from .model import DiscreteModel
 
 #: ipopt return statuses accepted as a plan (anything else is a PlanError).
@@ -93,7 +99,7 @@ class PlanSolution:
     Attributes:
         X: (nx, N+1) states. U: (nu, N) controls [rad/s]. objective: the NLP's objective value.
         status: ipopt's return status. success: status in :data:`CONVERGED`. iterations: ipopt's count.
-        solve_time: wall time of the solve [s].
+        solve_time: wall time of the solve [s]. solve_cpu: its CPU time (this process: user + system) [s].
     """
 
     X: np.ndarray
@@ -103,6 +109,7 @@ class PlanSolution:
     success: bool
     iterations: int
     solve_time: float
+    solve_cpu: float = 0.0
 
 
 def capacity_weights(limits: LimitSet, nu: int) -> np.ndarray:
@@ -111,7 +118,7 @@ def capacity_weights(limits: LimitSet, nu: int) -> np.ndarray:
     return np.where(np.isfinite(ub), 1.0 / np.where(np.isfinite(ub), ub, 1.0), 1.0)
 
 
-def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
+def interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
     """(X_k, U_k, r_d of the interval's M samples) -> (X_{k+1}, sum of squared errors [m^2], w_arm at the samples)."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
@@ -128,7 +135,7 @@ def _interval_function(model: DiscreteModel, M: int, H: float) -> ca.Function:
 def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits: LimitSet, *,
                   duration: float, control_dt: float, samples: int, dt: float, lambda_p: float, eta: float,
                   Lambda: np.ndarray, floor: float, ipopt_options: dict[str, Any] | None = None,
-                  compiled: bool = False, regularisation: float = 0.0) -> PlanProblem:
+                  compiled: str = "none", regularisation: float = 0.0) -> PlanProblem:
     """Build the NLP of the module docstring.
 
     Args:
@@ -137,19 +144,31 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         limits: the formulation's limits. duration: D [s]. control_dt: H [s], D / N.
         samples: M per interval. dt: the run's step [s] (the acceleration bound's step).
         lambda_p: tracking weight [1/s]. eta, Lambda: damping of eq. (4). floor: w_arm floor [-].
-        ipopt_options: ipopt options over the defaults (``tol`` 1e-8, constraint violation 1e-9 [m, rad]
-            also at an acceptable point, ``max_iter`` 1000, bounds neither relaxed nor left, quiet).
-        compiled: solve on generated C, compiled once and cached (:mod:`.compiled`; needs cc): the
-            same problem, each iteration about 10 times faster than on CasADi's graph.
+        ipopt_options: ipopt options over :data:`~.defaults.IPOPT_OPTIONS` (the adaptive barrier, ``tol``
+            1e-8, constraint violation 1e-9 [m, rad] also at an acceptable point, ``max_iter`` 1000, bounds
+            neither relaxed nor left, quiet).
+        compiled: what runs as generated C, compiled once and cached (:mod:`.compiled`; needs cc; the same
+            problem either way): ``"intervals"`` the interval function and its derivatives (a library per
+            robot, control interval and samples), ``"nlp"`` every function of the whole problem (a library
+            per problem, minutes to build), ``"none"`` nothing (CasADi's graph).
         regularisation: rho [m^2] of the capacity-weighted regulariser (module docstring; 0: none).
     """
+    if compiled not in COMPILE_MODES:
+        raise ConfigError(f"compiled must be one of {list(COMPILE_MODES)}, got {compiled!r}", name="compiled",
+                          value=compiled)
     N = int(round(duration / control_dt))
     M = int(samples)
     nx, nu = model.nx, model.nu
     n = model.n
     if r_d.shape != (3, N * M + 1):
         raise ConfigError(f"r_d must have shape (3, {N * M + 1}), got {r_d.shape}", name="r_d", value=r_d.shape)
-    F = _interval_function(model, M, control_dt).map(N)
+    F1 = interval_function(model, M, control_dt)
+    build: dict[str, Any] = {"compiled": False}
+    if compiled == "intervals":
+        from .compiled import compiled_intervals
+
+        F1, build = compiled_intervals(F1)
+    F = F1.map(N)
     X = ca.MX.sym("X", nx, N + 1)
     U = ca.MX.sym("U", nu, N)
     RD = ca.DM(r_d[:, :N * M].reshape((3 * M, N), order="F"))
@@ -188,14 +207,11 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
         xub[3:3 + n, 1:] = np.asarray(limits.pos_upper)[:, None]
     lbx = np.r_[xlb.ravel(order="F"), np.tile(vlb, N)]
     ubx = np.r_[xub.ravel(order="F"), np.tile(vub, N)]
-    ipopt: dict[str, Any] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-9,
-                             "acceptable_constr_viol_tol": 1e-9, "max_iter": 1000, "bound_relax_factor": 0.0,
-                             "honor_original_bounds": "yes"}
+    ipopt: dict[str, Any] = dict(IPOPT_OPTIONS)
     ipopt.update(ipopt_options or {})
     opts: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
     nlp: dict[str, Any] = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": ca.vertcat(*g)}
-    build: dict[str, Any] = {"compiled": False}
-    if compiled:
+    if compiled == "nlp":
         from .compiled import compiled_solver
 
         solver, build = compiled_solver("wdcmm_plan", nlp, opts)
@@ -205,7 +221,7 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
             "lambda_p": lambda_p, "eta": eta, "Lambda": [float(v) for v in Lambda], "w_arm_0": w0,
             "acceleration_step_s": dt if limits.acc_max is not None else None, "regularisation_m2": regularisation,
             "ipopt": opts["ipopt"],
-            "build": build}
+            "build": {**build, "mode": compiled}}
     return PlanProblem(solver, N, M, control_dt, nx, nu, np.asarray(x0, dtype=float), r_d, lbx, ubx,
                        np.concatenate(lbg), np.concatenate(ubg), w0, floor, meta)
 
@@ -213,11 +229,11 @@ def build_problem(model: DiscreteModel, x0: np.ndarray, r_d: np.ndarray, limits:
 def solve_problem(problem: PlanProblem, X_guess: np.ndarray, U_guess: np.ndarray) -> PlanSolution:
     """Solve ``problem`` with ipopt from the guess (states (nx, N+1), controls (nu, N), clipped into the bounds)."""
     w0 = np.clip(problem.pack(X_guess, U_guess), problem.lbx, problem.ubx)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = problem.solver(x0=w0, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = problem.solver.stats()
     status = str(stats.get("return_status", "unknown"))
     X, U = problem.unpack(np.asarray(sol["x"]).ravel())
     return PlanSolution(X, U, float(sol["f"]), status, status in CONVERGED, int(stats.get("iter_count", -1)),
-                        elapsed)
+                        elapsed, cpu)
