@@ -10,11 +10,15 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   (:mod:`wdcmm_qp.kernels.run`);
 * ``closed_form_adaptive``: a closed-form law under a scipy method, its rate one compiled call
   (:mod:`wdcmm_qp.adaptive`);
+* ``tracking_first_rk4``: a QP law of the tracking-first objective, with or without the damper
+  and the tracking tolerance, as one compiled RK4 loop: both stages by DAQP and their certificates
+  in generated C (:mod:`wdcmm_qp.kernels.priority_run`); a step it cannot settle is taken by the
+  Python law (``params["kernel"]["python_steps"]``); another solver: the Python loop;
 * ``qp_rk4``: a QP law of the weighted objective without a damper, or the clipped baseline, as
   one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
 
-The other QP objectives (tracking-first, time-scaled) and the damper run in the Python loop.
+The time-scaled objective and the weighted objective with a damper run in the Python loop.
 
 * ``acc_rk4`` (:data:`ACC_ENGINE`, asked by :func:`wdcmm_qp.acc_simulation.simulate_acceleration`):
   an acceleration-level law, closed form or QP by DAQP, continuous or sampled control, as one
@@ -137,6 +141,9 @@ class QPRK4(RunEngine):
 
         if form.law not in ("qp", "clipped"):
             return f"no compiled engine for law {form.law!r}"
+        if form.law == "qp" and qp_objective(form) == "tracking_first":  # its own engine, TrackingFirstRK4
+            return (f"the compiled tracking-first loop integrates with rk4, not {integrator!r}" if integrator != "rk4"
+                    else "the tracking-first objective has its own engine")
         if form.law == "qp" and (qp_objective(form) != "weighted" or form.tables.get("damper")):
             return (f"the compiled QP loop covers the weighted objective without a damper; objective "
                     f"{qp_objective(form)!r}{' with a damper' if form.tables.get('damper') else ''} runs in Python")
@@ -168,6 +175,37 @@ class QPRK4(RunEngine):
             law = compiled_qp_law(s.robot, s.form, s.law_options)
             return law, compiled_qp_kinematics(s.robot, s.form, s.kin, law)
         return make_law(s.form, s.robot.n_q, robot=s.robot), s.kin
+
+
+class TrackingFirstRK4(QPRK4):
+    """The tracking-first objective (with or without the damper) as one compiled RK4 loop, both
+    stages by DAQP inside (:mod:`wdcmm_qp.kernels.priority_run`)."""
+
+    name = "tracking_first_rk4"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law != "qp" or qp_objective(form) != "tracking_first":
+            return "not the tracking-first objective"
+        return None if integrator == "rk4" else f"the compiled QP loop integrates with rk4, not {integrator!r}"
+
+    def law(self, robot: Robot, form: Formulation, law_options: dict[str, Any]) -> Any:
+        from .laws import make_law
+
+        return make_law(form, robot.n_q, robot=robot, **law_options)
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.priority_run import run_compiled_priority
+
+        res, why = run_compiled_priority(s.robot, s.form, law, s.ref, s.p0, s.times, s.inner, s.params)
+        return (res, "") if res is not None else (None, f"compiled tracking-first loop not used: {why}")
+
+    def python_law(self, s: RunSetup) -> tuple[Any, Any]:
+        """A fresh law (no events or damper state of the loop's try) and the run's kinematics."""
+        from .laws import make_law
+
+        return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
 
 
 class AccRK4:
@@ -203,7 +241,7 @@ ACC_ENGINE = AccRK4()
 
 
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
-ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), QPRK4())
+ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TrackingFirstRK4(), QPRK4())
 
 
 def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:
