@@ -22,10 +22,13 @@ decouple with unit rows), about nq^3 / 2 flops:
   ``rel = GAMMA_INV u cond^2`` bounds the relative error of the computed ``H_F^{-1}``
   (``GAMMA_INV = 4 nq``, ``GAMMA_G = 2 (4 + nq)``: the dot products of forming ``A_F^T r`` and
   ``H_F^{-1} g``);
-* the sensitivity sum ``sum_ij |J_ij| |dx/dJ_ij|`` bounded term by term through the triangle
-  inequality: ``|H^+| (|J|^T |r|) + |G| (|J| |x1|) + |P| (|J|^T |z|) + nu (|J^+| (|J| |N_J xi|) +
-  |N_J| (|J|^T |J^{+T} xi|))`` (O(nq^2) instead of the 3 nq sums of nq-vectors), times
-  ``1 / (1 - rel)^2`` (the rounding of H^+ and G, z quadratic in them), plus ``(u cond)^2``;
+* the sensitivity sum ``s = sum_ij |J_ij| |dx/dJ_ij|`` bounded through the triangle inequality:
+  its ``H^+`` term entrywise, ``|H^+| (|J|^T |r|) <= |L^{-1}|^T |L^{-1}| (|J|^T |r|)``, the
+  others by norms (``|| |X| v || <= ||X||_F ||v||``, ``||G||_F <= ||L^{-1}||_F``,
+  ``||J^+||_F^2 = sum 1 / sigma_i^2``): ``||s|| <= || |L^{-1}|^T |L^{-1}| |J|^T |r| ||
+  + ||J||_F (||L^{-1}||_F ||x1|| (1 + [eta = 0] ||N_J||_F) + |nu| ||J^+||_F (||N_J xi||
+  + ||N_J||_F ||xi||))`` (a few vectors and norms instead of the 3 nq sums of nq-vectors), times
+  ``1 / (1 - rel)^2`` (the rounding of the computed H^+ and G), plus ``(u cond)^2``;
 * ``dual`` as numpy computes it, ``dual_noise`` twice numpy's.
 
 A step is not settled (``sensitivity`` infinite) where the Cholesky factorization meets a pivot
@@ -109,11 +112,11 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     smax2 = s2[0]
     for v in s2[1:]:
         smax2 = ca.fmax(smax2, v)
-    Jp = ca.SX.zeros(nq, 3)
     N = ca.SX.eye(nq)
+    jp2 = ca.SX(0.0)  # ||J^+||_F^2, the sum of 1 / sigma_i^2 over the kept singular values
     for i, w in enumerate(rows):
         inv = ca.if_else(s2[i] > RCOND * RCOND * smax2, 1 / s2[i], 0.0)
-        Jp += inv * (w.T @ VJ[:, i].T)
+        jp2 += inv
         N -= inv * (w.T @ w)
     nxi = N @ xi
     iz = ca.if_else(eta > 0, 0.0, 1.0)
@@ -130,18 +133,15 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     H = J.T @ J + ca.diag(eta * eta * lam * lam) + P  # A^T A (N_J^T N_J = N_J)
     HF = ca.diag(m) @ H @ ca.diag(m) + ca.diag(1.0 - m)
     Li, bad = _cholesky_inverse(HF)
-    Hi = Li.T @ Li
     li2 = ca.sumsqr(Li)  # trace(H_F^{-1}) = ||L^{-1}||_F^2 >= 1 / sigma_min(A_F)^2
     hs = ca.sqrt(ca.norm_fro(HF))  # >= sigma_max(A_F)
     cond = hs * ca.sqrt(li2)
     rel = g_inv * u * cond * cond  # relative rounding of H_F^{-1}, to first order
     usable = ca.logic_and(bad == 0, rel <= CHOL_LIMIT)
     amp = 1.0 / (1.0 - ca.fmin(rel, CHOL_LIMIT))  # 1 / (1 - rel): H^+ and G to within amp times
-    Hp = ca.diag(m) @ Hi @ ca.diag(m)
-    G = Hp @ J.T
     rf = b - A @ x
     g = A.T @ rf
-    e = Hp @ g
+    e = m * (Li.T @ (Li @ (m * g)))  # H^+ A_F^T (b - A x)
     x1 = x - nu * nxi
     xn = ca.fmax(ca.norm_2(x), 1e-300)
     aA = ca.fabs(A)
@@ -161,12 +161,14 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
         one = ca.logic_and(ca.fabs(side[i]) == 1, c2 > 0)
         dual = ca.fmax(dual, ca.if_else(one, ca.fmax(-side[i] * g[i], 0.0) / c2, 0.0))
         dual_noise = ca.fmax(dual_noise, ca.if_else(one, ca.dot(aA[:, i], rnoise) / c2, 0.0))
-    # sum_ij |J_ij| |dx/dJ_ij| <= the triangle inequality's bound (module docstring)
-    aJ = ca.fabs(J)
-    rJ, z, jx = rp - J @ x, G.T @ x1, Jp.T @ xi
-    S = (ca.fabs(Hp) @ (aJ.T @ ca.fabs(rJ)) + ca.fabs(G) @ (aJ @ ca.fabs(x1)) + ca.fabs(P) @ (aJ.T @ ca.fabs(z))
-         + ca.fabs(nu) * (ca.fabs(Jp) @ (aJ @ ca.fabs(nxi)) + ca.fabs(N) @ (aJ.T @ ca.fabs(jx))))
-    first = amp * amp * u * ca.norm_2(m * S) / xn  # S is quadratic in H^+ (the term in z = G^T x1)
+    # ||sum_ij |J_ij| |dx/dJ_ij| || <= the norms' bound (module docstring)
+    nJ, nN, li = ca.norm_fro(J), ca.norm_fro(N), ca.sqrt(li2)
+    x1n = ca.norm_2(x1)
+    aLi = ca.fabs(Li)
+    hr = m * (aLi.T @ (aLi @ (m * (ca.fabs(J).T @ ca.fabs(rp - J @ x)))))  # >= |H^+| |J|^T |r|
+    S = (ca.norm_2(hr) + nJ * li * x1n * (1.0 + iz * nN)
+         + ca.fabs(nu) * nJ * ca.sqrt(jp2) * (ca.norm_2(nxi) + nN * ca.norm_2(xi)))
+    first = amp * amp * u * S / xn  # S is quadratic in H^+ (the term in z = G^T x1)
     sens = ca.if_else(usable, first + (u * cond) ** 2, math.inf)
     changed = ca.mmax(ca.fabs(M - H)) > METRIC_TOL * ca.mmax(ca.fabs(H))
     reg = ca.if_else(ca.logic_and(changed, ca.mmax(ca.fabs(side)) > 0), 1.0, 0.0)
