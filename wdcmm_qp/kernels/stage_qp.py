@@ -1,0 +1,105 @@
+"""One lexicographic stage QP as a CasADi function: DAQP with a box and general rows, the
+clipped result and its KKT certificate (generated C, as :mod:`.qp_kernel`).
+
+``stage = stage_function(n, m, settings, name)`` is the function
+
+    ``(H, f, lb, ub, A, lba, uba, x0, xs) -> [x, d, y_box, y_rows, primal, rows, stat, scale]``
+
+of the QP in the deviation d from a point x0: ``min 1/2 d^T H d + f^T d`` s.t.
+``lb <= x0 + d <= ub``, ``lba <= A d <= uba`` (H n x n, A m x n, both dense, column-major;
+m = 0 allowed; x0 = 0 for a QP in x itself). Infinite bounds may be given as they are: they are
+capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measured uncapped.
+
+* ``x = clip(x0 + d_DAQP, lb, ub)`` and ``d = x - x0``: DAQP's solution (CasADi's ``conic``
+  plugin ``daqp``) projected into the box, as the law projects a solved stage
+  (:meth:`wdcmm_qp.qp.law.QPLaw._solve`, with ``box`` for x0 = x4, without for x0 = 0).
+  The certificate below is of this d, in the box ``[lb - x0, ub - x0]``.
+* ``y_box``, ``y_rows``: the multipliers the certificate uses (sign convention of
+  :mod:`wdcmm_qp.qp.certificate`: > 0 at an upper side, < 0 at a lower side): DAQP's duals kept
+  only on the sides active at d within ``ACTIVE_TOL (1 + |value|)`` (an equality side always),
+  with the sign that side allows, zero elsewhere.
+* ``primal``: the largest box violation of d (0 unless the box is empty); ``rows``: the largest
+  row violation of d [the rows' unit].
+* ``stat``: ``||H d + f + y_box + A^T y_rows||_inf / scale``, the relative KKT stationarity of
+  :func:`wdcmm_qp.qp.step_certificate.certify` (inf when scale is 0), with
+  ``scale = max(||H||_inf max(xs, ||d||_inf), ||f||_inf)``; ``xs`` is the caller's
+  ``max(1, ||x4||_inf)`` (the x4 that certify is given).
+
+The certificate's multipliers are DAQP's, restricted to the sides the project's certificate
+(:func:`wdcmm_qp.qp.certificate.certificate`) would take as candidates, with their signs
+enforced; that certificate minimises the same residual over all nonnegative multipliers of those
+sides (NNLS), so a stage this function certifies (``stat <= tol``) is certified there too: the
+compiled check is never weaker, only possibly stricter (then the caller hands the step to
+Python). The caller judges ``primal <= PRIMAL_TOL``, ``rows <= row_tol``, ``stat <= tol``.
+
+A DAQP exit status other than optimal makes the generated function return nonzero
+(``error_on_fail`` false has no status output in generated C): the caller treats the whole call
+as a step it cannot settle. DAQP settings: the keys of :func:`.qp_kernel.daqp_options`.
+:func:`certificate_function` is the certificate alone (at a given point with given duals).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import casadi as ca
+
+#: DAQP's infinity (as :data:`wdcmm_qp.qp.backends.daqp_backend.DAQP_INF`).
+DAQP_INF = 1e30
+#: Activity tolerance of the certificate's multipliers (as :meth:`QPProblem.kkt_residual`).
+ACTIVE_TOL = 1e-9
+#: Outputs of the stage function, in order.
+OUTPUTS = ("x", "d", "y_box", "y_rows", "primal", "rows", "stat", "scale")
+
+
+def _cap(v: ca.MX) -> ca.MX:
+    return ca.fmin(ca.fmax(v, -DAQP_INF), DAQP_INF)
+
+
+def _kept(lam: Any, v: Any, lo: Any, hi: Any) -> Any:
+    """DAQP's multiplier lam of a constraint with value v in [lo, hi], kept where the side of its
+    sign is active within ACTIVE_TOL (an equality: either sign), else 0 (module docstring)."""
+    tol = ACTIVE_TOL * (1.0 + ca.fabs(v))
+    eq = lo == hi
+    at_lo = ca.logic_or(eq, v - lo <= tol)
+    at_hi = ca.logic_or(eq, hi - v <= tol)
+    return ca.if_else(ca.logic_and(lam < 0, at_lo), lam, 0.0) + ca.if_else(ca.logic_and(lam > 0, at_hi), lam, 0.0)
+
+
+def certificate_function(n: int, m: int, name: str) -> ca.Function:
+    """``(H, f, lbx, ubx, A, lba, uba, xs, x, lam_x, lam_a) -> [y_box, y_rows, primal, rows, stat,
+    scale]``: the certificate part of :func:`stage_function` at a given point x with DAQP's duals
+    (SX, so that it is one flat generated routine)."""
+    H, f, lbx, ubx = ca.SX.sym("H", n, n), ca.SX.sym("f", n), ca.SX.sym("lbx", n), ca.SX.sym("ubx", n)
+    A, lba, uba, xs = ca.SX.sym("A", m, n), ca.SX.sym("lba", m), ca.SX.sym("uba", m), ca.SX.sym("xs")
+    x, lam_x, lam_a = ca.SX.sym("x", n), ca.SX.sym("lam_x", n), ca.SX.sym("lam_a", m)
+    ax = A @ x
+    y_box = ca.vertcat(*[_kept(lam_x[i], x[i], lbx[i], ubx[i]) for i in range(n)])
+    y_rows = ca.vertcat(*[_kept(lam_a[i], ax[i], lba[i], uba[i]) for i in range(m)]) if m else ca.SX(0, 1)
+    primal = ca.fmax(0.0, ca.fmax(ca.mmax(lbx - x), ca.mmax(x - ubx)))
+    rows = ca.fmax(0.0, ca.fmax(ca.mmax(lba - ax), ca.mmax(ax - uba))) if m else ca.SX(0.0)
+    g = H @ x + f + y_box + (A.T @ y_rows if m else 0.0)
+    scale = ca.fmax(ca.mmax(ca.sum2(ca.fabs(H))) * ca.fmax(xs, ca.mmax(ca.fabs(x))), ca.mmax(ca.fabs(f)))
+    stat = ca.if_else(scale > 0, ca.mmax(ca.fabs(g)) / scale, math.inf)
+    ins = [H, f, lbx, ubx, A, lba, uba, xs, x, lam_x, lam_a]
+    return ca.Function(name, ins, [y_box, y_rows, primal, rows, stat, scale],
+                       ["H", "f", "lbx", "ubx", "A", "lba", "uba", "xs", "x", "lam_x", "lam_a"], list(OUTPUTS[2:]))
+
+
+def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Function:
+    """The stage function of the module docstring (n unknowns, m rows; ``settings``: DAQP's, as
+    :func:`.qp_kernel.daqp_options` gives them)."""
+    solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                      {"daqp": dict(settings), "error_on_fail": False})
+    cert = certificate_function(n, m, f"{name}_cert")
+    H, f, lb, ub = ca.MX.sym("H", n, n), ca.MX.sym("f", n), ca.MX.sym("lb", n), ca.MX.sym("ub", n)
+    A, lba, uba = ca.MX.sym("A", m, n), ca.MX.sym("lba", m), ca.MX.sym("uba", m)
+    x0, xs = ca.MX.sym("x0", n), ca.MX.sym("xs")
+    lo, hi = lb - x0, ub - x0
+    sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
+    x = ca.fmin(ca.fmax(x0 + sol["x"], lb), ub)
+    d = x - x0
+    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, sol["lam_x"], sol["lam_a"])
+    return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
+                       ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
