@@ -7,10 +7,16 @@ import pytest
 
 from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.formulation import ACCELERATION_LAWS, available_formulations
+from wdcmm_qp.qp import qp_objective
 from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 VELOCITY = [n for n in available_formulations() if load_formulation(n).law not in ACCELERATION_LAWS]
+#: Time-scaled formulations: their progress stage's Hessian is MU_LP M, so its solution is determined
+#: only to about eps / (MU_LP lambda_min(M)) relative (tests/test_kernel_ts.py: every certified step
+#: within that bound of the Python law); over 1 s that gives up to 1.7e-9 relative (measured,
+#: scheme1_qp_timescaled_limits), so the arrays and the float events are compared at 1e-8.
+SCALED_TOL = 1e-8
 
 
 @pytest.mark.parametrize("name", VELOCITY)
@@ -35,23 +41,36 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
         else:
             assert a.params["kernel"]["compiled"]
     assert np.array_equal(a.t, b.t)
+    scaled = qp_objective(load_formulation(name)) == "time_scaled" if load_formulation(name).law == "qp" else False
+    tol = SCALED_TOL if scaled else 1e-9
     for k in ARRAYS:
         x, y = getattr(a, k), getattr(b, k)
-        assert float(np.max(np.abs(x - y))) <= 1e-9 * max(1.0, float(np.max(np.abs(y)))), k
+        assert float(np.max(np.abs(x - y))) <= tol * max(1.0, float(np.max(np.abs(y)))), k
     timing = ("replan_ms_median", "replan_ms_p99", "replan_ms_max")  # the predictive law's wall times
-    assert {k: v for k, v in a.events.items() if k not in timing} == \
-        {k: v for k, v in b.events.items() if k not in timing}
+    ea = {k: v for k, v in a.events.items() if k not in timing}
+    eb = {k: v for k, v in b.events.items() if k not in timing}
+    if scaled:  # the lag and the extra time are floats of tau (the arrays' tolerance); the rest exact
+        assert ea.keys() == eb.keys()
+        for k, v in eb.items():
+            if isinstance(v, float):
+                assert ea[k] == pytest.approx(v, rel=SCALED_TOL, abs=SCALED_TOL), k
+            else:
+                assert ea[k] == v, k
+    else:
+        assert ea == eb
 
 
 def test_engines_cover_the_fast_paths():
     names = {e.name for e in ENGINES}
-    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_rk4"}
+    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_rk4", "qp_time_scaled"}
     assert pick(load_formulation("wdcmm"), "rk4", law_given=False)[0].name == "closed_form_rk4"
     assert pick(load_formulation("wdcmm"), "RK45", law_given=False)[0].name == "closed_form_adaptive"
     assert pick(load_formulation("wdcmm_qp_limits"), "rk4", law_given=False)[0].name == "qp_rk4"
     assert pick(load_formulation("wdcmm_clipped"), "rk4", law_given=False)[0].name == "qp_rk4"
-    engine, why = pick(load_formulation("wdcmm_qp_timescaled_limits"), "rk4", law_given=False)
-    assert engine is None and "time_scaled" in why
+    for name in ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits"):
+        assert pick(load_formulation(name), "rk4", law_given=False)[0].name == "qp_time_scaled"
+    engine, why = pick(load_formulation("wdcmm_qp_priority_limits"), "rk4", law_given=False)
+    assert engine is None and "tracking_first" in why
     assert pick(load_formulation("wdcmm"), "rk4", law_given=True)[0] is None
 
 

@@ -164,8 +164,33 @@ class QPRK4(RunEngine):
         return make_law(s.form, s.robot.n_q, robot=s.robot), s.kin
 
 
+class TimeScaledQP(RunEngine):
+    name = "qp_time_scaled"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law != "qp" or qp_objective(form) != "time_scaled":
+            return "the compiled time-scaled step covers the time-scaled QP objective"
+        return None  # the time-scaled loop is fixed-step RK4 (the run's check refuses another integrator)
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.ts_run import run_compiled_ts
+        from .simulator import MAX_TIME_FACTOR
+
+        res, why = run_compiled_ts(s.robot, s.form, law, s.kin, s.ref, s.p0, len(s.times) - 1, s.params["dt_s"],
+                                   MAX_TIME_FACTOR, s.params)
+        return res, "" if res is not None else f"compiled time-scaled step not used: {why}"
+
+    def python_law(self, s: RunSetup) -> tuple[Any, Any]:
+        """A fresh law (no events or damper state of the compiled try) and the run's kinematics."""
+        from .laws import make_law
+
+        return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
+
+
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
-ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), QPRK4())
+ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TimeScaledQP(), QPRK4())
 
 
 def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:

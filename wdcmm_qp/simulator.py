@@ -41,7 +41,7 @@ from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot
 from .robot_record import robot_record
-from .run_engines import QPRK4, RunSetup, default_compiled, pick
+from .run_engines import RunSetup, default_compiled, pick
 from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
@@ -221,7 +221,7 @@ def simulate(
         if res is not None:
             return res.checked()
         params["kernel"] = {"fallback": why}
-        if isinstance(engine, QPRK4):
+        if hasattr(engine, "python_law"):  # a law the engine has used: a fresh one for the Python loop
             the_law, kin = engine.python_law(setup)
             the_law.bind(dt=h)
     elif compiled:

@@ -87,6 +87,18 @@ def certificate_function(n: int, m: int, name: str) -> ca.Function:
                        ["H", "f", "lbx", "ubx", "A", "lba", "uba", "xs", "x", "lam_x", "lam_a"], list(OUTPUTS[2:]))
 
 
+def _polished(H: ca.MX, f: ca.MX, A: ca.MX, lo: ca.MX, hi: ca.MX, x: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """(x, lam) solving the KKT system of DAQP's working set (module docstring) exactly."""
+    n = H.shape[0]
+    rows = ca.vertcat(ca.MX.eye(n), A)
+    act = lam != 0
+    side = ca.if_else(lam > 0, hi, lo)
+    K = ca.vertcat(ca.horzcat(H, rows.T @ ca.diag(act)), ca.horzcat(ca.diag(act) @ rows, ca.diag(1 - act)))
+    sol = ca.solve(K, ca.vertcat(-f, ca.if_else(act, side, 0.0)), "qr")
+    ok = ca.logic_not(ca.logic_or(ca.fabs(ca.sum1(sol)) == ca.inf, ca.sum1(sol) != ca.sum1(sol)))
+    return ca.if_else(ok, sol[:n], x), ca.if_else(ok, sol[n:], lam)
+
+
 def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Function:
     """The stage function of the module docstring (n unknowns, m rows; ``settings``: DAQP's, as
     :func:`.qp_kernel.daqp_options` gives them)."""
@@ -98,8 +110,10 @@ def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Fu
     x0, xs = ca.MX.sym("x0", n), ca.MX.sym("xs")
     lo, hi = lb - x0, ub - x0
     sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
-    x = ca.fmin(ca.fmax(x0 + sol["x"], lb), ub)
+    raw, lam = _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"],
+                         ca.vertcat(sol["lam_x"], sol["lam_a"]))
+    x = ca.fmin(ca.fmax(x0 + raw, lb), ub)
     d = x - x0
-    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, sol["lam_x"], sol["lam_a"])
+    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, lam[:n], lam[n:])
     return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
                        ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
