@@ -60,3 +60,25 @@ def test_certificate_rejects_a_wrong_point():
     assert out[4] > 1e-3  # stat: H 0 + f = f, no multiplier
     out2 = cert(H, f, lb, ub, A, lba, uba, 1.0, np.full(N, 0.5), np.zeros(N), np.zeros(M))
     assert float(out2[2]) == pytest.approx(0.2) and float(out2[3]) > 0.0  # box and row violations
+
+
+def test_an_ill_scaled_progress_stage_is_solved_to_rounding(stage):
+    """A progress-stage-like QP (Hessian 1e-6 B B^T, a unit linear cost, three equality rows, a
+    far-away box): the polished point certifies at rounding and matches the Python backend."""
+    rng = np.random.default_rng(3)
+    B = rng.standard_normal((N, N))
+    H = 1e-6 * (B @ B.T + 0.1 * np.eye(N))
+    f = np.r_[np.zeros(N - 1), 1.0]
+    A = rng.standard_normal((M, N))
+    lb, ub = np.r_[np.full(N - 1, -300.0), 0.0], np.r_[np.full(N - 1, -290.0), 1.0]
+    lb[1], ub[1] = -1.0, 1.0
+    feasible = np.r_[np.full(N - 1, -295.0), 0.5]
+    feasible[1] = 0.0
+    lba, uba = np.r_[A[:3] @ feasible, -1e4], np.r_[A[:3] @ feasible, np.inf]  # a point satisfies all
+    out = [np.array(v).ravel() for v in stage(H, f, lb, ub, A, lba, uba, np.zeros(N), 1.0)]
+    prob = QPProblem(H, f, lb, ub, C=A, lc=lba, uc=uba)
+    sol = make_backend("daqp", N, settings={"primal_tol": 1e-9}).solve(prob)
+    assert sol.success
+    ref = np.minimum(np.maximum(sol.x, lb), ub)
+    assert out[6][0] <= 1e-12 and out[5][0] <= 1e-9  # stationarity (the law asks 1e-8), rows
+    assert np.abs(out[0] - ref).max() <= 1e-8 * max(1.0, np.abs(ref).max())

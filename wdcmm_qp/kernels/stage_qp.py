@@ -11,7 +11,7 @@ m = 0 allowed; x0 = 0 for a QP in x itself). Infinite bounds may be given as the
 capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measured uncapped.
 
 * ``x = clip(x0 + d_DAQP, lb, ub)`` and ``d = x - x0``: DAQP's solution (CasADi's ``conic``
-  plugin ``daqp``) projected into the box, as the law projects a solved stage
+  plugin ``daqp``), polished, projected into the box, as the law projects a solved stage
   (:meth:`wdcmm_qp.qp.law.QPLaw._solve`, with ``box`` for x0 = x4, without for x0 = 0).
   The certificate below is of this d, in the box ``[lb - x0, ub - x0]``.
 * ``y_box``, ``y_rows``: the multipliers the certificate uses (sign convention of
@@ -25,7 +25,14 @@ capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measur
   ``scale = max(||H||_inf max(xs, ||d||_inf), ||f||_inf)``; ``xs`` is the caller's
   ``max(1, ||x4||_inf)`` (the x4 that certify is given).
 
-The certificate's multipliers are DAQP's, restricted to the sides the project's certificate
+Polish: CasADi's bundled DAQP can stop with the right working set but a point that is not
+optimal to rounding (measured: relative stationarity 1e-2 on a progress stage, Hessian 1e-6 M, a
+bound violated by 7e-8 at ``primal_tol`` 1e-12), so the point and the multipliers are recomputed
+from DAQP's working set (the constraints with a nonzero multiplier, at the side of its sign) by one
+exact solve of its KKT system (QR, ``n + n + m`` unknowns); a singular system keeps DAQP's answer.
+A wrong working set is not repaired: the certificate then fails and the caller hands the step on.
+
+The certificate's multipliers are DAQP's (polished), restricted to the sides the project's certificate
 (:func:`wdcmm_qp.qp.certificate.certificate`) would take as candidates, with their signs
 enforced; that certificate minimises the same residual over all nonnegative multipliers of those
 sides (NNLS), so a stage this function certifies (``stat <= tol``) is certified there too: the

@@ -1,0 +1,127 @@
+"""The compiled time-scaled step (:mod:`wdcmm_qp.kernels.ts_kernel`, :mod:`wdcmm_qp.kernels.ts_run`)
+against :class:`~wdcmm_qp.qp.priority_law.TimeScaledLaw` in Python."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wdcmm_qp import CircleTask, load_formulation, simulate
+from wdcmm_qp.errors import SolverError
+from wdcmm_qp.kernels.closed_form import structure
+from wdcmm_qp.kernels.ts_kernel import ts_kernel
+from wdcmm_qp.kernels.ts_run import _Stage
+from wdcmm_qp.laws import make_law
+from wdcmm_qp.qp.eq4 import metric
+from wdcmm_qp.qp.priority import MU_LP
+from wdcmm_qp.tasks import VTask
+
+SCALED = ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits")
+EPS = np.finfo(float).eps
+ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+
+
+def _stage(robot, kin, name, task):
+    form = load_formulation(name)
+    law = make_law(form, robot.n_q, robot=robot)
+    law.bind(dt=0.01)
+    ref = task.reference(kin.evaluate(task.initial_p(robot.n_arm)).position)
+    kernel = ts_kernel(robot, structure(form, robot.n_q)[0], law.backend.settings)
+    assert kernel is not None and kernel.compiled
+    return _Stage(kernel, law, form, robot, kin, ref, np.r_[task.initial_p(robot.n_arm), 0.0, 0.0, 0.0]), law
+
+
+def _states(res):
+    """The states y = [p, phi_l, phi_r, tau] of a recorded run."""
+    return np.c_[res.pose, res.q[:, 2:], res.q[:, :2], res.extra["progress_tau"]]
+
+
+@pytest.mark.parametrize("name", SCALED)
+@pytest.mark.parametrize("task", [CircleTask(duration=1.0), VTask(duration=1.0)], ids=["circle", "V"])
+def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
+    """At every recorded state of a Python run (with its previous velocity), the compiled step's
+    velocity and progress rate are within ``max(1e-9, eps / (MU_LP lambda_min(M)))`` relative of the
+    Python law's: the progress stage's Hessian is MU_LP M, which bounds how well its solution is
+    determined (measured: at most 0.08 of that bound); steps inside the limits to 1e-12."""
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
+    stage, law = _stage(robot, kin, name, task)
+    n_p, nq = 3 + robot.n_arm, robot.n_q
+    solved = 0
+    for i, y in enumerate(_states(b)):
+        stage.set_prev(None if i == 0 else b.qdot[i - 1])
+        ydot, out, _, facts = stage(y)
+        assert facts is None  # certified in C: no step of these runs is handed back
+        qdot, info = out[n_p + 3 + 5:n_p + 3 + 5 + nq], out[n_p + 3 + 5 + nq:]
+        lam_min = np.linalg.eigvalsh(metric(kin.evaluate(y[:n_p]).J, eta=law.eta, Lambda=law.Lambda))[0]
+        bound = max(1e-9, EPS / (MU_LP * lam_min)) if info[0] else 1e-12
+        scale = max(1.0, float(np.abs(b.qdot[i]).max()))
+        assert np.abs(qdot - b.qdot[i]).max() <= bound * scale, i
+        assert abs(ydot[-1] - b.extra["progress_rate"][i]) <= bound, i
+        assert (b.extra["solver_status"][i] == "closed form feasible") == (info[0] == 0.0), i
+        assert info[1] <= 1e-9 and info[2] <= law.stationarity_tol  # the compiled certificate holds
+        solved += int(info[0])
+    assert solved > 0  # the limits bind: the stages were solved
+
+
+@pytest.mark.parametrize("name", SCALED)
+def test_the_run_agrees_with_the_python_loop(robot, kin, name):
+    task = CircleTask(duration=1.0)
+    a = simulate(robot, name, task, kinematics=kin)  # compiled: the default
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
+    assert a.params["kernel"]["loop"] == "ts_step" and a.params["kernel"]["python_steps"] == 0
+    assert "kernel" not in b.params  # compiled=False: the Python loop and law
+    assert np.array_equal(a.t, b.t)
+    for k in ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max()), k
+    assert set(a.extra) == set(b.extra)
+    np.testing.assert_allclose(a.extra["progress_tau"], b.extra["progress_tau"], rtol=0, atol=1e-8)
+    assert np.array_equal(a.extra["solver_status"], b.extra["solver_status"])
+    assert np.all(a.extra["cert_ok"] == 1.0) and np.nanmax(a.extra["cert_stationarity"]) <= 1e-8
+    assert a.events["path_completed"] == b.events["path_completed"]
+
+
+def test_uncertified_stages_go_to_the_python_law(robot, kin, monkeypatch):
+    """With the compiled certificate made impossible (stationarity tolerance 0), every solved stage is
+    handed to the Python law, which certifies it; the run still agrees and counts them."""
+    init = _Stage.__init__
+
+    def strict(self, *args, **kw):
+        init(self, *args, **kw)
+        self.call.inputs[2][1] = 0.0  # prm[1]: the stationarity tolerance of the compiled check
+
+    monkeypatch.setattr(_Stage, "__init__", strict)
+    task = CircleTask(duration=0.5)
+    a = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin)
+    b = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin, compiled=False)
+    solved = int(np.sum(b.extra["solver_status"] != "closed form feasible"))
+    assert solved > 0 and a.params["kernel"]["python_steps"] >= solved
+    assert a.params["kernel"]["python_reasons"]
+    for k in ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max()), k
+    assert np.all(a.extra["cert_ok"] == 1.0)
+
+
+def test_an_empty_box_and_a_conflicting_damper_are_handed_back(robot, kin):
+    """An empty box (lb > ub) and a damper row that no velocity in the box satisfies: the kernel does
+    not settle them (its flag, or DAQP's failure) and the Python law takes the stage."""
+    task = CircleTask(duration=1.0)
+    stage, law = _stage(robot, kin, "wdcmm_qp_timescaled_limits", task)
+    y = np.r_[task.initial_p(robot.n_arm), 0.0, 0.0, 0.0]
+    nq = robot.n_q
+    lim = stage.lim0.copy()
+    stage.lim0[nq] = stage.lim0[0] - 1.0  # the kernel's box: ub[0] below lb[0]
+    stage.set_prev(None)
+    _, _, _, facts = stage(y)
+    assert stage.count == 1 and facts is not None and facts["cert_ok"] == 1.0  # the law, in its own box
+    stage.lim0[:] = lim
+    stage.set_prev(None)
+    assert stage(y)[3] is None and stage.count == 1  # the same state in the kernel's own box: settled in C
+    # the damper's floor out of reach, for the kernel and the law alike: a^T x >= gain (c - w_arm)
+    d = law.damper
+    d.w_arm0 = 1e9
+    stage.call.inputs[5][2] = (d.floor + min(1e-3, (1.0 - d.floor) / 2)) * d.w_arm0
+    with pytest.raises(SolverError):  # the law's policy ("raise"), as in the Python loop
+        stage(y)
+    assert stage.count == 2
