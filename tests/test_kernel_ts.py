@@ -122,6 +122,9 @@ def test_an_empty_box_and_a_conflicting_damper_are_handed_back(robot, kin):
     d = law.damper
     d.w_arm0 = 1e9
     stage.call.inputs[5][2] = (d.floor + min(1e-3, (1.0 - d.floor) / 2)) * d.w_arm0
+    stage.y_in[:] = y
+    stage.call.eval()
+    assert stage.call._buf.ret() != 0  # DAQP: infeasible progress stage, the call fails
     with pytest.raises(SolverError):  # the law's policy ("raise"), as in the Python loop
         stage(y)
     assert stage.count == 2

@@ -40,9 +40,11 @@ compiled check is never weaker, only possibly stricter (then the caller hands th
 Python). The caller judges ``primal <= PRIMAL_TOL``, ``rows <= row_tol``, ``stat <= tol``.
 
 A DAQP exit status other than optimal makes the generated function return nonzero
-(``error_on_fail`` false has no status output in generated C): the caller treats the whole call
-as a step it cannot settle. DAQP settings: the keys of :func:`.qp_kernel.daqp_options`.
-:func:`certificate_function` is the certificate alone (at a given point with given duals).
+(``error_on_fail`` false has no status output in generated C; through :class:`.buffer.Buffered`
+``call._buf.ret()`` is that value, and ``eval`` does not raise): the outputs are then not to be
+used, and the caller treats the whole call as a step it cannot settle. DAQP settings: the keys
+of :func:`.qp_kernel.daqp_options`. :func:`certificate_function` is the certificate alone (at a
+given point with given duals).
 """
 
 from __future__ import annotations

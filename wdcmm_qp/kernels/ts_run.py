@@ -54,6 +54,7 @@ class _Stage:
         prm_in[:] = np.r_[prm, max(1e-9, law.backend.tolerance)]
         self.lim, self.lim0 = lim, np.r_[lim[:-nq], step0]
         self.out = self.call.outputs[0]
+        self._ret = self.call._buf.ret
         self.law, self.kin, self.ref, self.lam, self.nq = law, kin, ref, form.lambda_p, nq
         self.n_p = 3 + robot.n_arm
         self.count, self.reasons = 0, set()
@@ -77,12 +78,8 @@ class _Stage:
         self.y_in[:] = y
         self.ref_in[:3] = r_d
         self.ref_in[3:] = tangent
-        try:
-            self.call.eval()
-            ok = self.out[-1] == 0.0
-        except RuntimeError:  # a DAQP status other than optimal
-            ok = False
-        if ok:
+        self.call.eval()
+        if self._ret() == 0 and self.out[-1] == 0.0:  # nonzero: a DAQP status other than optimal
             return self.out[:self.n_p + 3], self.out, r_d, None
         return self._python(y, r_d, tangent)
 
