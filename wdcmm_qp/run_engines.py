@@ -10,11 +10,18 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   (:mod:`wdcmm_qp.kernels.run`);
 * ``closed_form_adaptive``: a closed-form law under a scipy method, its rate one compiled call
   (:mod:`wdcmm_qp.adaptive`);
+* ``qp_time_scaled``: a QP law of the time-scaled objective (with or without the damper): each
+  RK4 stage one compiled call of the whole step (kinematics, eq. (4) in the progress rate, box,
+  damper row, the progress and WDCMM stages by DAQP with their certificates,
+  :mod:`wdcmm_qp.kernels.ts_kernel`) inside the simulator's time-scaled loop
+  (:mod:`wdcmm_qp.kernels.ts_run`; the path is read in Python at each stage's progress); a stage
+  the kernel does not settle is taken by the law in Python (``params["kernel"]["python_steps"]``);
+  another solver: the Python loop;
 * ``qp_rk4``: a QP law of the weighted objective without a damper, or the clipped baseline, as
   one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
 
-The other QP objectives (tracking-first, time-scaled) and the damper run in the Python loop.
+The tracking-first objective and the weighted objective with a damper run in the Python loop.
 """
 
 from __future__ import annotations

@@ -133,9 +133,10 @@ def simulate(
             (``compute_time`` then times the RK4 step), or under an adaptive integrator its rate in
             one compiled call; a QP law of the weighted objective without a damper (and the clipped
             baseline) as one compiled RK4 loop, DAQP included (another solver: the Python loop on
-            the compiled step data). Elsewhere (other objectives, a damper, ``law=``) the Python
-            loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True unless
-            ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
+            the compiled step data); a time-scaled QP law as one compiled call per RK4 stage, the
+            damper included. Elsewhere (tracking-first, the weighted objective with a damper,
+            ``law=``) the Python loop, with ``params["kernel"]["fallback"]`` saying why. None
+            (default): True unless ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
         plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with

@@ -58,7 +58,7 @@ def prm_size(n_q: int, n_free: int) -> int:
     return 6 + n_q - n_free
 
 
-def _touched(d: ca.MX, lo: ca.MX, hi: ca.MX) -> ca.MX:
+def _touched(d: ca.MX, lo: ca.MX, hi: ca.MX | float) -> ca.MX:
     """Whether d (here 0) lies within 1e-12 (1 + |d|) of lo or hi (as step_certificate._touches)."""
     tol = 1e-12 * (1.0 + ca.fabs(d))
     return ca.logic_or(ca.mmax(lo + tol - d) >= 0, ca.mmax(d - hi + tol) >= 0)

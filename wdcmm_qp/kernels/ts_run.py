@@ -57,7 +57,8 @@ class _Stage:
         self._ret = self.call._buf.ret
         self.law, self.kin, self.ref, self.lam, self.nq = law, kin, ref, form.lambda_p, nq
         self.n_p = 3 + robot.n_arm
-        self.count, self.reasons = 0, set()
+        self.count = 0
+        self.reasons: set[str] = set()
         if law.damper is not None:
             w0 = kin.evaluate(y0[:self.n_p]).w_arm
             law.damper.w_arm0 = w0
