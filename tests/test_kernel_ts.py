@@ -10,7 +10,7 @@ from wdcmm_qp import CircleTask, load_formulation, simulate
 from wdcmm_qp.errors import SolverError
 from wdcmm_qp.kernels.closed_form import structure
 from wdcmm_qp.kernels.ts_kernel import ts_kernel
-from wdcmm_qp.kernels.ts_run import _Stage
+from wdcmm_qp.kernels.ts_run import FLAGGED, _Stage
 from wdcmm_qp.laws import make_law
 from wdcmm_qp.qp.eq4 import metric
 from wdcmm_qp.qp.priority import MU_LP
@@ -19,6 +19,11 @@ from wdcmm_qp.tasks import VTask
 SCALED = ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits")
 EPS = np.finfo(float).eps
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
+
+
+def _no_damper(name):
+    form = load_formulation(name)
+    return form.with_params(name=f"{name}_no_damper", tables={k: v for k, v in form.tables.items() if k != "damper"})
 
 
 def _stage(robot, kin, name, task):
@@ -36,7 +41,7 @@ def _states(res):
     return np.c_[res.pose, res.q[:, 2:], res.q[:, :2], res.extra["progress_tau"]]
 
 
-@pytest.mark.parametrize("name", SCALED)
+@pytest.mark.parametrize("name", [*SCALED, _no_damper(SCALED[0])], ids=[*SCALED, "no_damper"])
 @pytest.mark.parametrize("task", [CircleTask(duration=1.0), VTask(duration=1.0)], ids=["circle", "V"])
 def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
     """At every recorded state of a Python run (with its previous velocity), the compiled step's
@@ -101,6 +106,34 @@ def test_uncertified_stages_go_to_the_python_law(robot, kin, monkeypatch):
         x, y = getattr(a, k), getattr(b, k)
         assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max()), k
     assert np.all(a.extra["cert_ok"] == 1.0)
+    assert a.params["kernel"]["python_reasons"] == [FLAGGED]
+
+
+def test_a_stage_that_fails_in_python_too_reruns_the_python_loop(robot, kin, monkeypatch):
+    """Where the law fails on a handed-back stage, simulate runs the whole trajectory in the Python
+    loop with a fresh law (which then makes the run, or raises the run's error) and says why."""
+    def fail(self, *args):
+        raise SolverError("stand-in failure", problem=None, solver="daqp", status="infeasible")
+
+    monkeypatch.setattr(_Stage, "_python", fail)
+    monkeypatch.setattr(_Stage, "__call__", lambda self, y: self._python(y, None, None, "test"))
+    task = CircleTask(duration=0.2)
+    a = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin)
+    b = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin, compiled=False)
+    assert "failed there too" in a.params["kernel"]["fallback"]
+    for k in ARRAYS:
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert a.events == b.events
+
+
+def test_another_solver_runs_the_python_loop(robot, kin):
+    task = CircleTask(duration=0.1)
+    a = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin, law_options={"solver": "quadprog"})
+    assert "solver 'quadprog'" in a.params["kernel"]["fallback"]
+    b = simulate(robot, "wdcmm_qp_timescaled_limits", task, kinematics=kin, compiled=False,
+                 law_options={"solver": "quadprog"})
+    for k in ARRAYS:
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
 
 
 def test_an_empty_box_and_a_conflicting_damper_are_handed_back(robot, kin):

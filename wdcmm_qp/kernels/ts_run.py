@@ -40,6 +40,10 @@ FACTS = ("solver_status", "solver_success", "solver_iterations", "build_time", "
          "bound_violation", "cert_stationarity", "cert_eq4_distance", "cert_ok", "cert_row_violation",
          "fallback_used", "box_relaxed", "progress_rate", "tracking_loss")
 
+#: Why the kernel hands a stage back when its flag is set.
+FLAGGED = ("the kernel's flag (a degenerate state, an empty box, a stage certificate that does not hold, or a "
+           "non-finite value)")
+
 
 class _Stage:
     """The kernel's in-place call, and the law in Python for what it hands back."""
@@ -80,13 +84,16 @@ class _Stage:
         self.ref_in[:3] = r_d
         self.ref_in[3:] = tangent
         self.call.eval()
-        if self._ret() == 0 and self.out[-1] == 0.0:  # nonzero: a DAQP status other than optimal
-            return self.out[:self.n_p + 3], self.out, r_d, None
-        return self._python(y, r_d, tangent)
+        if self._ret() != 0:  # its outputs are not to be used
+            return self._python(y, r_d, tangent, "a DAQP status other than optimal")
+        if self.out[-1] != 0.0:
+            return self._python(y, r_d, tangent, FLAGGED)
+        return self.out[:self.n_p + 3], self.out, r_d, None
 
-    def _python(self, y: np.ndarray, r_d: np.ndarray, tangent: np.ndarray
+    def _python(self, y: np.ndarray, r_d: np.ndarray, tangent: np.ndarray, why: str
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any] | None]:
         self.count += 1
+        self.reasons.add(why)
         n_p = self.n_p
         p = y[:n_p]
         ks = self.kin.evaluate(p)
@@ -96,7 +103,6 @@ class _Stage:
             raise _NonFinite(qdot)
         ydot = np.r_[np.concatenate((self.kin.platform_rates(p[2], qdot), qdot[:2])), sigma]
         row = np.r_[ydot, ks.position, ks.w, ks.w_arm, qdot, np.zeros(N_INFO + 1)]
-        self.reasons.add(str(self.law.last_info.get("solver_status", "")))
         return ydot, row, r_d, dict(self.law.last_info)
 
 
