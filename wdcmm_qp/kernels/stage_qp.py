@@ -29,7 +29,8 @@ Polish: CasADi's bundled DAQP can stop with the right working set but a point th
 optimal to rounding (measured: relative stationarity 1e-2 on a progress stage, Hessian 1e-6 M, a
 bound violated by 7e-8 at ``primal_tol`` 1e-12), so the point and the multipliers are recomputed
 from DAQP's working set (the constraints with a nonzero multiplier, at the side of its sign) by one
-exact solve of its KKT system (QR, ``n + n + m`` unknowns); a singular system keeps DAQP's answer.
+exact solve of its KKT system (QR, ``n + n + m`` unknowns); where that point certifies worse than
+DAQP's own (a nearly singular working set), or the system is singular, DAQP's answer is kept.
 A wrong working set is not repaired: the certificate then fails and the caller hands the step on.
 
 The certificate's multipliers are DAQP's (polished), restricted to the sides the project's certificate
@@ -119,10 +120,17 @@ def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Fu
     x0, xs = ca.MX.sym("x0", n), ca.MX.sym("xs")
     lo, hi = lb - x0, ub - x0
     sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
-    raw, lam = _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"],
-                         ca.vertcat(sol["lam_x"], sol["lam_a"]))
-    x = ca.fmin(ca.fmax(x0 + raw, lb), ub)
-    d = x - x0
-    y_box, y_rows, primal, rows, stat, scale = cert(H, f, lo, hi, A, lba, uba, xs, d, lam[:n], lam[n:])
+    lam0 = ca.vertcat(sol["lam_x"], sol["lam_a"])
+    raw, lam = _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"], lam0)
+
+    def measured(z: ca.MX, y: ca.MX) -> tuple[ca.MX, ...]:
+        x = ca.fmin(ca.fmax(x0 + z, lb), ub)
+        return (x, x - x0, *cert(H, f, lo, hi, A, lba, uba, xs, x - x0, y[:n], y[n:]))
+
+    polished, plain = measured(raw, lam), measured(sol["x"], lam0)
+    # the polished point unless DAQP's own is better (a nearly singular working set)
+    better = ca.fmax(polished[5], polished[6]) <= ca.fmax(plain[5], plain[6])
+    x, d, y_box, y_rows, primal, rows, stat, scale = (ca.if_else(better, a, b) for a, b in zip(polished, plain,
+                                                                                             strict=True))
     return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
                        ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
