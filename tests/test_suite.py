@@ -236,9 +236,10 @@ def test_api_executor_arguments_are_checked_as_the_sweeps(tmp_path, kw, name):
     assert ei.value.name == name and not (tmp_path / "out").exists()
 
 
-def test_a_formulation_the_compiled_loop_does_not_run_runs_in_python(tmp_path):
-    """The suite runs compiled by default; the time-scaled QP (no compiled law) runs through the Python
-    loop instead of failing every cell, and is judged like the others."""
+def test_the_time_scaled_qp_runs_in_the_suite(tmp_path):
+    """The suite runs compiled by default; the time-scaled QP (its own compiled engine, each stage the
+    kernel does not settle taken by the law in Python) runs instead of failing every cell, and is
+    judged like the others."""
     res = run_suite(["wdcmm_qp_timescaled_limits"], ["wmsdm"], trajectories=["circle"], quick=True,
                     out=tmp_path / "s", workers=1, **QUIET)
     (rec,) = res.records.values()

@@ -13,7 +13,8 @@ formulation's :class:`~wdcmm_qp.qp.priority_law.TimeScaledLaw` in Python at the 
 with the same w_arm(0) for the damper, so every integrated velocity is certified (or the law's
 policy applies, as in the Python loop); ``params["kernel"]["python_steps"]`` counts them.
 
-Recorded: the arrays of the Python loop and the law's per-step facts as the law records them,
+Recorded: the arrays of the Python loop (``compute_time``: the recorded stage, the path's
+evaluation and the kernel call) and the law's per-step facts as the law records them,
 ``solver_status`` ``"closed form feasible"`` or ``"optimal"`` for a compiled step; not measured
 separately for those: build, set-up and solve times and DAQP's iteration count (NaN).
 """
@@ -164,7 +165,6 @@ def run_compiled_ts(robot: Robot, form: Any, law: Any, kin: Kinematics, ref: Any
     res.events.update(dict(getattr(law, "events", {}) or {}))
     res.events.update(path_completed=bool(TAU[n - 1] >= D - 1e-9 * h),
                       lag_at_nominal_end_s=float(D - TAU[min(n_steps, n - 1)]), extra_time_s=float((n - 1) * h - D))
-    law.kernel_info = info
     res.params["law"] = law.describe()
     return res, ""
 
