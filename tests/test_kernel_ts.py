@@ -12,6 +12,7 @@ from wdcmm_qp.kernels.closed_form import structure
 from wdcmm_qp.kernels.ts_kernel import ts_kernel
 from wdcmm_qp.kernels.ts_run import FLAGGED, _Stage
 from wdcmm_qp.laws import make_law
+from wdcmm_qp.qp.damper import MARGIN
 from wdcmm_qp.qp.eq4 import metric
 from wdcmm_qp.qp.priority import MU_LP
 from wdcmm_qp.tasks import VTask
@@ -154,7 +155,7 @@ def test_an_empty_box_and_a_conflicting_damper_are_handed_back(robot, kin):
     # the damper's floor out of reach, for the kernel and the law alike: a^T x >= gain (c - w_arm)
     d = law.damper
     d.w_arm0 = 1e9
-    stage.call.inputs[5][2] = (d.floor + min(1e-3, (1.0 - d.floor) / 2)) * d.w_arm0
+    stage.call.inputs[5][2] = (d.floor + min(MARGIN, (1.0 - d.floor) / 2)) * d.w_arm0
     stage.y_in[:] = y
     stage.call.eval()
     assert stage.call._buf.ret() != 0  # DAQP: infeasible progress stage, the call fails

@@ -29,6 +29,8 @@ import numpy as np
 
 from ..infra.progress import tick
 from ..kinematics import Kinematics
+from ..qp.damper import MARGIN
+from ..qp.step_certificate import PRIMAL_TOL
 from ..result import SimulationResult
 from ..robot import Robot
 from .buffer import Buffered
@@ -52,11 +54,10 @@ class _Stage:
     def __init__(self, kernel: Any, law: Any, form: Any, robot: Robot, kin: Kinematics, ref: Any,
                  y0: np.ndarray) -> None:
         nq = robot.n_q
-        free, _ = structure(form, nq)
         prm, lim, _, step0 = loop_inputs(law, form, nq)
         self.call = Buffered(kernel.function)
         self.y_in, self.ref_in, prm_in, self.lim_in, self.prev_in, damp_in = self.call.inputs
-        prm_in[:] = np.r_[prm, max(1e-9, law.backend.tolerance)]
+        prm_in[:] = np.r_[prm, max(PRIMAL_TOL, law.backend.tolerance)]  # the law's row tolerance
         self.lim, self.lim0 = lim, np.r_[lim[:-nq], step0]
         self.out = self.call.outputs[0]
         self._ret = self.call._buf.ret
@@ -68,7 +69,7 @@ class _Stage:
             w0 = kin.evaluate(y0[:self.n_p]).w_arm
             law.damper.w_arm0 = w0
             d = law.damper
-            damp_in[:] = (1.0, d.gain, (d.floor + min(1e-3, (1.0 - d.floor) / 2)) * w0)
+            damp_in[:] = (1.0, d.gain, (d.floor + min(MARGIN, (1.0 - d.floor) / 2)) * w0)  # as damper.row
         self._prev: np.ndarray | None = None
         self.set_prev(None)
 
