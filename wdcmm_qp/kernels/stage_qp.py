@@ -28,9 +28,11 @@ capped at ``+-DAQP_INF`` before DAQP sees them (as the backend does), and measur
 Polish: CasADi's bundled DAQP can stop with the right working set but a point that is not
 optimal to rounding (measured: relative stationarity 1e-2 on a progress stage, Hessian 1e-6 M, a
 bound violated by 7e-8 at ``primal_tol`` 1e-12), so the point and the multipliers are recomputed
-from DAQP's working set (the constraints with a nonzero multiplier, at the side of its sign) by one
-exact solve of its KKT system (QR, ``n + n + m`` unknowns); where that point certifies worse than
-DAQP's own (a nearly singular working set), or the system is singular, DAQP's answer is kept.
+from DAQP's working set (the constraints with a nonzero multiplier, at the side of its sign, and every
+equality) by an exact solve of its KKT system (QR, ``n + n + m`` unknowns), then once more with the
+constraints that point violates added at their violated side (measured: DAQP "optimal" with a
+bound violated by 3e-4 outside its working set); of DAQP's point and the two polished ones the
+one that certifies best is taken (a singular system keeps the previous point).
 A wrong working set is not repaired: the certificate then fails and the caller hands the step on.
 
 The certificate's multipliers are DAQP's (polished), restricted to the sides the project's certificate
@@ -97,16 +99,31 @@ def certificate_function(n: int, m: int, name: str) -> ca.Function:
                        ["H", "f", "lbx", "ubx", "A", "lba", "uba", "xs", "x", "lam_x", "lam_a"], list(OUTPUTS[2:]))
 
 
-def _polished(H: ca.MX, f: ca.MX, A: ca.MX, lo: ca.MX, hi: ca.MX, x: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
-    """(x, lam) solving the KKT system of DAQP's working set (module docstring) exactly."""
+def _kkt(H: ca.MX, f: ca.MX, rows: ca.MX, act: ca.MX, side: ca.MX, x: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """(x, lam) of the KKT system with the working set ``act`` (its constraints at ``side``) solved
+    exactly (module docstring); (x, lam) themselves where that system is singular."""
     n = H.shape[0]
-    rows = ca.vertcat(ca.MX.eye(n), A)
-    act = lam != 0
-    side = ca.if_else(lam > 0, hi, lo)
-    K = ca.vertcat(ca.horzcat(H, rows.T @ ca.diag(act)), ca.horzcat(ca.diag(act) @ rows, ca.diag(1 - act)))
+    K = ca.vertcat(ca.horzcat(H, rows.T @ ca.diag(act)),
+                   ca.horzcat(ca.diag(act) @ rows, ca.diag(1 - act)))
     sol = ca.solve(K, ca.vertcat(-f, ca.if_else(act, side, 0.0)), "qr")
     ok = ca.logic_not(ca.logic_or(ca.fabs(ca.sum1(sol)) == ca.inf, ca.sum1(sol) != ca.sum1(sol)))
     return ca.if_else(ok, sol[:n], x), ca.if_else(ok, sol[n:], lam)
+
+
+def _polished(H: ca.MX, f: ca.MX, A: ca.MX, lo: ca.MX, hi: ca.MX, x: ca.MX, lam: ca.MX
+              ) -> list[tuple[ca.MX, ca.MX]]:
+    """The polished candidates (module docstring): DAQP's working set (and every equality), then
+    that set with the constraints the first point violates added at their violated side."""
+    rows = ca.vertcat(ca.MX.eye(H.shape[0]), A)
+    act = ca.logic_or(lam != 0, lo == hi)
+    side = ca.if_else(lam > 0, hi, lo)
+    x1, lam1 = _kkt(H, f, rows, act, side, x, lam)
+    v = rows @ x1
+    tol = ACTIVE_TOL * (1.0 + ca.fabs(v))
+    over, under = v > hi + tol, v < lo - tol
+    act2 = ca.logic_or(act, ca.logic_or(over, under))
+    side2 = ca.if_else(over, hi, ca.if_else(under, lo, side))
+    return [(x1, lam1), _kkt(H, f, rows, act2, side2, x1, lam1)]
 
 
 def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Function:
@@ -121,16 +138,18 @@ def stage_function(n: int, m: int, settings: dict[str, Any], name: str) -> ca.Fu
     lo, hi = lb - x0, ub - x0
     sol = solver(h=H, g=f, a=A, lbx=_cap(lo), ubx=_cap(hi), lba=_cap(lba), uba=_cap(uba))
     lam0 = ca.vertcat(sol["lam_x"], sol["lam_a"])
-    raw, lam = _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"], lam0)
 
-    def measured(z: ca.MX, y: ca.MX) -> tuple[ca.MX, ...]:
+    def measured(z: ca.MX, y: ca.MX) -> list[ca.MX]:
         x = ca.fmin(ca.fmax(x0 + z, lb), ub)
-        return (x, x - x0, *cert(H, f, lo, hi, A, lba, uba, xs, x - x0, y[:n], y[n:]))
+        return [x, x - x0, *cert(H, f, lo, hi, A, lba, uba, xs, x - x0, y[:n], y[n:])]
 
-    polished, plain = measured(raw, lam), measured(sol["x"], lam0)
-    # the polished point unless DAQP's own is better (a nearly singular working set)
-    better = ca.fmax(polished[5], polished[6]) <= ca.fmax(plain[5], plain[6])
-    x, d, y_box, y_rows, primal, rows, stat, scale = (ca.if_else(better, a, b) for a, b in zip(polished, plain,
-                                                                                             strict=True))
+    # the best certified of DAQP's own point and the polished ones (by the worse of row violation
+    # and stationarity; a nearly singular working set can make a polished point worse)
+    best = measured(sol["x"], lam0)
+    for z, y in _polished(H, f, A, ca.vertcat(lo, lba), ca.vertcat(hi, uba), sol["x"], lam0):
+        cand = measured(z, y)
+        better = ca.fmax(cand[5], cand[6]) <= ca.fmax(best[5], best[6])
+        best = [ca.if_else(better, a, b) for a, b in zip(cand, best, strict=True)]
+    x, d, y_box, y_rows, primal, rows, stat, scale = best
     return ca.Function(name, [H, f, lb, ub, A, lba, uba, x0, xs], [x, d, y_box, y_rows, primal, rows, stat, scale],
                        ["H", "f", "lb", "ub", "A", "lba", "uba", "x0", "xs"], list(OUTPUTS))
