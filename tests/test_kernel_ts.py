@@ -13,12 +13,9 @@ from wdcmm_qp.kernels.ts_kernel import ts_kernel
 from wdcmm_qp.kernels.ts_run import FLAGGED, _Stage
 from wdcmm_qp.laws import make_law
 from wdcmm_qp.qp.damper import MARGIN
-from wdcmm_qp.qp.eq4 import metric
-from wdcmm_qp.qp.priority import MU_LP
 from wdcmm_qp.tasks import VTask
 
 SCALED = ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits")
-EPS = np.finfo(float).eps
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 
 
@@ -46,9 +43,9 @@ def _states(res):
 @pytest.mark.parametrize("task", [CircleTask(duration=1.0), VTask(duration=1.0)], ids=["circle", "V"])
 def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
     """At every recorded state of a Python run (with its previous velocity), the compiled step's
-    velocity and progress rate are within ``max(1e-9, eps / (MU_LP lambda_min(M)))`` relative of the
-    Python law's: the progress stage's Hessian is MU_LP M, which bounds how well its solution is
-    determined (measured: at most 0.08 of that bound); steps inside the limits to 1e-12."""
+    velocity and progress rate are within 1e-9 relative of the Python law's (measured: at most
+    2.8e-11, Scheme 2 on the circle, where the progress stage's Hessian MU_LP M allows up to
+    eps / (MU_LP lambda_min(M)) ~ 1e-4); steps inside the limits to 1e-12."""
     b = simulate(robot, name, task, kinematics=kin, compiled=False)
     stage, law = _stage(robot, kin, name, task)
     n_p, nq = 3 + robot.n_arm, robot.n_q
@@ -58,8 +55,7 @@ def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
         ydot, out, _, facts = stage(y)
         assert facts is None  # certified in C: no step of these runs is handed back
         qdot, info = out[n_p + 3 + 5:n_p + 3 + 5 + nq], out[n_p + 3 + 5 + nq:]
-        lam_min = np.linalg.eigvalsh(metric(kin.evaluate(y[:n_p]).J, eta=law.eta, Lambda=law.Lambda))[0]
-        bound = max(1e-9, EPS / (MU_LP * lam_min)) if info[0] else 1e-12
+        bound = 1e-9 if info[0] else 1e-12
         scale = max(1.0, float(np.abs(b.qdot[i]).max()))
         assert np.abs(qdot - b.qdot[i]).max() <= bound * scale, i
         assert abs(ydot[-1] - b.extra["progress_rate"][i]) <= bound, i

@@ -12,10 +12,12 @@ from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 VELOCITY = [n for n in available_formulations() if load_formulation(n).law not in ACCELERATION_LAWS]
-#: Time-scaled formulations: their progress stage's Hessian is MU_LP M, so its solution is determined
-#: only to about eps / (MU_LP lambda_min(M)) relative (tests/test_kernel_ts.py: every certified step
-#: within that bound of the Python law); over 1 s that gives up to 1.7e-9 relative (measured,
-#: scheme1_qp_timescaled_limits), so the arrays and the float events are compared at 1e-8.
+#: Time-scaled formulations: each step agrees with the Python law's to 1e-9 at the same state
+#: (tests/test_kernel_ts.py), but the progress stage's Hessian is MU_LP M, so its solution moves by
+#: up to eps / (MU_LP lambda_min(M)) (~1e-8 for Scheme 1) when the state moves by rounding, which the
+#: closed loop does (eq. (4) is formed from G r' + n, not the SVD law's operations); over 1 s that
+#: gives up to 1.7e-9 relative (measured, scheme1_qp_timescaled_limits), so the arrays and the float
+#: events are compared at 1e-8.
 SCALED_TOL = 1e-8
 
 
