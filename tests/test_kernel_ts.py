@@ -13,9 +13,12 @@ from wdcmm_qp.kernels.ts_kernel import ts_kernel
 from wdcmm_qp.kernels.ts_run import FLAGGED, _Stage
 from wdcmm_qp.laws import make_law
 from wdcmm_qp.qp.damper import MARGIN
+from wdcmm_qp.qp.eq4 import metric
+from wdcmm_qp.qp.priority import MU_LP
 from wdcmm_qp.tasks import VTask
 
 SCALED = ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits")
+EPS = np.finfo(float).eps
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
 
 
@@ -42,10 +45,10 @@ def _states(res):
 @pytest.mark.parametrize("name", [*SCALED, _no_damper(SCALED[0])], ids=[*SCALED, "no_damper"])
 @pytest.mark.parametrize("task", [CircleTask(duration=1.0), VTask(duration=1.0)], ids=["circle", "V"])
 def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
-    """At every recorded state of a Python run (with its previous velocity), the compiled step's
-    velocity and progress rate are within 1e-9 relative of the Python law's (measured: at most
-    2.8e-11, Scheme 2 on the circle, where the progress stage's Hessian MU_LP M allows up to
-    eps / (MU_LP lambda_min(M)) ~ 1e-4); steps inside the limits to 1e-12."""
+    """At every recorded state of a Python run from the paper's initial state (with its previous
+    velocity), the compiled step's velocity and progress rate are within 1e-9 relative of the Python
+    law's (measured: at most 2.8e-11, Scheme 2 on the circle); steps inside the limits to 1e-12.
+    Elsewhere the agreement is the certified accuracy of the progress stage (the tests below)."""
     b = simulate(robot, name, task, kinematics=kin, compiled=False)
     stage, law = _stage(robot, kin, name, task)
     n_p, nq = 3 + robot.n_arm, robot.n_q
@@ -63,6 +66,51 @@ def test_each_step_agrees_with_the_python_law(robot, kin, name, task):
         assert info[1] <= 1e-9 and info[2] <= law.stationarity_tol  # the compiled certificate holds
         solved += int(info[0])
     assert solved > 0  # the limits bind: the stages were solved
+
+
+def _agree_within_the_certified_accuracy(robot, kin, name, task):
+    """Per step at the Python run's states: the compiled velocity within
+    ``max(1e-9, (stat_C + stat_Py + eps) / (MU_LP lambda_min(M)))`` relative of the Python law's
+    where both solved the stages (stat: each one's certified relative stationarity; the progress
+    stage's Hessian is MU_LP M, so a residual r leaves its d0 determined only to r / (MU_LP
+    lambda_min(M))), 1e-12 where x4(1) is feasible; steps where the Python law's WDCMM stage failed
+    (it integrates the progress stage's point) are counted, not compared. Returns the largest
+    ratio of the difference to that bound."""
+    b = simulate(robot, name, task, kinematics=kin, compiled=False)
+    stage, law = _stage(robot, kin, name, task)
+    n_p, nq = 3 + robot.n_arm, robot.n_q
+    worst = 0.0
+    for i, y in enumerate(_states(b)):
+        stage.set_prev(None if i == 0 else b.qdot[i - 1])
+        _, out, _, facts = stage(y)
+        status = str(b.extra["solver_status"][i])
+        if facts is not None or status not in ("optimal", "closed form feasible"):
+            continue  # handed to the law in C's stead, or the law's own fallback
+        qdot, info = out[n_p + 3 + 5:n_p + 3 + 5 + nq], out[n_p + 3 + 5 + nq:]
+        lam_min = np.linalg.eigvalsh(metric(kin.evaluate(y[:n_p]).J, eta=law.eta, Lambda=law.Lambda))[0]
+        stat = info[2] + b.extra["cert_stationarity"][i] + EPS
+        bound = max(1e-9, stat / (MU_LP * lam_min)) if info[0] else 1e-12
+        err = float(np.abs(qdot - b.qdot[i]).max()) / max(1.0, float(np.abs(b.qdot[i]).max()))
+        assert err <= bound, (i, err, bound)
+        worst = max(worst, err / bound)
+    return worst
+
+
+def test_each_step_from_another_start_agrees_within_the_certified_accuracy(robot, kin):
+    """The WMSDM with every joint at 0.3 rad (measured: up to 5.5e-5 relative, 0.017 of the bound)."""
+    task = CircleTask(duration=1.0, theta0=(0.3,) * robot.n_arm)
+    assert _agree_within_the_certified_accuracy(robot, kin, SCALED[1], task) <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SCALED)
+def test_each_step_on_another_arm_agrees_within_the_certified_accuracy(name):
+    """The 7-joint iiwa-like arm (its own kernel; measured: up to 1e-4 relative, 0.042 of the bound)."""
+    from wdcmm_qp import Kinematics, load_robot
+
+    arm = load_robot("iiwa7_like")
+    task = CircleTask(duration=1.0, theta0=tuple(arm.home) if arm.home is not None else (0.3,) * arm.n_arm)
+    assert _agree_within_the_certified_accuracy(arm, Kinematics(arm), name, task) <= 1.0
 
 
 @pytest.mark.parametrize("name", SCALED)
