@@ -8,6 +8,7 @@ import pytest
 from wdcmm_qp import CircleTask, ConfigError, load_formulation, simulate
 from wdcmm_qp.formulation import ACCELERATION_LAWS, available_formulations
 from wdcmm_qp.qp import qp_objective
+from wdcmm_qp.qp.priority import MU_TRACK
 from wdcmm_qp.run_engines import COMPILED_ENV, ENGINES, default_compiled, pick
 
 ARRAYS = ("q", "pose", "qdot", "r", "r_d", "w", "w_arm")
@@ -45,6 +46,12 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
     assert np.array_equal(a.t, b.t)
     scaled = qp_objective(load_formulation(name)) == "time_scaled" if load_formulation(name).law == "qp" else False
     tol = SCALED_TOL if scaled else 1e-9
+    if load_formulation(name).tables.get("qp", {}).get("objective") == "tracking_first":
+        # the tracking stage's Hessian J^T J + mu I fixes its point only to eps / mu where more
+        # coordinates are free than J has rows (tests/test_kernel_priority.py: per step within
+        # eps cond(H1_FF)); measured 7.0e-8 (scheme1_qp_priority_limits), and two Python runs
+        # that differ only in DAQP's primal_tol differ by 4.3e-8 there
+        tol = max(tol, float(np.finfo(float).eps) / MU_TRACK)
     for k in ARRAYS:
         x, y = getattr(a, k), getattr(b, k)
         assert float(np.max(np.abs(x - y))) <= tol * max(1.0, float(np.max(np.abs(y)))), k
@@ -64,15 +71,20 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
 
 def test_engines_cover_the_fast_paths():
     names = {e.name for e in ENGINES}
-    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_rk4", "qp_time_scaled"}
+    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_time_scaled", "tracking_first_rk4", "qp_rk4"}
+    assert pick(load_formulation("wdcmm_qp_priority_limits"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
+    assert pick(load_formulation("scheme1_qp_priority_accel"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
+    assert pick(load_formulation("wdcmm_qp_priority_limits"), "RK45", law_given=False)[0] is None
     assert pick(load_formulation("wdcmm"), "rk4", law_given=False)[0].name == "closed_form_rk4"
     assert pick(load_formulation("wdcmm"), "RK45", law_given=False)[0].name == "closed_form_adaptive"
     assert pick(load_formulation("wdcmm_qp_limits"), "rk4", law_given=False)[0].name == "qp_rk4"
     assert pick(load_formulation("wdcmm_clipped"), "rk4", law_given=False)[0].name == "qp_rk4"
     for name in ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits"):
         assert pick(load_formulation(name), "rk4", law_given=False)[0].name == "qp_time_scaled"
-    engine, why = pick(load_formulation("wdcmm_qp_priority_limits"), "rk4", law_given=False)
-    assert engine is None and "tracking_first" in why
+    engine, why = pick(load_formulation("wdcmm_qp_limits").with_params(
+        tables={**load_formulation("wdcmm_qp_limits").tables, "damper": {"floor": 0.5, "gain": 1.0}}), "rk4",
+        law_given=False)
+    assert engine is None and "damper" in why  # the weighted objective with the damper: the Python loop
     assert pick(load_formulation("wdcmm"), "rk4", law_given=True)[0] is None
 
 
