@@ -10,6 +10,13 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   (:mod:`wdcmm_qp.kernels.run`);
 * ``closed_form_adaptive``: a closed-form law under a scipy method, its rate one compiled call
   (:mod:`wdcmm_qp.adaptive`);
+* ``qp_time_scaled``: a QP law of the time-scaled objective (with or without the damper): each
+  RK4 stage one compiled call of the whole step (kinematics, eq. (4) in the progress rate, box,
+  damper row, the progress and WDCMM stages by DAQP with their certificates,
+  :mod:`wdcmm_qp.kernels.ts_kernel`) inside the simulator's time-scaled loop
+  (:mod:`wdcmm_qp.kernels.ts_run`; the path is read in Python at each stage's progress); a stage
+  the kernel does not settle is taken by the law in Python (``params["kernel"]["python_steps"]``);
+  another solver: the Python loop;
 * ``tracking_first_rk4``: a QP law of the tracking-first objective, with or without the damper
   and the tracking tolerance, as one compiled RK4 loop: both stages by DAQP and their certificates
   in generated C (:mod:`wdcmm_qp.kernels.priority_run`); a step it cannot settle is taken by the
@@ -18,7 +25,7 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
 
-The time-scaled objective and the weighted objective with a damper run in the Python loop.
+The weighted objective with a damper runs in the Python loop.
 
 * ``acc_rk4`` (:data:`ACC_ENGINE`, asked by :func:`wdcmm_qp.acc_simulation.simulate_acceleration`):
   an acceleration-level law, closed form or QP by DAQP, continuous or sampled control, as one
@@ -208,6 +215,34 @@ class TrackingFirstRK4(QPRK4):
         return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
 
 
+class TimeScaledQP(RunEngine):
+    """The time-scaled objective (with or without the damper), each RK4 stage one compiled call of
+    the whole step inside the simulator's time-scaled loop (:mod:`wdcmm_qp.kernels.ts_run`)."""
+
+    name = "qp_time_scaled"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law != "qp" or qp_objective(form) != "time_scaled":
+            return "the compiled time-scaled step covers the time-scaled QP objective"
+        return None  # the time-scaled loop is fixed-step RK4 (the run's check refuses another integrator)
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.ts_run import run_compiled_ts
+        from .simulator import MAX_TIME_FACTOR
+
+        res, why = run_compiled_ts(s.robot, s.form, law, s.kin, s.ref, s.p0, len(s.times) - 1, s.params["dt_s"],
+                                   MAX_TIME_FACTOR, s.params)
+        return res, "" if res is not None else f"compiled time-scaled step not used: {why}"
+
+    def python_law(self, s: RunSetup) -> tuple[Any, Any]:
+        """A fresh law (no events or damper state of the compiled try) and the run's kinematics."""
+        from .laws import make_law
+
+        return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
+
+
 class AccRK4:
     """``acc_rk4``: an acceleration-level law (closed form ``acc_wdcmm`` or QP ``acc_qp`` by DAQP),
     continuous or sampled control, as one compiled RK4 loop (:mod:`wdcmm_qp.kernels.acc_run`);
@@ -241,7 +276,8 @@ ACC_ENGINE = AccRK4()
 
 
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
-ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TrackingFirstRK4(), QPRK4())
+ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TimeScaledQP(), TrackingFirstRK4(),
+                                   QPRK4())
 
 
 def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:
