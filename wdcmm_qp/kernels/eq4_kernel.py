@@ -1,7 +1,7 @@
 """The eq. (4) certificate of :mod:`wdcmm_qp.qp.eq4_certificate` as cheap upper bounds, for the
 compiled QP step (:mod:`.qp_kernel`).
 
-``(J, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
+``(J, W, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
 at the step x in double precision. Each of ``sensitivity``, ``error + noise`` and
 ``dual + dual_noise`` is an upper bound of what :func:`~wdcmm_qp.qp.eq4_certificate.measures`
 computes (numpy: an SVD of A_F), so that :func:`settled` (all three within the tolerances) holds
@@ -56,7 +56,7 @@ from ..qp.eq4_certificate import (
     SOLVE_GAMMA,
     UNIT_ROUNDOFF,
 )
-from .linalg import RCOND, row_svd
+from .linalg import RCOND
 
 #: Entries of the certificate's output.
 N_EQ4 = 6
@@ -94,9 +94,11 @@ def _cholesky_inverse(H: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 
 def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Function:
-    """``(J, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
-    (module docstring); J 3 x nq, M nq x nq."""
+    """``(J, W, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
+    (module docstring); J 3 x nq, W 3 x nq the rows of J's Jacobi SVD (:func:`~.linalg.row_svd`,
+    as the QP data computes them), M nq x nq."""
     J, xi, rp, x = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("rp", 3), ca.SX.sym("x", nq)
+    W = ca.SX.sym("W", 3, nq)
     lb, ub, M = ca.SX.sym("lb", nq), ca.SX.sym("ub", nq), ca.SX.sym("M", nq, nq)
     n_d = nq - len(free)
     prm = ca.SX.sym("prm", 3 + n_d)
@@ -107,7 +109,7 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     for k, i in enumerate(i for i in range(nq) if i not in free):
         lam[i] = prm[2 + k]
     # N_J and J^+ from the SVD of J, numpy's cut-off
-    VJ, rows = row_svd(J)
+    rows = [W[i, :] for i in range(3)]
     s2 = [ca.dot(w, w) for w in rows]
     smax2 = s2[0]
     for v in s2[1:]:
@@ -172,9 +174,9 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
     sens = ca.if_else(usable, first + (u * cond) ** 2, math.inf)
     changed = ca.mmax(ca.fabs(M - H)) > METRIC_TOL * ca.mmax(ca.fabs(H))
     reg = ca.if_else(ca.logic_and(changed, ca.mmax(ca.fabs(side)) > 0), 1.0, 0.0)
-    return ca.Function(name, [J, xi, rp, x, lb, ub, M, prm],
+    return ca.Function(name, [J, W, xi, rp, x, lb, ub, M, prm],
                        [ca.vertcat(sens, err, noise, dual / xn, 2.0 * dual_noise / xn, reg)],
-                       ["J", "xi", "rp", "x", "lb", "ub", "M", "prm"], ["out"])
+                       ["J", "W", "xi", "rp", "x", "lb", "ub", "M", "prm"], ["out"], {"cse": True})
 
 
 def settled(out: ca.MX) -> ca.MX:

@@ -75,8 +75,8 @@ def _spectrum_low(M: ca.SX, c: ca.SX) -> ca.SX:
 
 
 def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
-                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """G, n, M, dep, low of the module docstring."""
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """G, n, M, dep, low of the module docstring and the rows W (3 x nq) of J's Jacobi SVD."""
     nq = J.shape[1]
     nu, eta, lam_d = prm[0], prm[1], prm[2:-1]
     V, rows = row_svd(J)
@@ -93,7 +93,7 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
     n = nu * (xi - jpj_xi)
     M, free_dep, low = metric_expr(J, rows, prm, free)
     dep = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep)), 0.0)
-    return ca.horzcat(*cols), n, M, dep, low
+    return ca.horzcat(*cols), n, M, dep, low, ca.vertcat(*rows)
 
 
 def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -177,15 +177,20 @@ def floored_metric_function(robot: Robot, free: tuple[int, ...], name: str, *, s
     return ca.Function(name, [Jm, pm, Mm], [end(W, V, pm, Mm)], ["J", "prm", "M"], ["M_floored"])
 
 
-def qp_data_function(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function:
-    """``(p, prm) -> [g, w, w_arm, vec(J), xi, vec(G), n, vec(M), dep, low]`` (column-major)."""
+def qp_data_function(robot: Robot, free: tuple[int, ...], name: str, *, rows: bool = False) -> ca.Function:
+    """``(p, prm) -> [g, w, w_arm, vec(J), xi, vec(G), n, vec(M), dep, low]`` (column-major);
+    ``rows``: a second output ``vec(W)``, the rows of J's Jacobi SVD (:func:`~.linalg.row_svd`,
+    ``J = V W``), for the eq. (4) certificate (:mod:`.eq4_kernel`), which then does not repeat it.
+    Common subexpressions are merged (CasADi's ``cse``: the same operations, fewer of them)."""
     parts = _Parts(robot)
     n_d = parts.n_q - len(free)
     p, prm = ca.SX.sym("p", parts.n_p), ca.SX.sym("prm", 3 + n_d)
     g, J, w, w_arm, xi = parts.kinematics(p)
-    G, n, M, dep, low = qp_data_expr(J, xi, prm, free)
+    G, n, M, dep, low, W = qp_data_expr(J, xi, prm, free)
     out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), dep, low)
-    return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"])
+    if rows:
+        return ca.Function(name, [p, prm], [out, ca.vec(W)], ["p", "prm"], ["out", "W"], {"cse": True})
+    return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"], {"cse": True})
 
 
 def qp_data_kernel(robot: Robot, free: tuple[int, ...], *, cache: str | Path | None = None) -> Kernel:

@@ -136,7 +136,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     """The ``qp_step`` function of the module docstring."""
     nq, n = robot.n_q, robot.n_arm
     n_d = nq - len(free)
-    data = qp_data_function(robot, free, f"{name}_data")
+    data = qp_data_function(robot, free, f"{name}_data", rows=True)
     floor = _floor_switch(robot, free, f"{name}_floor")
     cert = certificate_function(nq, f"{name}_cert")
     cert4 = eq4_certificate_function(nq, free, f"{name}_eq4")
@@ -144,7 +144,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
                       {"daqp": daqp_options(settings), "error_on_fail": False})
     p, ref = ca.MX.sym("p", 3 + n), ca.MX.sym("ref", 6)
     prm, lim, prev = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq)), ca.MX.sym("prev", nq)
-    out = data(p, prm[2:])
+    out, W = data(p, prm[2:])
     o = 5 + 4 * nq
     g, w, w_arm = out[0:3], out[3], out[4]
     G = ca.reshape(out[o:o + 3 * nq], nq, 3)
@@ -168,7 +168,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
     # eq. (4) itself (:mod:`.eq4_kernel`): a step it does not settle goes to the law in Python
     xi = out[5 + 3 * nq:5 + 4 * nq]
-    e4 = cert4(J, xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), M, prm[2:])
+    e4 = cert4(J, ca.reshape(W, 3, nq), xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), M, prm[2:])
     ok = ca.logic_and(ok, settled(e4))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
