@@ -1,7 +1,7 @@
 """The eq. (4) certificate of :mod:`wdcmm_qp.qp.eq4_certificate` as cheap upper bounds, for the
 compiled QP step (:mod:`.qp_kernel`).
 
-``(J, W, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
+``(J, W, xi, rp, x, lb, ub, prm) -> [sensitivity, error, noise, dual, dual_noise]``
 at the step x in double precision. Each of ``sensitivity``, ``error + noise`` and
 ``dual + dual_noise`` is an upper bound of what :func:`~wdcmm_qp.qp.eq4_certificate.measures`
 computes (numpy: an SVD of A_F), so that :func:`settled` (all three within the tolerances) holds
@@ -34,9 +34,9 @@ decouple with unit rows), about nq^3 / 2 flops:
 A step is not settled (``sensitivity`` infinite) where the Cholesky factorization meets a pivot
 <= 0 or where ``rel > CHOL_LIMIT`` (cond(A_F) > 1.2e7 for nq = 8). With every coordinate at a bound
 nothing is solved (e = 0) and the multipliers decide. For eta > 0, P =
-N_{A_F} = 0 (A_F of full column rank); for eta = 0, P = N_J. ``regularised`` is 1.0 when a bound
-is active and the step's metric M is not eq. (4)'s own ``A^T A`` (reported only: a floored metric
-that did not change the step passes the error bounds).
+N_{A_F} = 0 (A_F of full column rank); for eta = 0, P = N_J. The bounds are taken with eq. (4)'s
+own metric ``A^T A``, not the step's (possibly floored) QP metric: a floored metric that did not
+change the step passes them, one that did fails them.
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]`` as :mod:`.qp_data`; ``free``: the undamped coordinates.
 """
@@ -50,7 +50,6 @@ import casadi as ca
 from ..qp.eq4_certificate import (
     ACTIVE_TOL,
     ERROR_TOL,
-    METRIC_TOL,
     RESIDUAL_GAMMA,
     SENSITIVITY_TOL,
     SOLVE_GAMMA,
@@ -59,7 +58,7 @@ from ..qp.eq4_certificate import (
 from .linalg import RCOND
 
 #: Entries of the certificate's output.
-N_EQ4 = 6
+N_EQ4 = 5
 #: Largest relative rounding ``GAMMA_INV u cond^2`` of the Cholesky inverse at which the normal
 #: equations settle a step (cond(A_F) <= 1.2e7 for nq = 8) [-].
 CHOL_LIMIT = 0.5
@@ -94,12 +93,12 @@ def _cholesky_inverse(H: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 
 def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Function:
-    """``(J, W, xi, rp, x, lb, ub, M, prm) -> [sensitivity, error, noise, dual, dual_noise, regularised]``
+    """``(J, W, xi, rp, x, lb, ub, prm) -> [sensitivity, error, noise, dual, dual_noise]``
     (module docstring); J 3 x nq, W 3 x nq the rows of J's Jacobi SVD (:func:`~.linalg.row_svd`,
-    as the QP data computes them), M nq x nq."""
+    as the QP data computes them)."""
     J, xi, rp, x = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("rp", 3), ca.SX.sym("x", nq)
     W = ca.SX.sym("W", 3, nq)
-    lb, ub, M = ca.SX.sym("lb", nq), ca.SX.sym("ub", nq), ca.SX.sym("M", nq, nq)
+    lb, ub = ca.SX.sym("lb", nq), ca.SX.sym("ub", nq)
     n_d = nq - len(free)
     prm = ca.SX.sym("prm", 3 + n_d)
     nu, eta = prm[0], prm[1]
@@ -172,14 +171,12 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
          + ca.fabs(nu) * nJ * ca.sqrt(jp2) * (ca.norm_2(nxi) + nN * ca.norm_2(xi)))
     first = amp * amp * u * S / xn  # S is quadratic in H^+ (the term in z = G^T x1)
     sens = ca.if_else(usable, first + (u * cond) ** 2, math.inf)
-    changed = ca.mmax(ca.fabs(M - H)) > METRIC_TOL * ca.mmax(ca.fabs(H))
-    reg = ca.if_else(ca.logic_and(changed, ca.mmax(ca.fabs(side)) > 0), 1.0, 0.0)
-    return ca.Function(name, [J, W, xi, rp, x, lb, ub, M, prm],
-                       [ca.vertcat(sens, err, noise, dual / xn, 2.0 * dual_noise / xn, reg)],
-                       ["J", "W", "xi", "rp", "x", "lb", "ub", "M", "prm"], ["out"], {"cse": True})
+    return ca.Function(name, [J, W, xi, rp, x, lb, ub, prm],
+                       [ca.vertcat(sens, err, noise, dual / xn, 2.0 * dual_noise / xn)],
+                       ["J", "W", "xi", "rp", "x", "lb", "ub", "prm"], ["out"], {"cse": True})
 
 
 def settled(out: ca.MX) -> ca.MX:
     """True where the compiled step may vouch for the step (module docstring)."""
-    sens, err, noise, dual, dual_noise, _ = ca.vertsplit(out)
+    sens, err, noise, dual, dual_noise = ca.vertsplit(out)
     return ca.logic_and(ca.logic_and(sens <= SENSITIVITY_TOL, err + noise <= ERROR_TOL), dual + dual_noise <= ERROR_TOL)

@@ -168,7 +168,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
     # eq. (4) itself (:mod:`.eq4_kernel`): a step it does not settle goes to the law in Python
     xi = out[5 + 3 * nq:5 + 4 * nq]
-    e4 = cert4(J, ca.reshape(W, 3, nq), xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), M, prm[2:])
+    e4 = cert4(J, ca.reshape(W, 3, nq), xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), prm[2:])
     ok = ca.logic_and(ok, settled(e4))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
