@@ -95,7 +95,17 @@ def _cholesky_inverse(H: ca.SX) -> tuple[ca.SX, ca.SX]:
 def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Function:
     """``(J, W, xi, rp, x, lb, ub, prm) -> [sensitivity, error, noise, dual, dual_noise]``
     (module docstring); J 3 x nq, W 3 x nq the rows of J's Jacobi SVD (:func:`~.linalg.row_svd`,
-    as the QP data computes them)."""
+    as the QP data computes them). A switch on eta > 0 between the two cases of P (a conditional:
+    only one runs), so that for eta > 0 the rows of eta Lambda carry no zero N_J block."""
+    fs = [_certificate_function(nq, free, f"{name}_{case}", damped=case == "damped") for case in ("plain", "damped")]
+    cond = ca.Function.conditional(f"{name}_switch", [fs[0]], fs[1])
+    ins = [ca.MX.sym(fs[1].name_in(i), fs[1].sparsity_in(i)) for i in range(fs[1].n_in())]
+    out = cond(ca.if_else(ins[-1][1] > 0, 1.0, 0.0), *ins)
+    return ca.Function(name, ins, [out], fs[1].name_in(), ["out"])
+
+
+def _certificate_function(nq: int, free: tuple[int, ...], name: str, *, damped: bool) -> ca.Function:
+    """:func:`eq4_certificate_function` for eta > 0 (``damped``: P = 0) or eta = 0 (P = N_J)."""
     J, xi, rp, x = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("rp", 3), ca.SX.sym("x", nq)
     W = ca.SX.sym("W", 3, nq)
     lb, ub = ca.SX.sym("lb", nq), ca.SX.sym("ub", nq)
@@ -120,8 +130,9 @@ def eq4_certificate_function(nq: int, free: tuple[int, ...], name: str) -> ca.Fu
         jp2 += inv
         N -= inv * (w.T @ w)
     nxi = N @ xi
-    iz = ca.if_else(eta > 0, 0.0, 1.0)
-    P = iz * N  # N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
+    iz = 0.0 if damped else 1.0
+    # N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
+    P = ca.SX(nq, nq) if damped else N
     B = ca.diag(eta * lam) + P  # eta Lambda (eta > 0) or N_J
     A = ca.vertcat(J, B)
     b = ca.vertcat(rp, nu * (B @ nxi))
