@@ -19,6 +19,9 @@ MAX_STEPS = 1_000_000
 MAX_CELLS = 10_000
 """Default cap on the cells (simulations) of one sweep."""
 
+MAX_TIME_FACTOR = 3
+"""A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished."""
+
 SOLVER_TIME_LIMIT_S = 1.0
 """Wall-clock cap on one QP solver call [s], set for the solvers that take one (OSQP, Clarabel):
 over 20 times the slowest call the benchmark measured on the paper's QPs (45 ms, OSQP, on a loaded

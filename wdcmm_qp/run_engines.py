@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from .budget import MAX_TIME_FACTOR
 from .formulation import Formulation
 from .result import SimulationResult
 from .robot import Robot
@@ -230,7 +231,6 @@ class TimeScaledQP(RunEngine):
 
     def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
         from .kernels.ts_run import run_compiled_ts
-        from .simulator import MAX_TIME_FACTOR
 
         res, why = run_compiled_ts(s.robot, s.form, law, s.kin, s.ref, s.p0, len(s.times) - 1, s.params["dt_s"],
                                    MAX_TIME_FACTOR, s.params)

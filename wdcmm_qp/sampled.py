@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .budget import check_cap, check_step_count
+from .budget import MAX_TIME_FACTOR, check_cap, check_step_count
 from .config import RunConfig
 from .errors import ConfigError, SimulationError, SolverError
 from .infra.progress import tick
@@ -36,8 +36,6 @@ from .kinematics import Kinematics, KinematicState
 from .plants import PLANTS, Plant, check_plant, make_plant
 from .result import SimulationResult
 
-#: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
-MAX_TIME_FACTOR = 3
 #: Formulation laws that step through the closed-form :class:`~wdcmm_qp.controller.Controller`.
 CLOSED_FORM_LAWS = ("wdcmm", "mvn", "gradient_projection")
 #: What a plant object must have (:class:`wdcmm_qp.plants.Plant`).

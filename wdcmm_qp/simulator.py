@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .budget import MAX_STEPS
+from .budget import MAX_STEPS, MAX_TIME_FACTOR
 from .config import INTEGRATORS, RunConfig, make_run_config, refuse_with
 from .errors import ConfigError, SimulationError, SolverError
 from .formulation import Formulation
@@ -46,8 +46,6 @@ from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
 
-#: A time-scaled run stops at this multiple of the trajectory's duration if its path is unfinished.
-MAX_TIME_FACTOR = 3
 
 
 @dataclass
