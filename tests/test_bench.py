@@ -490,3 +490,34 @@ def test_failed_records_are_kept_on_resume_and_recomputed_with_retry_failed(tmp_
     cfg["factories"] = {"exit": "fault_backends:ExactBackend", "good": "fault_backends:ExactBackend"}  # fixed
     data = run_benchmark(_cfg(tmp_path, retry_failed=True, **cfg), log=lambda s: None)
     assert ran == ["exit"] and [r["status"] for r in data["records"].values()] == ["ok", "ok"]
+
+
+def test_a_record_process_finds_its_heavy_imports_preloaded(bench_run):
+    """The fork server imports what a record needs (RECORD_PRELOAD): a record run right after those
+    imports, in a fresh interpreter, imports no further module of numpy, scipy, CasADi or matplotlib
+    (each would cost every one of the records' processes again)."""
+    import subprocess
+    import sys
+
+    out, _ = bench_run
+    from wdcmm_qp.bench.problem_set import set_path
+
+    path = str(set_path(out, "circle_s2_limits", f"full-s{STRIDE}"))
+    code = (
+        "import importlib, json, sys\n"
+        "from wdcmm_qp.infra.parallel import PRELOAD\n"
+        "from wdcmm_qp.bench.runner import RECORD_PRELOAD\n"
+        "for m in (*PRELOAD, *RECORD_PRELOAD): importlib.import_module(m)\n"
+        "before = set(sys.modules)\n"
+        "from wdcmm_qp.bench.worker import run_record\n"
+        f"job = {{'solver': 'daqp', 'setting': 'default', 'warm_start': False, 'form': 'textbook', 'settings': {{}},"
+        f" 'factory': None, 'set': 'circle_s2_limits', 'set_path': {path!r}}}\n"
+        "rec = run_record(job)\n"
+        "heavy = sorted(m for m in set(sys.modules) - before\n"
+        "               if m.split('.')[0] in ('numpy', 'scipy', 'casadi', 'matplotlib'))\n"
+        "print(json.dumps([rec['summary']['status'], heavy]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    status, heavy = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert status == "ok"
+    assert heavy == []

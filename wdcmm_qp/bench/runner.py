@@ -30,12 +30,18 @@ import numpy as np
 from ..errors import ConfigError
 from ..infra.files import ensure_out_dir, write_json
 from ..infra.manifest import check_target
-from ..infra.parallel import mp_context
+from ..infra.parallel import mp_context, start_workers
 from .environment import environment
 from .problem_set import set_path
 from .problem_sets import FULL_STRIDE, QUICK_SETS, QUICK_STRIDE, SETS, ensure_sets
 from .results import Results, write_arrays
 from .settings import BASELINE_FORM, BASELINES, FORMS, SETTINGS, solver_settings
+
+RECORD_PRELOAD = ("wdcmm_qp.bench.worker", "wdcmm_qp.qp.certificate", "wdcmm_qp.kernels.qp_law",
+                  "wdcmm_qp.bench.acc_sets")
+"""What a record's process imports besides :data:`wdcmm_qp.infra.parallel.PRELOAD` (scipy.optimize, for
+the certificate, among it: ~0.25 s of CPU a process): imported once by the fork server, which
+:func:`run_benchmark` starts with it before anything else starts a process."""
 
 DEFAULT_SETS = tuple(SETS)
 
@@ -148,7 +154,7 @@ def run_isolated(job: dict[str, Any], timeout: float) -> dict[str, Any]:
     """Run :func:`worker.child_main` in a subprocess; crashes and timeouts become failure outcomes."""
     from .worker import child_main
 
-    ctx: Any = mp_context()
+    ctx: Any = mp_context(RECORD_PRELOAD)
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=child_main, args=(job, send), daemon=True)
     t0 = time.perf_counter()
@@ -214,6 +220,7 @@ def run_benchmark(cfg: BenchConfig, *, log: Callable[[str], None] | None = None)
     timeout = cfg.timeout if cfg.timeout is not None else (60.0 if cfg.quick else 600.0)
     out = ensure_out_dir(cfg.out)
     ensure_out_dir(out / "records")
+    start_workers(2, RECORD_PRELOAD)  # the records' fork server, with their imports (the sets' pool uses it too)
     results = Results(out / "results.json", log=log)
     t0 = time.perf_counter()
     log(f"bench: problem sets {sets} ({variant}, stride {stride}) ...")
