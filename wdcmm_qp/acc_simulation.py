@@ -19,6 +19,10 @@ Two ways the law acts on the plant:
 
 The result is a :class:`~wdcmm_qp.result.SimulationResult` with every array a velocity-level run
 records (``qdot`` is the state's velocity) plus ``extra["qddot"]`` (N, 2+n) [rad/s^2].
+
+By default the whole RK4 loop of either mode runs as generated C (the ``acc_rk4`` engine of
+:mod:`wdcmm_qp.run_engines`, :mod:`wdcmm_qp.kernels.acc_run`), with the same arrays; the loop
+below is the ``compiled=False`` path and the fallback.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from .kinematics import Kinematics
 from .result import SimulationResult
 from .robot import Robot
 from .robot_record import robot_record
+from .run_engines import ACC_ENGINE, default_compiled
 from .simulator import _grid, _NonFinite, _Recorder, _rk4_step
 from .trajectories import Reference, Trajectory
 
@@ -62,6 +67,7 @@ def simulate_acceleration(
     law: AccelerationLaw | None = None,
     law_options: dict[str, Any] | None = None,
     qp_form: str = "deviation",
+    compiled: bool | None = None,
 ) -> SimulationResult:
     """Simulate ``task`` under an acceleration-level formulation (module docstring).
 
@@ -84,6 +90,11 @@ def simulate_acceleration(
         law: use this law object (``accelerate(...)``) instead of building one.
         law_options: the QP law's options (``solver``, ``settings``, ``warm_start``, ``fallback``).
         qp_form: what the QP law hands the solver: ``"deviation"`` (exact) or ``"textbook"``.
+        compiled: run the whole RK4 loop as generated C (:mod:`wdcmm_qp.kernels.acc_run`; the same
+            arrays, steps it cannot settle taken by the Python law); where it does not apply (an
+            adaptive integrator, ``law=``, a solver other than DAQP, the textbook form) the Python
+            loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True unless
+            ``$WDCMM_QP_COMPILED`` is ``0`` (:func:`wdcmm_qp.run_engines.default_compiled`).
 
     Raises:
         ConfigError: bad input (before any step): a velocity-level formulation, a non-finite or
@@ -180,6 +191,15 @@ def simulate_acceleration(
         return res
 
     y = np.r_[p0, 0.0, 0.0, v0]
+    if default_compiled(compiled):
+        why = ACC_ENGINE.why_not(form, integrator, law_given=law is not None)
+        if why is None:
+            res, why = ACC_ENGINE.run(rob, form, the_law, ref, y, times, inner, params, mode=mode, dt=h,
+                                      kinematics=kin)
+            if res is not None:
+                return res.checked()
+            the_law = make_acceleration_law(form, nq, robot=rob, **law_options, **extra)  # fresh events
+        params["kernel"] = {"fallback": why}
     t, k = 0.0, 0
     try:
         if integrator == "rk4":
