@@ -521,3 +521,27 @@ def test_a_record_process_finds_its_heavy_imports_preloaded(bench_run):
     status, heavy = json.loads(proc.stdout.strip().splitlines()[-1])
     assert status == "ok"
     assert heavy == []
+
+
+def test_results_file_is_the_text_of_the_whole_document(tmp_path):
+    """results.json, rewritten after every record with each record's JSON kept, is byte for byte
+    what json_text makes of the whole document, through adds, a replaced record and other sections."""
+    from wdcmm_qp.bench.results import Results
+    from wdcmm_qp.infra.files import json_text
+
+    res = Results(tmp_path / "results.json", log=lambda s: None)
+    assert res.text() == json_text(res.data)  # no records yet: "records": {}
+    recs = {
+        "a|b": {"status": "ok", "n": 3, "x": [1.5, float("nan"), float("inf")], "nested": {"k": [], "e": {}},
+                "text": "caf\u00e9 \"q\" \\ \n line", "none": None, "flag": True},
+        "c|d": {"status": "crashed", "message": "killed by signal SIGSEGV", "arr": [[1, 2], [3, 4]]},
+        "e\u00e9": {},
+    }
+    for key, rec in recs.items():
+        res.add(key, rec)
+        assert (tmp_path / "results.json").read_text() == json_text(res.data)
+    res.data["runs"].append({"environment": {"python": "3"}, "config": {"quick": True}})
+    res.data["peers"] = {"ratio": 4.5}
+    res.add("a|b", {"status": "ok", "n": 4})  # a record replaced: its text is made again
+    assert (tmp_path / "results.json").read_text() == json_text(res.data)
+    assert json.loads((tmp_path / "results.json").read_text())["records"]["a|b"]["n"] == 4

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ..errors import ConfigError
-from ..infra.files import atomic_path, json_text, write_json
+from ..infra.files import atomic_path, atomic_write_text, json_text
 from ..infra.manifest import check_target
 
 #: Format of results.json. 2: records carry a QP form (key suffix) and the law's acceptance.
@@ -148,6 +148,7 @@ class Results:
         self.path = path
         log = log or (lambda s: print(s, file=sys.stderr))
         self.data: dict[str, Any] = {"format": RESULTS_FORMAT, "runs": [], "sets": {}, "records": {}}
+        self._record_text: dict[str, tuple[dict[str, Any], str]] = {}  # key -> (record, its JSON in the file)
         if not path.exists() and not path.is_symlink():
             return
         check_target(path)
@@ -198,7 +199,23 @@ class Results:
         self.save()
 
     def save(self) -> None:
-        write_json(self.path, self.data)
+        """Write results.json: the text of ``write_json(path, data)``, with each record's JSON made once
+        (the file is rewritten after every record; encoding every record again each time grew with the
+        square of their number)."""
+        atomic_write_text(self.path, self.text())
+
+    def text(self) -> str:
+        """The JSON text of :attr:`data` as :func:`~wdcmm_qp.infra.files.json_text` writes it (indent 1)."""
+        mark = "\0records\0"
+        doc = json_text({**self.data, "records": mark})
+        parts = []
+        for key, rec in self.data["records"].items():
+            hit = self._record_text.get(key)
+            if hit is None or hit[0] is not rec:  # a record is replaced, never changed in place
+                hit = self._record_text[key] = (rec, json_text(rec).rstrip("\n").replace("\n", "\n  "))
+            parts.append(f"  {json.dumps(str(key))}: {hit[1]}")
+        body = "{\n" + ",\n".join(parts) + "\n }" if parts else "{}"
+        return doc.replace(json.dumps(mark), body, 1)
 
     @property
     def records(self) -> list[dict[str, Any]]:
