@@ -84,10 +84,11 @@ def control_steps(robot: Any = None, *, n: int = 3001, duration: float = 30.0) -
     out["closed_form"] = {"step": _q(t_step), "kernel": _q(t_eval),
                           "python": _q(np.array(t_step) - np.array(t_eval)), "uncompiled": _q(t_np),
                           "compiled": cf.compiled}
-    # QP + DAQP with box limits, along its own (uncompiled) run
+    # QP + DAQP with box limits, along its own run (the compiled loop: the Python loop's states to
+    # ~1e-10, docs/performance.md, for a fraction of its time)
     name = "wdcmm_qp_limits"
     form = load_formulation(name)
-    qrun = simulate(robot, name, task, kinematics=kin, compiled=False)
+    qrun = simulate(robot, name, task, kinematics=kin, compiled=True)
     ck = CompiledKinematics(robot, form, kin=kin)
     law_c = CompiledQPLaw(form, robot.n_q, robot=robot)
     law_p = make_law(form, robot.n_q, robot=robot)
