@@ -41,7 +41,7 @@ from .laws import Law, make_law
 from .result import SimulationResult
 from .robot import Robot
 from .robot_record import robot_record
-from .run_engines import QPRK4, RunSetup, default_compiled, pick
+from .run_engines import RunSetup, default_compiled, pick
 from .trajectories import Reference, Trajectory
 
 __all__ = ["INTEGRATORS", "simulate"]  # INTEGRATORS: owned by wdcmm_qp.config, kept here for old imports
@@ -133,9 +133,11 @@ def simulate(
             (``compute_time`` then times the RK4 step), or under an adaptive integrator its rate in
             one compiled call; a QP law of the weighted objective without a damper (and the clipped
             baseline) as one compiled RK4 loop, DAQP included (another solver: the Python loop on
-            the compiled step data). Elsewhere (other objectives, a damper, ``law=``) the Python
-            loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True unless
-            ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
+            the compiled step data); a tracking-first QP law (with or without the damper) likewise,
+            both stages included; a time-scaled QP law (with or without the damper) as one
+            compiled call per RK4 stage. Elsewhere (the weighted objective with a damper, ``law=``)
+            the Python loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True
+            unless ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.
         plant: ``"kinematic"`` (default) or ``"mujoco"`` (:mod:`wdcmm_qp.plants`); with
@@ -221,7 +223,7 @@ def simulate(
         if res is not None:
             return res.checked()
         params["kernel"] = {"fallback": why}
-        if isinstance(engine, QPRK4):
+        if hasattr(engine, "python_law"):  # a law the engine has used: a fresh one for the Python loop
             the_law, kin = engine.python_law(setup)
             the_law.bind(dt=h)
     elif compiled:
