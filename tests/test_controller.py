@@ -11,12 +11,12 @@ from wdcmm_qp.errors import ConfigError
 
 def test_controller_loop_equals_simulator_steps(kin: w.Kinematics) -> None:
     """Replaying a simulated run's states through a Controller gives the recorded velocities (the
-    Python loop's: the tracking-first Controller steps in numpy; the compiled loop's agreement with
-    the Python law is tests/test_kernel_priority.py's)."""
+    Python loop's, through the numpy Controller; the compiled step's agreement with it is
+    tests/test_controller_objectives.py's, the compiled loop's tests/test_kernel_priority.py's)."""
     res = w.simulate("wmsdm", "wdcmm_qp_priority_limits", w.CircleTask(duration=3.0), kinematics=kin, compiled=False)
     ctrl = w.Controller(w.load_robot(), w.Parameters(nu=6.0, eta=0.01), solver="daqp", objective="tracking_first",
                         limits=[w.VelocityLimit(wheel=4.0, joint=0.3)], damper=w.ManipulabilityDamper(0.5, 1.0),
-                        tracking_tolerance=0.1)  # as the formulation's [qp] tracking_tolerance
+                        tracking_tolerance=0.1, compiled=False)  # as the formulation's [qp] tracking_tolerance
     ref = w.CircleTask(duration=3.0).reference(res.r[0])
     for k in range(0, len(res.t), 7):
         p = np.r_[res.pose[k], res.q[k, 2:]]

@@ -129,8 +129,9 @@ def test_other_paths_say_why(robot, monkeypatch):
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
         data = w.Controller(robot, solver="quadprog", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)])
-        prio = w.Controller(robot, solver="daqp", objective="tracking_first", limits=[w.VelocityLimit(wheel=4.0)])
-    assert data.path == "data" and prio.path == "numpy"
+        damped = w.Controller(robot, solver="daqp", damper=w.ManipulabilityDamper(),
+                              limits=[w.VelocityLimit(wheel=4.0)])
+    assert data.path == "data" and damped.path == "numpy"  # the weighted QP with the damper has no kernel
     assert sum(issubclass(g.category, KernelNotice) for g in got) == 2
     p = np.r_[0.0, 0.0, 0.4, np.full(6, 0.3)]
     ref = w.Controller(robot, solver="daqp", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)], compiled=False)

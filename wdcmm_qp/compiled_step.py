@@ -180,7 +180,7 @@ def step_batch(ctrl: Any, P: Any, r_d: Any, rdot_d: Any, qdot_prev: Any) -> tupl
                           name="P", value=P.shape)
     qdot, ok = np.empty((n, nq)), np.ones(n, dtype=bool)
     todo = np.arange(n)
-    if ctrl._engine is not None:
+    if ctrl._engine is not None and getattr(ctrl._engine, "batch", True):
         OUT = _batch(ctrl)(P, REF, PREV)
         qdot[:] = OUT[:, 5:5 + nq]
         todo = np.flatnonzero(OUT[:, -1] != 0.0)

@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .compiled_step import law_engine, qp_engine, step_batch
+from .compiled_objectives import objective_engine
+from .compiled_step import law_engine, step_batch
 from .errors import ConfigError
 from .formulation import Formulation
 from .infra.suggest import checked_keywords
@@ -150,7 +151,7 @@ class Step:
     __slots__ = ("_info", "_raw", "certified", "qdot")
 
     def __init__(self, qdot: np.ndarray, certified: bool, info: dict[str, Any] | None = None, *,
-                 raw: tuple[np.ndarray, int, bool] | None = None) -> None:
+                 raw: tuple[np.ndarray, int, Any] | None = None) -> None:
         self.qdot = qdot
         self.certified = certified
         self._info = info if info is not None or raw is not None else {}
@@ -161,7 +162,8 @@ class Step:
         if self._info is None:
             from .compiled_step import kernel_info
 
-            self._info = kernel_info(*self._raw)  # type: ignore[misc]
+            row, n_q, kind = self._raw  # type: ignore[misc]
+            self._info = kind(row, n_q) if callable(kind) else kernel_info(row, n_q, kind)
         return self._info
 
     def __repr__(self) -> str:
@@ -246,6 +248,7 @@ class Controller:
         self._engine: Any = None
         self._nq = robot.n_q
         self._qdot_slice = slice(5, 5 + robot.n_q)  # qdot in a kernel row [g, w, w_arm, qdot, ...]
+        self._kind: Any = law == "qp"  # how a kernel row's info is read (compiled_step.kernel_info)
         self._batch_call: Any = None  # the kernel's batch call, built on first use
         if law != "qp":
             self._qp = False
@@ -274,7 +277,7 @@ class Controller:
         elif self.law.limits.stateful:
             raise ConfigError("an acceleration limit needs the control period dt", name="dt", value=None)
         if compiled:
-            engine, why = qp_engine(robot, form, self.law)
+            engine, why = objective_engine(robot, form, self.law, self.kinematics)
             if engine is None and why.startswith("solver"):
                 self._data_path(form, settings, warm_start, fallback, dt, why)
             else:
@@ -285,6 +288,8 @@ class Controller:
             notice(f"wdcmm-qp: Controller steps in numpy: {why}", once=f"controller:{why}")
             return
         self._engine, self.path = engine, "kernel"
+        self._qdot_slice = getattr(engine, "qdot_slice", self._qdot_slice)
+        self._kind = getattr(engine, "info", self._kind)
 
     def _data_path(self, form: Formulation, settings: Any, warm_start: bool, fallback: str, dt: float | None,
                    why: str) -> None:
@@ -327,7 +332,7 @@ class Controller:
                 raw = None  # the numpy path names the bad input
             if raw is not None:
                 self.qdot_prev = qdot = raw[self._qdot_slice]
-                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind))
         ks, q = self._state(p, q)
         return self._numpy_done(ks, _task_vector(r_prime, "r_prime"), q)
 
@@ -342,7 +347,7 @@ class Controller:
                 raw = None
             if raw is not None:
                 self.qdot_prev = qdot = raw[self._qdot_slice]
-                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind))
         ks, q = self._state(p, q)
         r_d, rdot_d = _task_vector(r_d, "r_d"), _task_vector(rdot_d, "rdot_d")
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
@@ -372,6 +377,15 @@ class Controller:
         returns the step and the progress rate sigma in [0, 1]."""
         if not hasattr(self.law, "step"):
             raise ConfigError("step_scaled needs objective='time_scaled'", name="objective", value="weighted")
+        engine = self._engine
+        if engine is not None:
+            try:
+                raw = engine.step_scaled(p, q, tangent, feedback, self.qdot_prev)
+            except (ValueError, TypeError):
+                raw = None
+            if raw is not None:
+                self.qdot_prev = qdot = raw[self._qdot_slice]
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind)), float(raw[-2])  # [..., sigma, flag]
         ks, q = self._state(p, q)
         qdot, sigma = self.law.step(ks, _task_vector(tangent, "tangent"), _task_vector(feedback, "feedback"), q=q,
                                     qdot_prev=self.qdot_prev)

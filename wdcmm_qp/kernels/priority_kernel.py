@@ -219,20 +219,22 @@ def stage_options(settings: dict[str, Any]) -> dict[str, Any]:
 
 
 def tf_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, extra_c: Any = None,
-              cache: str | Path | None = None) -> Kernel | None:
-    """The compiled ``tf_rk4`` kernel (with the C code ``extra_c(name)`` appended), cached; None
-    when CasADi ships no DAQP to link (a one-line notice)."""
+              step: bool = False, cache: str | Path | None = None) -> Kernel | None:
+    """The compiled ``tf_rk4`` kernel (with the C code ``extra_c(name)`` appended; ``step``: the
+    ``tf_step`` kernel of one control step instead), cached; None when CasADi ships no DAQP to link
+    (a one-line notice)."""
     flags = daqp_flags()
     if flags is None:
         notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
         return None
     opts = stage_options(settings)
-    base = "wdcmm_tf_rk4"
+    base = "wdcmm_tf_step" if step else "wdcmm_tf_rk4"
+    build = step_function if step else tf_rk4_function
     desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
     memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
     k = _LOADED.get(memo)
     if k is None:
-        k = load_kernel(base, desc, lambda name: tf_rk4_function(robot, free, opts, name), extra_c=extra_c,
+        k = load_kernel(base, desc, lambda name: build(robot, free, opts, name), extra_c=extra_c,
                         flags=flags, cache=cache)
         _LOADED[memo] = k
     return k

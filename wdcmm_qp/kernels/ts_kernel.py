@@ -100,8 +100,10 @@ def stages_function(nq: int, settings: dict[str, Any], name: str) -> ca.Function
     return ca.Function(name, [J, M, pv, q0, lb, ub, a, lower, stat_tol, row_tol], [out])
 
 
-def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str) -> ca.Function:
-    """The ``ts_step`` function of the module docstring."""
+def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str, *,
+                     feedback: bool = False) -> ca.Function:
+    """The ``ts_step`` function of the module docstring; ``feedback``: ``ref[:3]`` is the feedback
+    ``lambda_p (r_d(tau) - g)`` [m/s] itself (the ``ts_fb_step`` kernel; ``prm[0]`` unused)."""
     parts = _Parts(robot)
     nq, n_p = robot.n_q, parts.n_p
     data = qp_data_function(robot, free, f"{name}_data")
@@ -121,7 +123,7 @@ def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, An
     M = floor(out[-1] != 0, J, prm[2:-1], ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq))
     degenerate = out[-2]
     pv = ca.mtimes(G, ref[3:6])
-    q0 = ca.mtimes(G, prm[0] * (ref[0:3] - g)) + nvec
+    q0 = ca.mtimes(G, ref[0:3] if feedback else prm[0] * (ref[0:3] - g)) + nvec
     x4n = pv + q0
     lb, ub = _box(p[3:], lim, prev, nq)
     on = damp[0] != 0
@@ -148,19 +150,21 @@ def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, An
                        ["y", "ref", "prm", "lim", "prev", "damp"], ["out"])
 
 
-def ts_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
+def ts_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, feedback: bool = False,
               cache: str | Path | None = None) -> Kernel | None:
-    """The compiled ``ts_step`` kernel, cached; None when CasADi ships no DAQP to link (a notice)."""
+    """The compiled ``ts_step`` kernel (``feedback``: ``ts_fb_step``, :func:`ts_step_function`), cached;
+    None when CasADi ships no DAQP to link (a notice)."""
     flags = daqp_flags()
     if flags is None:
         notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
         return None
     opts = daqp_options(settings)
-    base = "wdcmm_ts_step"
+    base = "wdcmm_ts_fb_step" if feedback else "wdcmm_ts_step"
     desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
     memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
     k = _LOADED.get(memo)
     if k is None:
-        k = load_kernel(base, desc, lambda name: ts_step_function(robot, free, opts, name), flags=flags, cache=cache)
+        k = load_kernel(base, desc, lambda name: ts_step_function(robot, free, opts, name, feedback=feedback),
+                        flags=flags, cache=cache)
         _LOADED[memo] = k
     return k
