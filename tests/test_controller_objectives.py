@@ -169,3 +169,22 @@ def test_reset_takes_a_new_w_arm0(robot, kin, objective):
     b = go(fresh, p1)
     assert fast.law.damper.w_arm0 == fresh.law.damper.w_arm0 == kin.evaluate(p1).w_arm != kin.evaluate(p0).w_arm
     assert a.info["compiled"] == 1.0 and _rel(a.qdot, b.qdot) <= 1e-9
+
+
+@pytest.mark.parametrize("objective", ["tracking_first", "time_scaled"])
+def test_a_nonzero_kernel_return_is_the_numpy_step(robot, kin, objective):
+    """A kernel call that returns nonzero (DAQP's status other than optimal in a stage; simulated
+    here, the call's outputs left as they are) is not used: the numpy law takes that step."""
+    fast, _ = _pair(robot, objective, 0.01)
+    slow = w.Controller(robot, fast.parameters, solver="daqp", objective=objective, limits=LIMITS,
+                        damper=w.ManipulabilityDamper(0.5, 1.0), compiled=False)  # fast's own numpy law
+    p = TASK.initial_p(robot.n_arm)
+    q = np.r_[0.0, 0.0, p[3:]]
+    tan, fb = np.array([0.3, 0.1, 0.0]), np.array([0.02, 0.0, -0.01])
+    fast._engine._ret = lambda: 1
+    if objective == "tracking_first":
+        a, b = fast.step(p, q, tan + fb), slow.step(p, q, tan + fb)
+    else:
+        a, b = fast.step_scaled(p, q, tan, fb)[0], slow.step_scaled(p, q, tan, fb)[0]
+    assert "compiled" not in a.info and a.info["solver_status"] == b.info["solver_status"]
+    assert np.array_equal(a.qdot, b.qdot) and a.certified == b.certified
