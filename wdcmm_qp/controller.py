@@ -13,9 +13,10 @@ For a user who runs their own loop (a real robot, another simulator) instead of
     step.qdot, step.certified, step.info     # [rad/s], bool, the step's solver facts and certificate
     w.Controller(robot, law="wdcmm")         # a closed form (paper eq. (4)), the same methods
 
-The weighted QP with box limits solved by DAQP, and every closed form, step through one call of a
-compiled kernel (generated C, compiled once and cached); the other objectives, the damper and
-other solvers step in numpy (see :class:`Controller`). Each limit object gives its own box on
+The QP of every objective solved by DAQP (the weighted one without a damper; tracking-first and
+time-scaled with or without it), and every closed form, step through one call of a compiled kernel
+(generated C, compiled once and cached); the weighted QP with a damper and other solvers step in
+numpy or on the compiled step data (see :class:`Controller`). Each limit object gives its own box on
 qdot from (q, dt, qdot_prev) with :meth:`box`; the controller intersects them
 (:class:`~wdcmm_qp.qp.limits.LimitSet`, with its rule for conflicting limits). The controller is
 the law the simulator uses, built from the same validated tables, so the two give the same steps.
@@ -29,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .compiled_step import law_engine, qp_engine, step_batch
+from .compiled_objectives import objective_engine
+from .compiled_step import law_engine, step_batch
 from .errors import ConfigError
 from .formulation import Formulation
 from .infra.suggest import checked_keywords
@@ -150,7 +152,7 @@ class Step:
     __slots__ = ("_info", "_raw", "certified", "qdot")
 
     def __init__(self, qdot: np.ndarray, certified: bool, info: dict[str, Any] | None = None, *,
-                 raw: tuple[np.ndarray, int, bool] | None = None) -> None:
+                 raw: tuple[np.ndarray, int, Any] | None = None) -> None:
         self.qdot = qdot
         self.certified = certified
         self._info = info if info is not None or raw is not None else {}
@@ -161,7 +163,8 @@ class Step:
         if self._info is None:
             from .compiled_step import kernel_info
 
-            self._info = kernel_info(*self._raw)  # type: ignore[misc]
+            row, n_q, kind = self._raw  # type: ignore[misc]
+            self._info = kind(row, n_q) if callable(kind) else kernel_info(row, n_q, kind)
         return self._info
 
     def __repr__(self) -> str:
@@ -176,9 +179,10 @@ CLOSED_FORMS = {"wdcmm": "wdcmm", "scheme1": "wdcmm", "mvn": "mvn", "gradient_pr
 class Controller:
     """Paper eq. (4) as a QP (any objective), or a closed form, one call per control step (module docstring).
 
-    The step is one call of a compiled kernel (generated C, cached; :mod:`wdcmm_qp.compiled_step`)
-    wherever one applies: the ``weighted`` objective without a damper solved by DAQP, and every
-    closed form. Elsewhere (another objective, a damper, another solver, no C compiler, or
+    The step is one call of a compiled kernel (generated C, cached; :mod:`wdcmm_qp.compiled_step`,
+    :mod:`wdcmm_qp.compiled_objectives`) wherever one applies: the ``weighted`` objective without
+    a damper, ``tracking_first`` and ``time_scaled`` with or without one, each solved by DAQP, and
+    every closed form. Elsewhere (the weighted QP with a damper, another solver, no C compiler, or
     ``compiled=False``) it is the numpy QP law of the simulator; a one-line
     :class:`~wdcmm_qp.kernels.KernelNotice` says why when a compiled step was asked. A step the
     kernel does not settle (a degenerate state, an empty box, a failed certificate, a non-finite
@@ -246,6 +250,7 @@ class Controller:
         self._engine: Any = None
         self._nq = robot.n_q
         self._qdot_slice = slice(5, 5 + robot.n_q)  # qdot in a kernel row [g, w, w_arm, qdot, ...]
+        self._kind: Any = law == "qp"  # how a kernel row's info is read (compiled_step.kernel_info)
         self._batch_call: Any = None  # the kernel's batch call, built on first use
         if law != "qp":
             self._qp = False
@@ -274,7 +279,7 @@ class Controller:
         elif self.law.limits.stateful:
             raise ConfigError("an acceleration limit needs the control period dt", name="dt", value=None)
         if compiled:
-            engine, why = qp_engine(robot, form, self.law)
+            engine, why = objective_engine(robot, form, self.law, self.kinematics)
             if engine is None and why.startswith("solver"):
                 self._data_path(form, settings, warm_start, fallback, dt, why)
             else:
@@ -285,6 +290,8 @@ class Controller:
             notice(f"wdcmm-qp: Controller steps in numpy: {why}", once=f"controller:{why}")
             return
         self._engine, self.path = engine, "kernel"
+        self._qdot_slice = getattr(engine, "qdot_slice", self._qdot_slice)
+        self._kind = getattr(engine, "info", self._kind)
 
     def _data_path(self, form: Formulation, settings: Any, warm_start: bool, fallback: str, dt: float | None,
                    why: str) -> None:
@@ -327,7 +334,7 @@ class Controller:
                 raw = None  # the numpy path names the bad input
             if raw is not None:
                 self.qdot_prev = qdot = raw[self._qdot_slice]
-                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind))
         ks, q = self._state(p, q)
         return self._numpy_done(ks, _task_vector(r_prime, "r_prime"), q)
 
@@ -342,7 +349,7 @@ class Controller:
                 raw = None
             if raw is not None:
                 self.qdot_prev = qdot = raw[self._qdot_slice]
-                return Step(qdot, True, None, raw=(raw, self._nq, self._qp))
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind))
         ks, q = self._state(p, q)
         r_d, rdot_d = _task_vector(r_d, "r_d"), _task_vector(rdot_d, "rdot_d")
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the law's input error
@@ -372,6 +379,15 @@ class Controller:
         returns the step and the progress rate sigma in [0, 1]."""
         if not hasattr(self.law, "step"):
             raise ConfigError("step_scaled needs objective='time_scaled'", name="objective", value="weighted")
+        engine = self._engine
+        if engine is not None:
+            try:
+                raw = engine.step_scaled(p, q, tangent, feedback, self.qdot_prev)
+            except (ValueError, TypeError):
+                raw = None
+            if raw is not None:
+                self.qdot_prev = qdot = raw[self._qdot_slice]
+                return Step(qdot, True, None, raw=(raw, self._nq, self._kind)), float(raw[-2])  # [..., sigma, flag]
         ks, q = self._state(p, q)
         qdot, sigma = self.law.step(ks, _task_vector(tangent, "tangent"), _task_vector(feedback, "feedback"), q=q,
                                     qdot_prev=self.qdot_prev)
