@@ -36,7 +36,7 @@ A step is not settled (``sensitivity`` infinite) where the Cholesky factorizatio
 nothing is solved (e = 0) and the multipliers decide. For eta > 0, P =
 N_{A_F} = 0 (A_F of full column rank); for eta = 0, P = N_J. The bounds are taken with eq. (4)'s
 own metric ``A^T A``, not the step's (possibly floored) QP metric: a floored metric that did not
-change the step passes them, one that did fails them.
+change the step passes them, one that moved it beyond the tolerances fails them.
 
 ``prm = [nu, eta, Lambda_D..., eta_floor]`` as :mod:`.qp_data`; ``free``: the undamped coordinates.
 """
