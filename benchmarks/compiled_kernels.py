@@ -35,11 +35,15 @@ def _cpu() -> float:
 
 def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
     """Cold build (generate + compile) of each kernel kind a default ``Controller``, ``simulate``,
-    ``sweep``, ``reproduce`` or ``acc-experiment`` builds, into a fresh cache (the acceleration
-    kernels without their C loop): {kind: (wall [s], CPU [s])}."""
+    ``sweep``, ``reproduce`` or ``acc-experiment`` builds (the tracking-first and time-scaled steps
+    and loop included), into a fresh cache (the acceleration kernels without their C loop):
+    {kind: (wall [s], CPU [s])}."""
     from wdcmm_qp.kernels.acc_kernel import acc_kernel
     from wdcmm_qp.kernels.batch_step import law_batch_kernel, qp_batch_kernel
+    from wdcmm_qp.kernels.priority_kernel import N_INFO, tf_kernel
+    from wdcmm_qp.kernels.priority_run import DRIVER
     from wdcmm_qp.kernels.qp_kernel import qp_kernel
+    from wdcmm_qp.kernels.ts_kernel import ts_kernel
 
     settings: dict = {}  # DAQP's defaults (the settings change the key, not the code's size)
     out = {}
@@ -59,6 +63,12 @@ def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
                 "qp_step_batch": lambda: qp_batch_kernel(robot, (0, 1), settings),
                 "acc_cf_continuous": lambda: acc_kernel(robot, (0, 1), None, mode="continuous", cache=d),
                 "acc_qp_continuous": lambda: acc_kernel(robot, (0, 1), settings, mode="continuous", cache=d),
+                "tf_step": lambda: tf_kernel(robot, (0, 1), settings, step=True, cache=d),
+                "tf_rk4": lambda: tf_kernel(robot, (0, 1), settings, cache=d, extra_c=lambda name: DRIVER.format(
+                    name=name, ny=5 + robot.n_arm, nq=robot.n_q, nrec=5 + robot.n_q + N_INFO,
+                    nout=5 + robot.n_arm + 5 + robot.n_q + N_INFO + 1)),
+                "ts_step": lambda: ts_kernel(robot, (0, 1), settings, cache=d),
+                "ts_fb_step": lambda: ts_kernel(robot, (0, 1), settings, feedback=True, cache=d),
             }
             for name, build in kinds.items():
                 t0, c0 = time.perf_counter(), _cpu()
