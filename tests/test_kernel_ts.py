@@ -206,3 +206,64 @@ def test_an_empty_box_and_a_conflicting_damper_are_handed_back(robot, kin):
     with pytest.raises(SolverError):  # the law's policy ("raise"), as in the Python loop
         stage(y)
     assert stage.count == 2
+
+
+def _suite_helix_piece(duration):
+    """The suite's helix on iiwa7_like (wdcmm_qp_timescaled_limits), its nominal duration shortened to
+    ``duration`` [s]: from ~0.7 of the path on, not even sigma = 0 keeps the path inside the limits."""
+    import dataclasses
+
+    from wdcmm_qp.suite.spec import make_suite_spec
+
+    spec = make_suite_spec(["wdcmm_qp_timescaled_limits"], ["iiwa7_like"], trajectories=["helix"])
+    cfg = next(iter(spec.configs.values()))
+    return cfg.model_copy(update={"task": dataclasses.replace(cfg.task, duration=duration)})
+
+
+def test_the_suite_helix_leaves_the_path_in_c():
+    """Where the progress stage is infeasible (checked independently: HiGHS finds the same LPs
+    infeasible) the law leaves the path (tracking first at sigma = 0); the compiled loop takes those
+    stages with the compiled tracking-first step instead of handing them to Python. Measured on a
+    6 s piece (1801 steps): 1417 path-left stages, all compiled, 1 handed back (before: 1418 handed
+    back); the bound 10 leaves room for an occasional stage whose compiled certificate is stricter
+    than the law's (then Python takes it, as it should)."""
+    res = simulate(_suite_helix_piece(6.0))
+    k = res.params["kernel"]
+    assert k["loop"] == "ts_step"
+    assert k["python_steps"] <= 10, k
+    assert res.events["path_left_steps"] >= 1000 and k["path_left_compiled"] >= res.events["path_left_steps"] - 10
+    left = res.extra["progress_rate"] == 0.0
+    assert left.sum() > 100 and np.all(res.extra["cert_ok"] == 1.0)
+    assert np.nanmax(res.extra["bound_violation"]) <= 1e-9
+
+
+def test_the_suite_helix_path_left_stages_agree_with_the_python_law(monkeypatch):
+    """At every stage the compiled loop takes as path-left, the Python law at the same state (its
+    own progress stage and tracking-first stages, DAQP's Python package) also leaves the path
+    (sigma = 0) with the same velocity, within 1e-5 relative: both are tracking-first steps whose
+    stage 1 is certified only to STAGE1_STATIONARITY = 1e-6 relative stationarity (measured: at most
+    1.2e-6, median ~5e-10)."""
+    left = _Stage._path_left
+    seen = []
+
+    def checked(self, y, r_d):
+        out = left(self, y, r_d)
+        if out is not None:
+            events = dict(self.law.events)
+            n_p = self.n_p
+            ks = self.kin.evaluate(y[:n_p])
+            q = np.concatenate((y[n_p:n_p + 2], y[3:n_p]))
+            qdot, sigma = self.law.step(ks, self.ref.path(y[-1])[1], self.lam * (r_d - ks.position), q=q,
+                                        qdot_prev=self._prev)
+            self.law.events.clear()
+            self.law.events.update(events)
+            x = out[1][n_p + 3 + 5:n_p + 3 + 5 + self.nq]
+            seen.append((sigma, float(np.abs(x - qdot).max()) / max(1.0, float(np.abs(qdot).max()))))
+        return out
+
+    monkeypatch.setattr(_Stage, "_path_left", checked)
+    res = simulate(_suite_helix_piece(6.0))
+    assert res.params["kernel"]["path_left_compiled"] == len(seen) > 1000
+    sigma, err = np.array(seen).T
+    assert np.all(sigma == 0.0)
+    assert err.max() <= 1e-5, err.max()

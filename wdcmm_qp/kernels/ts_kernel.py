@@ -64,10 +64,11 @@ def _touched(d: ca.MX, lo: ca.MX, hi: ca.MX | float) -> ca.MX:
     return ca.logic_or(ca.mmax(lo + tol - d) >= 0, ca.mmax(d - hi + tol) >= 0)
 
 
-def stages_function(nq: int, settings: dict[str, Any], name: str) -> ca.Function:
+def stages_function(nq: int, settings: dict[str, Any], name: str, *, progress_only: bool = False) -> ca.Function:
     """``(J, M, p_v, q0, lb, ub, a, lower, stationarity_tol, row_tol) -> [qdot, sigma, primal,
     stationarity, row_violation, tracking_loss, ok]``: step 4 of the module docstring, the progress
-    stage then the WDCMM stage at its sigma (ok: both certificates hold)."""
+    stage then the WDCMM stage at its sigma (ok: both certificates hold); ``progress_only``: the
+    progress stage alone, ``[sigma, ok]`` (ok: its certificate holds)."""
     progress = stage_function(nq + 1, 4, settings, f"{name}_progress")
     wdcmm = stage_function(nq, 4, settings, f"{name}_wdcmm")
     J, M, pv, q0 = ca.MX.sym("J", 3, nq), ca.MX.sym("M", nq, nq), ca.MX.sym("pv", nq), ca.MX.sym("q0", nq)
@@ -85,6 +86,9 @@ def stages_function(nq: int, settings: dict[str, Any], name: str) -> ca.Function
     z, _, _, _, p0_, r0_, s0_, _ = progress(Hz, fz, zlo, zhi, Az, row_lo, row_hi, ca.MX.zeros(nq + 1), xs_n)
     ok0 = ca.logic_and(ca.logic_and(p0_ <= PRIMAL_TOL, r0_ <= row_tol), s0_ <= stat_tol)
     sigma = ca.fmin(1.0, ca.fmax(0.0, 1.0 - z[-1]))
+    if progress_only:
+        return ca.Function(name, [J, M, pv, q0, lb, ub, a, lower, stat_tol, row_tol],
+                           [ca.vertcat(sigma, ca.if_else(ok0, 1.0, 0.0))])
     x4 = sigma * pv + q0
     xp = ca.fmin(ca.fmax(x4n + z[:-1], lb), ub)  # on the path at rate sigma, inside the box
     delta = ca.mtimes(J, xp - x4)
@@ -101,9 +105,14 @@ def stages_function(nq: int, settings: dict[str, Any], name: str) -> ca.Function
 
 
 def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str, *,
-                     feedback: bool = False) -> ca.Function:
+                     feedback: bool = False, progress_only: bool = False) -> ca.Function:
     """The ``ts_step`` function of the module docstring; ``feedback``: ``ref[:3]`` is the feedback
-    ``lambda_p (r_d(tau) - g)`` [m/s] itself (the ``ts_fb_step`` kernel; ``prm[0]`` unused)."""
+    ``lambda_p (r_d(tau) - g)`` [m/s] itself (the ``ts_fb_step`` kernel; ``prm[0]`` unused);
+    ``progress_only``: the ``ts_progress`` function of the same inputs, ``[settled, unsettled]``:
+    settled 1.0 where x4(1) is feasible or the progress stage certifies, 0.0 where it does not (the
+    law then leaves the path, :meth:`~wdcmm_qp.qp.priority_law.TimeScaledLaw.step`); unsettled
+    1.0 at a state the Python law takes anyway (a degenerate state, an empty box, a non-finite
+    input: part of ``ts_step``'s flag)."""
     parts = _Parts(robot)
     nq, n_p = robot.n_q, parts.n_p
     data = qp_data_function(robot, free, f"{name}_data")
@@ -132,6 +141,12 @@ def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, An
     feasible = ca.logic_and(ca.logic_and(ca.mmin(x4n - lb) >= 0, ca.mmin(ub - x4n) >= 0), ca.dot(a, x4n) >= lower)
     # the stages only where needed: not at a feasible x4(1), nor where the step goes to Python anyway
     unsettled = ca.fmax(degenerate, _unsettled(ca.mmax(lb - ub) > 0, y, ref, prev, x4n, ca.vec(M), a, lower))
+    if progress_only:
+        prog = stages_function(nq, settings, f"{name}_progress", progress_only=True)
+        res = ca.if_else(ca.logic_or(feasible, unsettled != 0), ca.vertcat(1.0, 1.0),
+                         prog(J, M, pv, q0, lb, ub, a, lower, prm[1], prm[-1]), True)
+        return ca.Function(name, [y, ref, prm, lim, prev, damp], [ca.vertcat(res[1], unsettled != 0)],
+                           ["y", "ref", "prm", "lim", "prev", "damp"], ["out"])
     stages = stages_function(nq, settings, f"{name}_stages")
     skip = ca.vertcat(x4n, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     res = ca.if_else(ca.logic_or(feasible, unsettled != 0), skip,
@@ -151,20 +166,23 @@ def ts_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, An
 
 
 def ts_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, feedback: bool = False,
-              cache: str | Path | None = None) -> Kernel | None:
-    """The compiled ``ts_step`` kernel (``feedback``: ``ts_fb_step``, :func:`ts_step_function`), cached;
-    None when CasADi ships no DAQP to link (a notice)."""
+              progress_only: bool = False, cache: str | Path | None = None) -> Kernel | None:
+    """The compiled ``ts_step`` kernel (``feedback``: ``ts_fb_step``; ``progress_only``: ``ts_progress``;
+    :func:`ts_step_function`), cached; None when CasADi ships no DAQP to link (a notice)."""
     flags = daqp_flags()
     if flags is None:
         notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
         return None
     opts = daqp_options(settings)
     base = "wdcmm_ts_fb_step" if feedback else "wdcmm_ts_step"
+    if progress_only:
+        base = "wdcmm_ts_progress_fb" if feedback else "wdcmm_ts_progress"
     desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
     memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
     k = _LOADED.get(memo)
     if k is None:
-        k = load_kernel(base, desc, lambda name: ts_step_function(robot, free, opts, name, feedback=feedback),
+        k = load_kernel(base, desc, lambda name: ts_step_function(robot, free, opts, name, feedback=feedback,
+                                                                     progress_only=progress_only),
                         flags=flags, cache=cache)
         _LOADED[memo] = k
     return k

@@ -8,10 +8,18 @@ stays in Python), the recorded step's stage 1 is given the previous recorded vel
 k = 0), its stages 2-4 stage 1's velocity; steps of h until tau reaches the path's end after the
 nominal duration, at most ``MAX_TIME_FACTOR`` times as many.
 
-A stage the kernel cannot settle (its flag, or a DAQP status other than optimal) is taken by the
-formulation's :class:`~wdcmm_qp.qp.priority_law.TimeScaledLaw` in Python at the same state,
-with the same w_arm(0) for the damper, so every integrated velocity is certified (or the law's
-policy applies, as in the Python loop); ``params["kernel"]["python_steps"]`` counts them.
+A stage the kernel cannot settle (its flag, or a DAQP status other than optimal) is first asked
+whether DAQP solves its progress stage (the ``ts_progress`` kernel: the same data, box and progress
+stage). Where it does not (DAQP finds it infeasible: not even sigma = 0 keeps the path inside the
+limits), the law leaves the path: tracking first at sigma = 0, i.e. the
+compiled tracking-first step (:mod:`.priority_kernel`, ``tf_step``) at ``r' = lambda_p (r_d(tau) -
+g)`` (eq. (4) at sigma = 0 is ``q0``), with the same box, damper row and certificates, and a
+``path_left_steps`` event (a ``secondary_failures`` one where its WDCMM stage does not certify), as
+:meth:`~wdcmm_qp.qp.priority_law.TimeScaledLaw.step` counts them. Anything else either kernel
+cannot settle is taken by the formulation's :class:`~wdcmm_qp.qp.priority_law.TimeScaledLaw` in
+Python at the same state, with the same w_arm(0) for the damper, so every integrated velocity is
+certified (or the law's policy applies, as in the Python loop); ``params["kernel"]["python_steps"]``
+counts those, ``params["kernel"]["path_left_compiled"]`` the compiled path-left stages.
 
 Recorded: the arrays of the Python loop (``compute_time``: the recorded stage, the path's
 evaluation and the kernel call) and the law's per-step facts as the law records them,
@@ -35,6 +43,8 @@ from ..result import SimulationResult
 from ..robot import Robot
 from .buffer import Buffered
 from .closed_form import structure
+from .priority_kernel import tf_kernel
+from .priority_run import tf_prm
 from .qp_kernel import loop_inputs
 from .ts_kernel import N_INFO, ts_kernel
 
@@ -52,7 +62,7 @@ class _Stage:
     """The kernel's in-place call, and the law in Python for what it hands back."""
 
     def __init__(self, kernel: Any, law: Any, form: Any, robot: Robot, kin: Kinematics, ref: Any,
-                 y0: np.ndarray) -> None:
+                 y0: np.ndarray, *, cache: str | Path | None = None) -> None:
         nq = robot.n_q
         prm, lim, _, step0 = loop_inputs(law, form, nq)
         self.call = Buffered(kernel.function)
@@ -71,7 +81,55 @@ class _Stage:
             d = law.damper
             damp_in[:] = (1.0, d.gain, (d.floor + min(MARGIN, (1.0 - d.floor) / 2)) * w0)  # as damper.row
         self._prev: np.ndarray | None = None
+        self._left: tuple[Buffered, Buffered, np.ndarray] | None = None  # ts_progress, tf_step, tf_step's prm
+        self.robot, self.form, self.cache, self.left = robot, form, cache, 0
         self.set_prev(None)
+
+    def _left_calls(self) -> tuple[Buffered, Buffered, np.ndarray] | None:
+        """The ``ts_progress`` and ``tf_step`` calls (loaded at the first hand-back); None without them."""
+        if self._left is None:
+            free, _ = structure(self.form, self.nq)
+            settings = self.law.backend.settings
+            prog = ts_kernel(self.robot, free, settings, progress_only=True, cache=self.cache)
+            tf = tf_kernel(self.robot, free, settings, step=True, cache=self.cache)
+            if prog is None or tf is None:
+                return None
+            w0 = float(self.law.damper.w_arm0 or 0.0) if self.law.damper is not None else 0.0
+            self._left = (Buffered(prog.function), Buffered(tf.function), tf_prm(self.law, self.form, self.nq, w0))
+        return self._left
+
+    def _path_left(self, y: np.ndarray, r_d: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ydot, output row) of the law's path-left step where the progress stage does not settle
+        and the compiled tracking-first step at sigma = 0 does (module docstring), else None."""
+        calls = self._left_calls()
+        if calls is None:
+            return None
+        prog, tf, tf_prm_ = calls
+        for dst, src in zip(prog.inputs, self.call.inputs, strict=True):
+            dst[:] = src
+        prog.eval()
+        if prog._buf.ret() == 0:
+            return None  # DAQP solved the progress stage: not a path-left step (or one for the law)
+        n_p, nq = self.n_p, self.nq
+        p_in, ref_in, prm_in, lim_in, prev_in = tf.inputs
+        p_in[:] = y[:n_p]
+        ref_in[:3], ref_in[3:] = r_d, 0.0
+        prm_in[:], lim_in[:], prev_in[:] = tf_prm_, self.lim_in, self.prev_in
+        if self.law.damper is not None:
+            prm_in[-1] = self.call.inputs[5][2]  # the damper's target, as ts_step's own (damp[2])
+        tf.eval()
+        out = tf.outputs[0]
+        if tf._buf.ret() != 0 or out[-1] != 0.0:
+            return None
+        qdot = out[5:5 + nq]
+        status, primal, stat, dist, rows, loss = out[5 + nq:5 + nq + 6]
+        events = self.law.events
+        events["path_left_steps"] += 1
+        events["secondary_failures"] += int(status == 2.0)
+        ydot = np.r_[self.kin.platform_rates(y[2], qdot), qdot[:2], 0.0]
+        row = np.r_[ydot, out[:5], qdot, float(status != 0.0), primal, stat, dist, rows, loss, 0.0, 0.0]
+        self.left += 1
+        return ydot, row
 
     def set_prev(self, prev: np.ndarray | None) -> None:
         """The previous velocity [rad/s] the next stages are given (None: none, as at k = 0)."""
@@ -86,11 +144,13 @@ class _Stage:
         self.ref_in[:3] = r_d
         self.ref_in[3:] = tangent
         self.call.eval()
-        if self._ret() != 0:  # its outputs are not to be used
-            return self._python(y, r_d, tangent, "a DAQP status other than optimal")
-        if self.out[-1] != 0.0:
-            return self._python(y, r_d, tangent, FLAGGED)
-        return self.out[:self.n_p + 3], self.out, r_d, None
+        failed = self._ret() != 0  # its outputs are not to be used
+        if not failed and self.out[-1] == 0.0:
+            return self.out[:self.n_p + 3], self.out, r_d, None
+        left = self._path_left(y, r_d)
+        if left is not None:
+            return left[0], left[1], r_d, None
+        return self._python(y, r_d, tangent, "a DAQP status other than optimal" if failed else FLAGGED)
 
     def _python(self, y: np.ndarray, r_d: np.ndarray, tangent: np.ndarray, why: str
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any] | None]:
@@ -129,7 +189,7 @@ def run_compiled_ts(robot: Robot, form: Any, law: Any, kin: Kinematics, ref: Any
         return None, "no DAQP library to link"
     nq, n_p, D = robot.n_q, 3 + robot.n_arm, ref.duration
     y = np.r_[p0, 0.0, 0.0, 0.0]
-    stage = _Stage(kernel, law, form, robot, kin, ref, y)
+    stage = _Stage(kernel, law, form, robot, kin, ref, y, cache=cache)
     n_max = max_factor * n_steps + 1
     Y, REC, RD = np.zeros((n_max, n_p + 2)), np.zeros((n_max, 5 + nq + N_INFO)), np.zeros((n_max, 3))
     CT, TAU = np.zeros(n_max), np.zeros(n_max)
@@ -161,7 +221,7 @@ def run_compiled_ts(robot: Robot, form: Any, law: Any, kin: Kinematics, ref: Any
     n = k + 1
     info = {"name": kernel.name, "compiled": kernel.compiled, "cached": kernel.cached, "build_s": kernel.build_s,
             "load_s": load_s, "library": str(kernel.library) if kernel.library else None, "loop": "ts_step",
-            "python_steps": stage.count, "python_reasons": sorted(stage.reasons)}
+            "python_steps": stage.count, "python_reasons": sorted(stage.reasons), "path_left_compiled": stage.left}
     res = _result(Y[:n], REC[:n], RD[:n], CT[:n], TAU[:n], h, nq, python_rows, {**params, "kernel": info})
     res.events.update(dict(getattr(law, "events", {}) or {}))
     res.events.update(path_completed=bool(TAU[n - 1] >= D - 1e-9 * h),
