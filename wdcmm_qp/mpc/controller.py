@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import Parameters, Step, _Limit, limits_table
+from ..controller import Parameters, Step
 from ..errors import ConfigError
 from ..formulation import Formulation
+from ..limit_objects import _Limit, limits_table
 from ..robot import Robot
 from .law import PredictiveLaw
 
