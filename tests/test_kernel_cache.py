@@ -186,3 +186,14 @@ def test_default_cache_dir(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert kc.cache_dir() == tmp_path / "wdcmm_qp" / "kernels"
     assert os.fspath(kc.cache_dir("x")) == "x"
+
+
+def test_a_cold_compile_says_one_line(tmp_path, capsys):
+    """A cold build prints one line on stderr naming the kernel, its time and the cache folder; a
+    load from the cache prints nothing."""
+    k = kc.load_kernel("unit", {"test": "one_line"}, _build, cache=tmp_path)
+    lines = capsys.readouterr().err.splitlines()
+    assert k.compiled and len(lines) == 1, lines
+    assert k.name in lines[0] and str(tmp_path) in lines[0] and " s, cached in " in lines[0]
+    again = kc.load_kernel("unit", {"test": "one_line"}, _build, cache=tmp_path)
+    assert again.cached and capsys.readouterr().err == ""

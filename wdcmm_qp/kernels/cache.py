@@ -15,8 +15,8 @@ The library ``<name>_<key>.so`` sits beside ``<name>_<key>.json`` (key and the l
   cached), with a one-line notice.
 * No C compiler, or a failing one: the CasADi graph is used (same results, slower), with a
   one-line notice carrying the compiler's message, shown once per reason.
-* A compile (seconds; tens of seconds for a QP step on a loaded machine) says so on stderr: one line
-  when it starts (which kernel, where it goes) and one when it ends (the library, how long it took).
+* A compile (seconds a kernel) says so on stderr in one line when it ends: which kernel, how long
+  it took, where it is cached (or that it failed, after how long).
 * A large generated file is split into translation units compiled in parallel, one per core up to
   :data:`MAX_UNITS` (:mod:`.split_c`: the big straight-line functions in their own units), and
   linked into the one library; the unit count is part of the key.
@@ -74,15 +74,16 @@ def _say(line: str) -> None:
 
 def _compile_reported(name: str, key: str, f: ca.Function, extra_c: str, out_dir: Path, lib: Path,
                       flags: tuple[str, ...], graph_s: float) -> Path:
-    """:func:`_compile`, with a line on stderr when it starts and one when it ends (or fails)."""
-    _say(f"compiling kernel {name} to C into {str(out_dir)!r} (once; later runs load it from there) ...")
+    """:func:`_compile`, with one line on stderr when it ends: the kernel, how long it took (the
+    CasADi graph included) and where it is cached; or that it failed, after how long."""
     t0 = time.perf_counter()
     try:
         path = _compile(name, key, f, extra_c, out_dir, lib, flags)
     except (_CompileError, OSError):
-        _say(f"compiling kernel {name} failed after {time.perf_counter() - t0:.1f} s")
+        _say(f"compiling kernel {name} to C failed after {time.perf_counter() - t0 + graph_s:.1f} s")
         raise
-    _say(f"compiled kernel {name} in {time.perf_counter() - t0:.1f} s (its CasADi graph {graph_s:.1f} s): {path}")
+    _say(f"compiled kernel {name} to C in {time.perf_counter() - t0 + graph_s:.1f} s, cached in {str(out_dir)!r} "
+         "(once: later runs load it from there)")
     return path
 
 
