@@ -177,3 +177,35 @@ def test_a_kernel_call_that_stops_early_is_not_vouched_for(robot, kin):
             stopped += 1
             assert s.info.get("compiled", 0.0) != 1.0 and not s.certified
     assert stopped > 0
+
+
+@pytest.mark.parametrize("kind", ["weighted", "tracking_first", "time_scaled", "closed_form"])
+def test_compiled_steps_refuse_inputs_that_would_broadcast(kind: str) -> None:
+    """A scalar, a 1-vector or a vector one entry short or long is a ConfigError naming the input on
+    every compiled path (the kernel's buffers would broadcast a scalar into every entry)."""
+    robot = w.load_robot("wmsdm")
+    vel = w.VelocityLimit(wheel=4.0, joint=0.3)
+    opts = {"weighted": dict(solver="daqp", limits=[vel]), "closed_form": dict(law="wdcmm"),
+            "tracking_first": dict(solver="daqp", objective="tracking_first", limits=[vel],
+                                   damper=w.ManipulabilityDamper(floor=0.5, gain=1.0)),
+            "time_scaled": dict(solver="daqp", objective="time_scaled", limits=[vel])}[kind]
+    ctrl = w.Controller(robot, w.Parameters(nu=6.0, eta=0.01), **opts)
+    assert ctrl.path == "kernel"
+    p = w.CircleTrajectory().initial_p(robot.n_arm)
+    q, r = np.r_[0.0, 0.0, p[3:]], np.array([0.1, 0.0, 0.0])
+    bad = [(0.5, q, r), (p[:1], q, r), (p, 0.1, r), (p, q[:-1], r), (p, np.r_[q, 0.0], r), (p, q, 0.1),
+           (p, q, r[:1]), (p[:-1], q, r)]
+    for args in bad:
+        ctrl.reset()
+        with pytest.raises(ConfigError):
+            if kind == "time_scaled":
+                ctrl.step_scaled(*args, np.zeros(3))
+            else:
+                ctrl.step(*args)
+    if kind != "time_scaled":
+        with pytest.raises(ConfigError):
+            ctrl.step_to(p, q, 0.5, np.zeros(3))
+    ctrl.reset()  # lists of the right length are fine, and take the kernel
+    step = ctrl.step_scaled(list(p), list(q), [0.1, 0.0, 0.0], [0.0, 0.0, 0.0])[0] if kind == "time_scaled" \
+        else ctrl.step(list(p), list(q), [0.1, 0.0, 0.0])
+    assert step.info["compiled"] == 1.0

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled_step import KernelEngine, qp_engine
+from .compiled_step import KernelEngine, exact, qp_engine
 from .formulation import Formulation
 from .kinematics import Kinematics
 from .qp import qp_objective
@@ -73,6 +73,7 @@ class PriorityEngine(KernelEngine):
         self._ret = self._call._buf.ret
 
     def step(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: np.ndarray | None) -> np.ndarray | None:
+        p = exact(p, self._p.size)
         self._sync(p)
         raw = super().step(p, q, rdot, r_d, qdot_prev)
         return None if self._ret() != 0 else raw  # a DAQP status other than optimal: numpy's step
@@ -124,12 +125,13 @@ class TimeScaledEngine:
         Raises:
             ValueError, TypeError: an input that does not fit its buffer.
         """
-        self._sync(p)
         n_p, y = self._n_p, self._y
+        p, q = exact(p, n_p), exact(q, self._nq)
+        self._ref[:3] = exact(feedback, 3)
+        self._ref[3:] = exact(tangent, 3)
+        self._sync(p)
         y[:n_p] = p
-        y[n_p:n_p + 2] = np.asarray(q, dtype=float)[:2]
-        self._ref[:3] = feedback
-        self._ref[3:] = tangent
+        y[n_p:n_p + 2] = q[:2]
         if qdot_prev is None:
             self._prev[:] = 0.0
             if not self._at0:
@@ -142,7 +144,7 @@ class TimeScaledEngine:
         out[-1] = math.nan
         self._call.eval()
         qdot = out[self.qdot_slice]
-        if self._ret() != 0 or out[-1] != 0.0 or not np.isfinite(np.asarray(q, dtype=float)).all():
+        if self._ret() != 0 or out[-1] != 0.0 or not np.isfinite(q).all():
             return None
         return out.copy() if np.isfinite(qdot).all() else None
 

@@ -30,6 +30,15 @@ from .formulation import Formulation
 from .robot import Robot
 
 
+def exact(x: Any, n: int) -> np.ndarray:
+    """``x`` as an array of exactly n floats, else ValueError (the kernel's buffers would broadcast a
+    scalar or a 1-vector into every entry; the caller's numpy path then names the bad input)."""
+    a = x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{n} entries expected, got shape {a.shape}")
+    return a
+
+
 class KernelEngine:
     """In-place calls of a compiled ``qp_step`` (``law`` given) or ``law`` kernel (module docstring).
 
@@ -76,6 +85,7 @@ class KernelEngine:
         Raises:
             ValueError, TypeError: an input that does not fit its buffer.
         """
+        p, q, rdot = exact(p, self._p.size), exact(q, self._nq), exact(rdot, 3)
         copyto = np.copyto
         copyto(self._p, p)
         qb = self._q
@@ -89,7 +99,7 @@ class KernelEngine:
             if self._direct:
                 self._prm[0] = self._lam
                 self._direct = False
-            copyto(self._ref_d, r_d)
+            copyto(self._ref_d, exact(r_d, 3))
         copyto(self._ref_v, rdot)
         out = self._out
         out[-1] = math.nan
