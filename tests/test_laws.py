@@ -177,3 +177,21 @@ def test_shipped_formulations_match_table_I(robot):
     np.testing.assert_array_equal(s2.Lambda_diag(9), [0, 0, 1, 1, 1, 1, 1, 1, 1])
     assert load_formulation("wdcmm").to_dict()["eta"] == s2.eta
     assert math.isclose(load_formulation("mvn").lambda_p, 20.0)
+
+
+def test_clipped_law_refuses_an_eq4_that_overflows() -> None:
+    """A finite r' too large for double precision makes eq. (4) non-finite; the clipped law says so
+    (a ConfigError naming r_prime) instead of clipping a NaN into the box (np.maximum keeps NaN)."""
+    import wdcmm_qp as w
+    from wdcmm_qp.errors import ConfigError
+
+    robot = w.load_robot("wmsdm")
+    law = w.make_law(w.load_formulation("wdcmm_clipped"), robot.n_q, robot=robot)
+    p = w.CircleTrajectory().initial_p(robot.n_arm)
+    ks = w.Kinematics(robot).evaluate(p)
+    q = np.r_[0.0, 0.0, p[3:]]
+    with pytest.raises(ConfigError) as err:
+        law(ks, np.array([1.7e308, 1.6, -1.2]), q=q, qdot_prev=None)
+    assert err.value.name == "r_prime"
+    x = law(ks, np.array([0.1, 0.0, 0.0]), q=q, qdot_prev=None)
+    assert np.all(np.isfinite(x))

@@ -73,7 +73,12 @@ class ClippedLaw(BoxLaw):
     def __call__(self, ks: KinematicState, r_prime: np.ndarray, *, q: np.ndarray | None = None,
                  qdot_prev: np.ndarray | None = None) -> np.ndarray:
         self.check_inputs(ks, r_prime=r_prime, q=q, qdot_prev=qdot_prev)
-        x = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = wdcmm_velocity(ks.J, ks.xi, r_prime, nu=self.nu, eta=self.eta, Lambda=self.Lambda)
+        if not np.all(np.isfinite(x)):  # clipping would carry a NaN through (np.maximum keeps it)
+            raise ConfigError(f"eq. (4) is not finite in double precision at this state for r' = "
+                              f"{np.asarray(r_prime).tolist()} [m/s]: nothing to clip", name="r_prime",
+                              value=np.asarray(r_prime).tolist())
         lb, ub, infeasible = self.box(q, qdot_prev)
         if infeasible:
             self.events["infeasible_steps"] += 1
