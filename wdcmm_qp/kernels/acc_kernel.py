@@ -36,7 +36,6 @@ numbers); ``"sampled"``: q'' of the first stage held, the plant integrated under
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -49,12 +48,12 @@ from ..kinematics import Kinematics, symbolic
 from ..qp.eq4 import ETA_FLOOR
 from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
 from ..robot import Robot
-from .cache import Kernel, cache_dir, load_kernel, notice
+from .cache import Kernel
 from .closed_form import _damped, law_expr
-from .functions import _LOADED, _Parts, robot_description
+from .functions import _Parts
 from .linalg import pinv_apply, row_svd
 from .qp_data import metric_expr
-from .qp_kernel import DAQP_INF, _unsettled, daqp_flags, daqp_options
+from .qp_kernel import DAQP_INF, _unsettled, daqp_options, memo_kernel
 from .qp_step import certificate_function
 
 #: Entries of ``info``.
@@ -235,18 +234,7 @@ def acc_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any] | N
     (``settings`` None) or of the QP (DAQP ``settings``), cached; None when the QP kernel cannot
     link CasADi's DAQP (a one-line notice)."""
     qp = settings is not None
-    flags: tuple[str, ...] | None = daqp_flags() if qp else ()
-    if flags is None:
-        notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled acceleration-level QP runs run in Python",
-               once="no-daqp-acc")
-        return None
     opts = daqp_options(settings) if settings is not None else {}
-    base = f"wdcmm_acc_{'qp' if qp else 'cf'}_{mode}"
-    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
-    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
-    k = _LOADED.get(memo)
-    if k is None:
-        k = load_kernel(base, desc, lambda name: rk4_function(robot, free, opts, name, qp=qp, mode=mode),
-                        extra_c=extra_c, flags=flags, cache=cache)
-        _LOADED[memo] = k
-    return k
+    return memo_kernel(f"wdcmm_acc_{'qp' if qp else 'cf'}_{mode}", robot, free, opts,
+                       lambda name: rk4_function(robot, free, opts, name, qp=qp, mode=mode), daqp=qp,
+                       extra_c=extra_c, cache=cache, what="compiled acceleration-level QP runs")

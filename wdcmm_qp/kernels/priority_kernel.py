@@ -35,7 +35,6 @@ when on); ``lim``, ``prev`` as in :mod:`.qp_kernel`.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -46,10 +45,10 @@ from ..kinematics import Kinematics, symbolic
 from ..qp.priority import MU_TRACK, TAU_REL
 from ..qp.step_certificate import PRIMAL_TOL
 from ..robot import Robot
-from .cache import Kernel, cache_dir, load_kernel, notice
-from .functions import _LOADED, _Parts, robot_description
+from .cache import Kernel
+from .functions import _Parts
 from .qp_data import qp_data_function
-from .qp_kernel import BIG, _box, _floor_switch, _unsettled, daqp_flags, daqp_options, lim_size
+from .qp_kernel import BIG, _box, _floor_switch, _unsettled, daqp_options, lim_size, memo_kernel
 from .stage_qp import stage_function
 
 #: Entries of ``info``.
@@ -223,18 +222,7 @@ def tf_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, 
     """The compiled ``tf_rk4`` kernel (with the C code ``extra_c(name)`` appended; ``step``: the
     ``tf_step`` kernel of one control step instead), cached; None when CasADi ships no DAQP to link
     (a one-line notice)."""
-    flags = daqp_flags()
-    if flags is None:
-        notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
-        return None
     opts = stage_options(settings)
-    base = "wdcmm_tf_step" if step else "wdcmm_tf_rk4"
     build = step_function if step else tf_rk4_function
-    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
-    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
-    k = _LOADED.get(memo)
-    if k is None:
-        k = load_kernel(base, desc, lambda name: build(robot, free, opts, name), extra_c=extra_c,
-                        flags=flags, cache=cache)
-        _LOADED[memo] = k
-    return k
+    return memo_kernel("wdcmm_tf_step" if step else "wdcmm_tf_rk4", robot, free, opts,
+                       lambda name: build(robot, free, opts, name), extra_c=extra_c, cache=cache)

@@ -236,28 +236,38 @@ def daqp_flags() -> tuple[str, ...] | None:
     return (f"-I{root / 'include'}", str(lib))
 
 
+def memo_kernel(base: str, robot: Robot, free: tuple[int, ...], opts: dict[str, Any],
+                build: Callable[[str], ca.Function], *, daqp: bool = True, extra_c: Callable[[str], str] | None = None,
+                cache: str | Path | None = None, what: str = "compiled QP steps") -> Kernel | None:
+    """The kernel ``base`` of (robot, free coordinates, DAQP options ``opts``) built by ``build(name)``
+    (with the C code ``extra_c`` appended), cached on disk and loaded once a process and cache
+    directory; None when it links CasADi's DAQP (``daqp``) and CasADi ships none (a one-line notice
+    that ``what`` run in Python)."""
+    flags = daqp_flags() if daqp else ()
+    if flags is None:
+        notice(f"wdcmm-qp: CasADi ships no DAQP library to link; {what} run in Python",
+               once="no-daqp" if what == "compiled QP steps" else f"no-daqp:{what}")
+        return None
+    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
+    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
+    k = _LOADED.get(memo)
+    if k is None:
+        k = load_kernel(base, desc, build, extra_c=extra_c, flags=flags, cache=cache)
+        _LOADED[memo] = k
+    return k
+
+
 def qp_kernel(kind: str, robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
               extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel | None:
     """The compiled ``qp_step``, ``qp_rk4``, ``clipped_step`` or ``clipped_rk4`` kernel (``kind``;
     with the C code ``extra_c`` appended), cached; None when a QP kernel cannot link CasADi's DAQP
     (a one-line notice)."""
     clipped = kind.startswith("clipped")
-    flags = () if clipped else daqp_flags()
-    if flags is None:
-        notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python",
-               once="no-daqp")
-        return None
     opts = {} if clipped else daqp_options(settings)
-    base = f"wdcmm_{kind}"
-    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
-    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
-    k = _LOADED.get(memo)
-    if k is None:
-        def build(name: str) -> ca.Function:
-            if kind.endswith("_step"):
-                return (clipped_step_function if clipped else step_function)(robot, free, opts, name)
-            return rk4_function(robot, free, opts, name, clipped=clipped)
 
-        k = load_kernel(base, desc, build, extra_c=extra_c, flags=flags, cache=cache)
-        _LOADED[memo] = k
-    return k
+    def build(name: str) -> ca.Function:
+        if kind.endswith("_step"):
+            return (clipped_step_function if clipped else step_function)(robot, free, opts, name)
+        return rk4_function(robot, free, opts, name, clipped=clipped)
+
+    return memo_kernel(f"wdcmm_{kind}", robot, free, opts, build, daqp=not clipped, extra_c=extra_c, cache=cache)

@@ -33,7 +33,6 @@ other than optimal makes the whole call return nonzero (the same hand-back).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -44,10 +43,10 @@ from ..kinematics import Kinematics, symbolic
 from ..qp.priority import MU_LP, TAU_REL
 from ..qp.step_certificate import PRIMAL_TOL
 from ..robot import Robot
-from .cache import Kernel, cache_dir, load_kernel, notice
-from .functions import _LOADED, _Parts, robot_description
+from .cache import Kernel
+from .functions import _Parts
 from .qp_data import qp_data_function
-from .qp_kernel import BIG, _box, _floor_switch, _unsettled, daqp_flags, daqp_options, lim_size
+from .qp_kernel import BIG, _box, _floor_switch, _unsettled, daqp_options, lim_size, memo_kernel
 from .stage_qp import stage_function
 
 #: Entries of ``info``.
@@ -169,20 +168,9 @@ def ts_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, 
               progress_only: bool = False, cache: str | Path | None = None) -> Kernel | None:
     """The compiled ``ts_step`` kernel (``feedback``: ``ts_fb_step``; ``progress_only``: ``ts_progress``;
     :func:`ts_step_function`), cached; None when CasADi ships no DAQP to link (a notice)."""
-    flags = daqp_flags()
-    if flags is None:
-        notice("wdcmm-qp: CasADi ships no DAQP library to link; compiled QP steps run in Python", once="no-daqp")
-        return None
     opts = daqp_options(settings)
     base = "wdcmm_ts_fb_step" if feedback else "wdcmm_ts_step"
     if progress_only:
         base = "wdcmm_ts_progress_fb" if feedback else "wdcmm_ts_progress"
-    desc = {"kind": base, "robot": robot_description(robot), "free": list(free), "daqp": opts}
-    memo = (base, json.dumps(desc, sort_keys=True, default=str), str(cache_dir(cache)))
-    k = _LOADED.get(memo)
-    if k is None:
-        k = load_kernel(base, desc, lambda name: ts_step_function(robot, free, opts, name, feedback=feedback,
-                                                                     progress_only=progress_only),
-                        flags=flags, cache=cache)
-        _LOADED[memo] = k
-    return k
+    return memo_kernel(base, robot, free, opts, lambda name: ts_step_function(
+        robot, free, opts, name, feedback=feedback, progress_only=progress_only), cache=cache)
