@@ -173,7 +173,7 @@ def test_a_kernel_call_that_stops_early_is_not_vouched_for(robot, kin):
         r_d = kin.evaluate(p).position + rng.normal(scale=0.3, size=3)
         s = ctrl.step_to(p, np.r_[0.0, 0.0, p[3:]], r_d, np.zeros(3))
         ctrl.reset()
-        if ctrl._engine._call._buf.ret() != 0:  # the kernel's DAQP stopped
+        if ctrl._engine.last_return() != 0:  # the kernel's DAQP stopped
             stopped += 1
             assert s.info.get("compiled", 0.0) != 1.0 and not s.certified
     assert stopped > 0

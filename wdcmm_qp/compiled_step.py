@@ -73,6 +73,44 @@ class KernelEngine:
             self._lim, self._lim_step = lim, lim[-n_q:]
             self._step, self._step0 = step.copy(), step0
             self._free_start = not np.array_equal(step0, step)
+        self._fast: Any = None
+        if type(self) is KernelEngine:  # a subclass's own step keeps the numpy path to the kernel
+            self._direct_call(qp is not None)
+
+    def _direct_call(self, qp: bool) -> None:
+        """Route :meth:`step` to the C extension of :mod:`wdcmm_qp.direct_call` where it builds
+        (the same kernel call on the same inputs, without Python around it)."""
+        from .direct_call import direct_step
+
+        n_q = self._nq
+        if qp:
+            lim0 = self._lim.copy()
+            lim0[-n_q:] = self._step0
+            bufs = (self._p, self._ref, self._prm, self._lim, lim0, self._prev, self._out)
+        else:
+            bufs = (self._p, self._ref, self._prm, np.zeros(1), np.zeros(1), np.zeros(n_q), self._out)
+        fast = direct_step(self.kernel, bufs, qp=qp, free_start=self._free_start, lam=self._lam,  # type: ignore[arg-type]
+                           convert=self._convert)
+        if fast is not None:
+            self._fast = fast
+            self.step = fast.step  # type: ignore[method-assign]
+
+    def last_return(self) -> int:
+        """The return code of the last kernel call (nonzero: it stopped early, e.g. a DAQP status
+        other than optimal)."""
+        return int(self._fast.ret() if self._fast is not None else self._call._buf.ret())
+
+    def _convert(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: Any) -> np.ndarray | None:
+        """The direct call's inputs as arrays (ValueError / TypeError naming none of them: the
+        caller's numpy path names the bad input), stepped again."""
+        def fresh(a: np.ndarray) -> np.ndarray:  # a native, aligned, contiguous copy: read in place
+            return np.array(a, dtype=np.float64, order="C")
+
+        p, q, rdot = fresh(exact(p, self._p.size)), fresh(exact(q, self._nq)), fresh(exact(rdot, 3))
+        r_d = None if r_d is None else fresh(exact(r_d, 3))
+        if qdot_prev is not None and self._prev is not None:
+            qdot_prev = fresh(np.broadcast_to(np.asarray(qdot_prev, dtype=float), (self._nq,)))
+        return self._fast.step(p, q, rdot, r_d, qdot_prev)  # type: ignore[no-any-return]
 
     def step(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: np.ndarray | None) -> np.ndarray | None:
         """The kernel's output row at (p, q) for ``r' = rdot`` (``r_d`` None) or for the target
