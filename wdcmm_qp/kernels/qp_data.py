@@ -36,7 +36,7 @@ from ..robot import Robot
 from .cache import Kernel
 from .closed_form import _damped
 from .functions import _load, _Parts
-from .linalg import RCOND, pinv_apply, row_svd
+from .linalg import RCOND, SWEEPS, pinv_apply, row_svd
 
 #: Dependence threshold of the undamped columns (as :func:`wdcmm_qp.qp.eq4.metric`).
 FREE_TOL = 1e-8
@@ -74,12 +74,13 @@ def _spectrum_low(M: ca.SX, c: ca.SX) -> ca.SX:
     return low
 
 
-def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...]
-                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """G, n, M, dep, low of the module docstring and the rows W (3 x nq) of J's Jacobi SVD."""
+def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...], *,
+                 svd: tuple[ca.SX, list[ca.SX]] | None = None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """G, n, M, dep, low of the module docstring and the rows W (3 x nq) of J's Jacobi SVD
+    (``svd``: that SVD, ``(V, rows)`` of :func:`~.linalg.row_svd`, computed by the caller)."""
     nq = J.shape[1]
     nu, eta, lam_d = prm[0], prm[1], prm[2:-1]
-    V, rows = row_svd(J)
+    V, rows = row_svd(J) if svd is None else svd
     damped = eta > 0
     cols, flags = [], []
     for i in range(3):
@@ -183,14 +184,25 @@ def qp_data_function(robot: Robot, free: tuple[int, ...], name: str, *, rows: bo
     ``J = V W``), for the eq. (4) certificate (:mod:`.eq4_kernel`), which then does not repeat it.
     Common subexpressions are merged (CasADi's ``cse``: the same operations, fewer of them)."""
     parts = _Parts(robot)
-    n_d = parts.n_q - len(free)
+    nq, n_d = parts.n_q, parts.n_q - len(free)
     p, prm = ca.SX.sym("p", parts.n_p), ca.SX.sym("prm", 3 + n_d)
     g, J, w, w_arm, xi = parts.kinematics(p)
-    G, n, M, dep, low, W = qp_data_expr(J, xi, prm, free)
-    out = ca.vertcat(g, w, w_arm, ca.vec(J), xi, ca.vec(G), n, ca.vec(M), dep, low)
+    kin = ca.Function(f"{name}_kin", [p], [ca.vertcat(g, w, w_arm, ca.vec(J), xi)], {"cse": True})
+    Js, xis, Vs, Ws = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("V", 3, 3), ca.SX.sym("W", 3, nq)
+    G, n, M, dep, low, W = qp_data_expr(Js, xis, prm, free, svd=(Vs, [Ws[i, :] for i in range(3)]))
+    rest = ca.Function(f"{name}_qp", [Js, xis, Vs, Ws, prm], [ca.vertcat(ca.vec(G), n, ca.vec(M), dep, low)],
+                       {"cse": True})
+    sweep = _sweep_function(3, nq, f"{name}_sweep")
+    pm, prm_m = ca.MX.sym("p", parts.n_p), ca.MX.sym("prm", 3 + n_d)
+    head = kin(pm)
+    Jm, xim = ca.reshape(head[5:5 + 3 * nq], 3, nq), head[5 + 3 * nq:5 + 4 * nq]
+    Wm, Vm = Jm, ca.MX.eye(3)
+    for _ in range(SWEEPS):  # one generated sweep routine, called SWEEPS times
+        Wm, Vm = sweep(Wm, Vm)
+    out = ca.vertcat(head, rest(Jm, xim, Vm, Wm, prm_m))
     if rows:
-        return ca.Function(name, [p, prm], [out, ca.vec(W)], ["p", "prm"], ["out", "W"], {"cse": True})
-    return ca.Function(name, [p, prm], [out], ["p", "prm"], ["out"], {"cse": True})
+        return ca.Function(name, [pm, prm_m], [out, ca.vec(Wm)], ["p", "prm"], ["out", "W"])
+    return ca.Function(name, [pm, prm_m], [out], ["p", "prm"], ["out"])
 
 
 def qp_data_kernel(robot: Robot, free: tuple[int, ...], *, cache: str | Path | None = None) -> Kernel:
