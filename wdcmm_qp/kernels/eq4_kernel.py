@@ -55,7 +55,7 @@ from ..qp.eq4_certificate import (
     SOLVE_GAMMA,
     UNIT_ROUNDOFF,
 )
-from .linalg import RCOND
+from .linalg import RCOND, congruence_diag, gram
 
 #: Entries of the certificate's output.
 N_EQ4 = 5
@@ -123,13 +123,25 @@ def _certificate_function(nq: int, free: tuple[int, ...], name: str, *, damped: 
     smax2 = s2[0]
     for v in s2[1:]:
         smax2 = ca.fmax(smax2, v)
-    N = ca.SX.eye(nq)
     jp2 = ca.SX(0.0)  # ||J^+||_F^2, the sum of 1 / sigma_i^2 over the kept singular values
-    for i, w in enumerate(rows):
-        inv = ca.if_else(s2[i] > RCOND * RCOND * smax2, 1 / s2[i], 0.0)
-        jp2 += inv
-        N -= inv * (w.T @ w)
-    nxi = N @ xi
+    invs = []
+    for i in range(3):
+        invs.append(ca.if_else(s2[i] > RCOND * RCOND * smax2, 1 / s2[i], 0.0))
+        jp2 += invs[-1]
+    if damped:  # N_J only through N_J xi and ||N_J||_F = sqrt(nq - rank J): no nq x nq matrix
+        jpj_xi = ca.SX.zeros(nq, 1)  # J^+ J xi, as :func:`~.linalg.pinv_apply` forms it
+        for w, inv in zip(rows, invs, strict=True):
+            jpj_xi += w.T * (ca.dot(w.T, xi) * inv)
+        nxi = xi - jpj_xi
+        rank = sum((ca.if_else(inv > 0, 1.0, 0.0) for inv in invs), ca.SX(0.0))
+        nN = ca.sqrt(nq - rank)
+        N = ca.SX(nq, nq)  # not used (iz = 0, P = 0)
+    else:
+        N = ca.SX.eye(nq)
+        for w, inv in zip(rows, invs, strict=True):
+            N -= inv * (w.T @ w)
+        nxi = N @ xi
+        nN = ca.norm_fro(N)
     iz = 0.0 if damped else 1.0
     # N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
     P = ca.SX(nq, nq) if damped else N
@@ -142,8 +154,8 @@ def _certificate_function(nq: int, free: tuple[int, ...], name: str, *, damped: 
     side = ca.if_else(lb == ub, 2.0, up - lo * (1.0 - up))  # -1 lower, +1 upper, 2 fixed, 0 free
     m = ca.if_else(side == 0, 1.0, 0.0)
     # H_F = D A^T A D + (I - D): the metric of [A_F; I_fixed], eq. (4)'s own (unfloored)
-    H = J.T @ J + ca.diag(eta * eta * lam * lam) + P  # A^T A (N_J^T N_J = N_J)
-    HF = ca.diag(m) @ H @ ca.diag(m) + ca.diag(1.0 - m)
+    H = gram(J) + ca.diag(eta * eta * lam * lam) + P  # A^T A (N_J^T N_J = N_J)
+    HF = congruence_diag(m, H) + ca.diag(1.0 - m)
     Li, bad = _cholesky_inverse(HF)
     li2 = ca.sumsqr(Li)  # trace(H_F^{-1}) = ||L^{-1}||_F^2 >= 1 / sigma_min(A_F)^2
     hs = ca.sqrt(ca.norm_fro(HF))  # >= sigma_max(A_F)
@@ -174,7 +186,7 @@ def _certificate_function(nq: int, free: tuple[int, ...], name: str, *, damped: 
         dual = ca.fmax(dual, ca.if_else(one, ca.fmax(-side[i] * g[i], 0.0) / c2, 0.0))
         dual_noise = ca.fmax(dual_noise, ca.if_else(one, ca.dot(aA[:, i], rnoise) / c2, 0.0))
     # ||sum_ij |J_ij| |dx/dJ_ij| || <= the norms' bound (module docstring)
-    nJ, nN, li = ca.norm_fro(J), ca.norm_fro(N), ca.sqrt(li2)
+    nJ, li = ca.norm_fro(J), ca.sqrt(li2)
     x1n = ca.norm_2(x1)
     aLi = ca.fabs(Li)
     hr = m * (aLi.T @ (aLi @ (m * (ca.fabs(J).T @ ca.fabs(rp - J @ x)))))  # >= |H^+| |J|^T |r|

@@ -88,3 +88,26 @@ def ridge_apply(V: ca.SX, rows: list[ca.SX], c: ca.SX, eta: ca.SX) -> ca.SX:
     for i, w in enumerate(rows):
         z += w.T * (ca.dot(V[:, i], c) / (ca.dot(w, w) + eta * eta))
     return z
+
+
+def gram(M: ca.SX) -> ca.SX:
+    """``M^T M`` (k x k) with each entry (i, j), i <= j, formed once and mirrored (the products of
+    ``M.T @ M`` in the same order, so the same values to the bit, in about half the operations)."""
+    k = M.shape[1]
+    G = ca.SX(k, k)
+    for i in range(k):
+        for j in range(i, k):
+            G[i, j] = G[j, i] = ca.dot(M[:, i], M[:, j])
+    return G
+
+
+def congruence_diag(m: ca.SX, H: ca.SX) -> ca.SX:
+    """``diag(m) H diag(m)`` of a symmetric H (n x n) as ``ca.diag(m) @ H @ ca.diag(m)`` forms it,
+    entry (i, j), i <= j, once: ``(m_i H_ij) m_j``, mirrored (the same values where each m_i is 0 or 1)."""
+    n = H.shape[0]
+    X = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            X[i, j] = X[j, i] = (m[i] * H[i, j]) * m[j]
+    return X
+

@@ -36,7 +36,7 @@ from ..robot import Robot
 from .cache import Kernel
 from .closed_form import _damped
 from .functions import _load, _Parts
-from .linalg import RCOND, SWEEPS, pinv_apply, row_svd
+from .linalg import RCOND, SWEEPS, gram, pinv_apply, row_svd
 
 #: Dependence threshold of the undamped columns (as :func:`wdcmm_qp.qp.eq4.metric`).
 FREE_TOL = 1e-8
@@ -75,9 +75,12 @@ def _spectrum_low(M: ca.SX, c: ca.SX) -> ca.SX:
 
 
 def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...], *,
-                 svd: tuple[ca.SX, list[ca.SX]] | None = None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+                 svd: tuple[ca.SX, list[ca.SX]] | None = None, case: str | None = None
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """G, n, M, dep, low of the module docstring and the rows W (3 x nq) of J's Jacobi SVD
-    (``svd``: that SVD, ``(V, rows)`` of :func:`~.linalg.row_svd`, computed by the caller)."""
+    (``svd``: that SVD, ``(V, rows)`` of :func:`~.linalg.row_svd`, computed by the caller).
+    ``case``: ``"damped"`` (eta > 0) or ``"plain"`` (eta = 0) builds that case only; None both,
+    chosen by eta at run time."""
     nq = J.shape[1]
     nu, eta, lam_d = prm[0], prm[1], prm[2:-1]
     V, rows = row_svd(J) if svd is None else svd
@@ -86,20 +89,23 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...], *,
     for i in range(3):
         e = ca.SX.zeros(3, 1)
         e[i] = 1.0
-        jp_e, _ = pinv_apply(V, rows, e, ca.SX.zeros(nq, 1))
-        xd, fl = _damped(J, e, eta, lam_d, free)
-        cols.append(ca.if_else(damped, xd, jp_e))
+        jp_e = None if case == "damped" else pinv_apply(V, rows, e, ca.SX.zeros(nq, 1))[0]
+        xd, fl = (None, ca.SX(0.0)) if case == "plain" else _damped(J, e, eta, lam_d, free)
+        cols.append(xd if jp_e is None else jp_e if xd is None else ca.if_else(damped, xd, jp_e))
         flags.append(fl)
     _, jpj_xi = pinv_apply(V, rows, ca.SX.zeros(3, 1), xi)
     n = nu * (xi - jpj_xi)
-    M, free_dep, low = metric_expr(J, rows, prm, free)
-    dep = ca.if_else(damped, ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep)), 0.0)
+    M, free_dep, low = metric_expr(J, rows, prm, free, case=case)
+    dep_damped = ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep))
+    dep = {"damped": dep_damped, "plain": ca.SX(0.0)}.get(case or "", ca.if_else(damped, dep_damped, 0.0))
     return ca.horzcat(*cols), n, M, dep, low, ca.vertcat(*rows)
 
 
-def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...]) -> tuple[ca.SX, ca.SX, ca.SX]:
+def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...], *, case: str | None = None
+                ) -> tuple[ca.SX, ca.SX, ca.SX]:
     """M, the dependence flag of the undamped columns and ``low`` (module docstring) from J and the
-    rows of its Jacobi SVD (:func:`~.linalg.row_svd`); ``prm = [nu, eta, Lambda_D..., eta_floor]``."""
+    rows of its Jacobi SVD (:func:`~.linalg.row_svd`); ``prm = [nu, eta, Lambda_D..., eta_floor]``;
+    ``case`` as for :func:`qp_data_expr`."""
     nq = J.shape[1]
     eta, lam_d, floor = prm[1], prm[2:-1], prm[-1]
     damped = eta > 0
@@ -108,7 +114,10 @@ def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...]) 
     for k, i in enumerate(dmp):
         lam[i] = lam_d[k]
     e_eff = ca.fmax(eta, floor)
-    M_damped = J.T @ J + ca.diag((e_eff * lam) ** 2)
+    M_damped = gram(J) + ca.diag((e_eff * lam) ** 2)
+    low_damped = _spectrum_low(M_damped, floor * floor * ca.fmax(1.0, ca.trace(M_damped)))
+    if case == "damped":
+        return M_damped, _free_dependent(J, free), low_damped
     s2 = [ca.dot(w, w) for w in rows]
     smax2 = s2[0]
     for v in s2[1:]:
@@ -125,9 +134,9 @@ def metric_expr(J: ca.SX, rows: list[ca.SX], prm: ca.SX, free: tuple[int, ...]) 
     for w, v, keep in zip(rows, s2, keeps, strict=True):
         # (max(sigma^2, floor^2, c) - max(1, c)) v_i v_i^T with v_i = w_i / sigma_i
         M_plain += ca.if_else(keep, (ca.fmax(ca.fmax(v, floor * floor), c) - one) / v, 0.0) * (w.T @ w)
-    M = ca.if_else(damped, M_damped, M_plain)
-    low = ca.if_else(damped, _spectrum_low(M_damped, floor * floor * ca.fmax(1.0, ca.trace(M_damped))), 0.0)
-    return M, _free_dependent(J, free), low
+    if case == "plain":
+        return M_plain, _free_dependent(J, free), ca.SX(0.0)
+    return ca.if_else(damped, M_damped, M_plain), _free_dependent(J, free), ca.if_else(damped, low_damped, 0.0)
 
 
 def _sweep_function(m: int, k: int, name: str) -> ca.Function:
@@ -189,9 +198,12 @@ def qp_data_function(robot: Robot, free: tuple[int, ...], name: str, *, rows: bo
     g, J, w, w_arm, xi = parts.kinematics(p)
     kin = ca.Function(f"{name}_kin", [p], [ca.vertcat(g, w, w_arm, ca.vec(J), xi)], {"cse": True})
     Js, xis, Vs, Ws = ca.SX.sym("J", 3, nq), ca.SX.sym("xi", nq), ca.SX.sym("V", 3, 3), ca.SX.sym("W", 3, nq)
-    G, n, M, dep, low, W = qp_data_expr(Js, xis, prm, free, svd=(Vs, [Ws[i, :] for i in range(3)]))
-    rest = ca.Function(f"{name}_qp", [Js, xis, Vs, Ws, prm], [ca.vertcat(ca.vec(G), n, ca.vec(M), dep, low)],
-                       {"cse": True})
+    cases = []
+    for case in ("plain", "damped"):  # one generated function a case of eta; a call runs one
+        G, n, M, dep, low, W = qp_data_expr(Js, xis, prm, free, svd=(Vs, [Ws[i, :] for i in range(3)]), case=case)
+        cases.append(ca.Function(f"{name}_qp_{case}", [Js, xis, Vs, Ws, prm],
+                                 [ca.vertcat(ca.vec(G), n, ca.vec(M), dep, low)], {"cse": True}))
+    rest = ca.Function.conditional(f"{name}_qp", [cases[0]], cases[1])
     sweep = _sweep_function(3, nq, f"{name}_sweep")
     pm, prm_m = ca.MX.sym("p", parts.n_p), ca.MX.sym("prm", 3 + n_d)
     head = kin(pm)
@@ -199,7 +211,7 @@ def qp_data_function(robot: Robot, free: tuple[int, ...], name: str, *, rows: bo
     Wm, Vm = Jm, ca.MX.eye(3)
     for _ in range(SWEEPS):  # one generated sweep routine, called SWEEPS times
         Wm, Vm = sweep(Wm, Vm)
-    out = ca.vertcat(head, rest(Jm, xim, Vm, Wm, prm_m))
+    out = ca.vertcat(head, rest(ca.if_else(prm_m[1] > 0, 1.0, 0.0), Jm, xim, Vm, Wm, prm_m))
     if rows:
         return ca.Function(name, [pm, prm_m], [out, ca.vec(Wm)], ["p", "prm"], ["out", "W"])
     return ca.Function(name, [pm, prm_m], [out], ["p", "prm"], ["out"])
