@@ -31,6 +31,11 @@ decouple with unit rows), about nq^3 / 2 flops:
   ``1 / (1 - rel)^2`` (the rounding of the computed H^+ and G), plus ``(u cond)^2``;
 * ``dual`` as numpy computes it, ``dual_noise`` twice numpy's.
 
+For eta > 0, N_J is never formed: it enters only through ``N_J xi = xi - sum_i w_i (w_i . xi) /
+sigma_i^2`` over the kept rows w_i of J's Jacobi SVD (as the QP data forms it) and through
+``||N_J||_F = sqrt(nq - rank J)`` (an orthogonal projector's norm); for eta = 0 it is formed (it
+is the block P of A).
+
 A step is not settled (``sensitivity`` infinite) where the Cholesky factorization meets a pivot
 <= 0 or where ``rel > CHOL_LIMIT`` (cond(A_F) > 1.2e7 for nq = 8). With every coordinate at a bound
 nothing is solved (e = 0) and the multipliers decide. For eta > 0, P =
