@@ -5,8 +5,8 @@ lambda_p (r_d - g), lambda_p = 20 1/s), the 0.3 rad/s joint / 4 rad/s wheel box,
 
 * ours: ``wdcmm_qp.Controller(robot, Parameters(nu=6, eta=0.01), solver="daqp",
   limits=[VelocityLimit(wheel=4.0, joint=0.3)])``, one ``step_to`` a control step (one compiled
-  kernel call: kinematics, eq. (4) as a QP, DAQP, certificate); its state integrated outside the
-  timed interval.
+  kernel call, made from C by :mod:`wdcmm_qp.direct_call`: kinematics, eq. (4) as a QP, DAQP,
+  certificate); its state integrated outside the timed interval.
 * pink (``pin-pink``) and mink (``mink``), both in the ``peers`` extra, on the same problem
   (:mod:`wdcmm_qp.bench.pink_peer`, :mod:`wdcmm_qp.bench.mink_peer`): the arm's URDF on a planar
   base at the platform's point C (pink: a Pinocchio planar root joint; mink: the URDF through
