@@ -131,8 +131,8 @@ def test_other_paths_say_why(robot, monkeypatch):
         data = w.Controller(robot, solver="quadprog", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)])
         damped = w.Controller(robot, solver="daqp", damper=w.ManipulabilityDamper(),
                               limits=[w.VelocityLimit(wheel=4.0)])
-    assert data.path == "data" and damped.path == "numpy"  # the weighted QP with the damper has no kernel
-    assert sum(issubclass(g.category, KernelNotice) for g in got) == 2
+    assert data.path == "data" and damped.path == "kernel"  # the weighted QP with the damper: its own kernel
+    assert sum(issubclass(g.category, KernelNotice) for g in got) == 1
     p = np.r_[0.0, 0.0, 0.4, np.full(6, 0.3)]
     ref = w.Controller(robot, solver="daqp", limits=[w.VelocityLimit(wheel=4.0, joint=0.3)], compiled=False)
     a, b = data.step(p, np.r_[0.0, 0.0, p[3:]], [1.0, 0.5, 0.2]), ref.step(p, np.r_[0.0, 0.0, p[3:]], [1.0, 0.5, 0.2])

@@ -181,7 +181,11 @@ def test_a_nonzero_kernel_return_is_the_numpy_step(robot, kin, objective):
     p = TASK.initial_p(robot.n_arm)
     q = np.r_[0.0, 0.0, p[3:]]
     tan, fb = np.array([0.3, 0.1, 0.0]), np.array([0.02, 0.0, -0.01])
-    fast._engine._ret = lambda: 1
+    if objective == "tracking_first":  # the buffer call (the direct call returns None itself), its return simulated
+        fast._engine._fast = None
+        fast._engine.last_return = lambda: 1
+    else:
+        fast._engine._ret = lambda: 1
     if objective == "tracking_first":
         a, b = fast.step(p, q, tan + fb), slow.step(p, q, tan + fb)
     else:

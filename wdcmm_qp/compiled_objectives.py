@@ -1,11 +1,15 @@
-"""The compiled engines of the tracking-first and time-scaled objectives behind
-:class:`~wdcmm_qp.controller.Controller`: one kernel call a step, as :class:`~.compiled_step.KernelEngine`.
+"""The compiled engines of the tracking-first and time-scaled objectives, and of the weighted one with
+the damper, behind :class:`~wdcmm_qp.controller.Controller`: one kernel call a step, as
+:class:`~.compiled_step.KernelEngine`.
 
 * ``tracking_first`` (with or without the damper and the tracking tolerance): the ``tf_step``
   kernel of :mod:`wdcmm_qp.kernels.priority_kernel` (kinematics, the QP data of paper eq. (4),
   the box, the damper row, both DAQP stages and their certificates). It has the ``qp_step``
   kernel's inputs, so :class:`PriorityEngine` is a :class:`~.compiled_step.KernelEngine` whose
   parameter vector follows the damper.
+* ``weighted`` with the damper: the ``qpd_step`` kernel of :mod:`wdcmm_qp.kernels.damper_kernel`
+  (the ``qp_step`` kernel's inputs and one DAQP solve with the damper's row), as
+  :class:`WeightedDamperEngine`;
 * ``time_scaled``: the ``ts_fb_step`` kernel of :mod:`wdcmm_qp.kernels.ts_kernel` (the progress
   and WDCMM stages), given the path's tangent [m/s] and the feedback ``lambda_p (r_d - g)`` [m/s]
   as :meth:`~wdcmm_qp.qp.priority_law.TimeScaledLaw.step` takes them.
@@ -60,23 +64,32 @@ class _DamperSync:
             self.target[self.index] = _target(d, d.w_arm0)
 
 
-class PriorityEngine(KernelEngine):
-    """The ``tf_step`` kernel in place (module docstring); rows ``[g, w, w_arm, qdot, info, flag]``."""
+class _DamperEngine(KernelEngine):
+    """A :class:`KernelEngine` whose kernel takes the damper's target as its parameters' last entry."""
 
     batch = False
 
-    def __init__(self, kernel: Any, law: Any, form: Formulation, robot: Robot, kin: Kinematics) -> None:
-        from .kernels.priority_run import tf_prm
-
-        super().__init__(kernel, tf_prm(law, form, robot.n_q, 0.0), robot.n_q, qp=(law, form))
+    def __init__(self, kernel: Any, prm: np.ndarray, law: Any, form: Formulation, robot: Robot,
+                 kin: Kinematics) -> None:
+        super().__init__(kernel, prm, robot.n_q, qp=(law, form))
         self._sync = _DamperSync(law.damper, kin, self._prm, self._prm.size - 1)
-        self._ret = self._call._buf.ret
 
     def step(self, p: Any, q: Any, rdot: Any, r_d: Any, qdot_prev: np.ndarray | None) -> np.ndarray | None:
         p = exact(p, self._p.size)
         self._sync(p)
+        if self._fast is not None:
+            return self._fast.step(p, q, rdot, r_d, qdot_prev)  # type: ignore[no-any-return]
         raw = super().step(p, q, rdot, r_d, qdot_prev)
-        return None if self._ret() != 0 else raw  # a DAQP status other than optimal: numpy's step
+        return None if self.last_return() != 0 else raw  # a DAQP status other than optimal: numpy's step
+
+
+class PriorityEngine(_DamperEngine):
+    """The ``tf_step`` kernel in place (module docstring); rows ``[g, w, w_arm, qdot, info, flag]``."""
+
+    def __init__(self, kernel: Any, law: Any, form: Formulation, robot: Robot, kin: Kinematics) -> None:
+        from .kernels.priority_run import tf_prm
+
+        super().__init__(kernel, tf_prm(law, form, robot.n_q, 0.0), law, form, robot, kin)
 
     def info(self, raw: np.ndarray, n_q: int) -> dict[str, Any]:
         """The step facts of a row, keyed as :class:`~wdcmm_qp.qp.priority_law.TrackingFirstLaw`'s ``last_info``."""
@@ -85,6 +98,24 @@ class PriorityEngine(KernelEngine):
                 "solver_success": 1.0, **_UNTIMED, "bound_violation": float(o[1]), "cert_stationarity": float(o[2]),
                 "cert_eq4_distance": float(o[3]), "cert_ok": 1.0, "cert_row_violation": float(o[4]),
                 "fallback_used": 0.0, "box_relaxed": 0.0, "tracking_loss": float(o[5])}
+
+
+class WeightedDamperEngine(_DamperEngine):
+    """The ``qpd_step`` kernel in place (:mod:`wdcmm_qp.kernels.damper_kernel`: the weighted QP
+    with the damper's row); rows ``[g, w, w_arm, qdot, info, rows, flag]``."""
+
+    def __init__(self, kernel: Any, law: Any, form: Formulation, robot: Robot, kin: Kinematics) -> None:
+        from .kernels.damper_kernel import qpd_prm
+
+        super().__init__(kernel, qpd_prm(law, form, robot.n_q, 0.0), law, form, robot, kin)
+
+    def info(self, raw: np.ndarray, n_q: int) -> dict[str, Any]:
+        """The step facts of a row, keyed as :class:`~wdcmm_qp.qp.law.QPLaw`'s ``last_info``."""
+        from .compiled_step import kernel_info
+
+        info = kernel_info(raw, n_q, True)
+        info["cert_row_violation"] = float(raw[5 + n_q + 6])
+        return info
 
 
 class TimeScaledEngine:
@@ -164,11 +195,18 @@ def objective_engine(robot: Robot, form: Formulation, law: Any, kin: Kinematics)
     from .kernels.closed_form import structure
 
     objective = qp_objective(form)
-    if objective == "weighted":
+    if objective == "weighted" and law.damper is None:
         return qp_engine(robot, form, law)
     if law.solver_name != "daqp":
         return None, f"the compiled {objective} step solves with DAQP, not {law.solver_name!r}"
     free, _ = structure(form, robot.n_q)
+    if objective == "weighted":
+        from .kernels.damper_kernel import qpd_kernel
+
+        kernel = qpd_kernel(robot, free, law.backend.settings)
+        if kernel is None or not kernel.compiled:
+            return None, "no compiled weighted-QP-with-damper kernel (no C compiler, or CasADi ships no DAQP)"
+        return WeightedDamperEngine(kernel, law, form, robot, kin), ""
     if objective == "tracking_first":
         from .kernels.priority_kernel import tf_kernel
 

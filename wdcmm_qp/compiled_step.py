@@ -74,8 +74,7 @@ class KernelEngine:
             self._step, self._step0 = step.copy(), step0
             self._free_start = not np.array_equal(step0, step)
         self._fast: Any = None
-        if type(self) is KernelEngine:  # a subclass's own step keeps the numpy path to the kernel
-            self._direct_call(qp is not None)
+        self._direct_call(qp is not None)
 
     def _direct_call(self, qp: bool) -> None:
         """Route :meth:`step` to the C extension of :mod:`wdcmm_qp.direct_call` where it builds
@@ -93,7 +92,8 @@ class KernelEngine:
                            convert=self._convert)
         if fast is not None:
             self._fast = fast
-            self.step = fast.step  # type: ignore[method-assign]
+            if type(self) is KernelEngine:  # a subclass's step calls ``_fast`` itself
+                self.step = fast.step  # type: ignore[method-assign]
 
     def last_return(self) -> int:
         """The return code of the last kernel call (nonzero: it stopped early, e.g. a DAQP status

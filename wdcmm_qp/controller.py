@@ -13,10 +13,10 @@ For a user who runs their own loop (a real robot, another simulator) instead of
     step.qdot, step.certified, step.info     # [rad/s], bool, the step's solver facts and certificate
     w.Controller(robot, law="wdcmm")         # a closed form (paper eq. (4)), the same methods
 
-The QP of every objective solved by DAQP (the weighted one without a damper; tracking-first and
-time-scaled with or without it), and every closed form, step through one call of a compiled kernel
-(generated C, compiled once and cached); the weighted QP with a damper and other solvers step in
-numpy or on the compiled step data (see :class:`Controller`). Each limit object gives its own box on
+The QP of every objective solved by DAQP (weighted, tracking-first and time-scaled, each with or
+without the damper), and every closed form, step through one call of a compiled kernel (generated
+C, compiled once and cached, called from C by :mod:`wdcmm_qp.direct_call`); other solvers step on
+the compiled step data (see :class:`Controller`). Each limit object gives its own box on
 qdot from (q, dt, qdot_prev) with :meth:`box`; the controller intersects them
 (:class:`~wdcmm_qp.qp.limits.LimitSet`, with its rule for conflicting limits). The controller is
 the law the simulator uses, built from the same validated tables, so the two give the same steps.
@@ -114,10 +114,10 @@ class Controller:
     """Paper eq. (4) as a QP (any objective), or a closed form, one call per control step (module docstring).
 
     The step is one call of a compiled kernel (generated C, cached; :mod:`wdcmm_qp.compiled_step`,
-    :mod:`wdcmm_qp.compiled_objectives`) wherever one applies: the ``weighted`` objective without
-    a damper, ``tracking_first`` and ``time_scaled`` with or without one, each solved by DAQP, and
-    every closed form. Elsewhere (the weighted QP with a damper, another solver, no C compiler, or
-    ``compiled=False``) it is the numpy QP law of the simulator; a one-line
+    :mod:`wdcmm_qp.compiled_objectives`) wherever one applies: the ``weighted``, ``tracking_first``
+    and ``time_scaled`` objectives with or without a damper, each solved by DAQP, and every closed
+    form. Elsewhere (another solver, no C compiler, or ``compiled=False``) it is the numpy QP law of
+    the simulator (on the compiled step data for another solver of the weighted QP without a damper); a one-line
     :class:`~wdcmm_qp.kernels.KernelNotice` says why when a compiled step was asked. A step the
     kernel does not settle (a degenerate state, an empty box, a failed certificate, a non-finite
     input) is taken by the numpy law, which raises or falls back by its policy. :attr:`path` is

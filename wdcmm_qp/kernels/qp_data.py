@@ -85,13 +85,18 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...], *,
     nu, eta, lam_d = prm[0], prm[1], prm[2:-1]
     V, rows = row_svd(J) if svd is None else svd
     damped = eta > 0
-    cols, flags = [], []
+    cols: list[ca.SX] = []
+    flags = []
     for i in range(3):
         e = ca.SX.zeros(3, 1)
         e[i] = 1.0
-        jp_e = None if case == "damped" else pinv_apply(V, rows, e, ca.SX.zeros(nq, 1))[0]
-        xd, fl = (None, ca.SX(0.0)) if case == "plain" else _damped(J, e, eta, lam_d, free)
-        cols.append(xd if jp_e is None else jp_e if xd is None else ca.if_else(damped, xd, jp_e))
+        fl = ca.SX(0.0)
+        if case != "damped":
+            jp_e, _ = pinv_apply(V, rows, e, ca.SX.zeros(nq, 1))
+            cols.append(jp_e)
+        if case != "plain":
+            xd, fl = _damped(J, e, eta, lam_d, free)
+            cols.append(xd if case == "damped" else ca.if_else(damped, xd, cols.pop()))
         flags.append(fl)
     _, jpj_xi = pinv_apply(V, rows, ca.SX.zeros(3, 1), xi)
     n = nu * (xi - jpj_xi)
