@@ -41,8 +41,7 @@ from ..robot import Robot
 from .cache import Kernel
 from .eq4_kernel import eq4_certificate_function, settled
 from .priority_kernel import _touched, _xi_arm_function, stage_options
-from .qp_data import qp_data_function
-from .qp_kernel import BIG, _box, _floor_switch, _unsettled, lim_size, loop_inputs, memo_kernel
+from .qp_kernel import BIG, _box, _unsettled, lim_size, loop_inputs, memo_kernel, step_data
 from .stage_qp import stage_function
 
 #: Entries of ``prm`` after ``qp_step``'s.
@@ -55,8 +54,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     """The ``qpd_step`` function of the module docstring."""
     nq, n = robot.n_q, robot.n_arm
     n_d = nq - len(free)
-    data = qp_data_function(robot, free, f"{name}_data", rows=True)
-    floor = _floor_switch(robot, free, f"{name}_floor")
+    data = step_data(robot, free, name)
     xi_arm_f = _xi_arm_function(robot, f"{name}_xiarm")
     stage = stage_function(nq, 1, settings, f"{name}_qp")
     cert4 = eq4_certificate_function(nq, free, f"{name}_eq4")
@@ -64,15 +62,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     prm, lim, prev = ca.MX.sym("prm", 5 + n_d + N_EXTRA), ca.MX.sym("lim", lim_size(nq)), ca.MX.sym("prev", nq)
     law_prm = prm[2:5 + n_d]
     row_tol, gain, target = prm[5 + n_d], prm[6 + n_d], prm[7 + n_d]
-    out, W = data(p, law_prm)
-    o = 5 + 4 * nq
-    g, w, w_arm = out[0:3], out[3], out[4]
-    J = ca.reshape(out[5:5 + 3 * nq], 3, nq)
-    xi = out[5 + 3 * nq:5 + 4 * nq]
-    G = ca.reshape(out[o:o + 3 * nq], nq, 3)
-    nvec = out[o + 3 * nq:o + 4 * nq]
-    M = floor(out[-1] != 0, J, law_prm, ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq))
-    degenerate = out[-2]
+    g, w, w_arm, J, xi, G, nvec, M, degenerate, W = data(p, law_prm)
     rp = ref[3:6] + prm[0] * (ref[0:3] - g)
     x4 = ca.mtimes(G, rp) + nvec
     lb, ub = _box(p[3:], lim, prev, nq)
@@ -86,7 +76,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, rows <= row_tol),
                       ca.logic_and(stat <= prm[1], ca.logic_or(touched, dist <= EQ4_TOL)))
     row_active = v <= lc + ROW_ACTIVE_TOL * (1.0 + ca.fabs(v))
-    e4 = cert4(J, ca.reshape(W, 3, nq), xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), law_prm)
+    e4 = cert4(J, W, xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), law_prm)
     ok = ca.logic_and(ok, ca.logic_or(row_active, settled(e4)))
     inside = ca.logic_and(ca.logic_and(ca.mmin(x4 - lb) >= 0, ca.mmin(ub - x4) >= 0), lc <= 0)
     bad = _unsettled(ca.mmax(lb - ub) > 0, p, ref, prev, x4, ca.vec(M), a, qdot, ca.vertcat(lc))

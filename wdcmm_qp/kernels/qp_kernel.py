@@ -89,6 +89,25 @@ def _floor_switch(robot: Robot, free: tuple[int, ...], name: str) -> ca.Function
     return ca.Function.conditional(name, [keep], fl)
 
 
+def step_data(robot: Robot, free: tuple[int, ...], name: str) -> Callable[[ca.MX, ca.MX], tuple[ca.MX, ...]]:
+    """``(p, law_prm) -> (g, w, w_arm, J, xi, G, n, M, degenerate, W)``: the QP data at p
+    (:func:`~.qp_data.qp_data_function` with J's SVD rows W, 3 x nq) unpacked, M floored only
+    where the data's ``low`` flag says it may need to be (:func:`_floor_switch`)."""
+    nq = robot.n_q
+    data = qp_data_function(robot, free, f"{name}_data", rows=True)
+    floor = _floor_switch(robot, free, f"{name}_floor")
+
+    def call(p: ca.MX, law_prm: ca.MX) -> tuple[ca.MX, ...]:
+        out, W = data(p, law_prm)
+        o = 5 + 4 * nq
+        J = ca.reshape(out[5:5 + 3 * nq], 3, nq)
+        M = floor(out[-1] != 0, J, law_prm, ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq))
+        return (out[0:3], out[3], out[4], J, out[5 + 3 * nq:5 + 4 * nq], ca.reshape(out[o:o + 3 * nq], nq, 3),
+                out[o + 3 * nq:o + 4 * nq], M, out[-2], ca.reshape(W, 3, nq))
+
+    return call
+
+
 def _box(th: ca.MX, lim: ca.MX, prev: ca.MX, nq: int) -> tuple[ca.MX, ca.MX]:
     """(lb, ub) of the limits at the joint angles th and the previous velocity (the operations of
     :meth:`.qp_step.FastBox.__call__`; ``lim`` as in the module docstring)."""
@@ -136,23 +155,14 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     """The ``qp_step`` function of the module docstring."""
     nq, n = robot.n_q, robot.n_arm
     n_d = nq - len(free)
-    data = qp_data_function(robot, free, f"{name}_data", rows=True)
-    floor = _floor_switch(robot, free, f"{name}_floor")
+    data = step_data(robot, free, name)
     cert = certificate_function(nq, f"{name}_cert")
     cert4 = eq4_certificate_function(nq, free, f"{name}_eq4")
     solver = ca.conic(f"{name}_daqp", "daqp", {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity(0, nq)},
                       {"daqp": daqp_options(settings), "error_on_fail": False})
     p, ref = ca.MX.sym("p", 3 + n), ca.MX.sym("ref", 6)
     prm, lim, prev = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq)), ca.MX.sym("prev", nq)
-    out, W = data(p, prm[2:])
-    o = 5 + 4 * nq
-    g, w, w_arm = out[0:3], out[3], out[4]
-    G = ca.reshape(out[o:o + 3 * nq], nq, 3)
-    nvec = out[o + 3 * nq:o + 4 * nq]
-    M = ca.reshape(out[o + 4 * nq:o + 4 * nq + nq * nq], nq, nq)
-    J = ca.reshape(out[5:5 + 3 * nq], 3, nq)
-    M = floor(out[-1] != 0, J, prm[2:], M)  # floored only where it may need to be
-    degenerate = out[-2]
+    g, w, w_arm, J, xi, G, nvec, M, degenerate, W = data(p, prm[2:])
     rp = ref[3:6] + prm[0] * (ref[0:3] - g)
     x4 = ca.mtimes(G, rp) + nvec
     lb, ub = _box(p[3:], lim, prev, nq)
@@ -167,8 +177,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= prm[1]),
                       ca.logic_or(touched != 0, dist <= EQ4_TOL))
     # eq. (4) itself (:mod:`.eq4_kernel`): a step it does not settle goes to the law in Python
-    xi = out[5 + 3 * nq:5 + 4 * nq]
-    e4 = cert4(J, ca.reshape(W, 3, nq), xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), prm[2:])
+    e4 = cert4(J, W, xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), prm[2:])
     ok = ca.logic_and(ok, settled(e4))
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     empty = ca.mmax(lb - ub) > 0
