@@ -7,7 +7,8 @@ trajectory's breakpoints exactly as the Python loop splits them (:func:`schedule
 the first non-finite velocity (status 1; a recorded step whose own velocity is non-finite is not
 recorded, as in the Python loop), non-finite state (status 2) or degenerate-state flag (status 3:
 the caller re-runs the trajectory on the SVD law). The references ``[r_d, rdot_d]`` are evaluated
-in Python beforehand (the trajectory is a Python object).
+in Python beforehand (the trajectory is a Python object), at all sub-steps in one call where the
+reference has a batch form (:mod:`wdcmm_qp.trajectories.batch`).
 
 Without a compiled library (no compiler) the same loop runs in Python over the graph step.
 """
@@ -101,14 +102,33 @@ def schedule(ref: Callable[..., tuple[np.ndarray, np.ndarray]], times: list[floa
     """The sub-steps of the Python RK4 loop: step k from ``times[k]`` to ``times[k + 1]``, split at
     the breakpoints ``inner[k]``; references evaluated as that loop does (``ref(a, 1)``,
     ``ref(a + h/2)``, ``ref(b, -1)``; the right- and left-hand values are shared at a time that
-    is no breakpoint and not the end)."""
+    is no breakpoint and not the end). A reference with ``many`` (:meth:`~wdcmm_qp.trajectories.Reference.many`)
+    is evaluated at every sub-step's times in one call, to the same values."""
     n = len(times) - 1
-    knots: list[tuple[float, float, int]] = []
-    for k in range(n):
-        pts = [times[k], *inner.get(k, ()), times[k + 1]]
-        for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
-            knots.append((a, b, k if i == 0 else -1))
+    tt = np.asarray(times, dtype=float)
+    A, B, rows = tt[:-1], tt[1:], np.arange(n, dtype=np.int64)  # sub-step k: step k, when no breakpoint splits it
+    if any(inner.get(k) for k in range(n)):
+        knots: list[tuple[float, float, int]] = []
+        for k in range(n):
+            pts = [times[k], *inner.get(k, ()), times[k + 1]]
+            for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
+                knots.append((a, b, k if i == 0 else -1))
+        A, B = (np.array([kn[i] for kn in knots], dtype=float) for i in (0, 1))
+        rows = np.array([kn[2] for kn in knots], dtype=np.int64)
     jumps = {*breakpoints, times[-1]}
+    S = len(A)
+    many = getattr(ref, "many", None)
+    if many is not None:
+        H = np.r_[B - A, 0.0]
+        ROW = np.r_[rows, n]
+        end_side = np.where(np.isin(B, np.array(sorted(jumps), dtype=float)), -1, 1)
+        ones = np.ones(S, dtype=np.int64)
+        r, v = many(np.r_[A, A + (B - A) / 2, B, times[-1]], np.r_[ones, ones, end_side, 1])
+        rv = np.hstack([r, v])  # (3 S + 1, 6): the starts, the middles, the ends, the end of the run
+        REF = np.empty((S + 1, 18))
+        REF[:S, 0:6], REF[:S, 6:12], REF[:S, 12:18] = rv[:S], rv[S:2 * S], rv[2 * S:3 * S]
+        REF[S] = np.tile(rv[3 * S], 3)
+        return Schedule(H, REF, ROW, n + 1)
     cache: dict[tuple[float, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def at(t: float, side: int) -> tuple[np.ndarray, np.ndarray]:
@@ -118,10 +138,9 @@ def schedule(ref: Callable[..., tuple[np.ndarray, np.ndarray]], times: list[floa
             v = cache[key] = ref(t, key[1])
         return v
 
-    S = len(knots)
     H, ROW = np.zeros(S + 1), np.full(S + 1, -1, dtype=np.int64)
     parts = []
-    for j, (a, b, row) in enumerate(knots):
+    for j, (a, b, row) in enumerate(zip(A.tolist(), B.tolist(), rows.tolist(), strict=True)):
         h = b - a
         H[j], ROW[j] = h, row
         parts.append(at(a, 1) + ref(a + h / 2) + at(b, -1))

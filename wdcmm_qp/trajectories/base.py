@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..infra.suggest import did_you_mean
+from .batch import BatchEvaluator
 
 Evaluator = Callable[[float, int], tuple[np.ndarray, np.ndarray]]
 """``(t, side) -> (r_d [m], v_d [m/s])`` on [0, D], ``side`` choosing the limit at a breakpoint."""
@@ -95,8 +96,10 @@ class Reference:
 
     def __init__(self, evaluate: Evaluator, duration: float, *, breakpoints: tuple[float, ...] = (),
                  has_path: bool = True, accelerate: Accelerator | None = None,
-                 acceleration_breakpoints: tuple[float, ...] = ()) -> None:
+                 acceleration_breakpoints: tuple[float, ...] = (),
+                 evaluate_many: BatchEvaluator | None = None) -> None:
         self._evaluate = evaluate
+        self._evaluate_many = evaluate_many
         self.duration = float(duration)
         self.breakpoints = tuple(sorted({float(b) for b in breakpoints if 0.0 < b < duration}))
         self.has_path = has_path
@@ -111,6 +114,26 @@ class Reference:
         if t > self.duration or (t == self.duration and side > 0):
             return self._evaluate(self.duration, -1)[0], np.zeros(3)
         return self._evaluate(t, side)
+
+    def many(self, t: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """r_d (N, 3) [m] and v_d (N, 3) [m/s] at the times t (N,) [s] with the sides ``side`` (N,):
+        the values of ``self(t[i], side[i])``, from the trajectory's batch evaluator where it has one
+        (:mod:`.batch`), else one call per time."""
+        t, side = np.asarray(t, dtype=float), np.asarray(side)
+        if self._evaluate_many is None:
+            rv = [self(ti, si) for ti, si in zip(t.tolist(), side.tolist(), strict=True)]
+            return (np.array([r for r, _ in rv], dtype=float).reshape(-1, 3),
+                    np.array([v for _, v in rv], dtype=float).reshape(-1, 3))
+        D = self.duration
+        before = (t < 0.0) | ((t == 0.0) & (side < 0))
+        after = ~before & ((t > D) | ((t == D) & (side > 0)))
+        inside = ~(before | after)  # outside [0, D] the ends at rest, as __call__ holds them
+        r, v = np.empty((t.size, 3)), np.zeros((t.size, 3))
+        if inside.any():
+            r[inside], v[inside] = self._evaluate_many(t[inside], side[inside])
+        r[before] = self._evaluate(0.0, 1)[0]
+        r[after] = self._evaluate(D, -1)[0]
+        return r, v
 
     def acceleration(self, t: float, side: int = 1) -> np.ndarray:
         """Desired acceleration r_d''(t) [m/s^2] (``side``: limit at a jump; zero outside [0, D]).
@@ -219,6 +242,11 @@ class Trajectory:
         """``(t, side) -> a_d`` on [0, D] [m/s^2], or None: the reference differentiates its velocity."""
         return None
 
+    def _batch_evaluator(self, r0: np.ndarray) -> BatchEvaluator | None:
+        """The evaluator of many times at once (:mod:`.batch`), or None: :meth:`Reference.many` calls
+        the evaluator once per time."""
+        return None
+
     def reference(self, r0: np.ndarray) -> Reference:
         """The desired motion anchored at the initial end-effector position r0 [m].
 
@@ -227,7 +255,8 @@ class Trajectory:
         """
         r0 = np.array(r0, dtype=float).reshape(3)
         return Reference(self._evaluator(r0), self.duration, breakpoints=self.breakpoints,
-                         accelerate=self._accelerator(r0), acceleration_breakpoints=self.acceleration_breakpoints)
+                         accelerate=self._accelerator(r0), acceleration_breakpoints=self.acceleration_breakpoints,
+                         evaluate_many=self._batch_evaluator(r0))
 
     def path(self, tau: float, r0: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """``self.reference(r0).path(tau, side)``: point [m] and tangent [m/s] at nominal time tau [s]."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..infra.suggest import checked_keywords
 from .base import Accelerator, Evaluator, Trajectory, check_choice, check_number
+from .batch import BatchEvaluator, circle_many
 from .polyline import TIMINGS, Polyline
 from .timing import check_scaling, time_scaling, time_scaling_acceleration
 
@@ -108,6 +109,11 @@ class CircleTrajectory(Trajectory):
 
         return ev
 
+    def _batch_evaluator(self, r0: np.ndarray) -> BatchEvaluator:
+        _, u, w = self.frame()
+        turn = 2 * math.pi if self.sense == "ccw" else -2 * math.pi
+        return circle_many(r0, u, w, self.radius, turn, self.duration, self.scaling)
+
     def _accelerator(self, r0: np.ndarray) -> Accelerator:
         """``r_d'' = R a'' (cos a w - sin a u) - R a'^2 (cos a u + sin a w)`` [m/s^2]."""
         R, D, sc = self.radius, self.duration, self.scaling
@@ -177,6 +183,9 @@ class VTrajectory(Trajectory):
 
     def _evaluator(self, r0: np.ndarray) -> Evaluator:
         return self.polyline(r0)
+
+    def _batch_evaluator(self, r0: np.ndarray) -> BatchEvaluator:
+        return self.polyline(r0).many
 
     def _accelerator(self, r0: np.ndarray) -> Accelerator:
         return self.polyline(r0).acceleration

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .base import velocity_jumps
+from .batch import polyline_many
 from .timing import inverse_time_scaling, time_scaling, time_scaling_acceleration
 
 TIMINGS = ("stop", "corners")
@@ -68,6 +69,12 @@ class Polyline:
         s, sd = time_scaling(self.scaling, t, self.duration, side)
         arc = s * self.cum[-1] - self.cum[k]
         return self.points[k] + arc * self.units[k], sd * self.cum[-1] * self.units[k]
+
+    def many(self, t: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """r_d (N, 3) [m] and v_d (N, 3) [m/s] at the times t (N,) with sides ``side`` (N,): the values
+        of the one-time calls (:mod:`.batch`)."""
+        return polyline_many(self.points, self.legs, self.units, self.cum, self.knots, self.timing,
+                             self.duration, self.scaling)(np.asarray(t, dtype=float), np.asarray(side))
 
     def acceleration(self, t: float, side: int = 1) -> np.ndarray:
         """r_d''(t) [m/s^2]: ``s'' P_k P_k+1`` (``"stop"``), ``s'' L u_k`` (``"corners"``)."""
