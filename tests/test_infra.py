@@ -13,7 +13,7 @@ import pytest
 from wdcmm_qp.errors import OutputError
 from wdcmm_qp.infra.files import atomic_write_text, json_text, to_jsonable, write_json
 from wdcmm_qp.infra.numbers import fmt_number, fmt_percent
-from wdcmm_qp.infra.parallel import START_METHOD, InlineExecutor, process_pool
+from wdcmm_qp.infra.parallel import PRELOAD, START_METHOD, InlineExecutor, process_pool
 
 
 def test_to_jsonable_numpy_paths_and_nonfinite() -> None:
@@ -118,3 +118,22 @@ def test_outputs_get_the_usual_file_mode_not_mkstemps_0600(tmp_path) -> None:
     finally:
         os.umask(old)
     assert stat.S_IMODE(os.stat(tmp_path / "a.json").st_mode) == 0o644
+
+
+@pytest.mark.parametrize(("common", "expected"), [(True, (*PRELOAD, "json")), (False, ("json", "wdcmm_qp.simulator"))])
+def test_fork_server_preload_with_or_without_the_common_modules(monkeypatch, common, expected) -> None:
+    """``common=False`` preloads exactly the given modules (a command whose workers need less)."""
+    from wdcmm_qp.infra import parallel
+
+    got: list[list[str]] = []
+
+    class Ctx:
+        def set_forkserver_preload(self, mods: list[str]) -> None:
+            got.append(list(mods))
+
+    monkeypatch.setattr(parallel, "START_METHOD", "forkserver")
+    monkeypatch.setattr(parallel, "_CTX", Ctx())
+    monkeypatch.setattr(parallel, "_server_started", lambda: False)
+    extra = ("json", "wdcmm_qp.simulator") if not common else ("json", *PRELOAD[:1])
+    parallel.mp_context(extra, common=common)
+    assert got == [list(expected)]

@@ -33,7 +33,7 @@ def _short(text: str, width: int) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-WORKER_PRELOAD = ("wdcmm_qp.paper.jobs",)
+WORKER_PRELOAD = ("wdcmm_qp.simulator", "wdcmm_qp.paper.jobs")
 """What the fork server imports for the workers: :data:`wdcmm_qp.paper.reproduce.PRELOAD` (written out
 here: the paper package is not imported yet when the server starts)."""
 
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from ..infra.parallel import available_cores, start_workers
 
     # the fork server's imports run while this process imports the library and checks the inputs
-    start_workers(args.jobs if args.jobs is not None else available_cores(), WORKER_PRELOAD)
+    start_workers(args.jobs if args.jobs is not None else available_cores(), WORKER_PRELOAD, common=False)
     from ..infra.files import check_out_dir
     from ..paper import reproduce
     from ..paper.readings import DEFAULT_READING, get_reading

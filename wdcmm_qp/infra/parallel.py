@@ -43,17 +43,19 @@ MAIN_GUARD_HINT = ('a script that starts worker processes must start them under 
 _CTX: BaseContext | None = None
 
 
-def mp_context(preload: tuple[str, ...] = ()) -> BaseContext:
+def mp_context(preload: tuple[str, ...] = (), *, common: bool = True) -> BaseContext:
     """The multiprocessing context of :data:`START_METHOD` (fork server preloaded with :data:`PRELOAD`).
 
     ``preload``: more modules for the fork server to import, if it has not started yet (a started
-    server keeps what it has; a worker imports whatever else it needs itself).
+    server keeps what it has; a worker imports whatever else it needs itself). ``common=False``:
+    ``preload`` only, without :data:`PRELOAD` (workers that need less start sooner).
     """
     global _CTX
     if _CTX is None:
         _CTX = multiprocessing.get_context(START_METHOD)
     if START_METHOD == "forkserver" and not _server_started():
-        _CTX.set_forkserver_preload([*PRELOAD, *(m for m in preload if m not in PRELOAD)])  # type: ignore[attr-defined]
+        base = PRELOAD if common else ()
+        _CTX.set_forkserver_preload([*base, *(m for m in preload if m not in base)])  # type: ignore[attr-defined]
     return _CTX
 
 
@@ -63,16 +65,16 @@ def _server_started() -> bool:
     return getattr(forkserver._forkserver, "_forkserver_pid", None) is not None
 
 
-def start_workers(workers: int, preload: tuple[str, ...] = ()) -> None:
+def start_workers(workers: int, preload: tuple[str, ...] = (), *, common: bool = True) -> None:
     """Start the fork server now (it imports its modules while the caller goes on), if ``workers > 1``.
 
     The first pool's workers are then forked from a server that is already (being) prepared, instead
-    of the pool's first job waiting for its imports.
+    of the pool's first job waiting for its imports. ``preload``, ``common``: see :func:`mp_context`.
     """
     if workers > 1 and START_METHOD == "forkserver":
         from multiprocessing import forkserver
 
-        mp_context(preload)
+        mp_context(preload, common=common)
         forkserver.ensure_running()
 
 

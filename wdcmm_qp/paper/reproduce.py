@@ -75,10 +75,11 @@ longest jobs, the short ones last."""
 FIGURE_WORKER = 1
 """The worker that draws every figure (it alone imports matplotlib); the others make the runs first."""
 
-PRELOAD = ("wdcmm_qp.paper.jobs",)
-"""Imported once by the fork server for every worker (besides :data:`wdcmm_qp.infra.parallel.PRELOAD`);
-what only some jobs need (scipy's integrators, matplotlib) each worker imports itself, while the
-other works."""
+PRELOAD = ("wdcmm_qp.simulator", "wdcmm_qp.paper.jobs")
+"""Imported once by the fork server for every worker, and only these (not
+:data:`wdcmm_qp.infra.parallel.PRELOAD`: the runs are closed-form laws, no QP solver; the server
+is ready sooner); what only some jobs need (scipy's integrators, matplotlib) each worker imports
+itself, while the other works."""
 
 
 @dataclass
@@ -220,7 +221,7 @@ def reproduce(
     names = [reading, *[n for n in (READINGS if compare is None else compare) if n != reading]]
     outcomes = {n: ReadingOutcome(get_reading(n), out if n == reading else out / "readings" / n) for n in names}
     n_workers = workers if workers is not None else default_workers()
-    start_workers(n_workers, PRELOAD)  # the fork server's imports overlap the checks below
+    start_workers(n_workers, PRELOAD, common=False)  # the fork server's imports overlap the checks below
     rob, kin = model(robot)  # validates the robot here; serves the claims (and inline jobs)
     jobs: dict[str, list[tuple[str, RunSpec]]] = {}  # run key -> the (reading, run) pairs it serves
     for n, oc in outcomes.items():
