@@ -51,6 +51,7 @@ def evaluate_claims(runs: Mapping[str, SimulationResult], kin: Kinematics) -> li
     A claim whose run is missing or stopped early does not hold, with that as its reason.
     """
     M = {name: measure(kin, res) for name, res in runs.items()}
+    complete = {name: res.complete for name, res in runs.items()}  # once a run, not once a claim
     out: list[Claim] = []
     for s in CLAIMS:
         missing = [r for r in s.runs if r not in runs or len(runs[r].t) < 2]
@@ -59,7 +60,7 @@ def evaluate_claims(runs: Mapping[str, SimulationResult], kin: Kinematics) -> li
                                     reason=f"run(s) {', '.join(missing)} not available"))
             continue
         claim = s.measured(M)
-        stopped = [r for r in s.runs if not runs[r].complete]
+        stopped = [r for r in s.runs if not complete[r]]
         if stopped:
             claim.holds = False
             claim.reason = f"run(s) {', '.join(stopped)} stopped early: {runs[stopped[0]].events.get('error')}"
