@@ -98,3 +98,22 @@ def test_schedule_splits_at_a_breakpoint_inside_a_step():
     assert math.isclose(bp, float(np.sum(fast.H[:j])), rel_tol=0, abs_tol=1e-12)
     assert np.array_equal(fast.REF[j, 3:6], ref(bp, 1)[1]) and np.array_equal(fast.REF[j - 1, 15:18], ref(bp, -1)[1])
     assert not np.allclose(ref(bp, 1)[1], ref(bp, -1)[1])  # the velocity jumps there
+
+
+def test_a_subclass_with_its_own_evaluator_is_not_batched_as_its_parent():
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True, kw_only=True)
+    class Slower(CircleTrajectory):
+        def _evaluator(self, r0):
+            ev = super()._evaluator(r0)
+            return lambda t, side: ev(0.5 * t, side)
+
+    task = Slower()
+    ref = task.reference(R0)
+    assert ref._evaluate_many is None
+    t = _times(task.duration)[:200]
+    r, v = ref.many(t, np.ones(t.size, dtype=int))
+    r1, v1 = _one_by_one(ref, t, np.ones(t.size, dtype=int))
+    assert np.array_equal(r, r1) and np.array_equal(v, v1)
+    assert not np.array_equal(r, CircleTrajectory().reference(R0).many(t, np.ones(t.size, dtype=int))[0])

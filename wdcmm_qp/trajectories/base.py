@@ -254,9 +254,11 @@ class Trajectory:
             ConfigError: an absolute trajectory does not start at r0 (``start="check"``).
         """
         r0 = np.array(r0, dtype=float).reshape(3)
+        mro = type(self).__mro__  # a batch form only beside its own evaluator (not under a subclass's override)
+        same = next(c for c in mro if "_batch_evaluator" in vars(c)) is next(c for c in mro if "_evaluator" in vars(c))
         return Reference(self._evaluator(r0), self.duration, breakpoints=self.breakpoints,
                          accelerate=self._accelerator(r0), acceleration_breakpoints=self.acceleration_breakpoints,
-                         evaluate_many=self._batch_evaluator(r0))
+                         evaluate_many=self._batch_evaluator(r0) if same else None)
 
     def path(self, tau: float, r0: np.ndarray, side: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """``self.reference(r0).path(tau, side)``: point [m] and tangent [m/s] at nominal time tau [s]."""
