@@ -117,3 +117,14 @@ def test_a_subclass_with_its_own_evaluator_is_not_batched_as_its_parent():
     r1, v1 = _one_by_one(ref, t, np.ones(t.size, dtype=int))
     assert np.array_equal(r, r1) and np.array_equal(v, v1)
     assert not np.array_equal(r, CircleTrajectory().reference(R0).many(t, np.ones(t.size, dtype=int))[0])
+
+
+def test_reference_many_takes_one_side_for_all_times():
+    ref = VTrajectory(timing="corners").reference(R0)
+    t = _times(20.0, ref.breakpoints)
+    for side in (1, -1):
+        r, v = ref.many(t, side)
+        r1, v1 = _one_by_one(ref, t, np.full(t.size, side))
+        assert np.array_equal(r, r1) and np.array_equal(v, v1)
+    r, v = ref.many(t)
+    assert np.array_equal(v, _one_by_one(ref, t, np.ones(t.size, dtype=int))[1])

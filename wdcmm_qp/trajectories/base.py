@@ -115,11 +115,12 @@ class Reference:
             return self._evaluate(self.duration, -1)[0], np.zeros(3)
         return self._evaluate(t, side)
 
-    def many(self, t: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """r_d (N, 3) [m] and v_d (N, 3) [m/s] at the times t (N,) [s] with the sides ``side`` (N,):
-        the values of ``self(t[i], side[i])``, from the trajectory's batch evaluator where it has one
-        (:mod:`.batch`), else one call per time."""
-        t, side = np.asarray(t, dtype=float), np.asarray(side)
+    def many(self, t: np.ndarray, side: np.ndarray | int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """r_d (N, 3) [m] and v_d (N, 3) [m/s] at the times t (N,) [s] with the sides ``side`` (N,, or
+        one for all): the values of ``self(t[i], side[i])``, from the trajectory's batch evaluator
+        where it has one (:mod:`.batch`), else one call per time."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        side = np.broadcast_to(np.asarray(side, dtype=np.int64), t.shape)
         if self._evaluate_many is None:
             rv = [self(ti, si) for ti, si in zip(t.tolist(), side.tolist(), strict=True)]
             return (np.array([r for r, _ in rv], dtype=float).reshape(-1, 3),
