@@ -40,6 +40,7 @@ def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
     {kind: (wall [s], CPU [s])}."""
     from wdcmm_qp.kernels.acc_kernel import acc_kernel
     from wdcmm_qp.kernels.batch_step import law_batch_kernel, qp_batch_kernel
+    from wdcmm_qp.kernels.damper_kernel import qpd_kernel
     from wdcmm_qp.kernels.priority_kernel import N_INFO, tf_kernel
     from wdcmm_qp.kernels.priority_run import DRIVER
     from wdcmm_qp.kernels.qp_kernel import qp_kernel
@@ -58,6 +59,7 @@ def compile_times(robot: w.Robot) -> dict[str, tuple[float, float]]:
                 "box_certificate": lambda: CertificateKernel(robot.n_q, cache=d).kernel,
                 "qp_step": lambda: qp_kernel("qp_step", robot, (0, 1), settings, cache=d),
                 "qp_rk4": lambda: qp_kernel("qp_rk4", robot, (0, 1), settings, cache=d),
+                "qpd_step": lambda: qpd_kernel(robot, (0, 1), settings, cache=d),
                 "clipped_rk4": lambda: qp_kernel("clipped_rk4", robot, (0, 1), settings, cache=d),
                 "law_batch": lambda: law_batch_kernel(robot, (0, 1)),
                 "qp_step_batch": lambda: qp_batch_kernel(robot, (0, 1), settings),

@@ -30,6 +30,7 @@ settle, a non-finite value; a DAQP status other than optimal makes the call retu
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -95,7 +96,9 @@ def qpd_prm(law: Any, form: Any, n_q: int, w_arm0: float) -> np.ndarray:
     return np.r_[loop_inputs(law, form, n_q)[0], max(PRIMAL_TOL, law.backend.tolerance), d.gain, target]
 
 
-def qpd_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any]) -> Kernel | None:
+def qpd_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
+               cache: str | Path | None = None) -> Kernel | None:
     """The compiled ``qpd_step`` kernel, cached; None when CasADi ships no DAQP to link (a notice)."""
     opts = stage_options(settings)
-    return memo_kernel("wdcmm_qpd_step", robot, free, opts, lambda name: step_function(robot, free, opts, name))
+    return memo_kernel("wdcmm_qpd_step", robot, free, opts, lambda name: step_function(robot, free, opts, name),
+                       cache=cache)
