@@ -98,3 +98,33 @@ def test_a_kernel_that_stops_early_hands_the_step_to_numpy(robot, kin):
             stopped += 1
             assert s.info.get("compiled", 0.0) != 1.0 and not s.certified
     assert stopped > 0
+
+
+def test_a_compiled_run_with_the_damper_steps_as_the_law(robot, kin):
+    """A weighted QP formulation with limits and a damper (floor 0.9) runs as the compiled
+    ``qpd_rk4`` loop; every 10th recorded velocity is the numpy law's at the recorded state with
+    the recorded previous velocity and w_arm(0) (1e-9 relative or 10 eps cond(M)); every step is
+    certified, the row holds to 1e-9 and the floor at every sample."""
+    from wdcmm_qp.formulation import load_formulation
+    from wdcmm_qp.qp import make_qp_law
+
+    base = load_formulation("wdcmm_qp_limits")
+    form = base.with_params(name="weighted_damper", tables={**base.tables, "damper": {"floor": FLOOR, "gain": GAIN}})
+    task = w.CircleTask(duration=10.0)
+    r = w.simulate(robot, form, task)
+    assert r.params["kernel"]["loop"] == "qpd_rk4"
+    assert np.all(r.extra["cert_ok"] == 1.0) and np.max(r.extra["cert_row_violation"]) <= 1e-9
+    assert np.min(r.w_arm / r.w_arm[0]) >= FLOOR
+    law = make_qp_law(form, robot.n_q, robot=robot)
+    law.damper.w_arm0 = float(r.w_arm[0])
+    ref = task.reference(kin.evaluate(np.r_[r.pose[0], r.q[0, 2:]]).position)
+    worst = 0.0
+    for k in range(0, len(r.t), 10):
+        p = np.r_[r.pose[k], r.q[k, 2:]]
+        ks = kin.evaluate(p)
+        r_d, v_d = ref(float(r.t[k]))
+        x = law(ks, v_d + form.lambda_p * (r_d - ks.position), q=r.q[k], qdot_prev=None if k == 0 else r.qdot[k - 1])
+        kappa = float(np.linalg.cond(metric(ks.J, eta=form.eta, Lambda=form.Lambda_diag(robot.n_q))))
+        rel = float(np.max(np.abs(r.qdot[k] - x))) / max(1.0, float(np.max(np.abs(x))))
+        worst = max(worst, rel / max(1e-9, 10 * EPS * kappa))
+    assert worst <= 1.0, worst

@@ -71,7 +71,12 @@ def test_every_formulation_runs_compiled_as_in_python(robot, kin, name):
 
 def test_engines_cover_the_fast_paths():
     names = {e.name for e in ENGINES}
-    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_time_scaled", "tracking_first_rk4", "qp_rk4"}
+    assert names == {"closed_form_rk4", "closed_form_adaptive", "qp_time_scaled", "tracking_first_rk4", "qpd_rk4",
+                     "qp_rk4"}
+    base = load_formulation("wdcmm_qp_limits")
+    damped = base.with_params(name="weighted_damper", tables={**base.tables, "damper": {"floor": 0.5, "gain": 1.0}})
+    assert pick(damped, "rk4", law_given=False)[0].name == "qpd_rk4"
+    assert pick(damped, "RK45", law_given=False)[0] is None
     assert pick(load_formulation("wdcmm_qp_priority_limits"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
     assert pick(load_formulation("scheme1_qp_priority_accel"), "rk4", law_given=False)[0].name == "tracking_first_rk4"
     assert pick(load_formulation("wdcmm_qp_priority_limits"), "RK45", law_given=False)[0] is None

@@ -21,11 +21,13 @@ scipy loop), with ``params["kernel"]["fallback"]`` saying why.
   and the tracking tolerance, as one compiled RK4 loop: both stages by DAQP and their certificates
   in generated C (:mod:`wdcmm_qp.kernels.priority_run`); a step it cannot settle is taken by the
   Python law (``params["kernel"]["python_steps"]``); another solver: the Python loop;
+* ``qpd_rk4``: a QP law of the weighted objective with the damper, as one compiled RK4 loop: the
+  QP with the damper's row by DAQP and its certificates in generated C
+  (:mod:`wdcmm_qp.kernels.damper_run`); a step it cannot settle is taken by the Python law;
+  another solver: the Python loop;
 * ``qp_rk4``: a QP law of the weighted objective without a damper, or the clipped baseline, as
   one compiled RK4 loop, DAQP inside (:mod:`wdcmm_qp.kernels.qp_run`); another solver: the Python
   loop on the compiled step data (kinematics, eq. (4) and the metric in one call).
-
-The weighted objective with a damper runs in the Python loop.
 
 * ``acc_rk4`` (:data:`ACC_ENGINE`, asked by :func:`wdcmm_qp.acc_simulation.simulate_acceleration`):
   an acceleration-level law, closed form or QP by DAQP, continuous or sampled control, as one
@@ -216,6 +218,26 @@ class TrackingFirstRK4(QPRK4):
         return make_law(s.form, s.robot.n_q, robot=s.robot, **s.law_options), s.kin
 
 
+class WeightedDamperRK4(TrackingFirstRK4):
+    """The weighted objective with the damper as one compiled RK4 loop, the QP with the damper's
+    row by DAQP inside (:mod:`wdcmm_qp.kernels.damper_run`)."""
+
+    name = "qpd_rk4"
+
+    def why_not(self, form: Formulation, integrator: str) -> str | None:
+        from .qp import qp_objective
+
+        if form.law != "qp" or qp_objective(form) != "weighted" or not form.tables.get("damper"):
+            return "not the weighted objective with a damper"
+        return None if integrator == "rk4" else f"the compiled QP loop integrates with rk4, not {integrator!r}"
+
+    def run(self, s: RunSetup, law: Any) -> tuple[SimulationResult | None, str]:
+        from .kernels.damper_run import run_compiled_qpd
+
+        res, why = run_compiled_qpd(s.robot, s.form, law, s.ref, s.p0, s.times, s.inner, s.params)
+        return (res, "") if res is not None else (None, f"compiled weighted-QP-with-damper loop not used: {why}")
+
+
 class TimeScaledQP(RunEngine):
     """The time-scaled objective (with or without the damper), each RK4 stage one compiled call of
     the whole step inside the simulator's time-scaled loop (:mod:`wdcmm_qp.kernels.ts_run`)."""
@@ -277,7 +299,7 @@ ACC_ENGINE = AccRK4()
 
 #: The compiled engines, in the order :func:`~wdcmm_qp.simulator.simulate` asks them.
 ENGINES: tuple[RunEngine, ...] = (ClosedFormRK4(), ClosedFormAdaptive(), TimeScaledQP(), TrackingFirstRK4(),
-                                   QPRK4())
+                                   WeightedDamperRK4(), QPRK4())
 
 
 def pick(form: Formulation, integrator: str, *, law_given: bool) -> tuple[RunEngine | None, str]:

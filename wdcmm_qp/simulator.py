@@ -129,12 +129,12 @@ def simulate(
         compiled: run on generated C where a compiled engine applies (:mod:`wdcmm_qp.run_engines`;
             the same arrays): a closed-form law's whole RK4 trajectory in one compiled loop
             (``compute_time`` then times the RK4 step), or under an adaptive integrator its rate in
-            one compiled call; a QP law of the weighted objective without a damper (and the clipped
-            baseline) as one compiled RK4 loop, DAQP included (another solver: the Python loop on
-            the compiled step data); a tracking-first QP law (with or without the damper) likewise,
-            both stages included; a time-scaled QP law (with or without the damper) as one
-            compiled call per RK4 stage. Elsewhere (the weighted objective with a damper, ``law=``)
-            the Python loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True
+            one compiled call; a QP law of the weighted objective (and the clipped baseline) as one
+            compiled RK4 loop, DAQP included (without a damper and another solver: the Python loop
+            on the compiled step data); a tracking-first QP law (with or without the damper)
+            likewise, both stages included; a time-scaled QP law (with or without the damper) as
+            one compiled call per RK4 stage. Elsewhere (``law=``, an adaptive integrator for a QP
+            law, another solver) the Python loop, with ``params["kernel"]["fallback"]`` saying why. None (default): True
             unless ``$WDCMM_QP_COMPILED`` is ``0``; False: always the Python loop.
         max_steps: refuse a run of more than this many steps (duration / dt; a time-scaled run may
             take up to ``MAX_TIME_FACTOR`` times as many); ``None`` lifts the cap.

@@ -30,6 +30,7 @@ settle, a non-finite value; a DAQP status other than optimal makes the call retu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +43,7 @@ from ..robot import Robot
 from .cache import Kernel
 from .eq4_kernel import eq4_certificate_function, settled
 from .priority_kernel import _touched, _xi_arm_function, stage_options
-from .qp_kernel import BIG, _box, _unsettled, lim_size, loop_inputs, memo_kernel, step_data
+from .qp_kernel import BIG, _box, _unsettled, lim_size, loop_inputs, memo_kernel, rk4_function, step_data
 from .stage_qp import stage_function
 
 #: Entries of ``prm`` after ``qp_step``'s.
@@ -96,9 +97,15 @@ def qpd_prm(law: Any, form: Any, n_q: int, w_arm0: float) -> np.ndarray:
     return np.r_[loop_inputs(law, form, n_q)[0], max(PRIMAL_TOL, law.backend.tolerance), d.gain, target]
 
 
-def qpd_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *,
-               cache: str | Path | None = None) -> Kernel | None:
-    """The compiled ``qpd_step`` kernel, cached; None when CasADi ships no DAQP to link (a notice)."""
+def qpd_kernel(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], *, rk4: bool = False,
+               extra_c: Callable[[str], str] | None = None, cache: str | Path | None = None) -> Kernel | None:
+    """The compiled ``qpd_step`` kernel (``rk4``: ``qpd_rk4``, one RK4 step of four ``qpd_step``
+    calls as :func:`.qp_kernel.rk4_function` takes them, with the C code ``extra_c(name)`` appended),
+    cached; None when CasADi ships no DAQP to link (a one-line notice)."""
     opts = stage_options(settings)
+    if rk4:
+        return memo_kernel("wdcmm_qpd_rk4", robot, free, opts,
+                           lambda name: rk4_function(robot, free, opts, name, step_builder=step_function),
+                           extra_c=extra_c, cache=cache)
     return memo_kernel("wdcmm_qpd_step", robot, free, opts, lambda name: step_function(robot, free, opts, name),
                        cache=cache)

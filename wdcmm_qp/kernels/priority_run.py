@@ -39,7 +39,7 @@ from ..robot import Robot
 from .closed_form import structure
 from .priority_kernel import N_INFO, tf_kernel
 from .qp_kernel import loop_inputs
-from .qp_run import DRIVER, _GiveUp, _Loop, _PythonSteps, _with_python_rows
+from .qp_run import DRIVER, _Loop, _PythonSteps, _with_python_rows, drive
 from .run import to_result
 from .trajectory import TrajectoryArrays, schedule
 
@@ -89,17 +89,9 @@ def run_compiled_priority(robot: Robot, form: Any, law: TrackingFirstLaw, ref: A
                  nq, n_info=N_INFO)
     python = _PythonSteps(robot, form, law, sched, loop)
     python.kin = kin
-    try:
-        while True:
-            st, j = loop.run()
-            if st == 0:
-                break
-            python.step(j, STOPS[st])
-            if j == len(sched.H) - 1:
-                break
-            loop.j0 = j + 1
-    except _GiveUp as exc:
-        return None, str(exc)
+    why = drive(loop, python, STOPS)
+    if why:
+        return None, why
     info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
             "load_s": load_s, "library": str(kernel.library), "loop": "tf_rk4",
             "python_steps": python.count, "python_reasons": sorted(python.reasons)}

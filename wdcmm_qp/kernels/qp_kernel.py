@@ -189,17 +189,19 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
 
 
 def rk4_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any], name: str, *,
-                 clipped: bool = False) -> ca.Function:
-    """The ``qp_rk4`` function of the module docstring (``clipped``: of :func:`clipped_step_function`)."""
+                 clipped: bool = False, step_builder: Callable[..., ca.Function] | None = None) -> ca.Function:
+    """The ``qp_rk4`` function of the module docstring (``clipped``: of :func:`clipped_step_function`;
+    ``step_builder``: of another step function with ``qp_step``'s inputs, its row ``[g, w, w_arm,
+    qdot, ..., flag]`` recorded whole but the flag)."""
     parts = _Parts(robot)
     nq, n_p = robot.n_q, parts.n_p
-    n_d = nq - len(free)
-    step = (clipped_step_function if clipped else step_function)(robot, free, settings, f"{name}_step")
+    build = step_builder or (clipped_step_function if clipped else step_function)
+    step = build(robot, free, settings, f"{name}_step")
     y, h, ref = ca.MX.sym("y", n_p + 2), ca.MX.sym("h"), ca.MX.sym("ref", 18)
-    prm, lim = ca.MX.sym("prm", 5 + n_d), ca.MX.sym("lim", lim_size(nq))
+    prm, lim = ca.MX.sym("prm", step.size1_in(2)), ca.MX.sym("lim", lim_size(nq))
     prev1, step1, prev2, own = ca.MX.sym("prev1", nq), ca.MX.sym("step1", nq), ca.MX.sym("prev2", nq), ca.MX.sym("own")
     lim1 = ca.vertcat(lim[:-nq], step1)
-    nrec = 5 + nq + N_INFO
+    nrec = step.size1_out(0) - 1  # 5 + nq + N_INFO for qp_step
 
     def rates(yy: ca.MX, stage: int, lim_s: ca.MX, prev: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
         out = step(yy[:n_p], ref[6 * stage:6 * stage + 6], prm, lim_s, prev)

@@ -134,17 +134,9 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     sched = schedule(ref, times, inner, tuple(getattr(ref, "breakpoints", ())))
     loop = _Loop(kernel, sched, loop_inputs(law, form, nq), np.r_[p0, 0.0, 0.0], nq)
     python = _PythonSteps(robot, form, law, sched, loop)
-    try:
-        while True:
-            st, j = loop.run()
-            if st == 0:
-                break
-            python.step(j, STOPS[st])
-            if j == len(sched.H) - 1:
-                break
-            loop.j0 = j + 1
-    except _GiveUp as exc:
-        return None, str(exc)
+    why = drive(loop, python)
+    if why:
+        return None, why
     info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
             "load_s": load_s, "library": str(kernel.library), "loop": "clipped_rk4" if clipped else "qp_rk4",
             "python_steps": python.count, "python_reasons": sorted(python.reasons)}
@@ -157,6 +149,24 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
         law.kernel_info = info
         res.params["law"] = law.describe()
     return res, ""
+
+
+def drive(loop: _Loop, python: _PythonSteps, stops: dict[int, str] | None = None) -> str:
+    """Run the C loop to the end, each sub-step it hands back taken by ``python`` (the reason
+    recorded: ``stops`` by the driver's status, default :data:`STOPS`); "" or why a step handed
+    back failed in Python too (the caller then re-runs in Python)."""
+    last = len(python.sched.H) - 1
+    try:
+        while True:
+            st, j = loop.run()
+            if st == 0:
+                return ""
+            python.step(j, (stops or STOPS)[st])
+            if j == last:
+                return ""
+            loop.j0 = j + 1
+    except _GiveUp as exc:
+        return str(exc)
 
 
 def _clipped_facts(info: np.ndarray) -> dict[str, np.ndarray]:
