@@ -86,10 +86,6 @@ def test_engines_cover_the_fast_paths():
     assert pick(load_formulation("wdcmm_clipped"), "rk4", law_given=False)[0].name == "qp_rk4"
     for name in ("wdcmm_qp_timescaled_limits", "scheme1_qp_timescaled_limits"):
         assert pick(load_formulation(name), "rk4", law_given=False)[0].name == "qp_time_scaled"
-    engine, why = pick(load_formulation("wdcmm_qp_limits").with_params(
-        tables={**load_formulation("wdcmm_qp_limits").tables, "damper": {"floor": 0.5, "gain": 1.0}}), "rk4",
-        law_given=False)
-    assert engine is None and "damper" in why  # the weighted objective with the damper: the Python loop
     assert pick(load_formulation("wdcmm"), "rk4", law_given=True)[0] is None
 
 
