@@ -23,9 +23,8 @@ from ..robot import Robot
 from .closed_form import structure
 from .damper_kernel import qpd_kernel, qpd_prm
 from .qp_kernel import N_INFO, loop_inputs
-from .qp_run import DRIVER, _facts, _Loop, _PythonSteps, _with_python_rows, drive
-from .run import to_result
-from .trajectory import TrajectoryArrays, schedule
+from .qp_run import DRIVER, _facts, _Loop, _PythonSteps, drive, loop_result
+from .trajectory import schedule
 
 
 def run_compiled_qpd(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray, times: list[float],
@@ -57,17 +56,8 @@ def run_compiled_qpd(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray
     why = drive(loop, python)
     if why:
         return None, why
-    info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
-            "load_s": load_s, "library": str(kernel.library), "loop": "qpd_rk4",
-            "python_steps": python.count, "python_reasons": sorted(python.reasons)}
-    arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
-    res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
     facts = _facts(loop.rec[:, 5 + nq:])
     facts["cert_row_violation"] = loop.rec[:, 5 + nq + N_INFO].copy()
-    res.extra.update(_with_python_rows(facts, python.info))
-    res.events.update(dict(getattr(law, "events", {}) or {}))
-    if hasattr(law, "describe"):
-        law.kernel_info = info
-        res.params["law"] = law.describe()
+    res, _ = loop_result(kernel, loop, python, times, params, load_s, "qpd_rk4", law=law, facts=facts)
     return res, ""
 

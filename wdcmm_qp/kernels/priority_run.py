@@ -39,9 +39,8 @@ from ..robot import Robot
 from .closed_form import structure
 from .priority_kernel import N_INFO, tf_kernel
 from .qp_kernel import loop_inputs
-from .qp_run import DRIVER, _Loop, _PythonSteps, _with_python_rows, drive
-from .run import to_result
-from .trajectory import TrajectoryArrays, schedule
+from .qp_run import DRIVER, _Loop, _PythonSteps, _with_python_rows, drive, loop_result
+from .trajectory import schedule
 
 #: Why the loop stopped (the ``status`` of the driver).
 STOPS = {1: "a non-finite velocity", 2: "a non-finite state",
@@ -92,11 +91,7 @@ def run_compiled_priority(robot: Robot, form: Any, law: TrackingFirstLaw, ref: A
     why = drive(loop, python, STOPS)
     if why:
         return None, why
-    info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
-            "load_s": load_s, "library": str(kernel.library), "loop": "tf_rk4",
-            "python_steps": python.count, "python_reasons": sorted(python.reasons)}
-    arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
-    res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
+    res, info = loop_result(kernel, loop, python, times, params, load_s, "tf_rk4")
     facts, secondary = _facts(loop.rec[:, 5 + nq:], set(python.info))
     res.extra.update(_with_python_rows(facts, python.info))
     events = dict(getattr(law, "events", {}) or {})

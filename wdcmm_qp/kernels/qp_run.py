@@ -137,18 +137,32 @@ def run_compiled_qp(robot: Robot, form: Any, law: Any, ref: Any, p0: np.ndarray,
     why = drive(loop, python)
     if why:
         return None, why
+    facts = (_clipped_facts if clipped else _facts)(loop.rec[:, 5 + nq:])
+    res, _ = loop_result(kernel, loop, python, times, params, load_s, "clipped_rk4" if clipped else "qp_rk4",
+                         law=law, facts=facts)
+    return res, ""
+
+
+def loop_result(kernel: Kernel, loop: _Loop, python: _PythonSteps, times: list[float], params: dict[str, Any],
+                load_s: float, name: str, *, law: Any = None, facts: dict[str, np.ndarray] | None = None
+                ) -> tuple[SimulationResult, dict[str, Any]]:
+    """The run of a finished loop ``name`` (its arrays; ``params`` with the kernel's facts) and
+    those facts (``params["kernel"]``); with ``facts`` (the compiled rows' per-step facts) also the
+    law's: its rows stepped in Python, its events and its description."""
+    sched = python.sched
     info = {"name": kernel.name, "compiled": True, "cached": kernel.cached, "build_s": kernel.build_s,
-            "load_s": load_s, "library": str(kernel.library), "loop": "clipped_rk4" if clipped else "qp_rk4",
+            "load_s": load_s, "library": str(kernel.library), "loop": name,
             "python_steps": python.count, "python_reasons": sorted(python.reasons)}
     arr = TrajectoryArrays(loop.Y, loop.rec, loop.ct, 0, sched.n_rows - 1)
+    nq = len(loop.qrec)
     res = to_result(arr, np.asarray(times, dtype=float), sched.REF[sched.ROW >= 0, :3], nq, {**params, "kernel": info})
-    facts = (_clipped_facts if clipped else _facts)(loop.rec[:, 5 + nq:])
-    res.extra.update(_with_python_rows(facts, python.info))
-    res.events.update(dict(getattr(law, "events", {}) or {}))
-    if hasattr(law, "describe"):
-        law.kernel_info = info
-        res.params["law"] = law.describe()
-    return res, ""
+    if facts is not None:
+        res.extra.update(_with_python_rows(facts, python.info))
+        res.events.update(dict(getattr(law, "events", {}) or {}))
+        if hasattr(law, "describe"):
+            law.kernel_info = info
+            res.params["law"] = law.describe()
+    return res, info
 
 
 def drive(loop: _Loop, python: _PythonSteps, stops: dict[int, str] | None = None) -> str:
