@@ -126,3 +126,21 @@ def test_no_extension_keeps_the_buffer_call(robot, monkeypatch, tmp_path):
     p = w.CircleTrajectory().initial_p(robot.n_arm)
     q, r = np.r_[0.0, 0.0, p[3:]], np.array([0.4, -0.2, 0.1])
     assert ctrl.step(p, q, r).qdot.tobytes() == fast.step(p, q, r).qdot.tobytes()
+
+
+def test_an_unwritable_cache_builds_in_a_private_directory(monkeypatch):
+    """A cache the extension cannot be written to (PermissionError): it is built into a private
+    temporary directory instead, and loads."""
+    real, seen = dc._library, []
+
+    def library(d):
+        seen.append(d)
+        if len(seen) == 1:
+            raise PermissionError(f"{d} is read-only")
+        return real(d)
+
+    monkeypatch.setattr(dc, "_MODULE", [])
+    monkeypatch.setattr(dc, "_library", library)
+    mod = dc.extension()
+    assert mod is not None and hasattr(mod, "make")
+    assert len(seen) == 2 and seen[1] != seen[0] and dc.MODULE in seen[1].name

@@ -214,24 +214,32 @@ def _build(lib: Path) -> None:
         tmp.rmdir()
 
 
+def _library(d: Path) -> Path:
+    """The extension's library in the directory d, built there (under a lock) if absent."""
+    lib = d / f"{MODULE}_{_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    if not lib.is_file():
+        d.mkdir(parents=True, exist_ok=True)
+        with (d / f"{MODULE}_{_key()}.lock").open("a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not lib.is_file():
+                t0 = time.perf_counter()
+                _build(lib)
+                _say(f"compiled the direct step call to C in {time.perf_counter() - t0:.1f} s, cached in "
+                     f"{str(d)!r} (once: later runs load it from there)")
+    return lib
+
+
 def extension() -> Any:
     """The extension module (built into the kernel cache on first use), or None with a one-line
     notice where it cannot be built or loaded."""
     if _MODULE:
         return _MODULE[0]
-    d = cache_dir()
-    lib = d / f"{MODULE}_{_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
     mod = None
     try:
-        if not lib.is_file():
-            d.mkdir(parents=True, exist_ok=True)
-            with (d / f"{MODULE}_{_key()}.lock").open("a") as lock:
-                fcntl.flock(lock, fcntl.LOCK_EX)
-                if not lib.is_file():
-                    t0 = time.perf_counter()
-                    _build(lib)
-                    _say(f"compiled the direct step call to C in {time.perf_counter() - t0:.1f} s, cached in "
-                         f"{str(d)!r} (once: later runs load it from there)")
+        try:
+            lib = _library(cache_dir())
+        except PermissionError:  # an unwritable cache: a private directory, as the kernels do
+            lib = _library(Path(tempfile.mkdtemp(prefix=f"{MODULE}_")))
         spec = importlib.util.spec_from_file_location(MODULE, lib,
                                                       loader=importlib.machinery.ExtensionFileLoader(MODULE, str(lib)))
         if spec is None or spec.loader is None:
