@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled_step import KernelEngine, exact, qp_engine
+from .compiled_step import KernelEngine, exact, kernel_info, qp_engine
 from .formulation import Formulation
 from .kinematics import Kinematics
 from .qp import qp_objective
@@ -111,8 +111,6 @@ class WeightedDamperEngine(_DamperEngine):
 
     def info(self, raw: np.ndarray, n_q: int) -> dict[str, Any]:
         """The step facts of a row, keyed as :class:`~wdcmm_qp.qp.law.QPLaw`'s ``last_info``."""
-        from .compiled_step import kernel_info
-
         info = kernel_info(raw, n_q, True)
         info["cert_row_violation"] = float(raw[5 + n_q + 6])
         return info

@@ -216,10 +216,11 @@ def _build(lib: Path) -> None:
 
 def _library(d: Path) -> Path:
     """The extension's library in the directory d, built there (under a lock) if absent."""
-    lib = d / f"{MODULE}_{_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    stem = f"{MODULE}_{_key()}"
+    lib = d / f"{stem}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
     if not lib.is_file():
         d.mkdir(parents=True, exist_ok=True)
-        with (d / f"{MODULE}_{_key()}.lock").open("a") as lock:
+        with (d / f"{stem}.lock").open("a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not lib.is_file():
                 t0 = time.perf_counter()

@@ -46,7 +46,6 @@ import numpy as np
 from ..formulation import Formulation
 from ..kinematics import Kinematics, symbolic
 from ..qp.eq4 import ETA_FLOOR
-from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
 from ..robot import Robot
 from .cache import Kernel
 from .closed_form import _damped, law_expr
@@ -54,7 +53,7 @@ from .functions import _Parts
 from .linalg import pinv_apply, row_svd
 from .qp_data import metric_expr
 from .qp_kernel import DAQP_INF, _unsettled, daqp_options, memo_kernel
-from .qp_step import certificate_function
+from .qp_step import certificate_function, verdict_expr
 
 #: Entries of ``info``.
 N_INFO = 4
@@ -169,12 +168,7 @@ def qp_step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, An
     sol = solver(h=M, g=ca.DM.zeros(nq), lbx=ca.fmin(ca.fmax(lo, -DAQP_INF), DAQP_INF),
                  ubx=ca.fmin(ca.fmax(hi, -DAQP_INF), DAQP_INF))
     qdd = ca.fmin(ca.fmax(y + sol["x"], lb), ub)
-    primal, stat, scale, dmax, ymax, touched = ca.vertsplit(cert(M, qdd - y, lo, hi, y))
-    scale = scale * ca.fmax(ca.fmax(1.0, ymax), dmax)
-    stat = ca.if_else(scale > 0, stat / scale, math.inf)
-    dist = ca.if_else(touched != 0, math.nan, dmax / ca.fmax(1.0, ymax))
-    ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= prm[3]),
-                      ca.logic_or(touched != 0, dist <= EQ4_TOL))
+    primal, stat, dist, ok = verdict_expr(cert(M, qdd - y, lo, hi, y), prm[3])
     inside = ca.logic_and(ca.mmax(lo) <= 0, ca.mmin(hi) >= 0)
     bad = _unsettled(ca.mmax(lb - ub) > 0, x, ref, y, ca.vec(M), qdd)
     flag = ca.fmax(ca.fmax(ca.fmax(out[-2], out[-1]), ca.if_else(ok, 0.0, 1.0)), bad)

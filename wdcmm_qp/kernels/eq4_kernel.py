@@ -60,7 +60,7 @@ from ..qp.eq4_certificate import (
     SOLVE_GAMMA,
     UNIT_ROUNDOFF,
 )
-from .linalg import RCOND, congruence_diag, gram
+from .linalg import RCOND, congruence_diag, gram, pinv_apply
 
 #: Entries of the certificate's output.
 N_EQ4 = 5
@@ -133,23 +133,18 @@ def _certificate_function(nq: int, free: tuple[int, ...], name: str, *, damped: 
     for i in range(3):
         invs.append(ca.if_else(s2[i] > RCOND * RCOND * smax2, 1 / s2[i], 0.0))
         jp2 += invs[-1]
+    # P: N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
     if damped:  # N_J only through N_J xi and ||N_J||_F = sqrt(nq - rank J): no nq x nq matrix
-        jpj_xi = ca.SX.zeros(nq, 1)  # J^+ J xi, as :func:`~.linalg.pinv_apply` forms it
-        for w, inv in zip(rows, invs, strict=True):
-            jpj_xi += w.T * (ca.dot(w.T, xi) * inv)
-        nxi = xi - jpj_xi
-        rank = sum((ca.if_else(inv > 0, 1.0, 0.0) for inv in invs), ca.SX(0.0))
-        nN = ca.sqrt(nq - rank)
-        N = ca.SX(nq, nq)  # not used (iz = 0, P = 0)
+        nxi = xi - pinv_apply(ca.SX.zeros(3, 3), rows, ca.SX.zeros(3, 1), xi)[1]  # J^+ J xi as the QP data forms it
+        nN = ca.sqrt(nq - sum((ca.if_else(inv > 0, 1.0, 0.0) for inv in invs), ca.SX(0.0)))
+        P = ca.SX(nq, nq)
     else:
-        N = ca.SX.eye(nq)
+        P = ca.SX.eye(nq)
         for w, inv in zip(rows, invs, strict=True):
-            N -= inv * (w.T @ w)
-        nxi = N @ xi
-        nN = ca.norm_fro(N)
+            P -= inv * (w.T @ w)
+        nxi = P @ xi
+        nN = ca.norm_fro(P)
     iz = 0.0 if damped else 1.0
-    # N_J for eta = 0; for eta > 0, N_{A_F} = 0 (A_F of full column rank, else not settled)
-    P = ca.SX(nq, nq) if damped else N
     B = ca.diag(eta * lam) + P  # eta Lambda (eta > 0) or N_J
     A = ca.vertcat(J, B)
     b = ca.vertcat(rp, nu * (B @ nxi))

@@ -101,8 +101,9 @@ def qp_data_expr(J: ca.SX, xi: ca.SX, prm: ca.SX, free: tuple[int, ...], *,
     _, jpj_xi = pinv_apply(V, rows, ca.SX.zeros(3, 1), xi)
     n = nu * (xi - jpj_xi)
     M, free_dep, low = metric_expr(J, rows, prm, free, case=case)
-    dep_damped = ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep))
-    dep = {"damped": dep_damped, "plain": ca.SX(0.0)}.get(case or "", ca.if_else(damped, dep_damped, 0.0))
+    dep = ca.SX(0.0) if case == "plain" else ca.fmax(ca.fmax(flags[0], flags[1]), ca.fmax(flags[2], free_dep))
+    if case is None:
+        dep = ca.if_else(damped, dep, 0.0)
     return ca.horzcat(*cols), n, M, dep, low, ca.vertcat(*rows)
 
 

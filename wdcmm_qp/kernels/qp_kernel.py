@@ -51,14 +51,13 @@ import casadi as ca
 import numpy as np
 
 from ..qp.eq4 import ETA_FLOOR
-from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL
 from ..robot import Robot
 from .cache import Kernel, cache_dir, load_kernel, notice
 from .closed_form import structure
 from .eq4_kernel import eq4_certificate_function, settled
 from .functions import _LOADED, _Parts, robot_description
 from .qp_data import floored_metric_function, qp_data_function
-from .qp_step import certificate_function
+from .qp_step import certificate_function, verdict_expr
 
 #: Stand-in for an absent bound (finite, see module docstring).
 BIG = 1e300
@@ -170,12 +169,7 @@ def step_function(robot: Robot, free: tuple[int, ...], settings: dict[str, Any],
     sol = solver(h=M, g=ca.DM.zeros(nq), lbx=ca.fmin(ca.fmax(lo, -DAQP_INF), DAQP_INF),
                  ubx=ca.fmin(ca.fmax(hi, -DAQP_INF), DAQP_INF))
     qdot = ca.fmin(ca.fmax(x4 + sol["x"], lb), ub)
-    primal, stat, scale, dmax, xmax, touched = ca.vertsplit(cert(M, qdot - x4, lo, hi, x4))
-    scale = scale * ca.fmax(ca.fmax(1.0, xmax), dmax)
-    stat = ca.if_else(scale > 0, stat / scale, math.inf)
-    dist = ca.if_else(touched != 0, math.nan, dmax / ca.fmax(1.0, xmax))
-    ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= prm[1]),
-                      ca.logic_or(touched != 0, dist <= EQ4_TOL))
+    primal, stat, dist, ok = verdict_expr(cert(M, qdot - x4, lo, hi, x4), prm[1])
     # eq. (4) itself (:mod:`.eq4_kernel`): a step it does not settle goes to the law in Python
     e4 = cert4(J, W, xi, rp, qdot, ca.fmax(lb, -BIG), ca.fmin(ub, BIG), prm[2:])
     ok = ca.logic_and(ok, settled(e4))

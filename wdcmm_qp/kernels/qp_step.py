@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..qp.limits import LimitSet
-from ..qp.step_certificate import StepCertificate, judge
+from ..qp.step_certificate import EQ4_TOL, PRIMAL_TOL, StepCertificate, judge
 
 #: Activity tolerance of the certificate's multipliers (as :meth:`QPProblem.kkt_residual`).
 ACTIVE_TOL = 1e-9
@@ -116,6 +116,18 @@ def _verdict(primal: float, stat: float, scale: float, dmax: float, xmax: float,
     stat = stat / scale if scale > 0 else math.inf
     dist = math.nan if touched else dmax / max(1.0, xmax)
     return judge(primal, stat, dist, stationarity_tol=stationarity_tol)
+
+
+def verdict_expr(raw: ca.MX, stationarity_tol: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX]:
+    """(primal, stat, dist, ok) from the outputs of :func:`certificate_function`: :func:`_verdict`
+    and its judgement as CasADi expressions (``dist`` NaN where a bound is touched)."""
+    primal, stat, scale, dmax, xmax, touched = ca.vertsplit(raw)
+    scale = scale * ca.fmax(ca.fmax(1.0, xmax), dmax)
+    stat = ca.if_else(scale > 0, stat / scale, math.inf)
+    dist = ca.if_else(touched != 0, math.nan, dmax / ca.fmax(1.0, xmax))
+    ok = ca.logic_and(ca.logic_and(primal <= PRIMAL_TOL, stat <= stationarity_tol),
+                      ca.logic_or(touched != 0, dist <= EQ4_TOL))
+    return primal, stat, dist, ok
 
 
 def certificate_function(n: int, name: str) -> ca.Function:
