@@ -54,7 +54,7 @@ def test_the_package_names_resolve_lazily() -> None:
 
     for name in wdcmm_qp.__all__:
         assert getattr(wdcmm_qp, name) is not None, name
-    assert set(wdcmm_qp.__all__) - {"__version__"} == set(wdcmm_qp._HOME)
+    assert set(wdcmm_qp.__all__) - {"__version__"} == {n for names in wdcmm_qp._LAZY.values() for n in names}
     with pytest.raises(AttributeError):
         wdcmm_qp.no_such_name  # noqa: B018
     code = ("import sys, wdcmm_qp.cli\n"

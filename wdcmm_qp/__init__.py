@@ -18,9 +18,9 @@ section IV reproduced), :mod:`.experiments` (the constrained experiment), :mod:`
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from .infra.lazy import lazy_exports
 from .version import __version__
 
 if TYPE_CHECKING:
@@ -72,20 +72,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
 }
 """Where each public name lives: imported on first use, so that a module of the package (the command
 line, a worker process) does not import the whole library to start."""
-_HOME = {name: mod for mod, names in _LAZY.items() for name in names}
-
-
-def __getattr__(name: str) -> Any:
-    mod = _HOME.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_HOME})
+__getattr__, __dir__ = lazy_exports(globals(), __name__, _LAZY)
 
 
 __all__ = [

@@ -7,6 +7,7 @@
 * :mod:`.jobs`: jobs handed to worker processes by rank, optionally to a given worker;
 * :mod:`.numbers`: how numbers are written in reports and tables;
 * :mod:`.progress`: a progress bar (tqdm, on stderr) over a batch of jobs on a pool;
+* :mod:`.lazy`: a package's public names imported on first use;
 * :mod:`.suggest`: the closest known name to a misspelt one ("did you mean"), and constructors whose
   unknown keywords are a ConfigError.
 

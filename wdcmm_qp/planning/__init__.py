@@ -9,9 +9,9 @@ line's parser reads it) loads without CasADi."""
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from ..infra.lazy import lazy_exports
 from .defaults import CONTROL_DT, FLOOR, IPOPT_OPTIONS, REGULARISATION, WARM_STARTS
 
 if TYPE_CHECKING:
@@ -26,20 +26,7 @@ _LAZY: dict[str, tuple[str, ...]] = {
     ".plan": ("plan",),
     ".replay": ("ControlReplay",),
 }
-_HOME = {name: mod for mod, names in _LAZY.items() for name in names}
-
-
-def __getattr__(name: str) -> Any:
-    mod = _HOME.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_HOME})
+__getattr__, __dir__ = lazy_exports(globals(), __name__, _LAZY)
 
 
 __all__ = ["CONTROL_DT", "FLOOR", "IPOPT_OPTIONS", "REGULARISATION", "WARM_STARTS", "ControlReplay", "DiscreteModel",
