@@ -120,6 +120,11 @@ def test_compiled_bad_input_is_the_numpy_error(robot):
             ctrl.step(["a"] * 9, np.zeros(8), np.zeros(3))
         with pytest.raises(ConfigError, match="rdot_d"):
             ctrl.step_to(np.zeros(9), np.zeros(8), np.zeros(3), [0.0, math.inf, 0.0])
+        for bad in ("abc", [0.0, "x", 1.0], object()):  # not numbers: the input named, not numpy's ValueError
+            with pytest.raises(ConfigError, match="r_prime"):
+                ctrl.step(np.zeros(9), np.zeros(8), bad)
+            with pytest.raises(ConfigError, match="r_d"):
+                ctrl.step_to(np.zeros(9), np.zeros(8), bad, np.zeros(3))
 
 
 def test_other_paths_say_why(robot, monkeypatch):

@@ -70,7 +70,10 @@ class Parameters:
 
 def _task_vector(v: Any, name: str) -> np.ndarray:
     """``v`` as 3 finite numbers [m/s] (a task-space velocity), else a ConfigError naming it."""
-    a = np.asarray(v, dtype=float)
+    try:
+        a = np.asarray(v, dtype=float)
+    except (ValueError, TypeError):
+        raise ConfigError(f"{name} must be 3 finite numbers [m/s], got {v!r}", name=name, value=v) from None
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ConfigError(f"{name} must be 3 finite numbers [m/s], got {a.tolist()!r}", name=name, value=a)
     return a
